@@ -1,0 +1,35 @@
+# Every target first runs the idempotent set-up (Debian packages when root, pinned .venv).
+PY := .venv/bin/python
+PYTEST := $(PY) -m pytest
+
+.PHONY: setup test test-fast test-all demo up lock bench clean
+
+setup:
+	@bash tools/setup.sh
+
+test: setup
+	$(PYTEST) -q
+
+test-fast: setup
+	$(PYTEST) -q -m "not slow and not graph and not render and not java"
+
+demo: setup
+	$(PY) -m services.cli demo
+
+up: setup
+	$(PY) -m services.cli up --scene services/sim/scenes/hook_wall.json
+
+bench: setup
+	mkdir -p bench
+	for b in bus sim perception reasoning parts hanging; do $(PY) -m services.cli bench $$b --out bench/$$b.json || exit 1; done
+
+# Regenerate requirements.lock from requirements.in (exact pins of everything installed).
+lock:
+	rm -rf .venv-lock && python3 -m venv .venv-lock && .venv-lock/bin/pip install -q -r requirements.in
+	.venv-lock/bin/pip uninstall -q -y opencv-python
+	(echo "# Frozen from requirements.in by 'make lock' (pip freeze). Every package pinned; torch exactly 2.13.0 (CPU wheel)."; \
+	 .venv-lock/bin/pip freeze | sed 's/^torch==2.13.0+cpu/torch==2.13.0/') > requirements.lock
+	rm -rf .venv-lock
+
+clean:
+	rm -rf .venv var runs bench

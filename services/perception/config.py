@@ -1,0 +1,56 @@
+"""Perception service settings: one frozen dataclass with defaults that work locally."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .contact import ContactParams
+from .flow import FlowParams
+from .tracker import TrackerParams
+
+
+@dataclass(frozen=True, slots=True)
+class PerceptionConfig:
+    model_root: str = "var/models"  # where seg-vNNNN directories live
+    camera: str = "head_cam"  # the camera whose frames are answered
+    min_segment_px: int = 20  # connected components smaller than this are noise
+    # contact (metres)
+    contact_distance_m: float = 0.005  # physical gap; pixel allowance is added
+    contact_min_points: int = 4
+    contact_erode_px: int = 1
+    contact_max_points: int = 3000
+    contact_max_footprint_px: float = 3.0
+    # movement (metres per second, from frame stamps)
+    approach_mps: float = 0.03
+    moves_down_mps: float = 0.03
+    flow_max_corners: int = 40
+    flow_win_size: int = 15
+    flow_max_level: int = 2
+    max_frame_gap_s: float = 1.0  # older previous frame -> no movement answer this frame
+    # identity
+    track_min_iou: float = 0.2
+    track_max_centroid_m: float = 0.08
+    track_max_missed: int = 30
+
+    def __post_init__(self) -> None:
+        for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.contact_min_points < 1:
+            raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
+
+    def contact_params(self) -> ContactParams:
+        return ContactParams(
+            self.contact_distance_m, self.contact_min_points, self.contact_erode_px,
+            self.contact_max_points, self.contact_max_footprint_px,
+        )
+
+    def flow_params(self) -> FlowParams:
+        return FlowParams(
+            max_corners=self.flow_max_corners, win_size=self.flow_win_size,
+            max_level=self.flow_max_level, approach_mps=self.approach_mps,
+            moves_down_mps=self.moves_down_mps,
+        )
+
+    def tracker_params(self) -> TrackerParams:
+        return TrackerParams(self.track_min_iou, self.track_max_centroid_m, self.track_max_missed)

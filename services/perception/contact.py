@@ -1,0 +1,158 @@
+"""Contact between two masked objects from back-projected 3D points.
+
+Two objects are in contact when at least ``min_points`` points of each lie close, in 3D, to
+a point of the other. The contact mask of each object is the set of its pixels that do.
+Masks are eroded first (``erode_px``) so that a one-pixel bleed of one mask onto the
+neighbouring object's surface cannot fake a contact.
+
+"Close" is ``distance_m`` (the physical gap tolerated) plus a sampling allowance: erosion
+removed ``erode_px`` pixels on each side of the seam, pixels are a discrete sample, and a
+mask may come out one pixel short, so points of touching surfaces can be up to
+``2 * (erode_px + 1)`` pixel footprints apart; that is the allowance. Objects separated by a
+gap of one or two pixels therefore read as touching: the resolution limit of a camera. The footprint of a
+pixel is measured per point from the depth image (the 3D step to its right and lower
+neighbours), so a floor seen at a grazing angle, whose pixels are long, gets a larger
+allowance than a wall seen head-on. Footprints are capped (``max_footprint_px`` times the
+head-on size) so a depth discontinuity at a mask edge does not inflate the allowance.
+
+Distances are camera-frame 3D distances: a depth difference alone would call a mug in
+front of a wall "in contact" with it whenever their depths happen to match.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hanging.schema import CameraIntrinsics
+
+from .geometry import backproject, mask_points
+
+
+@dataclass(frozen=True, slots=True)
+class ContactParams:
+    distance_m: float = 0.005  # physical 3D gap tolerated between touching surfaces
+    min_points: int = 4  # points of EACH object that must be that close
+    erode_px: int = 1  # erosion of each mask before back-projection
+    max_points: int = 3000  # cap per object after the bounding-box prefilter (subsampled)
+    max_footprint_px: float = 3.0  # cap of a pixel's 3D footprint, in head-on pixel sizes
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ContactResult:
+    in_contact: bool
+    mask_a: np.ndarray  # (H, W) bool, pixels of a near b
+    mask_b: np.ndarray  # (H, W) bool, pixels of b near a
+    points_a: int  # number of a's points within distance of b
+    points_b: int
+
+
+def erode(mask: np.ndarray, px: int) -> np.ndarray:
+    if px <= 0:
+        return mask.astype(bool)
+    kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    return cv2.erode(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def footprints(
+    flat: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics, cap_px: float
+) -> np.ndarray:
+    """3D size (metres) of the pixels at flat indices ``flat``.
+
+    Per image axis the step to the nearer of the two neighbours (so a depth discontinuity on
+    one side of a mask-edge pixel does not count), then the larger of the two axes (a floor
+    seen obliquely has long pixels along one axis); capped at ``cap_px`` head-on sizes.
+    """
+    h, w = depth.shape
+    v, u = np.divmod(flat, w)
+    z = depth.ravel()[flat].astype(np.float64)
+    p = backproject(u, v, z, intr)
+    head_on = z / min(intr.fx, intr.fy)
+    per_axis = []
+    for du, dv in ((1, 0), (0, 1)):
+        sides = []
+        for sign in (1, -1):
+            un = np.clip(u + sign * du, 0, w - 1)
+            vn = np.clip(v + sign * dv, 0, h - 1)
+            zn = depth[vn, un].astype(np.float64)
+            step = np.linalg.norm(backproject(un, vn, zn, intr) - p, axis=1)
+            # no return, or the image border: that side tells nothing
+            step[(zn <= 0) | ((un == u) & (vn == v))] = np.inf
+            sides.append(step)
+        per_axis.append(np.minimum(sides[0], sides[1]))
+    fp = np.maximum(per_axis[0], per_axis[1])
+    return np.where(np.isfinite(fp), np.minimum(fp, cap_px * head_on), head_on)
+
+
+def _near_box(points: np.ndarray, other: np.ndarray, margin: float) -> np.ndarray:
+    """Boolean selector of ``points`` inside ``other``'s bounding box grown by ``margin``."""
+    lo = other.min(axis=0) - margin
+    hi = other.max(axis=0) + margin
+    return np.all((points >= lo) & (points <= hi), axis=1)
+
+
+def _subsample(idx: np.ndarray, cap: int) -> np.ndarray:
+    if len(idx) <= cap:
+        return idx
+    # even stride: deterministic and spread over the whole region
+    return idx[np.linspace(0, len(idx) - 1, cap).astype(np.int64)]
+
+
+def contact(
+    mask_a: np.ndarray,
+    mask_b: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    params: ContactParams = ContactParams(),
+) -> ContactResult:
+    """Decide whether the objects under ``mask_a`` and ``mask_b`` touch, and where."""
+    if mask_a.shape != depth.shape or mask_b.shape != depth.shape:
+        raise ValueError(
+            f"mask shapes {mask_a.shape}, {mask_b.shape} do not match depth {depth.shape}"
+        )
+    shape = depth.shape
+    empty = np.zeros(shape, bool)
+    pa, flat_a = mask_points(erode(mask_a, params.erode_px), depth, intrinsics)
+    pb, flat_b = mask_points(erode(mask_b, params.erode_px), depth, intrinsics)
+    if len(pa) == 0 or len(pb) == 0:
+        return ContactResult(False, empty, empty.copy(), 0, 0)
+
+    d = params.distance_m
+    # footprints per point on each side of the seam: the eroded pixels, plus one pixel of
+    # under-segmentation tolerated, so the points of touching surfaces are at most
+    # 2 * (erode_px + 1) footprints apart
+    reach = params.erode_px + 1.0
+    # Only points near the other object's bounding box can be close to it; this exact
+    # prefilter (with the largest possible allowance) keeps the trees small.
+    z_max = max(pa[:, 2].max(), pb[:, 2].max())
+    margin = d + 2 * reach * params.max_footprint_px * z_max / min(intrinsics.fx, intrinsics.fy)
+    sel_a = np.flatnonzero(_near_box(pa, pb, margin))
+    sel_b = np.flatnonzero(_near_box(pb, pa, margin))
+    if len(sel_a) == 0 or len(sel_b) == 0:
+        return ContactResult(False, empty, empty.copy(), 0, 0)
+    sel_a = _subsample(sel_a, params.max_points)
+    sel_b = _subsample(sel_b, params.max_points)
+
+    fa = footprints(flat_a[sel_a], depth, intrinsics, params.max_footprint_px)
+    fb = footprints(flat_b[sel_b], depth, intrinsics, params.max_footprint_px)
+    bound = d + reach * (fa.max() + fb.max())
+    tree_a = cKDTree(pa[sel_a])
+    tree_b = cKDTree(pb[sel_b])
+    da, ia = tree_b.query(pa[sel_a], k=1, distance_upper_bound=bound)
+    db, ib = tree_a.query(pb[sel_b], k=1, distance_upper_bound=bound)
+    hit_a = np.isfinite(da)
+    hit_b = np.isfinite(db)
+    hit_a[hit_a] = da[hit_a] <= d + reach * (fa[hit_a] + fb[ia[hit_a]])
+    hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
+    near_a = sel_a[hit_a]
+    near_b = sel_b[hit_b]
+
+    out_a = empty.copy()
+    out_b = empty.copy()
+    out_a.ravel()[flat_a[near_a]] = True
+    out_b.ravel()[flat_b[near_b]] = True
+    touching = len(near_a) >= params.min_points and len(near_b) >= params.min_points
+    return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))

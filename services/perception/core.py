@@ -1,0 +1,288 @@
+"""Taskable perception: answers only the queries it was given, per RGB-D frame.
+
+Pure: no bus, no clock. The segmentation model comes in through the constructor (and
+``swap_model`` for live reload); time is the frame's own ``stamp``.
+
+Queries (``hanging.schema.Query``):
+
+* ``("contact", s, o)`` -> ``contacts s o`` or ``-contacts s o``; ``o == ""`` asks about
+  every other visible object. Contact masks of touching pairs go into the MaskSet.
+* ``("relative_movement", s, o)`` -> ``approaches`` / ``departs`` / ``stillness s o``;
+  ``o == "floor"`` means movement relative to the floor: ``moves_down s floor`` or its
+  negation; ``o == ""`` asks about every other visible object (the floor included).
+* ``("objects", c, "")`` -> ``is_a id Class`` for every visible object (of class ``c`` when
+  given), with their masks.
+
+An id perception has never seen (or has forgotten) gives no triple and a note. With no
+queries, ``process`` returns None and runs nothing (not even the network).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hanging.schema import (
+    ContactMask,
+    Frame,
+    MaskSet,
+    ObjectMask,
+    Query,
+    QuerySet,
+    Triple,
+    TripleBatch,
+)
+
+from .config import PerceptionConfig
+from .contact import contact
+from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
+from .flow import to_gray
+from .segmentation import instances
+from .tracker import TrackedObject, Tracker
+
+FLOOR = "floor"
+PREDICATES = ("contact", "relative_movement", "objects")
+
+
+class Segmenter(Protocol):
+    """What perception needs of a model (``segmentation.SegModel`` is one)."""
+
+    classes: tuple[str, ...]
+    version: int
+
+    def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray: ...
+
+
+class FrameError(ValueError):
+    """A frame perception cannot use; ``kind`` is a short counter name for the node."""
+
+    def __init__(self, kind: str, message: str):
+        super().__init__(message)
+        self.kind = kind
+
+
+def validate_frame(frame: Frame) -> None:
+    rgb, depth = frame.rgb, frame.depth
+    if depth is None or not isinstance(depth, np.ndarray) or depth.size == 0:
+        raise FrameError("missing_depth", f"frame {frame.frame_id}: no depth image")
+    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3:
+        shape = getattr(rgb, "shape", None)
+        raise FrameError("shape", f"frame {frame.frame_id}: rgb shape {shape}, expected (H, W, 3)")
+    if rgb.dtype != np.uint8:
+        raise FrameError("dtype", f"frame {frame.frame_id}: rgb dtype {rgb.dtype}, expected uint8")
+    if depth.ndim != 2 or depth.shape != rgb.shape[:2]:
+        raise FrameError(
+            "shape", f"frame {frame.frame_id}: depth shape {depth.shape}, rgb {rgb.shape[:2]}"
+        )
+    if depth.dtype != np.float32:
+        raise FrameError(
+            "dtype", f"frame {frame.frame_id}: depth dtype {depth.dtype}, expected float32"
+        )
+    if not np.isfinite(depth).all() or (depth < 0).any():
+        raise FrameError("depth_values", f"frame {frame.frame_id}: depth has NaN/inf/negative")
+    k = frame.intrinsics
+    if (k.width, k.height) != (rgb.shape[1], rgb.shape[0]) or k.fx <= 0 or k.fy <= 0:
+        raise FrameError(
+            "intrinsics",
+            f"frame {frame.frame_id}: intrinsics {k.width}x{k.height} f=({k.fx}, {k.fy})"
+            f" do not fit an image of {rgb.shape[1]}x{rgb.shape[0]}",
+        )
+    if float(np.linalg.norm(frame.camera_pose.orientation)) < 1e-6:
+        raise FrameError("pose", f"frame {frame.frame_id}: camera orientation has zero norm")
+
+
+@dataclass(slots=True, eq=False)
+class _Seen:
+    """One processed frame: its flow view and its tracked objects by id."""
+
+    frame_id: int
+    view: FlowView
+    objects: dict[str, TrackedObject]
+
+
+class Perception:
+    def __init__(self, model: Segmenter, config: PerceptionConfig = PerceptionConfig()):
+        self.model = model
+        self.config = config
+        self.queries = QuerySet(iteration=0)
+        self.tracker = Tracker(config.tracker_params())
+        self._contact_params = config.contact_params()
+        self._flow_params = config.flow_params()
+        self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
+        self._prev: _Seen | None = None
+        self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
+
+    # -- control ---------------------------------------------------------------------------
+
+    def set_queries(self, qs: QuerySet) -> None:
+        """Replace the whole query set (the reasoner sends one per iteration)."""
+        for q in qs.queries:
+            if q.predicate not in PREDICATES:
+                raise ValueError(f"unknown query predicate {q.predicate!r}; known: {PREDICATES}")
+        self.queries = qs
+
+    def swap_model(self, model: Segmenter) -> None:
+        """Use a new model from the next frame on. Ids of the current tracks are kept."""
+        self.model = model
+
+    # -- per frame -------------------------------------------------------------------------
+
+    def process(self, frame: Frame) -> tuple[TripleBatch, MaskSet] | None:
+        validate_frame(frame)
+        self.stage_s = {}
+        if frame.camera != self.config.camera:
+            raise FrameError("camera", f"frame from {frame.camera!r}, serving {self.config.camera!r}")
+        last, self._last_frame = self._last_frame, frame
+        if not self.queries.queries:
+            return None
+        t0 = time.perf_counter()
+        # flow needs the previous frame segmented too; segment it now if nobody asked then
+        if last is None or not self._recent(last, frame):
+            self._prev = None
+        elif self._prev is None or self._prev.frame_id != last.frame_id:
+            self._prev = self._see(last)
+        cur = self._see(frame)
+        answer = _Answer(frame, cur, self)
+        for q in self.queries.queries:
+            answer.add(q)
+        self._prev = cur
+        self.stage_s["total"] = time.perf_counter() - t0
+        return answer.result(self.queries.iteration)
+
+    def _recent(self, a: Frame, b: Frame) -> bool:
+        return 0 < b.stamp - a.stamp <= self.config.max_frame_gap_s
+
+    def _see(self, frame: Frame) -> _Seen:
+        t0 = time.perf_counter()
+        labels = self.model.predict(frame.rgb, frame.depth)
+        self.stage_s["network"] = self.stage_s.get("network", 0.0) + time.perf_counter() - t0
+        view = FlowView(
+            to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
+        )
+        segs = instances(labels, tuple(self.model.classes), self.config.min_segment_px)
+        cents = [centroid(s.mask, view) for s in segs]
+        tracked = self.tracker.update(segs, cents)
+        return _Seen(frame.frame_id, view, {o.object_id: o for o in tracked})
+
+
+class _Answer:
+    """Collects the triples, notes and masks of one frame; computes each thing at most once."""
+
+    def __init__(self, frame: Frame, cur: _Seen, p: Perception):
+        self.frame, self.cur, self.p = frame, cur, p
+        self.triples: list[Triple] = []
+        self.notes: list[str] = []
+        self.masks: dict[str, ObjectMask] = {}
+        self.contacts: dict[tuple[str, str], ContactMask] = {}
+        self._contact_cache: dict[frozenset, tuple] = {}
+        self._motion_cache: dict[str, ObjectMotion | None] = {}
+
+    def result(self, iteration: int) -> tuple[TripleBatch, MaskSet]:
+        f = self.frame
+        # one answer per distinct triple, in query order
+        triples = tuple(dict.fromkeys(self.triples))
+        batch = TripleBatch(f.frame_id, f.stamp, iteration, triples, tuple(dict.fromkeys(self.notes)))
+        masks = MaskSet(f.frame_id, f.stamp, tuple(self.masks.values()), tuple(self.contacts.values()))
+        return batch, masks
+
+    def _visible(self, object_id: str, role: str, q: Query) -> TrackedObject | None:
+        obj = self.cur.objects.get(object_id)
+        if obj is not None:
+            return obj
+        if object_id in self.p.tracker.known_ids():
+            self.notes.append(f"{q.predicate} {q.subject} {q.object}: {role} {object_id} not in view")
+        else:
+            self.notes.append(f"{q.predicate} {q.subject} {q.object}: unknown object {object_id!r}")
+        return None
+
+    def _show(self, obj: TrackedObject) -> None:
+        self.masks.setdefault(obj.object_id, ObjectMask(obj.object_id, obj.class_name, obj.mask))
+
+    def add(self, q: Query) -> None:
+        if q.predicate == "objects":
+            for obj in self.cur.objects.values():
+                if not q.subject or q.subject == obj.class_name:
+                    self.triples.append(Triple("is_a", obj.object_id, obj.class_name))
+                    self._show(obj)
+            return
+        s = self._visible(q.subject, "subject", q)
+        if s is None:
+            return
+        if q.object:
+            if q.predicate == "relative_movement" and q.object == FLOOR:
+                others = [FLOOR]
+            else:
+                o = self._visible(q.object, "object", q)
+                if o is None:
+                    return
+                others = [o.object_id]
+        else:
+            others = [i for i in self.cur.objects if i != s.object_id]
+            if q.predicate == "relative_movement" and FLOOR not in others:
+                others.append(FLOOR)
+        for oid in others:
+            if q.predicate == "contact":
+                self._contact(s, self.cur.objects[oid])
+            else:
+                self._movement(s, oid, q)
+
+    def _contact(self, s: TrackedObject, o: TrackedObject) -> None:
+        key = frozenset((s.object_id, o.object_id))
+        if key not in self._contact_cache:
+            t0 = time.perf_counter()
+            f = self.frame
+            self._contact_cache[key] = (
+                s.object_id,
+                contact(s.mask, o.mask, f.depth, f.intrinsics, self.p._contact_params),
+            )
+            st = self.p.stage_s
+            st["contact"] = st.get("contact", 0.0) + time.perf_counter() - t0
+        first, r = self._contact_cache[key]
+        mask_s, mask_o = (r.mask_a, r.mask_b) if first == s.object_id else (r.mask_b, r.mask_a)
+        self.triples.append(Triple("contacts", s.object_id, o.object_id, negated=not r.in_contact))
+        self._show(s)
+        self._show(o)
+        if r.in_contact:
+            self.contacts.setdefault(
+                (s.object_id, o.object_id), ContactMask(s.object_id, o.object_id, mask_s, mask_o)
+            )
+
+    def _motion(self, object_id: str) -> ObjectMotion | None:
+        if object_id not in self._motion_cache:
+            prev = self.p._prev
+            m = None
+            if prev is not None and object_id in prev.objects:
+                t0 = time.perf_counter()
+                m = object_motion(
+                    prev.view,
+                    self.cur.view,
+                    prev.objects[object_id].mask,
+                    self.cur.objects[object_id].mask,
+                    self.p._flow_params,
+                )
+                st = self.p.stage_s
+                st["flow"] = st.get("flow", 0.0) + time.perf_counter() - t0
+            self._motion_cache[object_id] = m
+        return self._motion_cache[object_id]
+
+    def _movement(self, s: TrackedObject, oid: str, q: Query) -> None:
+        ms = self._motion(s.object_id)
+        if ms is None:
+            why = "no previous frame" if self.p._prev is None else "too few tracked features"
+            self.notes.append(f"relative_movement {s.object_id} {oid}: {why} for {s.object_id}")
+            return
+        self._show(s)
+        if oid == FLOOR:
+            down = moves_down(ms, self.p._flow_params)
+            self.triples.append(Triple("moves_down", s.object_id, FLOOR, negated=not down))
+            return
+        mo = self._motion(oid)
+        if mo is None:
+            self.notes.append(f"relative_movement {s.object_id} {oid}: too few tracked features for {oid}")
+            return
+        label, _ = classify_relative(ms, mo, self.p._flow_params)
+        self.triples.append(Triple(label, s.object_id, oid))
+        self._show(self.cur.objects[oid])

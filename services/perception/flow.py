@@ -1,0 +1,158 @@
+"""Per-object 3D velocity from sparse Lucas-Kanade optical flow, in the world frame.
+
+Corners (Shi-Tomasi) are found inside each object's mask in the previous frame, tracked into
+the current frame with pyramidal LK, and both ends are back-projected with their own frame's
+depth, intrinsics and camera pose. Working in the world frame makes a static object read as
+static while the camera moves. Velocity = median world displacement / (stamp difference), so
+thresholds are in m/s and do not depend on the frame rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hanging.schema import CameraIntrinsics, Pose
+
+from .contact import erode
+from .geometry import backproject, camera_to_world
+
+
+@dataclass(frozen=True, slots=True)
+class FlowParams:
+    max_corners: int = 40
+    quality_level: float = 0.01
+    min_distance: int = 3
+    block_size: int = 5
+    win_size: int = 15
+    max_level: int = 2
+    min_tracked: int = 3  # fewer tracked points -> velocity unknown
+    max_fb_error_px: float = 1.0  # forward-backward consistency check
+    approach_mps: float = 0.03  # |relative speed along the line| above this is movement
+    moves_down_mps: float = 0.03  # world -z speed above this is moving down
+
+
+@dataclass(frozen=True, slots=True)
+class FlowView:
+    """What flow needs of one frame."""
+
+    gray: np.ndarray  # (H, W) uint8
+    depth: np.ndarray  # (H, W) float32 metres
+    intrinsics: CameraIntrinsics
+    camera_pose: Pose
+    stamp: float
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectMotion:
+    velocity: np.ndarray  # (3,) world m/s
+    centroid: np.ndarray  # (3,) world m, current frame
+    tracked: int  # points that survived tracking
+
+
+def to_gray(rgb: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+
+
+def _depth_at(depth: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Nearest-pixel depth at sub-pixel points (N, 2) as (u, v); 0 outside the image."""
+    h, w = depth.shape
+    u = np.rint(pts[:, 0]).astype(np.int64)
+    v = np.rint(pts[:, 1]).astype(np.int64)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    out = np.zeros(len(pts), np.float64)
+    out[inside] = depth[v[inside], u[inside]]
+    return out
+
+
+def world_points(pts: np.ndarray, depth: np.ndarray, view: FlowView) -> np.ndarray:
+    cam = backproject(pts[:, 0], pts[:, 1], depth, view.intrinsics)
+    return camera_to_world(cam, view.camera_pose)
+
+
+def centroid(mask: np.ndarray, view: FlowView) -> np.ndarray | None:
+    """Median world point of the mask's pixels with depth (robust to a few stray pixels)."""
+    vs, us = np.nonzero(mask & (view.depth > 0))
+    if len(us) == 0:
+        return None
+    pts = np.stack([us, vs], axis=1).astype(np.float64)
+    return np.median(world_points(pts, view.depth[vs, us].astype(np.float64), view), axis=0)
+
+
+def object_motion(
+    prev: FlowView,
+    cur: FlowView,
+    prev_mask: np.ndarray,
+    cur_mask: np.ndarray,
+    params: FlowParams = FlowParams(),
+) -> ObjectMotion | None:
+    """World velocity of one object between two frames, or None when it cannot be measured."""
+    dt = cur.stamp - prev.stamp
+    if dt <= 0:
+        return None
+    c = centroid(cur_mask, cur)
+    if c is None:
+        return None
+    # corners away from the mask border: border pixels mix object and background motion
+    seed = erode(prev_mask, 1) & (prev.depth > 0)
+    if not seed.any():
+        return None
+    p0 = cv2.goodFeaturesToTrack(
+        prev.gray,
+        maxCorners=params.max_corners,
+        qualityLevel=params.quality_level,
+        minDistance=params.min_distance,
+        blockSize=params.block_size,
+        mask=seed.astype(np.uint8),
+    )
+    if p0 is None or len(p0) < params.min_tracked:
+        return None
+    lk = dict(
+        winSize=(params.win_size, params.win_size),
+        maxLevel=params.max_level,
+        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
+    )
+    p1, st, _ = cv2.calcOpticalFlowPyrLK(prev.gray, cur.gray, p0, None, **lk)
+    back, st_b, _ = cv2.calcOpticalFlowPyrLK(cur.gray, prev.gray, p1, None, **lk)
+    p0 = p0.reshape(-1, 2).astype(np.float64)
+    p1 = p1.reshape(-1, 2).astype(np.float64)
+    fb = np.linalg.norm(back.reshape(-1, 2) - p0, axis=1)
+    ok = (st.ravel() == 1) & (st_b.ravel() == 1) & (fb < params.max_fb_error_px)
+    # a tracked point must land on the same object in the current frame
+    h, w = cur_mask.shape
+    u1 = np.clip(np.rint(p1[:, 0]).astype(np.int64), 0, w - 1)
+    v1 = np.clip(np.rint(p1[:, 1]).astype(np.int64), 0, h - 1)
+    ok &= cur_mask[v1, u1]
+    d0 = _depth_at(prev.depth, p0)
+    d1 = _depth_at(cur.depth, p1)
+    ok &= (d0 > 0) & (d1 > 0)
+    if ok.sum() < params.min_tracked:
+        return None
+    w0 = world_points(p0[ok], d0[ok], prev)
+    w1 = world_points(p1[ok], d1[ok], cur)
+    velocity = np.median(w1 - w0, axis=0) / dt
+    return ObjectMotion(velocity=velocity, centroid=c, tracked=int(ok.sum()))
+
+
+def classify_relative(
+    s: ObjectMotion, o: ObjectMotion, params: FlowParams = FlowParams()
+) -> tuple[str, float]:
+    """``approaches`` / ``departs`` / ``stillness`` of s and o, with the signed speed (m/s)
+    of o relative to s along the line from s to o (negative = closing)."""
+    line = o.centroid - s.centroid
+    n = np.linalg.norm(line)
+    if n < 1e-9:
+        return "stillness", 0.0
+    speed = float(np.dot(o.velocity - s.velocity, line / n))
+    if speed <= -params.approach_mps:
+        return "approaches", speed
+    if speed >= params.approach_mps:
+        return "departs", speed
+    return "stillness", speed
+
+
+def moves_down(m: ObjectMotion, params: FlowParams = FlowParams()) -> bool:
+    """Moving down relative to the floor: world-z velocity below -threshold (z is up)."""
+    return bool(m.velocity[2] < -params.moves_down_mps)

@@ -1,0 +1,61 @@
+"""Back-projection of depth pixels to 3D points, in the camera frame and in the world frame.
+
+Conventions are those of ``hanging.schema``: OpenCV optical camera axes (x right, y down,
+z forward), ``depth`` is the z-distance in metres (0 = no return), camera poses are
+camera-to-world with wxyz quaternions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hanging.schema import CameraIntrinsics, Pose
+
+
+def quat_wxyz_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
+    w, x, y, z = q
+    n = w * w + x * x + y * y + z * z
+    if n < 1e-12:
+        raise ValueError(f"quaternion {q} has zero norm")
+    s = 2.0 / n
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
+        ]
+    )
+
+
+def pose_to_matrix(pose: Pose) -> np.ndarray:
+    """4x4 homogeneous transform of a Pose."""
+    m = np.eye(4)
+    m[:3, :3] = quat_wxyz_to_matrix(pose.orientation)
+    m[:3, 3] = pose.position
+    return m
+
+
+def backproject(
+    us: np.ndarray, vs: np.ndarray, depths: np.ndarray, intr: CameraIntrinsics
+) -> np.ndarray:
+    """Pixel coordinates (u = column, v = row, may be sub-pixel) and depths -> (N, 3) camera points."""
+    x = (np.asarray(us, dtype=np.float64) - intr.cx) * depths / intr.fx
+    y = (np.asarray(vs, dtype=np.float64) - intr.cy) * depths / intr.fy
+    return np.stack([x, y, np.asarray(depths, dtype=np.float64)], axis=-1)
+
+
+def camera_to_world(points_cam: np.ndarray, camera_pose: Pose) -> np.ndarray:
+    m = pose_to_matrix(camera_pose)
+    return points_cam @ m[:3, :3].T + m[:3, 3]
+
+
+def mask_points(
+    mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics
+) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame points of the mask pixels that have a depth return.
+
+    Returns ``(points (N, 3), flat pixel indices (N,))`` so callers can map points back to pixels.
+    """
+    flat = np.flatnonzero(mask.ravel() & (depth.ravel() > 0))
+    vs, us = np.divmod(flat, mask.shape[1])
+    return backproject(us, vs, depth.ravel()[flat], intr), flat

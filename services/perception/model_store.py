@@ -1,0 +1,207 @@
+"""Versioned, atomically written segmentation models: ``<root>/seg-v0001/{weights.pt, manifest.json}``.
+
+A version directory is written under a temporary name and renamed into place with
+``os.replace``, so a reader sees either no version or a complete one. The manifest records
+the weights' size and SHA-256; loading checks both, so a truncated or corrupted file is
+refused with a clear ``ModelStoreError`` and ``load_latest`` falls back to the previous
+complete version.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from .segmentation import SegModel, UNet
+
+FORMAT = "hanging-seg/1"
+_VERSION_DIR = re.compile(r"^seg-v(\d{4,})$")
+MANIFEST = "manifest.json"
+WEIGHTS = "weights.pt"
+
+
+class ModelStoreError(RuntimeError):
+    """A model version is missing, incomplete or corrupt."""
+
+
+@dataclass(frozen=True, slots=True)
+class Manifest:
+    version: int
+    classes: tuple[str, ...]
+    input_size: tuple[int, int]  # (width, height)
+    base_channels: int
+    in_channels: int
+    train_data_hash: str
+    metrics: dict
+    weights_sha256: str
+    weights_bytes: int
+    parent_version: int = 0  # the version this one was fine-tuned from (0 = from scratch)
+    created_unix: float = 0.0
+
+    def to_json(self) -> dict:
+        return {
+            "format": FORMAT,
+            "version": self.version,
+            "classes": list(self.classes),
+            "input_size": list(self.input_size),
+            "arch": {"name": "unet3", "base_channels": self.base_channels,
+                     "in_channels": self.in_channels},
+            "train_data_hash": self.train_data_hash,
+            "metrics": self.metrics,
+            "weights": {"file": WEIGHTS, "sha256": self.weights_sha256,
+                        "bytes": self.weights_bytes},
+            "parent_version": self.parent_version,
+            "created_unix": self.created_unix,
+        }
+
+    @staticmethod
+    def from_json(d: dict, where: Path) -> "Manifest":
+        try:
+            if d["format"] != FORMAT:
+                raise ModelStoreError(f"{where}: format {d['format']!r}, expected {FORMAT!r}")
+            return Manifest(
+                version=int(d["version"]),
+                classes=tuple(d["classes"]),
+                input_size=(int(d["input_size"][0]), int(d["input_size"][1])),
+                base_channels=int(d["arch"]["base_channels"]),
+                in_channels=int(d["arch"]["in_channels"]),
+                train_data_hash=str(d["train_data_hash"]),
+                metrics=dict(d["metrics"]),
+                weights_sha256=str(d["weights"]["sha256"]),
+                weights_bytes=int(d["weights"]["bytes"]),
+                parent_version=int(d.get("parent_version", 0)),
+                created_unix=float(d.get("created_unix", 0.0)),
+            )
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise ModelStoreError(f"{where}: manifest field missing or malformed: {e!r}") from e
+
+
+def version_dir(root: Path | str, version: int) -> Path:
+    return Path(root) / f"seg-v{version:04d}"
+
+
+def versions(root: Path | str) -> list[int]:
+    """Version numbers of all renamed-into-place directories (complete or not), ascending."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    out = []
+    for p in root.iterdir():
+        m = _VERSION_DIR.match(p.name)
+        if m and p.is_dir():
+            out.append(int(m.group(1)))
+    return sorted(out)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _fsync_file(path: Path) -> None:
+    with open(path, "rb") as f:
+        os.fsync(f.fileno())
+
+
+def save_model(
+    root: Path | str,
+    model: SegModel,
+    *,
+    train_data_hash: str,
+    metrics: dict,
+    parent_version: int = 0,
+    created_unix: float = 0.0,
+) -> Manifest:
+    """Write ``model`` as the next version under ``root``; returns its manifest."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    version = max(versions(root), default=0) + 1
+    tmp = root / f".tmp-seg-v{version:04d}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    try:
+        weights = tmp / WEIGHTS
+        torch.save(model.net.state_dict(), weights)
+        _fsync_file(weights)
+        manifest = Manifest(
+            version=version,
+            classes=tuple(model.classes),
+            input_size=tuple(model.input_size),
+            base_channels=model.net.enc1[0].out_channels,
+            in_channels=model.net.enc1[0].in_channels,
+            train_data_hash=train_data_hash,
+            metrics=metrics,
+            weights_sha256=_sha256(weights),
+            weights_bytes=weights.stat().st_size,
+            parent_version=parent_version,
+            created_unix=created_unix,
+        )
+        (tmp / MANIFEST).write_text(json.dumps(manifest.to_json(), indent=2))
+        _fsync_file(tmp / MANIFEST)
+        final = version_dir(root, version)
+        os.replace(tmp, final)  # fails if another writer took this version meanwhile
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return manifest
+
+
+def read_manifest(path: Path | str) -> Manifest:
+    path = Path(path)
+    mpath = path / MANIFEST
+    if not mpath.is_file():
+        raise ModelStoreError(f"{path}: no {MANIFEST} (incomplete model directory)")
+    try:
+        data = json.loads(mpath.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ModelStoreError(f"{mpath}: unreadable manifest: {e}") from e
+    return Manifest.from_json(data, mpath)
+
+
+def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
+    """Load one version directory, verifying the weights against its manifest."""
+    path = Path(path)
+    manifest = read_manifest(path)
+    wpath = path / WEIGHTS
+    if not wpath.is_file():
+        raise ModelStoreError(f"{path}: {WEIGHTS} missing")
+    size = wpath.stat().st_size
+    if size != manifest.weights_bytes:
+        raise ModelStoreError(
+            f"{wpath}: {size} bytes, manifest says {manifest.weights_bytes} (truncated or"
+            " half-written)"
+        )
+    if _sha256(wpath) != manifest.weights_sha256:
+        raise ModelStoreError(f"{wpath}: SHA-256 does not match the manifest (corrupt)")
+    net = UNet(len(manifest.classes), manifest.base_channels, manifest.in_channels)
+    try:
+        state = torch.load(wpath, map_location="cpu", weights_only=True)
+        net.load_state_dict(state)
+    except Exception as e:  # torch raises many types for bad pickles and shape mismatches
+        raise ModelStoreError(f"{wpath}: weights do not load into the manifest's network: {e}") from e
+    net.eval()
+    return SegModel(net, manifest.classes, manifest.input_size, manifest.version), manifest
+
+
+def load_latest(root: Path | str) -> tuple[SegModel, Manifest, list[str]]:
+    """Newest version that loads cleanly; also returns the errors of newer ones it skipped."""
+    skipped: list[str] = []
+    for v in reversed(versions(root)):
+        try:
+            model, manifest = load_model(version_dir(root, v))
+            return model, manifest, skipped
+        except ModelStoreError as e:
+            skipped.append(str(e))
+    detail = "; ".join(skipped) if skipped else "no seg-vNNNN directories"
+    raise ModelStoreError(f"no loadable model under {root}: {detail}")

@@ -1,0 +1,150 @@
+"""Object segmentation: a small U-Net (semantic classes) plus connected components -> instances.
+
+The network takes RGB and depth (4 channels) and is fully convolutional, so it is trained on
+random crops and run on whole frames at their native size (a multiple of 8). Instances are
+the connected components of each class's mask; "stuff" classes (floor, wall) are one region
+each. Two touching mugs therefore merge into one instance: the tracker and the reasoner see
+one object until they separate (documented in README.md).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
+STUFF_CLASSES = frozenset({"Floor", "Wall"})
+
+
+def _block(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+        nn.Conv2d(cout, cout, 3, padding=1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+class UNet(nn.Module):
+    """Three down-sampling levels; ``base`` channels at full resolution, doubling per level."""
+
+    def __init__(self, num_classes: int, base: int = 16, in_channels: int = 4):
+        super().__init__()
+        b = base
+        self.enc1 = _block(in_channels, b)
+        self.enc2 = _block(b, 2 * b)
+        self.enc3 = _block(2 * b, 4 * b)
+        self.mid = _block(4 * b, 8 * b)
+        self.up3 = nn.ConvTranspose2d(8 * b, 4 * b, 2, stride=2)
+        self.dec3 = _block(8 * b, 4 * b)
+        self.up2 = nn.ConvTranspose2d(4 * b, 2 * b, 2, stride=2)
+        self.dec2 = _block(4 * b, 2 * b)
+        self.up1 = nn.ConvTranspose2d(2 * b, b, 2, stride=2)
+        self.dec1 = _block(2 * b, b)
+        self.head = nn.Conv2d(b, num_classes, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e1 = self.enc1(x)
+        e2 = self.enc2(F.max_pool2d(e1, 2))
+        e3 = self.enc3(F.max_pool2d(e2, 2))
+        m = self.mid(F.max_pool2d(e3, 2))
+        d3 = self.dec3(torch.cat([self.up3(m), e3], 1))
+        d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
+        d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
+        return self.head(d1)
+
+
+def extend_classes(model: "SegModel", new_classes: tuple[str, ...] | list[str]) -> "SegModel":
+    """A copy of ``model`` whose 1x1 head has extra outputs for ``new_classes``.
+
+    Every old weight is kept (the running model is not touched). New rows start at zero
+    weight and a bias well below the old classes, so the extended net predicts exactly what
+    it did before until it is fine-tuned on the new classes.
+    """
+    new_classes = tuple(new_classes)
+    if not new_classes:
+        raise ValueError("extend_classes needs at least one new class")
+    clash = set(new_classes) & set(model.classes)
+    if clash or len(set(new_classes)) != len(new_classes):
+        raise ValueError(f"new classes {new_classes} repeat existing or each other: {clash}")
+    net = copy.deepcopy(model.net)
+    old = net.head
+    head = nn.Conv2d(old.in_channels, old.out_channels + len(new_classes), 1)
+    with torch.no_grad():
+        head.weight.zero_()
+        head.weight[: old.out_channels] = old.weight
+        head.bias.fill_(float(old.bias.min()) - 10.0)
+        head.bias[: old.out_channels] = old.bias
+    net.head = head
+    return SegModel(net, model.classes + new_classes, model.input_size, model.version)
+
+
+def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
+    """(H, W, 3) uint8 + (H, W) metres -> (1, 4, H, W) float tensor."""
+    x = np.empty((4, *depth.shape), np.float32)
+    x[:3] = np.moveaxis(rgb, -1, 0) / 255.0
+    x[3] = np.clip(depth / DEPTH_SCALE_M, 0.0, 1.5)
+    return torch.from_numpy(x)[None]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SegModel:
+    """A loaded segmentation model: the network and what its outputs mean."""
+
+    net: UNet
+    classes: tuple[str, ...]  # index = output channel; classes[0] is "background"
+    input_size: tuple[int, int]  # (width, height) the network was trained for
+    version: int = 0
+
+    def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Per-pixel class indices (H, W) int64 at the frame's own resolution."""
+        h, w = depth.shape
+        iw, ih = self.input_size
+        if (w, h) != (iw, ih):
+            rgb_in = cv2.resize(rgb, (iw, ih), interpolation=cv2.INTER_AREA)
+            depth_in = cv2.resize(depth, (iw, ih), interpolation=cv2.INTER_NEAREST)
+        else:
+            rgb_in, depth_in = rgb, depth
+        self.net.eval()
+        with torch.inference_mode():
+            labels = self.net(to_input(rgb_in, depth_in)).argmax(1)[0].numpy()
+        if labels.shape != (h, w):
+            labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+        return labels.astype(np.int64)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Segment:
+    class_name: str
+    mask: np.ndarray  # (H, W) bool
+    area: int
+
+
+def instances(
+    labels: np.ndarray, classes: tuple[str, ...], min_area: int = 20
+) -> list[Segment]:
+    """Connected components of each non-background class; stuff classes stay one segment."""
+    out: list[Segment] = []
+    for idx, name in enumerate(classes):
+        if idx == 0:
+            continue
+        cls_mask = labels == idx
+        area = int(cls_mask.sum())
+        if area < min_area:
+            continue
+        if name in STUFF_CLASSES:
+            out.append(Segment(name, cls_mask, area))
+            continue
+        n, comp, stats, _ = cv2.connectedComponentsWithStats(cls_mask.astype(np.uint8), 8)
+        for c in range(1, n):
+            if stats[c, cv2.CC_STAT_AREA] >= min_area:
+                out.append(Segment(name, comp == c, int(stats[c, cv2.CC_STAT_AREA])))
+    return out

@@ -1,0 +1,32 @@
+"""Settings of the pose solver, with defaults that work on the project machine."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class PoseSolverConfig:
+    # Geometry from perception.
+    voxel_m: float = 0.004  # resolution of every cloud and of the collision grid
+    workspace_margin_m: float = 0.30  # obstacles further than this from the supporter are dropped
+    min_points: int = 20  # a cloud with fewer points counts as "not in view"
+    part_class: str = "MugSuppByHook"  # ObjectMask.class_name of the functional part
+    revolve_unseen: bool = True  # complete the object's hidden side by its symmetry axis
+    # Constraints.
+    contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
+    clearance_m: float = 0.0015  # fcl: object boxes may come no closer than this to obstacles
+    gap_voxels: int = 1  # free voxels left between the resting point and the supporter's top
+    # Search.
+    yaw_step_deg: float = 15.0
+    tilts_deg: tuple[float, ...] = (0.0, -20.0, 20.0, -40.0, 40.0, -60.0, 60.0)  # about axis 2
+    side_tilts_deg: tuple[float, ...] = (-20.0, 20.0)  # about the object's main horizontal axis
+    rest_points: int = 12  # resting-point samples of the moved geometry per orientation
+    supporter_points: int = 16  # top-surface samples of the supporter
+    verify_top: int = 24  # candidates checked exactly (fcl) after the voxel broad phase
+    time_limit_s: float = 2.0
+    max_candidates: int = 8
+    # set_down
+    lift_m: float = 0.02  # first lift off the hook before sliding out along it
+    exit_margin_m: float = 0.03  # how far past the hook's free end the part must travel
+    table_edge_margin_m: float = 0.02

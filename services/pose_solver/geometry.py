@@ -1,0 +1,261 @@
+"""World point clouds from RGB-D frames and masks, for the pose solver.
+
+What comes in is what the agent perceives: ``Frame`` (depth in metres, intrinsics, camera pose
+camera-to-world in OpenCV optical axes) and ``MaskSet`` (one ``ObjectMask`` per object, plus the
+functional part as an ``ObjectMask`` whose ``class_name`` is the part concept, e.g.
+``MugSuppByHook``). Masks may come from any source: the learned segmentation or, in the
+benchmark's stand-in mode, the simulation's ground truth.
+
+How the unseen side is handled (one view never shows a whole mug):
+
+1. **Several views.** Every frame given is back-projected into the world frame and the clouds are
+   merged, then voxelised. The agent can collect frames from several camera poses; each one
+   fills in what the others missed.
+2. **Revolving the body around its symmetry axis.** A mug body is a surface of revolution. The
+   axis is estimated from the visible points (the candidate axis, among the cloud's principal
+   axes and world up, around which circles fit the points best, height slice by height slice);
+   points that lie on those circles (the body) are copied around the axis in 30 degree steps.
+   Points off the circles (the handle, the part) are kept as seen, never mirrored.
+3. **Conservative collision.** Every point stands for a full voxel box in collision checks and
+   obstacles keep an extra clearance (``clearance_m``), so a surface seen only sparsely still
+   blocks. Space that no view saw is *not* treated as an obstacle: a hidden obstacle behind the
+   supporter can be missed, which is why the agent should give views from two sides.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial.transform import Rotation
+
+from hanging.schema import Frame, MaskSet, ObjectMask, Pose
+
+SURROUNDINGS = "_surroundings"  # obstacle id for depth pixels that belong to no mask
+
+
+class GeometryError(ValueError):
+    """Bad perception input; ``problem`` names it (e.g. "empty_mask", "unknown_object")."""
+
+    def __init__(self, problem: str, detail: str) -> None:
+        super().__init__(f"{problem}: {detail}")
+        self.problem = problem
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class SceneClouds:
+    """World-frame point clouds, (N, 3) float64 each, voxelised."""
+
+    object_points: np.ndarray
+    part_points: np.ndarray
+    supporter_points: np.ndarray
+    obstacles: dict[str, np.ndarray] = field(default_factory=dict)
+    views: int = 0
+
+
+def pose_matrix(pose: Pose) -> np.ndarray:
+    w, x, y, z = pose.orientation
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
+    m[:3, 3] = pose.position
+    return m
+
+
+def matrix_pose(m: np.ndarray) -> Pose:
+    x, y, z, w = Rotation.from_matrix(m[:3, :3]).as_quat()
+    return Pose(tuple(float(v) for v in m[:3, 3]), (float(w), float(x), float(y), float(z)))
+
+
+def back_project(frame: Frame, mask: np.ndarray) -> np.ndarray:
+    """World points of the masked pixels that have a depth return."""
+    depth = np.asarray(frame.depth, dtype=np.float64)
+    if mask.shape != depth.shape:
+        raise GeometryError("bad_mask", f"mask shape {mask.shape} != depth shape {depth.shape}")
+    v, u = np.nonzero(mask & (depth > 0) & np.isfinite(depth))
+    z = depth[v, u]
+    k = frame.intrinsics
+    cam = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
+    m = pose_matrix(frame.camera_pose)
+    return cam @ m[:3, :3].T + m[:3, 3]
+
+
+def voxelise(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    if len(points) == 0:
+        return np.zeros((0, 3))
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+    return np.asarray(cloud.voxel_down_sample(voxel_m).points)
+
+
+def _object_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask | None:
+    for m in masks.objects:
+        if m.object_id == object_id and m.class_name != part_class:
+            return m
+    return None
+
+
+def _part_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask | None:
+    for m in masks.objects:
+        if m.object_id == object_id and m.class_name == part_class:
+            return m
+    return None
+
+
+def clouds_from_views(
+    frames: tuple[Frame, ...] | list[Frame],
+    masks: tuple[MaskSet, ...] | list[MaskSet],
+    object_id: str,
+    supporter_id: str,
+    voxel_m: float = 0.004,
+    part_class: str = "MugSuppByHook",
+    workspace_margin_m: float = 0.30,
+    min_points: int = 20,
+    revolve_unseen: bool = True,
+    need_part: bool = True,
+) -> SceneClouds:
+    """Merge every view into world clouds of object, part, supporter and obstacles.
+
+    ``masks[i]`` belongs to ``frames[i]``. Raises ``GeometryError`` naming the problem:
+    ``no_views``, ``unknown_object`` / ``unknown_supporter`` (no mask in any view),
+    ``empty_mask`` (masks present but no depth points), ``supporter_out_of_view``,
+    ``part_not_found``.
+    """
+    if len(frames) == 0 or len(frames) != len(masks):
+        raise GeometryError("no_views", f"{len(frames)} frames and {len(masks)} mask sets")
+    obj, part, sup, other = [], [], [], {}
+    seen_obj = seen_sup = seen_part = False
+    for frame, mset in zip(frames, masks):
+        om = _object_mask(mset, object_id, part_class)
+        pm = _part_mask(mset, object_id, part_class)
+        sm = _object_mask(mset, supporter_id, part_class)
+        used = np.zeros(frame.depth.shape, dtype=bool)
+        if om is not None:
+            seen_obj = True
+            obj.append(back_project(frame, om.mask))
+            used |= om.mask
+        if pm is not None:
+            seen_part = True
+            part.append(back_project(frame, pm.mask))
+            obj.append(back_project(frame, pm.mask))  # the part belongs to the object
+            used |= pm.mask
+        if sm is not None:
+            seen_sup = True
+            sup.append(back_project(frame, sm.mask))
+            used |= sm.mask
+        for m in mset.objects:
+            if m.object_id in (object_id, supporter_id) or m.class_name == part_class:
+                continue
+            other.setdefault(m.object_id, []).append(back_project(frame, m.mask))
+            used |= m.mask
+        other.setdefault(SURROUNDINGS, []).append(back_project(frame, ~used))
+    if not seen_obj:
+        raise GeometryError("unknown_object", f"no mask for object {object_id!r} in any view")
+    if not seen_sup:
+        raise GeometryError("unknown_supporter", f"no mask for supporter {supporter_id!r} in any view")
+    obj_pts = voxelise(np.concatenate(obj), voxel_m)
+    sup_pts = voxelise(np.concatenate(sup), voxel_m)
+    if len(obj_pts) < min_points:
+        raise GeometryError("empty_mask", f"object {object_id!r}: {len(obj_pts)} points with depth")
+    if len(sup_pts) < min_points:
+        raise GeometryError(
+            "supporter_out_of_view", f"supporter {supporter_id!r}: {len(sup_pts)} points with depth"
+        )
+    part_pts = voxelise(np.concatenate(part), voxel_m) if part else np.zeros((0, 3))
+    if need_part and (not seen_part or len(part_pts) < min_points // 2):
+        raise GeometryError(
+            "part_not_found", f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
+        )
+    if revolve_unseen:
+        obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m), voxel_m)
+    lo = np.minimum(sup_pts.min(0), obj_pts.min(0)) - workspace_margin_m
+    hi = np.maximum(sup_pts.max(0), obj_pts.max(0)) + workspace_margin_m
+    obstacles = {}
+    for oid, chunks in other.items():
+        pts = np.concatenate(chunks)
+        pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+        pts = voxelise(pts, voxel_m)
+        if len(pts):
+            obstacles[oid] = pts
+    return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames))
+
+
+def _circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares circle (Kasa fit): centre, radius."""
+    a = np.column_stack([2 * xy, np.ones(len(xy))])
+    b = (xy**2).sum(1)
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    centre = sol[:2]
+    return centre, float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
+
+
+def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
+
+    Tries world up and the cloud's principal axes; for each, fits one circle per height slice
+    (robustly: twice, dropping far points) and keeps the axis with the smallest median residual.
+    """
+    c = points.mean(0)
+    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+    best = (c, np.array([0.0, 0.0, 1.0]), np.inf)
+    for axis in [np.array([0.0, 0.0, 1.0]), *vt]:
+        axis = axis / np.linalg.norm(axis)
+        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        rel = points - c
+        h, xy = rel @ axis, np.column_stack([rel @ e1, rel @ e2])
+        centres, residuals = [], []
+        edges = np.arange(h.min(), h.max() + 3 * voxel_m, 3 * voxel_m)
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            sel = xy[(h >= lo) & (h < hi)]
+            if len(sel) < 8:
+                continue
+            centre, r = _circle_fit(sel)
+            d = np.abs(np.linalg.norm(sel - centre, axis=1) - r)
+            keep = sel[d < max(np.median(d) * 3, voxel_m)]
+            if len(keep) >= 6:
+                centre, r = _circle_fit(keep)
+            centres.append(centre)
+            residuals.append(np.median(np.abs(np.linalg.norm(sel - centre, axis=1) - r)))
+        if len(centres) < 3:
+            continue
+        centre = np.median(np.array(centres), axis=0)
+        # Slices of one axis share a centre: add the spread of the centres to the residual.
+        spread = float(np.median(np.linalg.norm(np.array(centres) - centre, axis=1)))
+        score = float(np.median(residuals)) + spread
+        if score < best[2]:
+            best = (c + centre[0] * e1 + centre[1] * e2, axis, score)
+    return best
+
+
+def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0) -> np.ndarray:
+    """Add the hidden side of the body by revolving its visible points around the symmetry axis.
+
+    Only points within 1.5 voxels of the per-slice circle are revolved (the body); the rest (the
+    handle) stays as seen. If no axis fits within 2 voxels, the cloud is returned unchanged.
+    """
+    if len(points) < 30:
+        return points
+    origin, axis, residual = symmetry_axis(points, voxel_m)
+    if not np.isfinite(residual) or residual > 2 * voxel_m:
+        return points
+    rel = points - origin
+    h = rel @ axis
+    radial = rel - np.outer(h, axis)
+    r = np.linalg.norm(radial, axis=1)
+    body = np.zeros(len(points), dtype=bool)
+    edges = np.arange(h.min(), h.max() + 3 * voxel_m, 3 * voxel_m)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (h >= lo) & (h < hi)
+        if sel.sum() < 4:
+            continue
+        # The outer wall and the inner wall are two radii; keep points near either.
+        rs = r[sel]
+        ref = np.median(rs)
+        body[sel] = np.abs(rs - ref) < max(1.5 * voxel_m, 0.15 * ref)
+    copies = [points]
+    for angle in np.deg2rad(np.arange(step_deg, 360.0, step_deg)):
+        rot = Rotation.from_rotvec(axis * angle).as_matrix()
+        copies.append((rel[body] @ rot.T) + origin)
+    return np.concatenate(copies)

@@ -1,0 +1,80 @@
+"""Pose arithmetic on ``hanging.schema.Pose`` (position + wxyz quaternion), via scipy."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from hanging.schema import Pose
+
+# columns: OpenCV optical axes (x right, y down, z forward) expressed in SAPIEN's camera entity
+# frame (x forward, y left, z up)
+CV_TO_SAPIEN_CAMERA = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def rotation(pose: Pose) -> Rotation:
+    w, x, y, z = pose.orientation
+    return Rotation.from_quat([x, y, z, w])
+
+
+def wxyz(rot: Rotation) -> tuple[float, float, float, float]:
+    x, y, z, w = rot.as_quat()
+    if w < 0:  # one canonical sign keeps poses comparable
+        x, y, z, w = -x, -y, -z, -w
+    return (float(w), float(x), float(y), float(z))
+
+
+def make_pose(position, rot: Rotation) -> Pose:
+    return Pose(position=tuple(float(v) for v in position), orientation=wxyz(rot))
+
+
+def to_matrix(pose: Pose) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rotation(pose).as_matrix()
+    m[:3, 3] = pose.position
+    return m
+
+
+def from_matrix(m: np.ndarray) -> Pose:
+    return make_pose(m[:3, 3], Rotation.from_matrix(m[:3, :3]))
+
+
+def compose(a: Pose, b: Pose) -> Pose:
+    """a * b: b expressed in a's frame, mapped to a's parent frame."""
+    return from_matrix(to_matrix(a) @ to_matrix(b))
+
+
+def inverse(a: Pose) -> Pose:
+    return from_matrix(np.linalg.inv(to_matrix(a)))
+
+
+def transform_points(pose: Pose, points: np.ndarray) -> np.ndarray:
+    m = to_matrix(pose)
+    return np.asarray(points) @ m[:3, :3].T + m[:3, 3]
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> Pose:
+    """Camera-to-world pose in the OpenCV optical convention, looking from eye at target."""
+    eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
+    z = target - eye
+    if np.linalg.norm(z) < 1e-9:
+        raise ValueError("look_at: eye and target coincide")
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-6:  # looking straight up or down: pick any right vector
+        x = np.cross(z, [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return make_pose(eye, Rotation.from_matrix(np.stack([x, y, z], axis=1)))
+
+
+def interpolate(a: Pose, b: Pose, fraction: float) -> Pose:
+    f = float(np.clip(fraction, 0.0, 1.0))
+    pos = (1 - f) * np.asarray(a.position) + f * np.asarray(b.position)
+    rots = Rotation.concatenate([rotation(a), rotation(b)])
+    return make_pose(pos, Slerp([0.0, 1.0], rots)([f])[0])
+
+
+def is_finite(pose: Pose) -> bool:
+    values = np.asarray([*pose.position, *pose.orientation], dtype=float)
+    return bool(np.all(np.isfinite(values))) and np.linalg.norm(values[3:]) > 1e-6 if len(values) == 7 else False

@@ -1,0 +1,299 @@
+"""Every wire message of hanging-around, as frozen dataclasses.
+
+Units and conventions, stated once for the whole project:
+
+* lengths in metres, times in seconds (``stamp`` is simulation time in seconds; envelope
+  stamps are wall-clock nanoseconds), velocities in m/s;
+* poses are ``Pose(position=(x, y, z), orientation=(w, x, y, z))`` - quaternions are
+  **wxyz** (SAPIEN's order), world frame is z-up, the floor is the plane z = 0;
+* a camera pose is camera-to-world in the **OpenCV optical convention** (x right, y down,
+  z forward); ``depth`` is the z-distance along the optical axis in metres, 0 where nothing
+  was hit;
+* images are row-major ``(height, width[, channels])`` numpy arrays; RGB is uint8;
+* object ids are snake_case ``<class>_<n>`` strings (``mug_1``); ``""`` means "blank".
+
+Nothing else in the project defines wire types. ``hanging.codec`` encodes and decodes them;
+adding a type here and to ``MESSAGE_TYPES`` registers it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    position: Vec3 = (0.0, 0.0, 0.0)
+    orientation: Quat = (1.0, 0.0, 0.0, 0.0)  # wxyz
+
+
+@dataclass(frozen=True, slots=True)
+class CameraIntrinsics:
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Frame:
+    """One RGB-D camera frame, what the agent sees."""
+
+    frame_id: int
+    stamp: float
+    camera: str
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32, metres, 0 = no return
+    intrinsics: CameraIntrinsics
+    camera_pose: Pose  # camera-to-world, OpenCV optical axes
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GroundTruthFrame:
+    """Simulation ground truth for one Frame: training labels and evaluation only."""
+
+    frame_id: int
+    stamp: float
+    camera: str
+    instance: np.ndarray  # (H, W) int32, 0 = background, else index into object_ids
+    object_ids: tuple[str, ...]  # object_ids[i - 1] is the object of instance value i
+    object_classes: tuple[str, ...]
+    part: np.ndarray  # (H, W) uint8, 0 = none, 1 = mug handle (evaluation only)
+    object_poses: tuple[Pose, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Triple:
+    """A qualitative statement ``(p s o)`` or ``(-p s o)``."""
+
+    predicate: str  # e.g. "contacts", "approaches", "departs", "stillness", "moves_down"
+    subject: str
+    object: str = ""
+    negated: bool = False
+
+    def text(self) -> str:
+        sign = "-" if self.negated else ""
+        return f"{sign}{self.predicate} {self.subject} {self.object}".strip()
+
+
+@dataclass(frozen=True, slots=True)
+class Query:
+    """A perception query ``(p, s, o)``; ``object == ""`` asks about all objects."""
+
+    predicate: str  # "contact" | "relative_movement" | "objects"
+    subject: str
+    object: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class QuerySet:
+    """The whole query set of one reasoning iteration; it replaces the previous set."""
+
+    iteration: int
+    queries: tuple[Query, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class TripleBatch:
+    frame_id: int
+    stamp: float
+    iteration: int  # the QuerySet iteration these triples answer
+    triples: tuple[Triple, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ObjectMask:
+    object_id: str
+    class_name: str
+    mask: np.ndarray  # (H, W) bool
+    score: float = 1.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ContactMask:
+    """Pixels of each object of a pair that lie near where the two touch."""
+
+    subject: str
+    object: str
+    subject_mask: np.ndarray  # (H, W) bool
+    object_mask: np.ndarray  # (H, W) bool
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MaskSet:
+    frame_id: int
+    stamp: float
+    objects: tuple[ObjectMask, ...] = ()
+    contacts: tuple[ContactMask, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Situation:
+    """A reified image-schematic situation in the belief state."""
+
+    situation_id: str  # stable while it holds, e.g. "support(mug_1,hook_2)"
+    schema: str  # ontology class name: Contact, Support, Movement, Transportation, ...
+    roles: tuple[tuple[str, str], ...]  # (role name, participant), e.g. ("Supportee", "mug_1")
+    since_iteration: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class BeliefState:
+    iteration: int
+    stamp: float
+    situations: tuple[Situation, ...] = ()
+    facts: tuple[str, ...] = ()  # other believed atoms, in their rule syntax
+
+
+@dataclass(frozen=True, slots=True)
+class Goal:
+    """A goal given to the reasoner, e.g. Goal("hang", ("mug_3", "hook_1"))."""
+
+    goal_id: str
+    kind: str  # "check_support" | "learn_support" | "hang" | "unhook" | "look"
+    args: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class GoalStatus:
+    goal_id: str
+    state: str  # "active" | "succeeded" | "failed"
+    detail: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    """A command to the simulation; the reply is an ActionResult."""
+
+    action_id: str
+    kind: str  # move_camera | look_at | pick | place | carry | push | reset | step | release
+    object_id: str = ""
+    pose: Pose | None = None
+    params: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ActionResult:
+    action_id: str
+    ok: bool
+    reason: str = ""
+    stamp: float = 0.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SolveRequest:
+    """Ask the pose solver for poses of ``object_id`` supported by ``supporter_id``."""
+
+    request_id: str
+    goal: str  # "hang" | "set_down"
+    object_id: str
+    supporter_id: str
+    mode: str = "part"  # "part" | "whole"
+    frames: tuple[Frame, ...] = ()
+    masks: tuple[MaskSet, ...] = ()
+    max_candidates: int = 8
+    time_limit_s: float = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class PoseCandidate:
+    pose: Pose  # target world pose of the object's frame
+    score: float
+    margins: tuple[tuple[str, float], ...] = ()  # constraint name -> margin (m, > 0 is met)
+    approach: tuple[Pose, ...] = ()  # waypoints before the target (lift/thread path)
+
+
+@dataclass(frozen=True, slots=True)
+class SolveReply:
+    request_id: str
+    ok: bool
+    candidates: tuple[PoseCandidate, ...] = ()
+    failing_constraint: str = ""
+    reason: str = ""
+    evaluated: int = 0
+    solve_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ModelAnnouncement:
+    """A new segmentation model version is complete on disk and ready to load."""
+
+    version: int
+    path: str
+    classes: tuple[str, ...]
+    metrics: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ConceptEvent:
+    """A new functional-part concept was created (or its exemplar count changed)."""
+
+    concept: str  # e.g. "MugSuppByHook"
+    supportee_class: str
+    supporter_class: str
+    definition: str  # Manchester-syntax class expression
+    exemplars: int = 0
+    ontology_path: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Progress:
+    task: str  # e.g. "train:MugSuppByHook"
+    done: int
+    total: int
+    message: str = ""
+    metrics: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class ServiceStatus:
+    service: str
+    instance: str
+    pid: int
+    uptime_s: float
+    received: int = 0
+    published: int = 0
+    decode_errors: int = 0
+    last_error: str = ""
+    counters: tuple[tuple[str, float], ...] = field(default_factory=tuple)
+
+
+MESSAGE_TYPES: dict[str, type] = {
+    cls.__name__: cls
+    for cls in (
+        Pose,
+        CameraIntrinsics,
+        Frame,
+        GroundTruthFrame,
+        Triple,
+        Query,
+        QuerySet,
+        TripleBatch,
+        ObjectMask,
+        ContactMask,
+        MaskSet,
+        Situation,
+        BeliefState,
+        Goal,
+        GoalStatus,
+        Action,
+        ActionResult,
+        SolveRequest,
+        PoseCandidate,
+        SolveReply,
+        ModelAnnouncement,
+        ConceptEvent,
+        Progress,
+        ServiceStatus,
+    )
+}

@@ -1,0 +1,70 @@
+import numpy as np
+
+from hanging.schema import CameraIntrinsics
+from services.perception.contact import ContactParams, contact
+
+K = CameraIntrinsics(80, 60, 100.0, 100.0, 39.5, 29.5)  # 1 px = 1 cm at 1 m
+
+
+def two_patches(b_cols: slice, b_depth: float = 1.0):
+    depth = np.full((60, 80), 2.0, np.float32)  # a wall 1 m behind
+    a = np.zeros((60, 80), bool)
+    b = np.zeros((60, 80), bool)
+    a[20:40, 20:40] = True
+    b[20:40, b_cols] = True
+    depth[a] = 1.0
+    depth[b] = b_depth
+    return a, b, depth
+
+
+def test_touching_boxes_are_in_contact_and_masks_lie_at_the_seam():
+    a, b, depth = two_patches(slice(40, 60))
+    r = contact(a, b, depth, K)
+    assert r.in_contact
+    cols_a = np.nonzero(r.mask_a)[1]
+    cols_b = np.nonzero(r.mask_b)[1]
+    assert cols_a.min() >= 35 and cols_b.max() <= 44  # near the seam at column 40 only
+    assert r.mask_a.sum() >= 20 and not (r.mask_a & ~a).any() and not (r.mask_b & ~b).any()
+
+
+def test_separated_boxes_are_not_in_contact():
+    a, b, depth = two_patches(slice(46, 66))  # 6 cm gap
+    r = contact(a, b, depth, K)
+    assert not r.in_contact
+    assert r.points_a == 0 and not r.mask_a.any()
+
+
+def test_adjacent_in_image_but_apart_in_depth_is_not_contact():
+    a, b, depth = two_patches(slice(40, 60), b_depth=1.3)
+    assert not contact(a, b, depth, K).in_contact
+
+
+def test_one_pixel_mask_bleed_does_not_fake_contact():
+    # b is 6 cm behind a; a's mask bleeds one pixel onto b's surface
+    a, b, depth = two_patches(slice(40, 60), b_depth=1.06)
+    a_noisy = a.copy()
+    a_noisy[20:40, 40] = True
+    b_noisy = b & ~a_noisy
+    assert contact(a_noisy, b_noisy, depth, K, ContactParams(erode_px=0)).in_contact  # the trap
+    assert not contact(a_noisy, b_noisy, depth, K).in_contact
+
+
+def test_one_pixel_short_mask_keeps_contact():
+    a, b, depth = two_patches(slice(40, 60))
+    a_short = a.copy()
+    a_short[:, 39] = False
+    assert contact(a_short, b, depth, K).in_contact
+
+
+def test_box_resting_on_oblique_floor_vs_lifted(caster):
+    caster.width, caster.height, caster.f = 320, 240, 277.0  # 60 deg field of view
+    pose = caster.look_at((0.0, -0.9, 0.7), (0.0, 0.0, 0.05))  # about 36 deg down
+    for lift, expected in ((0.0, True), (0.04, False)):
+        box = caster.Box(np.array([-0.06, -0.06, lift]), np.array([0.06, 0.06, lift + 0.12]))
+        frame, labels = caster.render(pose, [box])
+        r = contact(labels == 2, labels == 1, frame.depth, frame.intrinsics)
+        assert r.in_contact is expected, (lift, r.points_a, r.points_b)
+        if expected:
+            rows = np.nonzero(r.mask_a)[0]
+            box_rows = np.nonzero(labels == 2)[0]
+            assert rows.min() > np.percentile(box_rows, 70)  # the box's contact pixels are at its bottom
