@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcl
 import numpy as np
+from scipy.spatial import cKDTree
 
 _CUBE_CORNERS = np.array(
     [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float64
@@ -41,28 +42,44 @@ class FclChecker:
                  clearance_m: float) -> None:
         self._object = fcl.CollisionObject(box_model(object_rel, voxel_m))
         self._env = fcl.CollisionObject(box_model(obstacle_points, voxel_m + 2 * clearance_m))
+        self._object_rel = object_rel
+        self._env_tree = cKDTree(obstacle_points)
+        self._gap = voxel_m + clearance_m  # centre distance at which two boxes touch (face on)
         self.queries = 0
 
     def clearance(self, rotation: np.ndarray, translation: np.ndarray) -> float:
-        """Distance between object and obstacles in metres; negative (-1e-3) when they overlap."""
+        """Free distance between object and obstacles in metres; < 0 when fcl finds overlap.
+
+        The overlap decision is fcl's (box meshes); the reported margin is the nearest
+        voxel-centre distance minus one voxel and the clearance (fcl's own BVH distance query
+        takes ~100 ms on these box soups, too slow for a search).
+        """
         self.queries += 1
         self._object.setTransform(fcl.Transform(rotation, translation))
+        centres = self._object_rel @ rotation.T + translation
+        margin = float(self._env_tree.query(centres)[0].min()) - self._gap
         if fcl.collide(self._object, self._env, fcl.CollisionRequest(), fcl.CollisionResult()):
-            return -1e-3
-        result = fcl.DistanceResult()
-        return float(fcl.distance(self._object, self._env, fcl.DistanceRequest(), result))
+            return min(margin, -1e-4)
+        return max(margin, 1e-5)
 
 
 class VoxelGrid:
-    """Occupancy of obstacle points on a regular grid; cells outside count as free."""
+    """Occupancy of obstacle points on a regular grid, padded so lookups never leave it.
+
+    ``pad_m`` must cover how far a moved object can reach beyond the obstacles' bounding box;
+    cells beyond the padding are clipped to the border (which is free).
+    """
 
     def __init__(self, points: np.ndarray, voxel_m: float, pad_m: float = 0.0) -> None:
         self.voxel = voxel_m
-        self.origin = points.min(0) - pad_m
+        pad = int(np.ceil(pad_m / voxel_m)) + 1
+        self.origin = points.min(0) - pad * voxel_m
         idx = self.index(points)
-        self.shape = idx.max(0) + 1 + int(np.ceil(pad_m / voxel_m))
-        self.occupied = np.zeros(tuple(self.shape), dtype=bool)
-        self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        self.shape = idx.max(0) + 1 + pad
+        occupied = np.zeros(tuple(self.shape), dtype=bool)
+        occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        self.flat = occupied.ravel()
+        self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.int64)
 
     def index(self, points: np.ndarray) -> np.ndarray:
         return np.rint((points - self.origin) / self.voxel).astype(np.int64)
@@ -70,10 +87,30 @@ class VoxelGrid:
     def position(self, idx: np.ndarray) -> np.ndarray:
         return self.origin + idx * self.voxel
 
+    def linear(self, idx: np.ndarray) -> np.ndarray:
+        """Flat cell numbers; cells outside the grid map to cell 0 (a free corner)."""
+        inside = np.all((idx >= 0) & (idx < self.shape), axis=-1)
+        return np.where(inside, idx @ self.strides, 0)
+
     def hits(self, idx: np.ndarray) -> np.ndarray:
         """Occupied flags for integer cells of any leading shape (..., 3)."""
-        inside = np.all((idx >= 0) & (idx < self.shape), axis=-1)
-        out = np.zeros(idx.shape[:-1], dtype=bool)
-        sel = idx[inside]
-        out[inside] = self.occupied[sel[:, 0], sel[:, 1], sel[:, 2]]
-        return out
+        return self.flat[self.linear(idx)]
+
+    def hits_offsets(self, cells: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """(len(offsets),) bool: does the cell set moved by each offset touch an obstacle?
+
+        Checks a sample of the cells first and the rest only for offsets still free; relative
+        cells plus offsets must stay inside the padded grid (the caller's ``pad_m``).
+        """
+        lin_cells = cells @ self.strides
+        lin_off = offsets @ self.strides
+        n = len(self.flat)
+        hit = np.zeros(len(offsets), dtype=bool)
+        step = max(1, len(cells) // 256)
+        for part in (lin_cells[::step], lin_cells):
+            todo = np.nonzero(~hit)[0]
+            if len(todo) == 0:
+                break
+            lin = np.clip(lin_off[todo, None] + part[None, :], 0, n - 1)
+            hit[todo] = self.flat[lin].any(axis=1)
+        return hit

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 import zenoh
 
 from . import keys
-from .codec import DecodeError, decode_envelope, encode
+from .codec import MAX_PAYLOAD_BYTES, DecodeError, decode_envelope, encode
 from .schema import ServiceStatus
 
 log = logging.getLogger("hanging.bus")
@@ -184,7 +184,7 @@ class Runtime:
         return Publisher(self, key, drop_when_congested)
 
     def subscribe(self, key: str, msg_type: type, handler: Callable, latest_only: bool = False,
-                  max_queue: int = 1024) -> None:
+                  max_queue: int = 1024, max_bytes: int = MAX_PAYLOAD_BYTES) -> None:
         """Call ``handler(message, envelope)`` for each good sample on ``key``.
 
         latest_only: a slow handler sees the newest sample, never a queue of old ones
@@ -198,7 +198,7 @@ class Runtime:
 
         def on_payload(payload: bytes, sample_key: str):
             try:
-                env = decode_envelope(payload, msg_type)
+                env = decode_envelope(payload, msg_type, max_bytes)
             except DecodeError as exc:
                 self._count_bad(sample_key, exc)
                 return

@@ -1,0 +1,66 @@
+% Naive physics: axioms (1)-(11) of the paper. Skolem function terms name the individuals
+% the existential heads ask for, so the same force or part gets the same id every iteration.
+% Inputs: entity(O), cls(O,C) (asserted class), sub(C,D) (direct subclass in the ontology).
+
+isa(O,C) :- cls(O,C).
+isa(O,D) :- isa(O,C), sub(C,D).
+obj(O) :- isa(O,"Object").
+direction(up;down).
+opposite(up,down).
+opposite(down,up).
+
+% (8) typical objects have only typical parts.
+obj(P) :- obj(O), has_part(O,P).
+
+% (2) gravity is a force with direction down.
+force(F) :- gravity(F).
+dir(F,down) :- gravity(F).
+
+% (3) every typical object is affected by a gravity force grav(O) exerted by the floor.
+gravity(grav(O)) :- obj(O).
+exerts(floor,grav(O)) :- obj(O).
+affects(grav(O),O) :- obj(O).
+
+% (7) a typical object that does not move in the direction of a force on it is affected by a
+% force react(O,D2) in the opposite direction, which it does not exert itself.
+force(react(O,D2)) :- obj(O), affects(F,O), dir(F,D), -moves_dir(O,D), opposite(D,D2).
+affects(react(O,D2),O) :- force(react(O,D2)).
+dir(react(O,D2),D2) :- force(react(O,D2)).
+
+% (1) a force that affects something is exerted by something. For an upward reaction the
+% exerter is abduced: by (4) and (6) it must touch the object. Candidates are the things the
+% object touches that are not seen above it; the floor, anything seen below it, or a sole
+% candidate is taken to exert it.
+up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R).
+exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
+exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
+exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
+exerted(F) :- exerts(_,F).
+unexplained(react(O,up)) :- force(react(O,up)), not exerted(react(O,up)).
+
+% (5) things that touch exert forces on one another: push(A,B) from A on B.
+force(push(A,B)) :- touching(A,B).
+exerts(A,push(A,B)) :- touching(A,B).
+affects(push(A,B),B) :- touching(A,B).
+
+% (4) a force exerted by anything but the floor (or a part of the floor) means contact.
+remote(floor).
+remote(P) :- has_part(floor,P).
+in_contact(O1,O2) :- exerts(O1,F), affects(F,O2), not remote(O1), O1 != O2.
+% (6) the floor exerts an upward force only through contact.
+in_contact(floor,O) :- exerts(floor,F), affects(F,O), dir(F,up).
+in_contact(A,B) :- touching(A,B).
+in_contact(B,A) :- in_contact(A,B).
+
+% (9) exerting an upward force on something means being below it.
+below(O1,O2) :- exerts(O1,F), affects(F,O2), dir(F,up), O1 != O2.
+below(A,B) :- ev(below,A,B).
+
+% (10) a force exerted by an entity is exerted by a part of it, and (11) a force affecting an
+% entity affects a part of it. The part is region(O,X): the part of O through which O and X
+% interact (for a contact it is what perception's contact mask shows). Parts are not split
+% further, which keeps the model finite.
+has_part(O,region(O,X)) :- entity(O), exerts(O,F), affects(F,X), entity(X).
+exerts(region(O,X),F) :- entity(O), exerts(O,F), affects(F,X), entity(X).
+has_part(O,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X).
+affects(F,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X).

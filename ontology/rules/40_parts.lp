@@ -1,0 +1,5 @@
+% (17) functional parts: a part X of a supportee of class C that touches a supporter of class
+% H below X is an instance of the concept <C>SuppBy<H> (e.g. MugSuppByHook).
+concept_instance(X,C,H) :- holds(support(M,R)), cls(M,C), cls(R,H), has_part(M,X),
+                           in_contact(X,R), below(R,X).
+concept(C,H) :- concept_instance(_,C,H).

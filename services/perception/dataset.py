@@ -1,0 +1,135 @@
+"""Training and evaluation frames rendered by the simulation, with ground-truth class labels.
+
+Ground truth is used here for training labels and for evaluation only; the running agent never
+sees it. Each randomised scene (``services.sim.scene.random_scene``) is settled for a moment and
+photographed from random camera poses: half look at a random object (mugs and hooks are
+preferred, so the small classes are well represented), half at the scene's default target.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from hanging.schema import Action, Frame, GroundTruthFrame
+
+# Whole-object classes, index = network output channel. The sim's ontology class labels.
+CLASSES: tuple[str, ...] = (
+    "background", "Floor", "Wall", "Table", "Mug", "Hook", "Rack", "Gripper",
+)
+FOCUS_CLASSES = ("Mug", "Hook", "Rack")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Dataset:
+    rgb: np.ndarray  # (N, H, W, 3) uint8
+    depth: np.ndarray  # (N, H, W) float32
+    labels: np.ndarray  # (N, H, W) uint8 class indices into ``classes``
+    classes: tuple[str, ...]
+    scene_seeds: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+    def content_hash(self) -> str:
+        """SHA-256 over every image, depth and label byte and the class list."""
+        h = hashlib.sha256(",".join(self.classes).encode())
+        for a in (self.rgb, self.depth, self.labels):
+            h.update(str(a.shape).encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+
+def class_labels(gt: GroundTruthFrame, classes: tuple[str, ...]) -> np.ndarray:
+    """Per-pixel class indices from the sim's instance image; unknown classes are background."""
+    index = {c: i for i, c in enumerate(classes)}
+    lut = np.zeros(len(gt.object_ids) + 1, np.uint8)
+    for i, cls in enumerate(gt.object_classes, start=1):
+        lut[i] = index.get(cls, 0)
+    return lut[gt.instance]
+
+
+def random_view(rng: np.random.Generator, world, scene, default_pose):
+    """A camera pose looking at a random object, or a jittered version of the default view."""
+    from services.sim import poses
+
+    if rng.random() < 0.3:
+        p = np.asarray(default_pose.position) + rng.normal(0, [0.1, 0.15, 0.1])
+        m = poses.to_matrix(default_pose)
+        target = p + m[:3, 2] * 1.2 + rng.normal(0, 0.08, 3)
+        return poses.look_at(p, target)
+    focus = [o for o in scene.objects if o.cls in FOCUS_CLASSES] or list(scene.objects)
+    obj = focus[int(rng.integers(len(focus)))]
+    target = np.asarray(obj.pose.position) + rng.normal(0, 0.05, 3)
+    dist = rng.uniform(0.6, 1.6)
+    # from the robot's side of the room (-x), above, any azimuth in a 140 deg fan
+    az = np.deg2rad(rng.uniform(-70, 70))
+    el = np.deg2rad(rng.uniform(10, 50))
+    eye = target + dist * np.array([-np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el)])
+    eye[2] = max(eye[2], 0.15)
+    return poses.look_at(eye, target)
+
+
+def render_scene_views(
+    seed: int, views: int, rng: np.random.Generator, resolution=(320, 240), settle_steps: int = 60
+) -> list[tuple[Frame, GroundTruthFrame]]:
+    from services.sim.core import SimWorld
+    from services.sim.scene import random_scene
+
+    scene = random_scene(seed, resolution=tuple(resolution))
+    world = SimWorld(scene, render=True)
+    try:
+        world.step(settle_steps)
+        default_pose = scene.robot.cameras[0].pose
+        out = []
+        for k in range(views):
+            pose = default_pose if k == 0 else random_view(rng, world, scene, default_pose)
+            world.apply(Action(f"view-{seed}-{k}", "move_camera", pose=pose))
+            out.append(world.render(scene.robot.cameras[0].name))
+        return out
+    finally:
+        close = getattr(world, "close", None)
+        if close is not None:
+            close()
+
+
+def render_dataset(
+    seeds: list[int] | range,
+    views_per_scene: int,
+    *,
+    classes: tuple[str, ...] = CLASSES,
+    resolution=(320, 240),
+    view_seed: int = 0,
+    on_scene=None,
+) -> Dataset:
+    """Render ``views_per_scene`` frames of each seeded random scene. ``on_scene(i, n)`` reports
+    progress."""
+    rng = np.random.default_rng(view_seed)
+    rgb, depth, labels = [], [], []
+    seeds = list(seeds)
+    for i, seed in enumerate(seeds):
+        for frame, gt in render_scene_views(seed, views_per_scene, rng, resolution):
+            rgb.append(frame.rgb)
+            depth.append(frame.depth.astype(np.float32))
+            labels.append(class_labels(gt, classes))
+        if on_scene is not None:
+            on_scene(i + 1, len(seeds))
+    return Dataset(np.stack(rgb), np.stack(depth), np.stack(labels), classes, tuple(seeds))
+
+
+def save_dataset(path, ds: Dataset) -> None:
+    """Atomic .npz cache of a dataset."""
+    import os
+
+    tmp = f"{path}.tmp-{os.getpid()}.npz"
+    np.savez_compressed(tmp, rgb=ds.rgb, depth=ds.depth, labels=ds.labels,
+                        classes=np.array(ds.classes), seeds=np.array(ds.scene_seeds))
+    os.replace(tmp, path)
+
+
+def load_dataset(path) -> Dataset:
+    with np.load(path) as z:
+        return Dataset(z["rgb"], z["depth"], z["labels"], tuple(str(c) for c in z["classes"]),
+                       tuple(int(s) for s in z["seeds"]))

@@ -1,0 +1,199 @@
+"""``hang train perception``: render randomised sim scenes, train the U-Net, save a new version.
+
+Training uses random crops (``crop``) of full-resolution frames, biased towards the small
+classes (mugs, hooks), so a step costs what a 128x128 image costs while the network learns at
+the resolution it runs at. Loss: class-weighted cross-entropy (weights ~ frequency^-1/2).
+Validation: IoU per class on full frames of held-out scenes (other seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .dataset import CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
+from .model_store import Manifest, save_model
+from .segmentation import SegModel, UNet, to_input
+
+
+@dataclass(frozen=True, slots=True)
+class TrainConfig:
+    model_root: str = "var/models"
+    cache_dir: str = "var/datasets"  # rendered datasets are cached here by their parameters
+    train_scenes: int = 24
+    val_scenes: int = 4
+    views_per_scene: int = 6
+    first_train_seed: int = 1000  # train seeds 1000.., val seeds 900000.. never overlap
+    first_val_seed: int = 900_000
+    resolution: tuple[int, int] = (320, 240)
+    crop: int = 128
+    batch: int = 12
+    steps: int = 300
+    lr: float = 3e-3
+    base_channels: int = 16
+    seed: int = 0
+    threads: int = 2
+    focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
+
+
+def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: list[int]):
+    n, h, w = ds.labels.shape
+    c = cfg.crop
+    xs, ys = [], []
+    for _ in range(cfg.batch):
+        i = int(rng.integers(n))
+        lab = ds.labels[i]
+        cy, cx = rng.integers(h), rng.integers(w)
+        if rng.random() < cfg.focus_crop_p:
+            vv, uu = np.nonzero(np.isin(lab, focus_idx))
+            if len(vv):
+                k = int(rng.integers(len(vv)))
+                cy, cx = vv[k], uu[k]
+        y0 = int(np.clip(cy - c // 2 + rng.integers(-c // 4, c // 4 + 1), 0, h - c))
+        x0 = int(np.clip(cx - c // 2 + rng.integers(-c // 4, c // 4 + 1), 0, w - c))
+        rgb = ds.rgb[i, y0 : y0 + c, x0 : x0 + c].astype(np.float32)
+        depth = ds.depth[i, y0 : y0 + c, x0 : x0 + c]
+        lab = lab[y0 : y0 + c, x0 : x0 + c]
+        # photometric jitter: gain, offset and per-channel tint
+        rgb = rgb * rng.uniform(0.75, 1.25) + rng.uniform(-20, 20) + rng.normal(0, 6, 3)
+        rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+        if rng.random() < 0.5:
+            rgb, depth, lab = rgb[:, ::-1], depth[:, ::-1], lab[:, ::-1]
+        xs.append(to_input(np.ascontiguousarray(rgb), np.ascontiguousarray(depth)))
+        ys.append(torch.from_numpy(np.ascontiguousarray(lab).astype(np.int64)))
+    return torch.cat(xs), torch.stack(ys)
+
+
+def class_weights(ds: Dataset) -> torch.Tensor:
+    counts = np.bincount(ds.labels.ravel(), minlength=len(ds.classes)).astype(np.float64)
+    freq = counts / counts.sum()
+    w = np.where(counts > 0, 1.0 / np.sqrt(np.maximum(freq, 1e-6)), 0.0)
+    w = w / w[counts > 0].mean()
+    return torch.tensor(np.clip(w, 0.0, 10.0), dtype=torch.float32)
+
+
+def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[float]:
+    """Train ``model.net`` in place; ``on_step(step, loss)`` after each step. Returns losses."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    focus_idx = [ds.classes.index(c) for c in FOCUS_CLASSES if c in ds.classes]
+    weights = class_weights(ds)
+    net = model.net
+    net.train()
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(cfg.steps, 1),
+                                                pct_start=0.15)
+    losses = []
+    for step in range(cfg.steps):
+        x, y = _batch(ds, rng, cfg, focus_idx)
+        loss = F.cross_entropy(net(x), y, weight=weights)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(float(loss))
+        if on_step is not None:
+            on_step(step + 1, losses[-1])
+    net.eval()
+    return losses
+
+
+def evaluate(model: SegModel, ds: Dataset) -> dict[str, float]:
+    """IoU per class over all pixels of ``ds`` (classes absent from both truth and prediction
+    are left out)."""
+    k = len(model.classes)
+    inter = np.zeros(k)
+    union = np.zeros(k)
+    for i in range(len(ds)):
+        pred = model.predict(ds.rgb[i], ds.depth[i])
+        truth = ds.labels[i]
+        for c in range(1, k):
+            p, t = pred == c, truth == c
+            inter[c] += np.count_nonzero(p & t)
+            union[c] += np.count_nonzero(p | t)
+    return {model.classes[c]: round(float(inter[c] / union[c]), 4) for c in range(1, k) if union[c] > 0}
+
+
+def cached_dataset(cfg: TrainConfig, seeds: range, tag: str, on_scene=None) -> Dataset:
+    name = f"{tag}-s{seeds.start}-n{len(seeds)}-v{cfg.views_per_scene}-{cfg.resolution[0]}x{cfg.resolution[1]}.npz"
+    path = Path(cfg.cache_dir) / name
+    if path.is_file():
+        return load_dataset(path)
+    ds = render_dataset(seeds, cfg.views_per_scene, resolution=cfg.resolution,
+                        view_seed=seeds.start, on_scene=on_scene)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_dataset(path, ds)
+    return ds
+
+
+def run_training(cfg: TrainConfig = TrainConfig(), console=None) -> Manifest:
+    """Render (or reuse cached) data, train, validate and save the next model version."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    torch.set_num_threads(cfg.threads)
+    console = console or Console(stderr=True)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[info]}"), TimeRemainingColumn())
+    t0 = time.time()
+    with Progress(*columns, console=console) as bar:
+        t_render = bar.add_task("render train scenes", total=cfg.train_scenes, info="")
+        train = cached_dataset(cfg, range(cfg.first_train_seed, cfg.first_train_seed + cfg.train_scenes),
+                               "train", lambda i, n: bar.update(t_render, completed=i))
+        bar.update(t_render, completed=cfg.train_scenes)
+        t_val = bar.add_task("render val scenes", total=cfg.val_scenes, info="")
+        val = cached_dataset(cfg, range(cfg.first_val_seed, cfg.first_val_seed + cfg.val_scenes),
+                             "val", lambda i, n: bar.update(t_val, completed=i))
+        bar.update(t_val, completed=cfg.val_scenes)
+        t_train = bar.add_task("train", total=cfg.steps, info="loss -")
+        torch.manual_seed(cfg.seed)
+        model = SegModel(UNet(len(train.classes), cfg.base_channels), train.classes, cfg.resolution)
+        recent: list[float] = []
+
+        def on_step(step, loss):
+            recent.append(loss)
+            bar.update(t_train, completed=step, info=f"loss {np.mean(recent[-20:]):.3f}")
+
+        losses = fit(model, train, cfg, on_step)
+    iou = evaluate(model, val)
+    metrics = {
+        "val_iou": iou,
+        "train_frames": len(train),
+        "val_frames": len(val),
+        "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
+        "train_seconds": round(time.time() - t0, 1),
+        "config": {k: v for k, v in asdict(cfg).items() if k not in ("model_root", "cache_dir")},
+    }
+    data_hash = train.content_hash()
+    manifest = save_model(cfg.model_root, model, train_data_hash=data_hash, metrics=metrics,
+                          created_unix=time.time())
+    console.print(f"saved seg-v{manifest.version:04d} under {cfg.model_root}: val IoU {iou}")
+    return manifest
+
+
+def config_from_args(argv: list[str] | None = None) -> TrainConfig:
+    p = argparse.ArgumentParser(prog="hang train perception", description=__doc__.splitlines()[0])
+    for f in fields(TrainConfig):
+        if f.name == "resolution":
+            p.add_argument("--resolution", type=int, nargs=2, default=list(f.default),
+                           metavar=("W", "H"))
+        else:
+            p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+    ns = vars(p.parse_args(argv))
+    ns["resolution"] = tuple(ns["resolution"])
+    return TrainConfig(**ns)
+
+
+def main(argv: list[str] | None = None) -> int:
+    run_training(config_from_args(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,462 @@
+"""Pose solver core (pure): poses that make a supporter support an object.
+
+Constraints, from the naive theory of support (margins in metres, > 0 means met):
+
+* ``contact``: the moved geometry G comes within ``contact_tolerance_m`` of the supporter;
+* ``above``: at the contact, G lies above the supporter (the supporter is below it);
+* ``through_opening`` (mode ``part`` only): the supporter passes *under the part's opening*: the
+  part has material above the supporter (resting on it) and below it in the same column, the
+  object surrounds the supporter in the cross-section there, and the supporter sticks out past
+  the part on both sides along its own axis (a hook through a handle, not a handle on a tip);
+* ``no_overlap``: the whole moved object, as voxel boxes, does not overlap the supporter or any
+  obstacle (python-fcl), with ``clearance_m`` to spare.
+
+Mode ``part``: G is the functional part (e.g. the perceived MugSuppByHook region). Mode
+``whole``: G is the whole object and only contact, above and no_overlap apply, as a naive solver
+would. The search is the same in both modes: orientations (yaw steps times a few tilts about the
+object's horizontal principal axes) times resting placements (a downward-facing point of G set
+one gap above a top-surface point of the supporter), a voxel-grid broad phase, then exact checks
+of the best-ranked survivors. Ranking prefers placements whose centre of mass is close to
+vertically below the contact (little swing after release).
+
+A target pose is a rigid transform applied to the observed object: ``p' = R (p - pivot) + t``.
+The reply gives the object frame's world pose after that transform, from ``object_pose``, the
+object's current pose estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import open3d as o3d
+import trimesh
+from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial.transform import Rotation
+
+from hanging.schema import Pose, PoseCandidate, SolveReply
+from services.pose_solver.collision import FclChecker, VoxelGrid
+from services.pose_solver.config import PoseSolverConfig
+from services.pose_solver.geometry import matrix_pose, pose_matrix
+
+GOALS = ("hang", "set_down")
+MODES = ("part", "whole")
+HANG_CONSTRAINTS = {"part": ("contact", "above", "through_opening", "no_overlap"),
+                    "whole": ("contact", "above", "no_overlap")}
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def error_reply(request_id: str, problem: str, detail: str, solve_s: float = 0.0) -> SolveReply:
+    """A typed error: ``failing_constraint="input"`` and ``reason`` starting with the problem."""
+    return SolveReply(request_id, ok=False, failing_constraint="input",
+                      reason=f"{problem}: {detail}", solve_s=solve_s)
+
+
+def solve(
+    *,
+    object_points: np.ndarray,
+    part_points: np.ndarray,
+    supporter_points: np.ndarray,
+    obstacles: Mapping[str, np.ndarray],
+    object_pose: Pose,
+    goal: str = "hang",
+    mode: str = "part",
+    config: PoseSolverConfig = PoseSolverConfig(),
+    request_id: str = "",
+    max_candidates: int | None = None,
+    time_limit_s: float | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+) -> SolveReply:
+    """Ranked poses for ``goal`` ("hang" on the supporter, or "set_down" on it as a table)."""
+    start = clock()
+    if goal not in GOALS:
+        return error_reply(request_id, "unknown_goal", f"{goal!r}, expected one of {GOALS}")
+    if mode not in MODES:
+        return error_reply(request_id, "unknown_mode", f"{mode!r}, expected one of {MODES}")
+    clouds = {"object": object_points, "supporter": supporter_points}
+    if mode == "part" or goal == "set_down":
+        clouds["part"] = part_points
+    for name, pts in clouds.items():
+        pts = np.asarray(pts, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1:] != (3,) or not np.all(np.isfinite(pts)):
+            return error_reply(request_id, "bad_cloud", f"{name} cloud must be finite (N, 3)")
+        if len(pts) < (config.min_points // 2 if name == "part" else config.min_points):
+            problem = {"object": "empty_mask", "part": "part_not_found",
+                       "supporter": "supporter_out_of_view"}[name]
+            return error_reply(request_id, problem, f"{name} cloud has {len(pts)} points")
+    deadline = start + (config.time_limit_s if time_limit_s is None else time_limit_s)
+    n_out = config.max_candidates if max_candidates is None else max_candidates
+    search = _Search(np.asarray(object_points, float), np.asarray(part_points, float),
+                     np.asarray(supporter_points, float), obstacles, object_pose, mode, config)
+    if goal == "hang":
+        reply = search.hang(n_out, deadline, clock)
+    else:
+        reply = search.set_down(n_out, deadline, clock)
+    return SolveReply(request_id, reply.ok, reply.candidates, reply.failing_constraint,
+                      reply.reason, reply.evaluated, clock() - start)
+
+
+def _fps(points: np.ndarray, k: int) -> np.ndarray:
+    """Indices of k farthest-point samples (deterministic: starts at the lowest point)."""
+    if len(points) <= k:
+        return np.arange(len(points))
+    chosen = [int(np.argmin(points[:, 2]))]
+    dist = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(k - 1):
+        chosen.append(int(np.argmax(dist)))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    return np.array(chosen)
+
+
+def _keys(idx: np.ndarray) -> np.ndarray:
+    """One int64 per cell of small integer coordinates (|i| < 4096)."""
+    return ((idx[:, 0] + 4096) << 26) + ((idx[:, 1] + 4096) << 13) + (idx[:, 2] + 4096)
+
+
+def _rot(axis: np.ndarray, deg: float) -> np.ndarray:
+    return Rotation.from_rotvec(axis / np.linalg.norm(axis) * np.deg2rad(deg)).as_matrix()
+
+
+def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Main direction of ``points`` near ``centre`` (a hook's local axis), unit, or None."""
+    near = points[np.linalg.norm(points - centre, axis=1) < radius]
+    if len(near) < 5:
+        return None
+    _, s, vt = np.linalg.svd(near - near.mean(0), full_matrices=False)
+    return vt[0]
+
+
+class _Search:
+    def __init__(self, obj, part, sup, obstacles, object_pose, mode, cfg: PoseSolverConfig):
+        self.cfg, self.mode, self.vox = cfg, mode, cfg.voxel_m
+        self.obj, self.part, self.sup = obj, part, sup
+        self.geom = part if mode == "part" else obj
+        self.pivot = obj.mean(0)
+        self.com = obj.mean(0)  # the (completed) surface cloud's centroid stands in for the COM
+        self.pose = pose_matrix(object_pose)
+        extent = float(np.linalg.norm(obj.max(0) - obj.min(0)))
+        lo, hi = sup.min(0) - 1.5 * extent - 0.05, sup.max(0) + 1.5 * extent + 0.05
+        others = [np.asarray(p, float) for p in obstacles.values() if len(p)]
+        others = [p[np.all((p >= lo) & (p <= hi), axis=1)] for p in others]
+        self.obstacle_ids = [k for k, p in obstacles.items() if len(p)]
+        self.obstacle_list = others
+        self.env = np.concatenate([sup, *others]) if others else sup
+        self.extent = extent
+        self.grid = VoxelGrid(self.env, self.vox, pad_m=extent + 0.02)
+        self.sup_tree = cKDTree(sup)
+        self.fcl = FclChecker(np.unique(np.rint((obj - self.pivot) / self.vox), axis=0) * self.vox,
+                              self.env, self.vox, cfg.clearance_m)
+        self.evaluated = 0
+
+    # ---------------------------------------------------------------- orientations
+    def orientations(self) -> list[tuple[float, float, str, np.ndarray]]:
+        xy = self.obj[:, :2] - self.pivot[:2]
+        _, _, vt = np.linalg.svd(xy, full_matrices=False)
+        a1 = np.array([vt[0, 0], vt[0, 1], 0.0])
+        a2 = np.array([vt[1, 0], vt[1, 1], 0.0])
+        tilts = [(t, "a2", _rot(a2, t)) for t in self.cfg.tilts_deg]
+        tilts += [(t, "a1", _rot(a1, t)) for t in self.cfg.side_tilts_deg]
+        out = []
+        for tilt, axis_name, r_tilt in tilts:
+            for yaw in np.arange(0.0, 360.0, self.cfg.yaw_step_deg):
+                out.append((float(yaw), tilt, axis_name, _rot(UP, yaw) @ r_tilt))
+        return out
+
+    # ---------------------------------------------------------------- supporter features
+    def supporter_tops(self) -> list[dict]:
+        """Top-surface samples of the supporter with its local axis and extent along it."""
+        idx = self.grid.index(self.sup)
+        keys = set(map(tuple, idx))
+        top = np.array([(i, j, k + 1) not in keys for i, j, k in idx])
+        cand = self.sup[top]
+        tops = []
+        for i in _fps(cand, self.cfg.supporter_points * 2):
+            p = cand[i]
+            axis = _line_frame(self.sup, p, 0.03)
+            if axis is None:
+                continue
+            tops.append({"point": p, "index": self.grid.index(p[None])[0], "axis": axis})
+            if len(tops) >= self.cfg.supporter_points:
+                break
+        return tops
+
+    def _axial(self, pts: np.ndarray, c: np.ndarray, axis: np.ndarray, radius: float):
+        rel = pts - c
+        a = rel @ axis
+        r = np.linalg.norm(rel - np.outer(a, axis), axis=1)
+        return a[r < radius]
+
+    # ---------------------------------------------------------------- hang
+    def hang(self, n_out: int, deadline: float, clock) -> SolveReply:
+        cfg, vox = self.cfg, self.vox
+        tops = self.supporter_tops()
+        if not tops:
+            return SolveReply("", False, failing_constraint="contact",
+                              reason="supporter has no top surface to rest on")
+        t_idx = np.array([t["index"] for t in tops])
+        failures: Counter = Counter()
+        survivors = []
+        timed_out = False
+        lift = np.array([0, 0, 1 + cfg.gap_voxels])
+        # broad phase gets 60 % of the time; exact checks of the best survivors the rest
+        broad_deadline = clock() + 0.6 * (deadline - clock())
+        for oi, (yaw, tilt, axis_name, rot) in enumerate(self.orientations()):
+            if clock() > broad_deadline:
+                timed_out = True
+                break
+            g_rel = (self.geom - self.pivot) @ rot.T
+            g_idx = np.unique(np.rint(g_rel / vox).astype(np.int64), axis=0)
+            keys = _keys(g_idx)
+            below = np.isin(_keys(g_idx - [0, 0, 1]), keys)
+            rest = g_idx[~below]  # downward-facing cells of G: where it can rest on something
+            if self.mode == "part":
+                col = rest[:, 0] * 100003 + rest[:, 1]
+                allcol = g_idx[:, 0] * 100003 + g_idx[:, 1]
+                order = np.argsort(allcol)
+                # lowest G cell in each resting cell's column
+                ucol, first = np.unique(allcol[order], return_index=True)
+                colmin = np.minimum.reduceat(g_idx[order, 2], first)
+                lowest = colmin[np.searchsorted(ucol, col)]
+                through = lowest <= rest[:, 2] - (cfg.gap_voxels + 3)
+                failures["through_opening"] += int((~through).sum()) * len(tops)
+                rest = rest[through]
+            if len(rest) == 0:
+                continue
+            rest = rest[_fps(rest.astype(float), cfg.rest_points)]
+            o_idx = np.rint((self.obj - self.pivot) @ rot.T / vox).astype(np.int64)
+            k = (t_idx[None, :, :] + lift - rest[:, None, :]).reshape(-1, 3)
+            self.evaluated += len(k)
+            hits = self.grid.hits_offsets(o_idx, k)
+            failures["no_overlap"] += int(hits.sum())
+            free = np.nonzero(~hits)[0]
+            if len(free) == 0:
+                continue
+            trans = self.grid.position(k[free])
+            com = (self.com - self.pivot) @ rot.T + trans
+            contact = t_idx[free % len(tops)]
+            contact = self.grid.position(contact)
+            swing = np.linalg.norm(com[:, :2] - contact[:, :2], axis=1)
+            high = np.maximum(0.0, com[:, 2] - contact[:, 2])
+            for j, ci in enumerate(free):
+                survivors.append((-(swing[j] + high[j]), oi, rot, trans[j], int(ci) % len(tops)))
+        survivors.sort(key=lambda s: s[0], reverse=True)
+        good, per_orientation = [], Counter()
+        for score, oi, rot, trans, ti in survivors:
+            if len(good) >= n_out or clock() > deadline:
+                timed_out = timed_out or clock() > deadline
+                break
+            if per_orientation[oi] >= 2:
+                continue
+            margins = self.hang_margins(rot, trans, tops[ti])
+            failed = [name for name in HANG_CONSTRAINTS[self.mode] if margins[name] <= 0]
+            if failed:
+                failures[failed[0]] += 1
+                continue
+            per_orientation[oi] += 1
+            good.append(self.hang_candidate(score, rot, trans, tops[ti], margins))
+        if good:
+            return SolveReply("", True, tuple(good), evaluated=self.evaluated,
+                              reason="time_limit" if timed_out else "")
+        worst = failures.most_common(1)[0][0] if failures else "contact"
+        return SolveReply("", False, failing_constraint=worst, evaluated=self.evaluated,
+                          reason=("time_limit; " if timed_out else "")
+                          + "no pose meets all constraints; failures: "
+                          + ", ".join(f"{k}={v}" for k, v in failures.most_common()))
+
+    def hang_margins(self, rot, trans, top) -> dict[str, float]:
+        cfg = self.cfg
+        g = (self.geom - self.pivot) @ rot.T + trans
+        d, nearest = self.sup_tree.query(g)
+        margins = {"contact": cfg.contact_tolerance_m - float(d.min())}
+        # above: for the supporter's contact region, how far G's nearest points lie above it
+        near = d < d.min() + self.vox
+        margins["above"] = float(np.median(g[near, 2] - self.sup[nearest[near], 2]))
+        if self.mode == "part":
+            margins["through_opening"] = self.through_margin(rot, trans, g, top)
+        clear = self.fcl.clearance(rot, trans)
+        margins["no_overlap"] = clear if clear < 0 else clear + 1e-9
+        return margins
+
+    def through_margin(self, rot, trans, g, top) -> float:
+        """> 0 when the supporter passes through the part's opening (see module doc)."""
+        c, axis = top["point"], top["axis"]
+        radius = 0.015
+        s_ax = self._axial(self.sup, c, axis, radius)
+        g_ax = self._axial(g, c, axis, 0.04)
+        if len(s_ax) == 0 or len(g_ax) == 0:
+            return -0.01
+        beyond = min(s_ax.max() - g_ax.max(), g_ax.min() - s_ax.min())
+        # the object must surround the supporter in the cross-section at the contact
+        o = (self.obj - self.pivot) @ rot.T + trans - c
+        a = o @ axis
+        slab = o[np.abs(a - np.median(g_ax)) < max(np.ptp(g_ax) / 2, 2 * self.vox)]
+        e1 = np.cross(axis, UP)
+        if np.linalg.norm(e1) < 1e-6:
+            return -0.01  # a vertical supporter cannot pass under anything
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        pr = np.column_stack([slab @ e1, slab @ e2])
+        pr = pr[np.linalg.norm(pr, axis=1) < 0.05]
+        sectors = np.unique(((np.arctan2(pr[:, 1], pr[:, 0]) + np.pi) / (np.pi / 6)).astype(int) % 12)
+        missing = max(0, 9 - len(sectors))
+        if missing:
+            return -0.005 * missing
+        return float(beyond)
+
+    def tip_direction(self, c: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """Direction along the supporter's axis toward its free end (fewer off-axis points)."""
+        s_ax = self._axial(self.sup, c, axis, 0.015)
+        best, best_count = axis, np.inf
+        for sign, end in ((1.0, s_ax.max()), (-1.0, s_ax.min())):
+            e = c + axis * end
+            d = np.linalg.norm(self.sup - e, axis=1)
+            rel = self.sup - c
+            a = rel @ axis
+            off = np.linalg.norm(rel - np.outer(a, axis), axis=1) > 0.02
+            count = int(((d < 0.04) & off).sum())
+            if count < best_count:
+                best, best_count = sign * axis, count
+        return best
+
+    def hang_candidate(self, score, rot, trans, top, margins) -> PoseCandidate:
+        tip = self.tip_direction(top["point"], top["axis"])
+        g = (self.geom - self.pivot) @ rot.T + trans
+        along = (g - top["point"]) @ tip
+        s_end = self._axial(self.sup, top["point"], tip, 0.015).max()
+        slide = float(s_end - along.min() + self.cfg.exit_margin_m)
+        up = UP * self.cfg.lift_m
+        waypoints = [trans + tip * slide + up, trans + up, trans]
+        blocked = sum(self._blocked(rot, w) for w in np.linspace(waypoints[0], waypoints[1], 8))
+        margins = dict(margins, approach_clear=self.vox if blocked == 0 else -self.vox * blocked)
+        score = score - 0.05 * blocked
+        approach = tuple(self._frame_pose(rot, w) for w in waypoints[:-1])
+        return PoseCandidate(self._frame_pose(rot, trans), float(score),
+                             tuple(sorted(margins.items())), approach)
+
+    def _blocked(self, rot, trans) -> bool:
+        o_idx = self.grid.index((self.obj - self.pivot) @ rot.T + trans)
+        return bool(self.grid.hits(o_idx).any())
+
+    def _frame_pose(self, rot, trans) -> Pose:
+        m = np.eye(4)
+        m[:3, :3] = rot @ self.pose[:3, :3]
+        m[:3, 3] = rot @ (self.pose[:3, 3] - self.pivot) + trans
+        return matrix_pose(m)
+
+    # ---------------------------------------------------------------- set_down
+    def table_top(self):
+        """Highest horizontal plane of the supporter cloud: (height, inlier points) or None."""
+        pts = self.sup
+        best = None
+        for _ in range(3):
+            if len(pts) < 30:
+                break
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+            plane, inl = cloud.segment_plane(self.vox, 3, 200)
+            inl = np.asarray(inl, dtype=np.int64)
+            if abs(plane[2]) > 0.95 and len(inl) >= 30:
+                h = float(np.median(pts[inl, 2]))
+                if best is None or h > best[0]:
+                    best = (h, pts[inl])
+            pts = np.delete(pts, inl, axis=0)
+        return best
+
+    def holder(self):
+        """The obstacle the part currently touches (the hook it hangs from)."""
+        part = self.part if len(self.part) else self.obj
+        best = None
+        for oid, pts in zip(self.obstacle_ids, self.obstacle_list):
+            if len(pts) == 0:
+                continue
+            d = float(cKDTree(pts).query(part)[0].min())
+            if d < 2 * self.cfg.contact_tolerance_m and (best is None or d < best[0]):
+                best = (d, oid, pts)
+        return best
+
+    def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
+        cfg, vox = self.cfg, self.vox
+        table = self.table_top()
+        if table is None:
+            return SolveReply("", False, failing_constraint="above",
+                              reason="no horizontal top plane in the supporter cloud")
+        height, top_pts = table
+        hull = Delaunay(top_pts[:, :2])
+        eye = np.eye(3)
+        lift_path = [np.zeros(3)]
+        holder = self.holder()
+        lift_margin = vox
+        if holder is not None:
+            _, holder_id, hpts = holder
+            tree = cKDTree(hpts)
+            d, j = tree.query(self.part if len(self.part) else self.obj)
+            c = hpts[j[np.argmin(d)]]
+            axis = _line_frame(hpts, c, 0.03)
+            saved = self.sup
+            self.sup = hpts  # tip_direction and _axial work on the holder here
+            tip = self.tip_direction(c, axis) if axis is not None else UP
+            s_end = self._axial(hpts, c, tip, 0.015).max() if axis is not None else 0.0
+            self.sup = saved
+            part = self.part if len(self.part) else self.obj
+            slide = float(s_end - ((part - c) @ tip).min() + cfg.exit_margin_m)
+            up = UP * cfg.lift_m
+            lift_path = [up, up + tip * slide, up * 3 + tip * slide]
+            blocked = sum(self._blocked(eye, w) for w in np.linspace(up, up + tip * slide, 10))
+            lift_margin = vox if blocked == 0 else -vox * blocked
+        mesh = trimesh.PointCloud(self.obj).convex_hull
+        try:
+            transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=self.com)
+        except Exception as exc:  # qhull / degenerate hull: say so instead of crashing the loop
+            return SolveReply("", False, failing_constraint="above", reason=f"no stable pose: {exc}")
+        good, failures = [], Counter()
+        shrink = cfg.table_edge_margin_m
+        for tf, prob in list(zip(transforms, probs))[:2]:
+            r_stable = tf[:3, :3]
+            for yaw in np.arange(0.0, 360.0, 45.0):
+                if clock() > deadline or len(good) >= 4 * n_out:
+                    break
+                rot = _rot(UP, yaw) @ r_stable
+                o_rel = (self.obj - self.pivot) @ rot.T
+                foot = o_rel[o_rel[:, 2] < o_rel[:, 2].min() + 0.01]
+                lo, hi = top_pts[:, :2].min(0), top_pts[:, :2].max(0)
+                xs = np.arange(lo[0], hi[0], 0.03)
+                ys = np.arange(lo[1], hi[1], 0.03)
+                for x in xs:
+                    for y in ys:
+                        trans = np.array([x, y, height - o_rel[:, 2].min() + (1 + cfg.gap_voxels) * vox])
+                        self.evaluated += 1
+                        ring = foot[:, :2] + trans[:2]
+                        grown = ring + shrink * (ring - ring.mean(0)) / (
+                            np.linalg.norm(ring - ring.mean(0), axis=1)[:, None] + 1e-9)
+                        if np.any(hull.find_simplex(grown) < 0):
+                            failures["support"] += 1
+                            continue
+                        if self._blocked(rot, trans):
+                            failures["no_overlap"] += 1
+                            continue
+                        dist = float(np.linalg.norm(trans[:2] - self.pivot[:2]))
+                        good.append((float(prob) - 0.1 * dist, rot, trans))
+        good.sort(key=lambda g: g[0], reverse=True)
+        out = []
+        for score, rot, trans in good:
+            if len(out) >= n_out or clock() > deadline:
+                break
+            clear = self.fcl.clearance(rot, trans)
+            if clear <= 0:
+                failures["no_overlap"] += 1
+                continue
+            low = float(((self.obj - self.pivot) @ rot.T + trans)[:, 2].min())
+            margins = {"above": low - height, "no_overlap": clear, "lift_clear": lift_margin,
+                       "support": shrink}
+            approach = [self._frame_pose(eye, self.pivot + w) for w in lift_path]
+            approach.append(self._frame_pose(rot, trans + UP * 0.1))
+            out.append(PoseCandidate(self._frame_pose(rot, trans), score,
+                                     tuple(sorted(margins.items())), tuple(approach)))
+        if out:
+            return SolveReply("", True, tuple(out), evaluated=self.evaluated,
+                              reason="" if lift_margin > 0 else "lift path touches obstacles")
+        worst = failures.most_common(1)[0][0] if failures else "support"
+        return SolveReply("", False, failing_constraint=worst, evaluated=self.evaluated,
+                          reason="no free stable pose on the table; failures: "
+                          + ", ".join(f"{k}={v}" for k, v in failures.most_common()))

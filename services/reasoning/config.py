@@ -1,0 +1,19 @@
+"""Configuration of the reasoning service: one frozen dataclass with working defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class ReasoningConfig:
+    rules_dir: str = ""  # "" = the shipped ontology/rules/
+    ontology_path: str = ""  # "" = the shipped ontology/hanging.owl
+    grown_ontology_dir: str = "var/ontology"  # where grown ontology versions are saved
+    verify_iterations: int = 20  # iterations a goal waits for Support to be seen
+    check_iterations: int = 30  # iterations a check/learn goal waits for an answer
+    always_query_objects: bool = True  # ask perception for object detections every iteration
+
+    def __post_init__(self) -> None:
+        if self.verify_iterations < 1 or self.check_iterations < 1:
+            raise ValueError("verify_iterations and check_iterations must be >= 1")

@@ -1,0 +1,261 @@
+"""The reasoner: perception triples in, belief state, queries, decisions and concepts out.
+
+Pure: no bus, no clock (``now`` is passed in). Each ``step``:
+1. ingest: triples become ``obs(...)`` facts (unknown predicates, ids and classes are errors);
+   the previous belief becomes ``prev(...)`` facts; objects and the class tree become facts;
+2. infer: the rules of ontology/rules/ run in clingo (one answer set);
+3. emit: Situations with stable ids (the Skolem term, e.g. ``support(mug_1,hook_1)``), the
+   next QuerySet (rule queries of axiom 15, persistence checks, goal queries), decisions from
+   the goal machine, and a ConceptEvent for each new concept of axiom (17).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import clingo
+
+from hanging.schema import Action, ActionResult, BeliefState, ConceptEvent, Goal, \
+    GoalStatus, Query, QuerySet, Situation, SolveReply, SolveRequest, TripleBatch
+from services.reasoning import vocab as V
+from services.reasoning.concepts import manchester_definition
+from services.reasoning.config import ReasoningConfig
+from services.reasoning.goals import BeliefView, GoalMachine
+from services.reasoning.rules import RuleProgram
+
+
+class UnknownPredicateError(ValueError):
+    """A triple's predicate is not one perception produces."""
+
+
+class UnknownClassError(ValueError):
+    """An object class that is not in the ontology."""
+
+
+class UnknownObjectError(ValueError):
+    """An object id that is malformed or whose class cannot be known."""
+
+
+@dataclass(frozen=True, slots=True)
+class ReasoningOutput:
+    belief: BeliefState
+    queries: QuerySet
+    decisions: tuple[Action | SolveRequest, ...]
+    concepts: tuple[ConceptEvent, ...]  # concepts created in this iteration
+    goals: tuple[GoalStatus, ...]
+    conflicts: tuple[str, ...]  # contradictory inputs of this frame, e.g. "contact hook_1 mug_1"
+
+
+# Situation term name -> (schema, role names of its arguments).
+SCHEMA_OF_TERM = {
+    "contact": (V.CONTACT, (V.CONTACT_PARTICIPANT, V.CONTACT_PARTICIPANT)),
+    "support": (V.SUPPORT, (V.SUPPORTEE, V.SUPPORTER)),
+    "movement": (V.MOVEMENT, (V.MOVER,)),
+    "transportation": (V.TRANSPORTATION, (V.SUPPORTEE, V.SUPPORTER)),
+}
+
+
+def name_of(sym: clingo.Symbol) -> str:
+    """A clingo symbol as a plain name: strings unquoted, terms as clingo prints them."""
+    return sym.string if sym.type == clingo.SymbolType.String else str(sym)
+
+
+class Reasoner:
+    """Belief state across iterations; one ``step`` per TripleBatch."""
+
+    def __init__(self, config: ReasoningConfig | None = None,
+                 program: RuleProgram | None = None) -> None:
+        self.config = config or ReasoningConfig()
+        self.program = program or RuleProgram(self.config.rules_dir or None)
+        # Class -> parent class, for the isa closure in the rules; concepts get added.
+        self.class_parent: dict[str, str] = {**V.UPPER_CLASSES, **V.OBJECT_CLASSES}
+        self.objects: dict[str, str] = {V.THE_FLOOR: V.FLOOR}
+        self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
+        self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations)
+        self.iteration = 0
+        self._prev: dict[str, tuple[clingo.Symbol, int]] = {}  # situation id -> (term, since)
+        self.last_facts = ""  # the facts of the last step, for explanations
+        self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
+
+    # --- inputs between iterations ------------------------------------------------------
+    def register_objects(self, classes: Mapping[str, str]) -> None:
+        """Object ids -> class names (perception's ObjectMask.class_name, any spelling)."""
+        for object_id, class_name in classes.items():
+            self._check_id(object_id)
+            self.objects[object_id] = self._ontology_class(class_name)
+
+    def add_goal(self, goal: Goal) -> None:
+        for arg in goal.args:
+            self._ensure_object(arg)
+        self.goals.add(goal, self.iteration)
+
+    def on_action_result(self, result: ActionResult) -> None:
+        self.goals.on_action_result(result)
+
+    def on_solve_reply(self, reply: SolveReply) -> None:
+        self.goals.on_solve_reply(reply)
+
+    # --- one iteration ------------------------------------------------------------------
+    def step(self, batch: TripleBatch, now: float) -> ReasoningOutput:
+        self.iteration += 1
+        facts = self._facts(batch)
+        self.last_facts = facts
+        atoms = self.program.solve(facts)
+        return self._emit(atoms, now)
+
+    # --- ingest -------------------------------------------------------------------------
+    def _facts(self, batch: TripleBatch) -> str:
+        obs = [self._obs_fact(t) for t in batch.triples]  # registers objects it meets
+        self._apart = {pair for t in batch.triples if t.predicate == "contacts" and t.negated
+                       for pair in ((t.subject, t.object), (t.object, t.subject))}
+        lines = [f'entity({o}).cls({o},"{c}").' for o, c in self.objects.items()]
+        lines += [f'sub("{c}","{p}").' for c, p in self.class_parent.items()]
+        lines += [f"prev({term})." for term, _ in self._prev.values()]
+        lines += obs
+        return "\n".join(lines)
+
+    def _obs_fact(self, t) -> str:
+        p, s, o, neg = t.predicate, t.subject, t.object, t.negated
+        if p not in V.PERCEPTION_PREDICATES:
+            raise UnknownPredicateError(
+                f"unknown predicate {p!r} in triple {t.text()!r}; "
+                f"known: {', '.join(V.PERCEPTION_PREDICATES)}")
+        self._ensure_object(s)
+        if p == "moves_down":
+            if o:
+                raise ValueError(f"moves_down takes one argument: {t.text()!r}")
+            return f"obs({'n' if neg else ''}moves_down,{s})."
+        if not o:
+            raise ValueError(f"{p} needs an object: {t.text()!r}")
+        self._ensure_object(o)
+        if neg and p in ("approaches", "departs"):
+            raise UnknownPredicateError(f"-{p} is not a perception output: {t.text()!r}")
+        return f"obs({'n' if neg else ''}{p},{s},{o})."
+
+    def _ensure_object(self, object_id: str) -> None:
+        """Objects seen before being registered get their class from the id (<class>_<n>)."""
+        if object_id in self.objects:
+            return
+        self._check_id(object_id)
+        prefix = object_id.rsplit("_", 1)[0] if "_" in object_id else object_id
+        try:
+            self.objects[object_id] = self._ontology_class(prefix)
+        except UnknownClassError:
+            raise UnknownObjectError(
+                f"object {object_id!r} is not registered and its id prefix {prefix!r} "
+                f"names no ontology class") from None
+
+    @staticmethod
+    def _check_id(object_id: str) -> None:
+        if not V.is_valid_object_id(object_id):
+            raise UnknownObjectError(f"object id {object_id!r} is not snake_case <class>_<n>")
+
+    def _ontology_class(self, class_name: str) -> str:
+        try:
+            name = V.camel_class_name(class_name)
+        except ValueError as exc:
+            raise UnknownClassError(str(exc)) from None
+        known = set(V.OBJECT_CLASSES) | set(self.concepts.values()) | {V.FLOOR}
+        if name not in known:
+            raise UnknownClassError(
+                f"unknown object class {class_name!r}; known: {', '.join(sorted(known))}")
+        return name
+
+    # --- emit ---------------------------------------------------------------------------
+    def _emit(self, atoms: list[clingo.Symbol], now: float) -> ReasoningOutput:
+        situations: list[Situation] = []
+        new_prev: dict[str, tuple[clingo.Symbol, int]] = {}
+        queries: list[Query] = []
+        facts: list[str] = []
+        conflicts: list[str] = []
+        failed: dict[tuple[str, str], str] = {}
+        moving_down: set[str] = set()
+        instances: list[tuple[clingo.Symbol, str, str]] = []
+        for a in atoms:
+            args = a.arguments
+            if a.name == "holds":
+                term = args[0]
+                sid = str(term)
+                since = self._prev[sid][1] if sid in self._prev else self.iteration
+                new_prev[sid] = (term, since)
+                schema, roles = SCHEMA_OF_TERM[term.name]
+                participants = [name_of(x) for x in term.arguments]
+                situations.append(Situation(sid, schema, _roles(term.name, roles, participants),
+                                            since))
+            elif a.name == "query":
+                queries.append(Query(name_of(args[0]), name_of(args[1]), name_of(args[2])))
+            elif a.name == "fails":
+                e, r = (name_of(x) for x in args[0].arguments)
+                failed[(e, r)] = name_of(args[1])
+                facts.append(str(a))
+            elif a.name == "conflict":
+                conflicts.append(" ".join(name_of(x) for x in args).strip())
+                facts.append(str(a))
+            elif a.name == "concept_instance":
+                instances.append((args[0], name_of(args[1]), name_of(args[2])))
+            else:
+                if a.name == "moves_dir" and a.positive:
+                    moving_down.add(name_of(args[0]))
+                facts.append(str(a))
+        self._prev = new_prev
+
+        events, concept_of_pair = self._concepts(instances, facts)
+        supports = frozenset((name_of(s.arguments[0]), name_of(s.arguments[1]))
+                             for s, _ in new_prev.values() if s.name == "support")
+        no_contact = frozenset(self._apart)
+        view = BeliefView(self.iteration, supports, failed, no_contact, frozenset(moving_down),
+                          concept_of_pair, dict(self.objects), frozenset(self.concepts))
+        goal_queries, decisions = self.goals.step(view)
+        queries += self._persistence_queries(situations, queries)
+        queries += goal_queries
+        if self.config.always_query_objects:
+            queries.append(Query("objects", ""))
+        belief = BeliefState(self.iteration, now, tuple(sorted(situations,
+                             key=lambda s: s.situation_id)), tuple(sorted(facts)))
+        return ReasoningOutput(
+            belief=belief,
+            queries=QuerySet(self.iteration, tuple(dict.fromkeys(sorted(
+                queries, key=lambda q: (q.predicate, q.subject, q.object))))),
+            decisions=tuple(decisions),
+            concepts=tuple(events),
+            goals=self.goals.statuses(),
+            conflicts=tuple(sorted(conflicts)),
+        )
+
+    def _concepts(self, instances, facts: list[str]):
+        """Axiom (17): classify parts; the first instance of a class pair creates the concept."""
+        events: list[ConceptEvent] = []
+        concept_of_pair: dict[tuple[str, str], str] = {}
+        for part, c, h in instances:
+            name = V.concept_name(c, h)
+            whole = name_of(part.arguments[0])
+            supporter = name_of(part.arguments[1]) if part.name == "region" else ""
+            concept_of_pair[(whole, supporter)] = name
+            facts += [f'isa({part},"{name}")', f"has_part({whole},{part})"]
+            if (c, h) not in self.concepts:
+                self.concepts[(c, h)] = name
+                self.class_parent[name] = V.OBJECT  # perception may now report it as a class
+                events.append(ConceptEvent(name, c, h, manchester_definition(c, h)))
+        return events, concept_of_pair
+
+    @staticmethod
+    def _persistence_queries(situations: list[Situation], queries: list[Query]) -> list[Query]:
+        """A believed Contact persists until perception says otherwise, so keep asking about
+        the pair, unless a blank contact query on one of them already covers it."""
+        blank = {q.subject for q in queries if q.predicate == "contact" and q.object == ""}
+        out = []
+        for s in situations:
+            if s.schema == V.CONTACT:
+                a, b = (p for _, p in s.roles)
+                if a not in blank and b not in blank and V.THE_FLOOR not in (a, b):
+                    out.append(Query("contact", a, b))
+        return out
+
+
+def _roles(term_name: str, roles: tuple[str, ...], participants: list[str]):
+    pairs = tuple(zip(roles, participants))
+    if term_name == "transportation":  # the supportee is also the mover
+        pairs = ((V.MOVER, participants[0]), *pairs)
+    return pairs
+

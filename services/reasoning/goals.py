@@ -1,0 +1,196 @@
+"""Goals and decisions: a small explicit state machine per goal, driven by the belief state.
+
+Why Python and not rules: a goal's progress depends on replies that arrive between perception
+iterations (ActionResult, SolveReply) and on counting iterations; that is sequencing, not
+inference. The machine only *reads* beliefs (Support holds? an expectation failed?) that the
+rules derive, so the physics stays in ontology/rules/.
+
+Phases of "hang" and "unhook" (both put an object onto a supporter):
+    look --ActionResult ok--> solve --SolveReply ok--> place --ActionResult ok--> verify
+    verify --Support(e, r) believed--> succeeded
+    verify --expectation failed / timeout--> place with the next candidate, or failed
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hanging.schema import Action, ActionResult, Goal, GoalStatus, PoseCandidate, Query, \
+    SolveReply, SolveRequest
+
+GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
+ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
+
+
+class UnknownGoalError(ValueError):
+    """A goal kind the reasoner does not know, or wrong arguments for it."""
+
+
+@dataclass(frozen=True, slots=True)
+class BeliefView:
+    """What goals read from one iteration's conclusions."""
+
+    iteration: int
+    supports: frozenset[tuple[str, str]]  # (supportee, supporter)
+    failed_supports: dict[tuple[str, str], str]  # (supportee, supporter) -> reason
+    no_contact: frozenset[tuple[str, str]]  # pairs perception saw apart this iteration
+    moving_down: frozenset[str]
+    concepts: dict[tuple[str, str], str]  # (supportee, supporter) -> concept of its part
+    classes: dict[str, str]  # object id -> class
+    concept_pairs: frozenset[tuple[str, str]] = frozenset()  # (supportee, supporter) classes
+
+
+@dataclass
+class GoalRun:
+    goal: Goal
+    started: int
+    state: str = ACTIVE
+    phase: str = "start"
+    detail: str = ""
+    waiting_for: str = ""  # action_id or request_id of the reply this goal waits for
+    candidates: list[PoseCandidate] = field(default_factory=list)
+    attempt: int = 0
+    phase_since: int = 0
+
+    def status(self) -> GoalStatus:
+        return GoalStatus(self.goal.goal_id, self.state, self.detail)
+
+
+def validate_goal(goal: Goal) -> None:
+    if goal.kind not in GOAL_KINDS:
+        raise UnknownGoalError(f"unknown goal kind {goal.kind!r}; known: {', '.join(GOAL_KINDS)}")
+    need = 1 if goal.kind == "look" else 2
+    if len(goal.args) != need:
+        raise UnknownGoalError(f"goal {goal.kind!r} takes {need} argument(s), got {goal.args!r}")
+
+
+class GoalMachine:
+    """Runs every goal one step per reasoning iteration."""
+
+    def __init__(self, verify_iterations: int, check_iterations: int) -> None:
+        self.verify_iterations = verify_iterations
+        self.check_iterations = check_iterations
+        self.runs: dict[str, GoalRun] = {}
+
+    def add(self, goal: Goal, iteration: int) -> None:
+        validate_goal(goal)
+        self.runs[goal.goal_id] = GoalRun(goal, started=iteration, phase_since=iteration)
+
+    # --- replies between iterations -------------------------------------------------------
+    def on_action_result(self, result: ActionResult) -> None:
+        run = self._waiting(result.action_id)
+        if run is None:
+            return
+        run.waiting_for = ""
+        if not result.ok:
+            if run.phase == "place" and self._next_candidate(run):
+                return
+            self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
+            return
+        run.phase = {"look": "solve", "place": "verify"}.get(run.phase, run.phase)
+        run.detail = f"{run.phase}"
+
+    def on_solve_reply(self, reply: SolveReply) -> None:
+        run = self._waiting(reply.request_id)
+        if run is None:
+            return
+        run.waiting_for = ""
+        if not reply.ok or not reply.candidates:
+            why = reply.failing_constraint or reply.reason or "no candidates"
+            self._finish(run, FAILED, f"pose solver found no pose: {why}")
+            return
+        run.candidates = list(reply.candidates)
+        run.attempt = 0
+        run.phase = "place"
+
+    # --- one iteration -------------------------------------------------------------------
+    def step(self, view: BeliefView) -> tuple[list[Query], list[Action | SolveRequest]]:
+        queries: list[Query] = []
+        decisions: list[Action | SolveRequest] = []
+        for run in self.runs.values():
+            if run.state != ACTIVE:
+                continue
+            g = run.goal
+            if g.kind == "look":
+                queries.append(Query("objects", g.args[0]))
+                decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0]))
+                self._finish(run, SUCCEEDED, "looked")
+                continue
+            e, r = g.args
+            queries += [Query("contact", e, r), Query("relative_movement", e, "floor")]
+            if g.kind in ("check_support", "learn_support"):
+                self._step_check(run, view, e, r)
+            else:
+                decisions += self._step_place(run, view, e, r)
+        return queries, decisions
+
+    def statuses(self) -> tuple[GoalStatus, ...]:
+        return tuple(run.status() for run in self.runs.values())
+
+    # --- helpers -------------------------------------------------------------------------
+    def _step_check(self, run: GoalRun, view: BeliefView, e: str, r: str) -> None:
+        if run.goal.kind == "check_support":
+            if (e, r) in view.supports:
+                self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
+            elif (e, r) in view.failed_supports:
+                self._finish(run, FAILED, f"Support({e}, {r}) failed: "
+                             f"{view.failed_supports[(e, r)]}")
+            elif (e, r) in view.no_contact:
+                self._finish(run, FAILED, f"Support({e}, {r}) does not hold: not in contact")
+            elif e in view.moving_down:
+                self._finish(run, FAILED, f"Support({e}, {r}) does not hold: {e} moves down")
+        elif (e, r) in view.concepts:
+            self._finish(run, SUCCEEDED, f"learned {view.concepts[(e, r)]}")
+        if run.state == ACTIVE and view.iteration - run.started >= self.check_iterations:
+            self._finish(run, FAILED, f"no answer after {self.check_iterations} iterations")
+
+    def _step_place(self, run: GoalRun, view: BeliefView, e: str, r: str) -> list:
+        g = run.goal
+        if run.waiting_for:
+            return []
+        if run.phase == "start":
+            run.phase = "look"
+            run.waiting_for = f"{g.goal_id}/look"
+            return [Action(run.waiting_for, "look_at", r)]
+        if run.phase == "solve":
+            run.waiting_for = f"{g.goal_id}/solve"
+            # Solve for the functional part when its concept exists (paper section 5).
+            pair = (view.classes.get(e, ""), view.classes.get(r, ""))
+            mode = "part" if pair in view.concept_pairs else "whole"
+            goal_word = "hang" if g.kind == "hang" else "set_down"
+            return [SolveRequest(run.waiting_for, goal_word, e, r, mode=mode)]
+        if run.phase == "place":
+            cand = run.candidates[run.attempt]
+            run.waiting_for = f"{g.goal_id}/place{run.attempt}"
+            run.phase_since = view.iteration
+            return [Action(run.waiting_for, "place", e, pose=cand.pose)]
+        if run.phase == "verify":
+            if (e, r) in view.supports:
+                self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
+            elif (e, r) in view.failed_supports or e in view.moving_down or (
+                    view.iteration - run.phase_since >= self.verify_iterations):
+                why = view.failed_supports.get((e, r)) or (
+                    "moves down" if e in view.moving_down else "support not seen")
+                if self._next_candidate(run):
+                    run.detail = f"candidate {run.attempt - 1} failed ({why}); retrying"
+                else:
+                    self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
+        return []
+
+    def _next_candidate(self, run: GoalRun) -> bool:
+        if run.attempt + 1 >= len(run.candidates):
+            return False
+        run.attempt += 1
+        run.phase = "place"
+        return True
+
+    def _waiting(self, reply_id: str) -> GoalRun | None:
+        for run in self.runs.values():
+            if run.state == ACTIVE and run.waiting_for == reply_id:
+                return run
+        return None
+
+    @staticmethod
+    def _finish(run: GoalRun, state: str, detail: str) -> None:
+        run.state, run.detail, run.waiting_for = state, detail, ""
+

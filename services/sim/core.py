@@ -1,0 +1,583 @@
+"""The simulated world: a SAPIEN 3 scene (PhysX on the CPU, optional Vulkan rendering).
+
+Pure: never imports zenoh or msgpack. Time is simulation time, advanced only by ``step``
+(lock-step); a real-time clock is the node's business (it calls ``step`` at the wall rate).
+
+Ground-truth accessors (``object_pose``, ``true_contacts``, ``is_hooked``, ``is_on_floor``,
+the GroundTruthFrame of ``render``) are for training labels and evaluation only; the agent's
+services must never see them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sapien
+
+from hanging.schema import Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose
+from services.sim import assets, poses
+from services.sim.scene import CameraSpec, ObjectSpec, Scene, random_scene
+
+FLOOR_ID, GRIPPER_ID = "floor", "gripper"
+DEFAULT_DENSITY = 500.0  # kg/m^3 when an object gives no mass
+CONTACT_SEPARATION = 0.002  # m: contact points closer than this count as touching
+WORKSPACE_Z = (0.0, 2.5)  # m: heights the gripper can reach
+
+
+class BuildError(RuntimeError):
+    """An object could not be turned into a working SAPIEN actor."""
+
+
+class RenderUnavailable(RuntimeError):
+    """SAPIEN found no Vulkan device (render=False still works)."""
+
+
+def rendering_available() -> tuple[bool, str]:
+    """Whether a SAPIEN RenderSystem can be created here, and why not."""
+    try:
+        sapien.render.RenderSystem()
+    except Exception as exc:  # SAPIEN raises RuntimeError with the Vulkan reason
+        return False, str(exc)
+    return True, ""
+
+
+def _sp(pose: Pose) -> sapien.Pose:
+    return sapien.Pose(p=list(pose.position), q=list(pose.orientation))
+
+
+def _pose(sp: sapien.Pose) -> Pose:
+    return Pose(tuple(float(v) for v in sp.p), tuple(float(v) for v in sp.q))
+
+
+def _flat_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Unshared vertices with face normals: flat shading for faceted convex pieces."""
+    tri = vertices[faces].reshape(-1, 3).astype(np.float32)
+    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    normals = np.repeat(n, 3, axis=0).astype(np.float32)
+    idx = np.arange(len(tri), dtype=np.uint32).reshape(-1, 3)
+    return tri, idx, normals, np.zeros((len(tri), 2), np.float32)
+
+
+@dataclass
+class _Motion:
+    """A gripper motion that advances with step(): linear in position, slerp in orientation."""
+
+    start: Pose
+    target: Pose
+    start_step: int
+    n_steps: int
+
+
+@dataclass
+class _Object:
+    spec: ObjectSpec
+    geometry: assets.Geometry | None
+    entity: sapien.Entity
+    body: sapien.physx.PhysxRigidBaseComponent | None
+    handle_shape_ids: tuple[int, ...] = ()
+
+
+class SimWorld:
+    """One simulated scene. ``render=False`` builds physics only and needs no Vulkan."""
+
+    def __init__(self, scene: Scene, render: bool = True, timestep: float = 1 / 500,
+                 max_depenetration_velocity: float = 1.0, solver_position_iterations: int = 12):
+        if not 1e-5 <= timestep <= 0.05:
+            raise ValueError(f"timestep {timestep} s is outside [1e-5, 0.05]")
+        self.render_enabled = render
+        self.timestep = timestep
+        self.max_depenetration_velocity = max_depenetration_velocity
+        self.solver_position_iterations = solver_position_iterations
+        self._build(scene)
+
+    # ------------------------------------------------------------------ building
+
+    def _build(self, scene: Scene) -> None:
+        self.scene = scene
+        # deterministic PhysX: same inserts + same actions -> same states (lock-step replay)
+        sapien.physx.set_scene_config(enable_enhanced_determinism=True, cpu_workers=0)
+        systems = [sapien.physx.PhysxCpuSystem()]
+        if self.render_enabled:
+            try:
+                systems.append(sapien.render.RenderSystem())
+            except Exception as exc:
+                raise RenderUnavailable(f"SAPIEN rendering unavailable ({exc}); use render=False") from None
+        self._sapien = sapien.Scene(systems)
+        self._sapien.set_timestep(self.timestep)
+        if self.render_enabled:
+            self._sapien.set_ambient_light([0.35, 0.35, 0.35])
+            self._sapien.add_directional_light([0.4, 0.3, -1.0], [0.75, 0.75, 0.72])
+            self._sapien.add_directional_light([-0.5, -0.2, -0.4], [0.25, 0.25, 0.28])
+        self._objects: dict[str, _Object] = {}
+        self._add_floor(scene)
+        for spec in scene.objects:
+            self._objects[spec.id] = self._add_object(spec)
+        self._gripper_pose = scene.robot.gripper_pose
+        self._add_gripper(scene)
+        self._cameras: dict[str, tuple[CameraSpec, Pose, object]] = {}
+        for cam in scene.robot.cameras:
+            self._add_camera(cam)
+        self._steps = 0
+        self._frame_id = 0
+        self._motion: _Motion | None = None
+        self._held: str | None = None
+        self._grasp: Pose | None = None  # object pose in the gripper frame while held
+        self._by_render_id = self._render_lookup()
+
+    def _add_floor(self, scene: Scene) -> None:
+        entity = sapien.Entity()
+        entity.name = FLOOR_ID
+        body = sapien.physx.PhysxRigidStaticComponent()
+        mat = sapien.physx.PhysxMaterial(scene.floor.friction, scene.floor.friction, 0.0)
+        body.attach(self._plane(mat))
+        entity.add_component(body)
+        if self.render_enabled:
+            sx, sy = scene.floor.size
+            rb = sapien.render.RenderBodyComponent()
+            rb.attach(self._floor_visual(sx, sy, scene.floor.color))
+            entity.add_component(rb)
+        self._sapien.add_entity(entity)
+        self._objects[FLOOR_ID] = _Object(ObjectSpec(FLOOR_ID, "Floor", None), None, entity, body)
+
+    @staticmethod
+    def _plane(mat) -> sapien.physx.PhysxCollisionShapePlane:
+        # a PhysX plane's normal is its local +x: turn it to +z
+        shape = sapien.physx.PhysxCollisionShapePlane(mat)
+        shape.set_local_pose(sapien.Pose(q=[0.7071068, 0, -0.7071068, 0]))
+        return shape
+
+    @staticmethod
+    def _floor_visual(sx, sy, color) -> sapien.render.RenderShapeBox:
+        shape = sapien.render.RenderShapeBox([sx / 2, sy / 2, 0.005], sapien.render.RenderMaterial(base_color=list(color)))
+        shape.set_local_pose(sapien.Pose([0, 0, -0.005]))
+        return shape
+
+    def _add_object(self, spec: ObjectSpec) -> _Object:
+        try:
+            geom = spec.geometry.build()
+        except assets.AssetError as exc:
+            raise BuildError(f"{spec.id}: {exc}") from None
+        mat = sapien.physx.PhysxMaterial(spec.friction, spec.friction, spec.restitution)
+        entity = sapien.Entity()
+        entity.name = spec.id
+        if spec.body == "static":
+            body = sapien.physx.PhysxRigidStaticComponent()
+        else:
+            body = sapien.physx.PhysxRigidDynamicComponent()
+        volume = geom.volume
+        density = DEFAULT_DENSITY if spec.mass is None else spec.mass / max(volume, 1e-9)
+        expected = 0
+        if geom.triangle_mesh is not None and spec.body != "dynamic":
+            v, f = geom.triangle_mesh
+            body.attach(sapien.physx.PhysxCollisionShapeTriangleMesh(v.astype(np.float32), f.astype(np.uint32), np.ones(3, np.float32), mat))
+            expected = 1
+        else:
+            for piece in geom.pieces:
+                shape = sapien.physx.PhysxCollisionShapeConvexMesh(piece.astype(np.float32), np.ones(3, np.float32), mat)
+                shape.set_density(density)  # PhysX then computes mass, centre and inertia from the pieces
+                body.attach(shape)
+            expected = len(geom.pieces)
+        n_shapes = len(body.collision_shapes)
+        if n_shapes == 0 or n_shapes != expected:
+            raise BuildError(f"{spec.id}: {n_shapes} collision shapes built from {expected} pieces (cooking failed)")
+        if isinstance(body, sapien.physx.PhysxRigidDynamicComponent):
+            if not body.mass > 0:
+                raise BuildError(f"{spec.id}: computed mass {body.mass} is not positive")
+            body.set_max_depenetration_velocity(self.max_depenetration_velocity)
+            body.set_solver_position_iterations(self.solver_position_iterations)
+            body.set_solver_velocity_iterations(2)
+            if spec.body == "kinematic":
+                body.set_kinematic(True)
+        entity.add_component(body)
+        handle_shapes = []
+        if self.render_enabled:
+            rb = sapien.render.RenderBodyComponent()
+            material = sapien.render.RenderMaterial(base_color=list(spec.color), roughness=0.6)
+            for part in (0, 1):
+                faces = geom.visual_faces[geom.visual_part == part]
+                if len(faces):
+                    shape = sapien.render.RenderShapeTriangleMesh(*_flat_mesh(geom.visual_vertices, faces), material)
+                    rb.attach(shape)
+                    if part == 1:
+                        handle_shapes.append(shape)
+            entity.add_component(rb)
+        entity.set_pose(_sp(spec.pose))
+        self._sapien.add_entity(entity)
+        # render shape ids exist once the entity is in the scene; segmentation channel 0 uses them
+        handle_ids = tuple(int(s.per_scene_id) for s in handle_shapes)
+        return _Object(spec, geom, entity, body, handle_ids)
+
+    def _add_gripper(self, scene: Scene) -> None:
+        """The robot's gripper: visible, moved kinematically, with no collision of its own
+        (a held object is kinematic and does the pushing)."""
+        entity = sapien.Entity()
+        entity.name = GRIPPER_ID
+        if self.render_enabled:
+            rb = sapien.render.RenderBodyComponent()
+            hx, hy, hz = (s / 2 for s in scene.robot.gripper_size)
+            rb.attach(sapien.render.RenderShapeBox([hx, hy, hz], sapien.render.RenderMaterial(base_color=[0.15, 0.15, 0.2, 1.0])))
+            entity.add_component(rb)
+        entity.set_pose(_sp(self._gripper_pose))
+        self._sapien.add_entity(entity)
+        self._objects[GRIPPER_ID] = _Object(ObjectSpec(GRIPPER_ID, "Gripper", None), None, entity, None)
+
+    def _add_camera(self, cam: CameraSpec) -> None:
+        component = None
+        if self.render_enabled:
+            entity = sapien.Entity()
+            entity.name = f"camera_{cam.name}"
+            component = sapien.render.RenderCameraComponent(cam.width, cam.height)
+            fx, fy, cx, cy = cam.focal()
+            component.set_focal_lengths(fx, fy)
+            component.set_principal_point(cx, cy)
+            component.near, component.far = cam.near, cam.far
+            entity.add_component(component)
+            self._sapien.add_entity(entity)
+        self._cameras[cam.name] = (cam, cam.pose, component)
+        self._set_camera_pose(cam.name, cam.pose)
+
+    def _set_camera_pose(self, name: str, pose_cv: Pose) -> None:
+        cam, _, component = self._cameras[name]
+        self._cameras[name] = (cam, pose_cv, component)
+        if component is not None:
+            m = poses.to_matrix(pose_cv)
+            m[:3, :3] = m[:3, :3] @ poses.CV_TO_SAPIEN_CAMERA.T
+            component.entity.set_pose(_sp(poses.from_matrix(m)))
+
+    def _render_lookup(self) -> np.ndarray:
+        """Entity per_scene_id -> 1-based index into object_ids (0 = background)."""
+        ids = self.object_ids
+        size = max(int(o.entity.per_scene_id) for o in self._objects.values()) + 1
+        lut = np.zeros(size + 64, dtype=np.int32)
+        for i, obj_id in enumerate(ids, start=1):
+            lut[int(self._objects[obj_id].entity.per_scene_id)] = i
+        return lut
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def object_ids(self) -> tuple[str, ...]:
+        """Every object: the floor, the scene's objects in file order, the gripper."""
+        return tuple(self._objects)
+
+    def object_class(self, obj_id: str) -> str:
+        return self._objects[obj_id].spec.cls
+
+    @property
+    def time(self) -> float:
+        """Simulation time in seconds."""
+        return self._steps * self.timestep
+
+    @property
+    def busy(self) -> bool:
+        """True while a carry motion is under way; step() until it is False."""
+        return self._motion is not None
+
+    @property
+    def held_object(self) -> str | None:
+        return self._held
+
+    @property
+    def gripper_pose(self) -> Pose:
+        return self._gripper_pose
+
+    def camera_pose(self, camera: str = "head_cam") -> Pose:
+        return self._cameras[camera][1]
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(int(n)):
+            self._advance_motion()
+            self._sapien.step()
+            self._steps += 1
+
+    def settle(self, seconds: float) -> None:
+        self.step(max(0, round(seconds / self.timestep)))
+
+    def _advance_motion(self) -> None:
+        m = self._motion
+        if m is None:
+            return
+        fraction = (self._steps + 1 - m.start_step) / m.n_steps
+        self._gripper_pose = poses.interpolate(m.start, m.target, fraction)
+        if self._held is not None:
+            body = self._objects[self._held].body
+            body.set_kinematic_target(_sp(poses.compose(self._gripper_pose, self._grasp)))
+        if fraction >= 1.0:
+            self._motion = None
+
+    # ------------------------------------------------------------------ rendering
+
+    def render(self, camera: str = "head_cam") -> tuple[Frame, GroundTruthFrame]:
+        if not self.render_enabled:
+            raise RenderUnavailable("this SimWorld was built with render=False")
+        if camera not in self._cameras:
+            raise KeyError(f"unknown camera {camera!r}; cameras: {sorted(self._cameras)}")
+        spec, pose_cv, component = self._cameras[camera]
+        self._objects[GRIPPER_ID].entity.set_pose(_sp(self._gripper_pose))
+        self._sapien.update_render()
+        component.take_picture()
+        rgba = component.get_picture("Color")
+        position = component.get_picture("Position")
+        seg = component.get_picture("Segmentation")
+        rgb = (np.clip(rgba[..., :3], 0.0, 1.0) * 255 + 0.5).astype(np.uint8)
+        depth = (-position[..., 2]).astype(np.float32)
+        depth[position[..., 3] >= 1.0] = 0.0  # nothing hit: the far plane
+        entity_ids = seg[..., 1].astype(np.int64)
+        lut = self._by_render_id
+        instance = np.where(entity_ids < len(lut), lut[np.minimum(entity_ids, len(lut) - 1)], 0).astype(np.int32)
+        handle_ids = [i for o in self._objects.values() for i in o.handle_shape_ids]
+        part = np.isin(seg[..., 0], handle_ids).astype(np.uint8)
+        k = component.get_intrinsic_matrix()
+        intr = CameraIntrinsics(spec.width, spec.height, float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
+        self._frame_id += 1
+        ids = self.object_ids
+        frame = Frame(self._frame_id, self.time, camera, rgb, depth, intr, pose_cv)
+        gt = GroundTruthFrame(self._frame_id, self.time, camera, instance, ids,
+                              tuple(self.object_class(i) for i in ids), part,
+                              tuple(self.object_pose(i) for i in ids))
+        return frame, gt
+
+    # ------------------------------------------------------------------ ground truth (evaluation only)
+
+    def object_pose(self, obj_id: str) -> Pose:
+        if obj_id == GRIPPER_ID:
+            return self._gripper_pose
+        return _pose(self._objects[obj_id].entity.get_pose())
+
+    def _world_points(self, obj_id: str) -> np.ndarray:
+        geom = self._objects[obj_id].geometry
+        return poses.transform_points(self.object_pose(obj_id), np.concatenate(geom.pieces))
+
+    def true_contacts(self) -> set[frozenset[str]]:
+        """Pairs of object ids whose collision shapes touch (from the last physics step)."""
+        pairs = set()
+        for contact in self._sapien.get_contacts():
+            a, b = (body.entity.name for body in contact.bodies)
+            if a != b and any(p.separation < CONTACT_SEPARATION for p in contact.points):
+                pairs.add(frozenset((a, b)))
+        return pairs
+
+    def is_on_floor(self, obj_id: str) -> bool:
+        if frozenset((obj_id, FLOOR_ID)) in self.true_contacts():
+            return True
+        return bool(self._world_points(obj_id)[:, 2].min() < 0.005)
+
+    def is_hooked(self, mug_id: str, hook_id: str) -> bool:
+        """Whether a hook segment passes through the mug's handle opening (not merely touches)."""
+        mug, hook = self._objects[mug_id], self._objects[hook_id]
+        if mug.geometry is None or mug.geometry.handle_opening is None:
+            raise ValueError(f"{mug_id} has no handle opening")
+        if hook.geometry is None or hook.geometry.hook_segments is None:
+            raise ValueError(f"{hook_id} has no hook segments")
+        polygon = poses.transform_points(self.object_pose(mug_id), mug.geometry.handle_opening)
+        segments = poses.transform_points(self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)).reshape(-1, 2, 3)
+        return any(segment_through_polygon(s[0], s[1], polygon) for s in segments)
+
+    # ------------------------------------------------------------------ actions
+
+    def apply(self, action: Action) -> ActionResult:
+        """Carry out an action; bad actions give ok=False with a reason and change nothing."""
+        handler = getattr(self, f"_act_{action.kind}", None)
+        if handler is None:
+            return self._result(action, False, f"unknown action kind {action.kind!r}")
+        try:
+            params = dict(action.params)
+            reason = handler(action, params)
+        except _Refused as exc:
+            return self._result(action, False, str(exc))
+        except Exception as exc:  # never let a bad action take the simulation down
+            return self._result(action, False, f"{type(exc).__name__}: {exc}")
+        return self._result(action, reason is None, reason or "")
+
+    def _result(self, action: Action, ok: bool, reason: str) -> ActionResult:
+        return ActionResult(action.action_id, ok, reason, self.time)
+
+    def _object(self, obj_id: str, movable: bool = False) -> _Object:
+        if not obj_id:
+            raise _Refused("this action needs an object_id")
+        if obj_id not in self._objects or obj_id == GRIPPER_ID:
+            raise _Refused(f"unknown object id {obj_id!r}")
+        obj = self._objects[obj_id]
+        if movable and obj.spec.body != "dynamic":
+            raise _Refused(f"{obj_id} is a {obj.spec.body if obj.geometry else 'static'} body and cannot be moved")
+        return obj
+
+    def _check_params(self, params: dict, allowed: set[str]) -> None:
+        extra = sorted(set(params) - allowed)
+        if extra:
+            raise _Refused(f"unknown parameter {extra[0]!r} (allowed: {', '.join(sorted(allowed)) or 'none'})")
+
+    def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
+        if pose is None:
+            raise _Refused(f"{what} needs a pose")
+        if not poses.is_finite(pose):
+            raise _Refused(f"{what}: pose has non-finite values or a zero quaternion")
+        p = np.asarray(pose.position)
+        base = np.asarray(self.scene.robot.base)
+        dist = float(np.linalg.norm(p - base))
+        if dist > self.scene.robot.reach:
+            raise _Refused(f"{what}: position {tuple(round(v, 3) for v in p)} is {dist:.2f} m from the robot base, "
+                           f"beyond its reach of {self.scene.robot.reach:.2f} m")
+        if not WORKSPACE_Z[0] <= p[2] <= WORKSPACE_Z[1]:
+            raise _Refused(f"{what}: height {p[2]:.3f} m is outside the workspace {WORKSPACE_Z}")
+        w, x, y, z = pose.orientation
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        return Pose(pose.position, (w / n, x / n, y / n, z / n))
+
+    def _act_step(self, action: Action, params: dict) -> None:
+        self._check_params(params, {"n"})
+        n = params.get("n", 1)
+        if n != int(n) or not 1 <= n <= 1_000_000:
+            raise _Refused(f"step: n must be a whole number in [1, 1000000], got {n}")
+        self.step(int(n))
+
+    def _act_reset(self, action: Action, params: dict) -> None:
+        self._check_params(params, {"seed"})
+        seed = params.get("seed", self.scene.seed if self.scene.seed is not None else 0)
+        if seed != int(seed) or seed < 0:
+            raise _Refused(f"reset: seed must be a non-negative whole number, got {seed}")
+        if self.scene.seed is not None:  # a generated scene: the seed picks a new one
+            self._build(random_scene(int(seed), **self.scene.options))
+        else:  # a scene file: start it again
+            self._build(self.scene)
+
+    def _act_move_camera(self, action: Action, params: dict) -> None:
+        self._check_params(params, set())
+        name = action.object_id or "head_cam"
+        if name not in self._cameras:
+            raise _Refused(f"unknown camera {name!r}")
+        pose = action.pose
+        if pose is None or not poses.is_finite(pose):
+            raise _Refused("move_camera needs a finite pose (camera-to-world, OpenCV axes)")
+        if np.abs(pose.position).max() > 20:
+            raise _Refused(f"move_camera: position {pose.position} is outside the scene")
+        self._set_camera_pose(name, poses.make_pose(pose.position, poses.rotation(pose)))
+
+    def _act_look_at(self, action: Action, params: dict) -> None:
+        self._check_params(params, {"x", "y", "z"})
+        if action.object_id:
+            obj = self._object(action.object_id)
+            target = self._world_points(action.object_id).mean(axis=0) if obj.geometry else np.array(self.object_pose(action.object_id).position)
+        elif {"x", "y", "z"} <= set(params):
+            target = np.array([params["x"], params["y"], params["z"]], dtype=float)
+        else:
+            raise _Refused("look_at needs an object_id or params x, y, z")
+        eye = self.camera_pose("head_cam").position
+        if np.linalg.norm(target - np.asarray(eye)) < 1e-3:
+            raise _Refused("look_at: target is at the camera position")
+        self._set_camera_pose("head_cam", poses.look_at(eye, target))
+
+    def _act_pick(self, action: Action, params: dict) -> None:
+        self._check_params(params, set())
+        obj = self._object(action.object_id, movable=True)
+        if self._held is not None:
+            raise _Refused(f"the gripper already holds {self._held}")
+        pts = self._world_points(action.object_id)
+        top = np.array([pts[:, 0].mean(), pts[:, 1].mean(), pts[:, 2].max() + self.scene.robot.gripper_size[2] / 2])
+        grip = self._check_reachable(Pose(tuple(top), (1.0, 0.0, 0.0, 0.0)), f"pick {action.object_id}")
+        self._motion = None
+        self._gripper_pose = grip
+        self._held = action.object_id
+        self._grasp = poses.compose(poses.inverse(grip), self.object_pose(action.object_id))
+        obj.body.set_linear_velocity([0, 0, 0])
+        obj.body.set_angular_velocity([0, 0, 0])
+        obj.body.set_kinematic(True)
+        obj.body.set_kinematic_target(obj.entity.get_pose())
+
+    def _act_carry(self, action: Action, params: dict) -> None:
+        """Move the gripper (and what it holds) so that the held object - or, holding nothing,
+        the gripper - reaches ``pose``, over several steps at ``speed`` m/s (default 0.3) or in
+        ``duration`` s. Returns at once; the motion advances with step() until busy is False."""
+        self._check_params(params, {"speed", "duration"})
+        target = self._check_reachable(action.pose, "carry")
+        if self._held is not None:
+            grip_target = poses.compose(target, poses.inverse(self._grasp))
+            self._check_reachable(grip_target, "carry (gripper)")
+        else:
+            grip_target = target
+        start = self._gripper_pose
+        dist = float(np.linalg.norm(np.subtract(grip_target.position, start.position)))
+        angle = (poses.rotation(start).inv() * poses.rotation(grip_target)).magnitude()
+        if "duration" in params:
+            duration = float(params["duration"])
+            if not 0 < duration <= 60:
+                raise _Refused(f"carry: duration must be in (0, 60] s, got {duration}")
+        else:
+            speed = float(params.get("speed", 0.3))
+            if not 0 < speed <= 2.0:
+                raise _Refused(f"carry: speed must be in (0, 2] m/s, got {speed}")
+            duration = max(dist / speed, angle / 1.5)
+        n_steps = max(1, round(duration / self.timestep))
+        self._motion = _Motion(start, grip_target, self._steps, n_steps)
+
+    def _act_place(self, action: Action, params: dict) -> None:
+        """Put the object at ``pose`` (teleport), release it, and let physics act from the
+        next step on; ``settle`` s (default 0) of physics run before the reply."""
+        self._check_params(params, {"settle"})
+        obj = self._object(action.object_id, movable=True)
+        pose = self._check_reachable(action.pose, f"place {action.object_id}")
+        settle = float(params.get("settle", 0.0))
+        if not 0 <= settle <= 30:
+            raise _Refused(f"place: settle must be in [0, 30] s, got {settle}")
+        if self._held == action.object_id:
+            self._release()
+        obj.body.set_kinematic(False)
+        obj.entity.set_pose(_sp(pose))
+        obj.body.set_linear_velocity([0, 0, 0])
+        obj.body.set_angular_velocity([0, 0, 0])
+        obj.body.wake_up()
+        if settle:
+            self.settle(settle)
+
+    def _act_release(self, action: Action, params: dict) -> None:
+        self._check_params(params, set())
+        if self._held is None:
+            raise _Refused("release: the gripper holds nothing")
+        if action.object_id and action.object_id != self._held:
+            raise _Refused(f"release: the gripper holds {self._held}, not {action.object_id}")
+        self._release()
+
+    def _release(self) -> None:
+        body = self._objects[self._held].body
+        body.set_kinematic(False)
+        body.set_linear_velocity([0, 0, 0])
+        body.set_angular_velocity([0, 0, 0])
+        body.wake_up()
+        self._held, self._grasp, self._motion = None, None, None
+
+    def _act_push(self, action: Action, params: dict) -> None:
+        """Add a velocity (params vx, vy, vz in m/s, at most 3 m/s) to an object."""
+        self._check_params(params, {"vx", "vy", "vz"})
+        obj = self._object(action.object_id, movable=True)
+        if self._held == action.object_id:
+            raise _Refused(f"push: {action.object_id} is held by the gripper")
+        v = np.array([params.get("vx", 0.0), params.get("vy", 0.0), params.get("vz", 0.0)], dtype=float)
+        if not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0 or np.linalg.norm(v) > 3.0:
+            raise _Refused(f"push: velocity {v.tolist()} must be non-zero and at most 3 m/s")
+        obj.body.set_linear_velocity((np.asarray(obj.body.linear_velocity) + v).tolist())
+        obj.body.wake_up()
+
+
+class _Refused(Exception):
+    """An action that cannot be carried out; becomes ActionResult(ok=False, reason)."""
+
+
+def segment_through_polygon(p0: np.ndarray, p1: np.ndarray, polygon: np.ndarray) -> bool:
+    """Whether the segment p0-p1 crosses the inside of a planar polygon (implicitly closed)."""
+    centre = polygon.mean(axis=0)
+    _, _, vt = np.linalg.svd(polygon - centre)
+    normal, u, v = vt[2], vt[0], vt[1]
+    s0, s1 = float((p0 - centre) @ normal), float((p1 - centre) @ normal)
+    if s0 * s1 > 0 or s0 == s1:
+        return False
+    hit = p0 + (s0 / (s0 - s1)) * (p1 - p0)
+    x, y = float((hit - centre) @ u), float((hit - centre) @ v)
+    pts = np.stack([(polygon - centre) @ u, (polygon - centre) @ v], axis=1)
+    inside = False
+    for (xa, ya), (xb, yb) in zip(pts, np.roll(pts, -1, axis=0)):
+        if (ya > y) != (yb > y) and x < xa + (y - ya) * (xb - xa) / (yb - ya):
+            inside = not inside
+    return inside

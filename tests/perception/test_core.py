@@ -1,0 +1,150 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hanging.schema import Query, QuerySet
+from services.perception.core import FrameError, Perception
+
+CLASSES = ("background", "Floor", "Mug")
+
+
+class RayCastLabels:
+    """Stands in for the network in these query-semantics tests: it returns the ray caster's
+    exact labels (floor -> Floor, every box -> Mug) and counts its calls. The real network is
+    exercised in test_training.py on simulated frames."""
+
+    classes = CLASSES
+    version = 1
+
+    def __init__(self):
+        self.labels: dict[int, np.ndarray] = {}
+        self.calls = 0
+
+    def predict(self, rgb, depth):
+        self.calls += 1
+        return self.labels[self._current]
+
+    def feed(self, frame, labels):
+        self.labels[frame.frame_id] = np.minimum(labels, 2)
+        self._current = frame.frame_id
+        return frame
+
+
+def boxes(caster, z_left=0.0, x_right=0.15, z_right=0.0):
+    s = 0.12
+    return [
+        caster.Box(np.array([-0.2, 0.0, z_left]), np.array([-0.2 + s, s, z_left + s]), 1),
+        caster.Box(np.array([x_right, 0.0, z_right]), np.array([x_right + s, s, z_right + s]), 2),
+    ]
+
+
+@pytest.fixture
+def rig(caster):
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    seg = RayCastLabels()
+    perception = Perception(seg)
+    pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
+    n = [0]
+
+    def shoot(scene_boxes, stamp):
+        n[0] += 1
+        frame, labels = caster.render(pose, scene_boxes, stamp=stamp, frame_id=n[0])
+        return perception.process(seg.feed(frame, labels))
+
+    return perception, seg, shoot
+
+
+def ask(perception, *queries, iteration=1):
+    perception.set_queries(QuerySet(iteration, tuple(Query(*q) for q in queries)))
+
+
+def texts(batch):
+    return sorted(t.text() for t in batch.triples)
+
+
+def test_no_queries_means_no_answer_and_no_network_run(rig, caster):
+    perception, seg, shoot = rig
+    assert shoot(boxes(caster), 0.0) is None
+    assert seg.calls == 0
+
+
+def test_unknown_object_gives_an_empty_answer_with_a_note(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("contact", "mug_9", ""), ("relative_movement", "kettle_1", "floor"))
+    batch, masks = shoot(boxes(caster), 0.0)
+    assert batch.triples == () and masks.objects == () and masks.contacts == ()
+    assert any("unknown object 'mug_9'" in n for n in batch.notes)
+    assert any("kettle_1" in n for n in batch.notes)
+
+
+def test_contact_queries_answer_only_the_queried_pairs(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("objects", "", ""))
+    batch, _ = shoot(boxes(caster, z_left=0.05), 0.0)  # left box floats 5 cm up
+    assert texts(batch) == ["is_a floor Floor", "is_a mug_1 Mug", "is_a mug_2 Mug"]
+    ask(perception, ("contact", "mug_1", ""), iteration=2)
+    batch, masks = shoot(boxes(caster, z_left=0.05), 0.1)
+    assert batch.iteration == 2
+    assert texts(batch) == ["-contacts mug_1 floor", "-contacts mug_1 mug_2"]
+    assert masks.contacts == ()
+    ask(perception, ("contact", "mug_2", "floor"), iteration=3)
+    batch, masks = shoot(boxes(caster, z_left=0.05), 0.2)
+    assert texts(batch) == ["contacts mug_2 floor"]
+    (cm,) = masks.contacts
+    assert (cm.subject, cm.object) == ("mug_2", "floor")
+    assert cm.subject_mask.any() and cm.object_mask.any()
+    assert {m.object_id for m in masks.objects} == {"mug_2", "floor"}
+
+
+def test_movement_within_two_frames_in_metres_per_second(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("relative_movement", "mug_1", ""))
+    batch, _ = shoot(boxes(caster, z_left=0.30), 0.0)
+    # first frame ever: no movement can be measured yet, and it says so
+    assert batch.triples == () and any("no previous frame" in n for n in batch.notes)
+    batch, _ = shoot(boxes(caster, z_left=0.27, x_right=0.13), 0.1)  # falls 0.3 m/s; mug_2 comes closer
+    assert "moves_down mug_1 floor" in texts(batch)
+    assert "approaches mug_1 mug_2" in texts(batch)
+
+
+def test_queries_arriving_late_still_answer_movement_at_the_next_frame(rig, caster):
+    perception, seg, shoot = rig
+    assert shoot(boxes(caster), 0.0) is None  # nobody asked: nothing run
+    ask(perception, ("relative_movement", "mug_2", "floor"))
+    # the previous frame is segmented on demand, so one frame suffices
+    batch, _ = shoot(boxes(caster), 0.1)
+    assert texts(batch) == ["-moves_down mug_2 floor"]
+
+
+def test_bad_frames_raise_typed_errors(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("objects", "", ""))
+    frame, labels = caster.render(caster.look_at((0, -1, 0.7), (0, 0, 0)), boxes(caster))
+    bad = {
+        "dtype": dataclasses.replace(frame, depth=frame.depth.astype(np.float64)),
+        "missing_depth": dataclasses.replace(frame, depth=np.zeros((0,), np.float32)),
+        "shape": dataclasses.replace(frame, rgb=frame.rgb[:, :, :2]),
+        "depth_values": dataclasses.replace(frame, depth=np.full_like(frame.depth, np.nan)),
+        "camera": dataclasses.replace(frame, camera="wrist_cam"),
+    }
+    for kind, f in bad.items():
+        with pytest.raises(FrameError) as err:
+            perception.process(f)
+        assert err.value.kind == kind
+    with pytest.raises(ValueError, match="unknown query predicate"):
+        ask(perception, ("colour", "mug_1", ""))
+
+
+def test_swap_model_takes_effect_on_the_next_frame(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("objects", "", ""))
+    shoot(boxes(caster), 0.0)
+    other = RayCastLabels()
+    perception.swap_model(other)
+    _, labels = caster.render(caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05)), boxes(caster))
+    frame, _ = caster.render(caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05)), boxes(caster),
+                             stamp=0.1, frame_id=99)
+    batch, _ = perception.process(other.feed(frame, labels))
+    assert other.calls == 1 and seg.calls == 1
+    assert "is_a mug_1 Mug" in texts(batch)  # ids survive the swap
