@@ -35,7 +35,7 @@ up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
-exerted(F) :- exerts(_,F).
+exerted(F) :- exerts(X,F).
 unexplained(react(O,up)) :- force(react(O,up)), not exerted(react(O,up)).
 
 % (5) things that touch exert forces on one another: push(A,B) from A on B.

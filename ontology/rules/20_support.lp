@@ -11,7 +11,7 @@ fails(support(E,R),moves_down) :- prev(support(E,R)), moves_dir(E,down).
 fails(support(E,R),no_contact) :- prev(support(E,R)), ev(ncontact,E,R).
 fails(support(E,R),unknown_entity) :- prev(support(E,R)), not entity(E).
 fails(support(E,R),unknown_entity) :- prev(support(E,R)), not entity(R).
-failed(S) :- fails(S,_).
+failed(S) :- fails(S,Why).
 holds(support(E,R)) :- prev(support(E,R)), not failed(support(E,R)).
 
 % (12) a support situation has a supportee and a supporter (the arguments of support(E,R)).

@@ -2,4 +2,4 @@
 % H below X is an instance of the concept <C>SuppBy<H> (e.g. MugSuppByHook).
 concept_instance(X,C,H) :- holds(support(M,R)), cls(M,C), cls(R,H), has_part(M,X),
                            in_contact(X,R), below(R,X).
-concept(C,H) :- concept_instance(_,C,H).
+concept(C,H) :- concept_instance(X,C,H).

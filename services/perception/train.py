@@ -26,15 +26,15 @@ from .segmentation import SegModel, UNet, to_input
 class TrainConfig:
     model_root: str = "var/models"
     cache_dir: str = "var/datasets"  # rendered datasets are cached here by their parameters
-    train_scenes: int = 24
-    val_scenes: int = 4
-    views_per_scene: int = 6
+    train_scenes: int = 32
+    val_scenes: int = 6
+    views_per_scene: int = 8
     first_train_seed: int = 1000  # train seeds 1000.., val seeds 900000.. never overlap
     first_val_seed: int = 900_000
     resolution: tuple[int, int] = (320, 240)
     crop: int = 128
     batch: int = 12
-    steps: int = 300
+    steps: int = 500
     lr: float = 3e-3
     base_channels: int = 16
     seed: int = 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcl
 import numpy as np
+from scipy.ndimage import binary_dilation, generate_binary_structure
 from scipy.spatial import cKDTree
 
 _CUBE_CORNERS = np.array(
@@ -78,6 +79,9 @@ class VoxelGrid:
         self.shape = idx.max(0) + 1 + pad
         occupied = np.zeros(tuple(self.shape), dtype=bool)
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        # Grow by one cell (26 neighbours): two points in neighbouring cells can be closer than a voxel,
+        # which the exact fcl check would call an overlap; the broad phase must not let them by.
+        occupied = binary_dilation(occupied, generate_binary_structure(3, 3))
         self.flat = occupied.ravel()
         self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.int64)
 

@@ -270,9 +270,17 @@ class _Search:
         g = (self.geom - self.pivot) @ rot.T + trans
         d, nearest = self.sup_tree.query(g)
         margins = {"contact": cfg.contact_tolerance_m - float(d.min())}
-        # above: for the supporter's contact region, how far G's nearest points lie above it
-        near = d < d.min() + self.vox
-        margins["above"] = float(np.median(g[near, 2] - self.sup[nearest[near], 2]))
+        # above: the contact region of G lies higher than the supporter's contact region
+        tol = cfg.contact_tolerance_m
+        g_near = g[d < tol]
+        s_near = self.sup[:0]
+        if len(g_near):
+            s_idx = np.unique(np.concatenate(
+                [np.asarray(i, dtype=np.int64) for i in
+                 self.sup_tree.query_ball_point(g_near, tol)] + [np.zeros(0, np.int64)]))
+            s_near = self.sup[s_idx]
+        margins["above"] = float(g_near[:, 2].mean() - s_near[:, 2].mean()) \
+            if len(g_near) and len(s_near) else -tol
         if self.mode == "part":
             margins["through_opening"] = self.through_margin(rot, trans, g, top)
         clear = self.fcl.clearance(rot, trans)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
@@ -167,7 +168,8 @@ def clouds_from_views(
             "part_not_found", f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
         )
     if revolve_unseen:
-        obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m), voxel_m)
+        is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
+        obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
     lo = np.minimum(sup_pts.min(0), obj_pts.min(0)) - workspace_margin_m
     hi = np.maximum(sup_pts.max(0), obj_pts.max(0)) + workspace_margin_m
     obstacles = {}
@@ -229,31 +231,31 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     return best
 
 
-def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0) -> np.ndarray:
+def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0,
+                           keep_as_seen: np.ndarray | None = None) -> np.ndarray:
     """Add the hidden side of the body by revolving its visible points around the symmetry axis.
 
-    Only points within 1.5 voxels of the per-slice circle are revolved (the body); the rest (the
-    handle) stays as seen. If no axis fits within 2 voxels, the cloud is returned unchanged.
+    Per height slice, points no further out than the slice's median radius plus one voxel are
+    the body (outer wall, inner wall, bottom) and are revolved; points further out (a handle)
+    and points flagged in ``keep_as_seen`` (the perceived part) stay as seen. If no axis fits
+    within 2 voxels, the cloud is returned unchanged.
     """
     if len(points) < 30:
         return points
-    origin, axis, residual = symmetry_axis(points, voxel_m)
+    keep = np.zeros(len(points), bool) if keep_as_seen is None else keep_as_seen
+    origin, axis, residual = symmetry_axis(points[~keep], voxel_m)
     if not np.isfinite(residual) or residual > 2 * voxel_m:
         return points
     rel = points - origin
     h = rel @ axis
-    radial = rel - np.outer(h, axis)
-    r = np.linalg.norm(radial, axis=1)
+    r = np.linalg.norm(rel - np.outer(h, axis), axis=1)
     body = np.zeros(len(points), dtype=bool)
     edges = np.arange(h.min(), h.max() + 3 * voxel_m, 3 * voxel_m)
     for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (h >= lo) & (h < hi)
+        sel = (h >= lo) & (h < hi) & ~keep
         if sel.sum() < 4:
             continue
-        # The outer wall and the inner wall are two radii; keep points near either.
-        rs = r[sel]
-        ref = np.median(rs)
-        body[sel] = np.abs(rs - ref) < max(1.5 * voxel_m, 0.15 * ref)
+        body[sel] = r[sel] <= np.median(r[sel]) + voxel_m
     copies = [points]
     for angle in np.deg2rad(np.arange(step_deg, 360.0, step_deg)):
         rot = Rotation.from_rotvec(axis * angle).as_matrix()

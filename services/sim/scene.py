@@ -510,6 +510,8 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     """Write the scene as a JSON scene file, atomically."""
     path = Path(path)
     text = json.dumps(scene_to_json(scene, path.parent), indent=1)
+    # keep short number lists on one line: a scene file is read by people
+    text = re.sub(r"\[\s+([-0-9.e,\s]+?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text + "\n")

@@ -1,0 +1,169 @@
+"""Durable exemplar store: one .npz per exemplar plus a SQLite index.
+
+Crash safety by construction: an exemplar's file is written to a temporary name, fsynced and
+renamed into place *before* its index row is committed; readers only see rows, so a crash at
+any point leaves either a complete exemplar or nothing visible. On open, a recovery pass
+deletes temporary files and files without a row (half-done inserts). Near-identical frames of
+the same object and concept are skipped using a small perceptual hash of the object's crop.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hanging.files import write_atomic
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS exemplars (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    concept TEXT NOT NULL,
+    object_id TEXT NOT NULL,
+    supporter_id TEXT NOT NULL,
+    situation_id TEXT NOT NULL,
+    frame_id INTEGER NOT NULL,
+    stamp REAL NOT NULL,
+    created REAL NOT NULL,
+    file TEXT NOT NULL UNIQUE,
+    sha256 TEXT NOT NULL,
+    phash BLOB NOT NULL,
+    part_pixels INTEGER NOT NULL
+);
+CREATE INDEX IF NOT EXISTS by_concept ON exemplars(concept);
+"""
+
+
+@dataclass(frozen=True, slots=True)
+class Exemplar:
+    """One observation of a functional part: the images and masks that teach it."""
+
+    concept: str
+    object_id: str
+    supporter_id: str
+    situation_id: str
+    frame_id: int
+    stamp: float
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres
+    object_mask: np.ndarray  # (H, W) bool
+    contact_mask: np.ndarray  # (H, W) bool: the raw contact pixels perception reported
+    part_mask: np.ndarray  # (H, W) bool: the training label derived from the contact mask
+
+
+@dataclass(frozen=True, slots=True)
+class StoredExemplar:
+    id: int
+    concept: str
+    object_id: str
+    situation_id: str
+    frame_id: int
+    path: Path
+    sha256: str
+
+
+def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.ndarray:
+    """A 2*size*size-bit hash of the masked object crop: grey levels above the mean + the mask."""
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return np.zeros(2 * size * size, dtype=bool)
+    crop = rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1].mean(axis=2)
+    m = mask[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
+    yi = np.linspace(0, crop.shape[0] - 1, size).astype(int)
+    xi = np.linspace(0, crop.shape[1] - 1, size).astype(int)
+    g, mm = crop[np.ix_(yi, xi)], m[np.ix_(yi, xi)]
+    bits = g > (g[mm].mean() if mm.any() else g.mean())
+    return np.concatenate([bits.ravel() & mm.ravel(), mm.ravel()])
+
+
+class ExemplarStore:
+    def __init__(self, root: str | os.PathLike, dedup_bits: int = 12):
+        self.root = Path(root)
+        self.files = self.root / "exemplars"
+        self.files.mkdir(parents=True, exist_ok=True)
+        self.dedup_bits = dedup_bits
+        self.db = sqlite3.connect(self.root / "index.sqlite", isolation_level=None,
+                                  check_same_thread=False)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=FULL")
+        self.db.executescript(SCHEMA)
+        self.recovered = self._recover()
+
+    def close(self) -> None:
+        self.db.close()
+
+    # --- writing ----------------------------------------------------------------------------
+    def add(self, ex: Exemplar) -> int | None:
+        """Store an exemplar; return its id, or None if it duplicates a stored one."""
+        if not ex.part_mask.any():
+            raise ValueError("exemplar has an empty part mask")
+        phash = perceptual_hash(ex.rgb, ex.object_mask)
+        for (other,) in self.db.execute(
+                "SELECT phash FROM exemplars WHERE concept=? AND object_id=?",
+                (ex.concept, ex.object_id)):
+            if np.count_nonzero(np.frombuffer(other, dtype=bool) != phash) <= self.dedup_bits:
+                return None
+        buf = io.BytesIO()
+        np.savez_compressed(buf, rgb=ex.rgb, depth=ex.depth, object_mask=ex.object_mask,
+                            contact_mask=ex.contact_mask, part_mask=ex.part_mask)
+        data = buf.getvalue()
+        digest = hashlib.sha256(data).hexdigest()
+        name = f"{ex.concept}/{int(time.time() * 1e6)}-{digest[:12]}.npz"
+        final = self.files / name
+        final.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(final, data)
+        cur = self.db.execute(
+            "INSERT INTO exemplars (concept, object_id, supporter_id, situation_id, frame_id, "
+            "stamp, created, file, sha256, phash, part_pixels) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+            (ex.concept, ex.object_id, ex.supporter_id, ex.situation_id, ex.frame_id, ex.stamp,
+             time.time(), name, digest, phash.tobytes(), int(ex.part_mask.sum())))
+        return int(cur.lastrowid)
+
+    # --- reading ----------------------------------------------------------------------------
+    def count(self, concept: str | None = None) -> int:
+        if concept is None:
+            return self.db.execute("SELECT COUNT(*) FROM exemplars").fetchone()[0]
+        return self.db.execute("SELECT COUNT(*) FROM exemplars WHERE concept=?", (concept,)).fetchone()[0]
+
+    def list(self, concept: str | None = None) -> list[StoredExemplar]:
+        q = "SELECT id, concept, object_id, situation_id, frame_id, file, sha256 FROM exemplars"
+        rows = self.db.execute(q + (" WHERE concept=? ORDER BY id" if concept else " ORDER BY id"),
+                               (concept,) if concept else ())
+        return [StoredExemplar(r[0], r[1], r[2], r[3], r[4], self.files / r[5], r[6]) for r in rows]
+
+    def load(self, item: StoredExemplar) -> dict[str, np.ndarray]:
+        data = item.path.read_bytes()
+        if hashlib.sha256(data).hexdigest() != item.sha256:
+            raise OSError(f"exemplar {item.id} ({item.path}) is corrupt: checksum mismatch")
+        with np.load(io.BytesIO(data)) as z:
+            return {k: z[k] for k in z.files}
+
+    def checksums(self) -> dict[int, str]:
+        """id -> sha256 of every stored exemplar (for before/after comparisons)."""
+        return dict(self.db.execute("SELECT id, sha256 FROM exemplars"))
+
+    def concepts(self) -> dict[str, int]:
+        return dict(self.db.execute("SELECT concept, COUNT(*) FROM exemplars GROUP BY concept"))
+
+    # --- recovery ---------------------------------------------------------------------------
+    def _recover(self) -> int:
+        known = {r[0] for r in self.db.execute("SELECT file FROM exemplars")}
+        removed = 0
+        for path in self.files.rglob("*"):
+            if not path.is_file():
+                continue
+            rel = path.relative_to(self.files).as_posix()
+            if path.name.endswith(".tmp") or rel not in known:  # half-done writes
+                path.unlink()
+                removed += 1
+        for rel in known:
+            if not (self.files / rel).exists():  # cannot happen with atomic writes; be safe
+                self.db.execute("DELETE FROM exemplars WHERE file=?", (rel,))
+                removed += 1
+        return removed

@@ -1,0 +1,272 @@
+"""``hang bench perception``: accuracy and latency on held-out randomised sim scenes.
+
+Every frame is rendered in lock-step with the simulation and answered by the real
+``Perception`` core (trained network, flow, contact); ground truth is used only to score:
+
+* mask IoU per class (network output vs the sim's instance labels);
+* contact precision / recall over the queried pairs: each mug perception sees is queried
+  with ("contact", mug, ""); a perception id is matched to the sim object that covers most of
+  its mask; truth is the sim's contact set (touching collision shapes);
+* movement accuracy for scripted moves (a mug carried towards / away from an object, a mug
+  dropped, everything static while the camera moves): perception's triple vs the label the
+  sim's own object velocities give with the same thresholds;
+* per-frame latency by stage (network, flow, contact, total) p50 / p99.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from hanging.schema import Action, Pose, Query, QuerySet
+
+from .config import PerceptionConfig
+from .core import Perception
+from .dataset import class_labels
+from .model_store import load_latest
+
+HELD_OUT_FIRST_SEED = 950_000  # train uses 1000.., validation 900000..
+FRAME_DT = 0.1  # s of simulation between frames (10 Hz)
+
+
+def _match_ids(masks, gt) -> dict[str, str]:
+    """Perception id -> sim object id covering most of its mask (at least half of it)."""
+    out = {}
+    for m in masks:
+        vals = gt.instance[m.mask]
+        if len(vals) == 0:
+            continue
+        counts = np.bincount(vals, minlength=len(gt.object_ids) + 1)
+        best = int(counts.argmax())
+        if best > 0 and counts[best] >= 0.5 * len(vals):
+            out[m.object_id] = gt.object_ids[best - 1]
+    return out
+
+
+class _Scores:
+    def __init__(self, classes):
+        self.classes = classes
+        self.inter = np.zeros(len(classes))
+        self.union = np.zeros(len(classes))
+        self.contact = Counter()
+        self.movement = Counter()
+        self.movement_by_kind = defaultdict(Counter)
+        self.stages = defaultdict(list)
+
+    def iou(self, pred: np.ndarray, truth: np.ndarray) -> None:
+        for c in range(1, len(self.classes)):
+            p, t = pred == c, truth == c
+            self.inter[c] += np.count_nonzero(p & t)
+            self.union[c] += np.count_nonzero(p | t)
+
+    def times(self, stage_s: dict) -> None:
+        for k in ("network", "flow", "contact", "total"):
+            self.stages[k].append(stage_s.get(k, 0.0) * 1000)
+
+    def summary(self) -> dict:
+        c, m = self.contact, self.movement
+        tp, fp, fn = c["tp"], c["fp"], c["fn"]
+        lat = {k: {"p50_ms": round(float(np.percentile(v, 50)), 2),
+                   "p99_ms": round(float(np.percentile(v, 99)), 2)} for k, v in self.stages.items() if v}
+        return {
+            "mask_iou": {self.classes[i]: round(float(self.inter[i] / self.union[i]), 4)
+                         for i in range(1, len(self.classes)) if self.union[i] > 0},
+            "contact": {"precision": round(tp / (tp + fp), 4) if tp + fp else None,
+                        "recall": round(tp / (tp + fn), 4) if tp + fn else None,
+                        "tp": tp, "fp": fp, "fn": fn, "tn": c["tn"], "unmatched": c["unmatched"]},
+            "movement": {"accuracy": round(m["right"] / (m["right"] + m["wrong"]), 4)
+                         if m["right"] + m["wrong"] else None,
+                         "right": m["right"], "wrong": m["wrong"], "unanswered": m["unanswered"],
+                         "by_kind": {k: dict(v) for k, v in self.movement_by_kind.items()}},
+            "latency": lat,
+        }
+
+
+def _true_motion_label(w, s, o, prev_pos, dt: float, cfg: PerceptionConfig) -> str | None:
+    """The label the sim's own object positions give for s and o over the last frame gap."""
+    if s not in prev_pos or (o != "floor" and o not in prev_pos):
+        return None
+    ps1 = np.asarray(w.object_pose(s).position)
+    vs = (ps1 - prev_pos[s]) / dt
+    if o == "floor":
+        return "moves_down" if vs[2] < -cfg.moves_down_mps else "-moves_down"
+    po1 = np.asarray(w.object_pose(o).position)
+    vo = (po1 - prev_pos[o]) / dt
+    line = po1 - ps1
+    speed = float(np.dot(vo - vs, line / np.linalg.norm(line)))
+    if speed <= -cfg.approach_mps:
+        return "approaches"
+    if speed >= cfg.approach_mps:
+        return "departs"
+    return "stillness"
+
+
+def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_pos: dict,
+           dt: float = FRAME_DT):
+    frame, gt = w.render("head_cam")
+    p.set_queries(QuerySet(frame.frame_id, tuple(queries(p))))
+    out = p.process(frame)
+    truth_labels = class_labels(gt, classes)
+    pred = p.model.predict(frame.rgb, frame.depth)  # same net, scored separately from timing
+    scores.iou(pred, truth_labels)
+    if out is None:
+        return None, gt
+    batch, masks = out
+    scores.times(p.stage_s)
+    ids = _match_ids(masks.objects, gt)
+    true_contacts = w.true_contacts()
+    for t in batch.triples:
+        if t.predicate == "contacts":
+            gs, go = ids.get(t.subject), ids.get(t.object)
+            if gs is None or go is None or gs == go:
+                scores.contact["unmatched"] += 1
+                continue
+            truth = frozenset((gs, go)) in true_contacts
+            said = not t.negated
+            scores.contact[("tp" if truth else "fp") if said else ("fn" if truth else "tn")] += 1
+        elif t.predicate in ("approaches", "departs", "stillness", "moves_down"):
+            gs = ids.get(t.subject)
+            go = "floor" if t.object == "floor" else ids.get(t.object)
+            if gs is None or go is None:
+                continue
+            label = _true_motion_label(w, gs, go, prev_pos, dt, p.config)
+            if label is None:
+                continue
+            said = ("-" if t.negated else "") + t.predicate
+            right = said == label
+            scores.movement["right" if right else "wrong"] += 1
+            scores.movement_by_kind[kind][f"{label}->{said}"] += 1
+    if any("too few tracked" in n for n in batch.notes):
+        scores.movement["unanswered"] += 1
+    return batch, gt
+
+
+def _mug_ids(p: Perception) -> list[str]:
+    return [t.object_id for t in p.tracker.tracks if t.class_name == "Mug" and t.missed == 0]
+
+
+def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int, rng) -> None:
+    from services.sim import poses
+    from services.sim.core import SimWorld
+    from services.sim.scene import random_scene
+
+    from .dataset import random_view
+
+    scene = random_scene(seed)
+    w = SimWorld(scene, render=True)
+    w.step(60)
+    classes = tuple(model.classes)
+    steps = round(FRAME_DT / w.timestep)
+    default_pose = scene.robot.cameras[0].pose
+
+    def positions():
+        return {i: np.asarray(w.object_pose(i).position) for i in w.object_ids}
+
+    # 1. static views: masks and contacts (one fresh Perception per view: no motion across cuts)
+    for k in range(views):
+        pose = default_pose if k == 0 else random_view(rng, w, scene, default_pose)
+        w.apply(Action("v", "move_camera", pose=pose))
+        p = Perception(model, cfg)
+        p.set_queries(QuerySet(0, (Query("objects"),)))
+        f0, _ = w.render("head_cam")
+        p.process(f0)  # learn the ids first
+        _frame(w, p, scores, classes,
+               lambda p: [Query("contact", m) for m in _mug_ids(p)], "static", positions())
+
+    # 2. camera moves, the world is still: everything must read still and not moving down
+    p = Perception(model, cfg)
+    w.apply(Action("v", "move_camera", pose=default_pose))
+    p.set_queries(QuerySet(0, (Query("objects"),)))
+    p.process(w.render("head_cam")[0])
+    eye0 = np.asarray(default_pose.position)
+    target = eye0 + poses.to_matrix(default_pose)[:3, 2] * 1.2
+    for k in range(1, 6):
+        prev = positions()
+        w.step(steps)
+        eye = eye0 + np.array([0.0, 0.02 * k, 0.01 * k])  # 0.2 m/s sideways
+        w.apply(Action("v", "move_camera", pose=poses.look_at(eye, target)))
+        _frame(w, p, scores, classes,
+               lambda p: [Query("relative_movement", m, "") for m in _mug_ids(p)[:2]],
+               "camera_moves", prev)
+
+    # 3. a mug on the floor or table is carried towards the table / wall, then dropped
+    movable = [o for o in scene.objects if o.cls == "Mug"
+               and abs(o.pose.position[2]) < 0.8 and not w.held_object]
+    if not movable:
+        return
+    mug = movable[-1].id
+    if not w.apply(Action("pick", "pick", object_id=mug)).ok:
+        return
+    start = np.asarray(w.object_pose(mug).position)
+    lift = Pose(tuple(start + [0.0, 0.0, 0.35]), w.object_pose(mug).orientation)
+    w.apply(Action("carry", "carry", pose=lift, params=(("speed", 0.3),)))
+    while w.busy:
+        w.step(steps)
+    w.apply(Action("v", "look_at", object_id=mug))
+    p = Perception(model, cfg)
+    p.set_queries(QuerySet(0, (Query("objects"),)))
+    p.process(w.render("head_cam")[0])
+    for direction, kind in ((np.array([0.25, 0.0, 0.0]), "carry_x+"), (np.array([-0.25, 0.0, 0.0]), "carry_x-")):
+        here = np.asarray(w.object_pose(mug).position)
+        goal = Pose(tuple(here + direction), w.object_pose(mug).orientation)
+        if not w.apply(Action("carry", "carry", pose=goal, params=(("speed", 0.25),))).ok:
+            continue
+        while w.busy:
+            prev = positions()
+            w.step(steps)
+            _frame(w, p, scores, classes,
+                   lambda p: [Query("relative_movement", m, "") for m in _mug_ids(p)], kind, prev)
+    # drop it: released mid-air, it falls to the floor or table
+    w.apply(Action("release", "release"))
+    drop_steps = max(1, steps // 3)
+    for _ in range(6):
+        prev = positions()
+        w.step(drop_steps)
+        _frame(w, p, scores, classes,
+               lambda p: [Query("relative_movement", m, "floor") for m in _mug_ids(p)],
+               "drop", prev, drop_steps * w.timestep)
+
+
+def run(out_path: str, *, scenes: int = 3, views: int = 6, model_root: str = "var/models",
+        first_seed: int = HELD_OUT_FIRST_SEED, threads: int = 2, **config) -> dict:
+    import torch
+
+    torch.set_num_threads(threads)
+    model, manifest, skipped = load_latest(model_root)
+    cfg = PerceptionConfig(**config)
+    scores = _Scores(tuple(model.classes))
+    rng = np.random.default_rng(first_seed)
+    t0 = time.time()
+    for i in range(scenes):
+        _scene(first_seed + i, model, cfg, scores, views, rng)
+    result = {
+        "bench": "perception",
+        "model_version": manifest.version,
+        "model_classes": list(manifest.classes),
+        "model_val_iou": manifest.metrics.get("val_iou"),
+        "scenes": scenes,
+        "seeds": [first_seed + i for i in range(scenes)],
+        "resolution": list(manifest.input_size),
+        "threads": threads,
+        **scores.summary(),
+        "frames": len(scores.stages.get("total", [])),
+        "wall_s": round(time.time() - t0, 1),
+        "skipped_models": skipped,
+    }
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + f".tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, out)
+    return result
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(json.dumps(run(sys.argv[1] if len(sys.argv) > 1 else "perception.json"), indent=2))

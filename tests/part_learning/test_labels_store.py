@@ -1,0 +1,123 @@
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from hanging.schema import CameraIntrinsics
+from services.part_learning.labels import geodesic_part
+from services.part_learning.store import Exemplar, ExemplarStore
+
+K = CameraIntrinsics(80, 60, 100.0, 100.0, 40.0, 30.0)
+
+
+def _plane_with_step():
+    """A flat surface at 1 m with a second surface 20 cm behind on the right half."""
+    depth = np.full((60, 80), 1.0, np.float32)
+    depth[:, 40:] = 1.2
+    mask = np.ones((60, 80), bool)
+    return depth, mask
+
+
+def test_growth_is_bounded_by_geodesic_radius():
+    depth, mask = _plane_with_step()
+    contact = np.zeros_like(mask)
+    contact[30, 20] = True
+    part = geodesic_part(depth, K, mask, contact, radius_m=0.05)
+    ys, xs = np.nonzero(part)
+    # 0.05 m at 1 m depth and f=100 px is 5 px
+    assert part[30, 20] and part[30, 24] and not part[30, 27]
+    assert np.hypot(ys - 30, xs - 20).max() <= 5.5
+
+
+def test_growth_never_crosses_a_depth_discontinuity():
+    depth, mask = _plane_with_step()
+    contact = np.zeros_like(mask)
+    contact[30, 38] = True
+    part = geodesic_part(depth, K, mask, contact, radius_m=0.5)
+    assert part[:, :40].any() and not part[:, 40:].any()
+
+
+def test_growth_stays_inside_the_object():
+    depth, mask = _plane_with_step()
+    mask[:, 25:] = False
+    contact = np.zeros_like(mask)
+    contact[30, 20] = True
+    part = geodesic_part(depth, K, mask, contact, radius_m=1.0)
+    assert not part[:, 25:].any() and part[:, :25].all()
+
+
+def test_no_contact_gives_no_part():
+    depth, mask = _plane_with_step()
+    assert not geodesic_part(depth, K, mask, np.zeros_like(mask)).any()
+
+
+def _exemplar(seed=0, concept="MugSuppByHook"):
+    rng = np.random.default_rng(seed)
+    rgb = rng.integers(0, 255, (60, 80, 3), dtype=np.uint8)
+    mask = np.zeros((60, 80), bool)
+    mask[10:50, 10:50] = True
+    part = np.zeros_like(mask)
+    part[10:20, 10:20] = True
+    return Exemplar(concept, "mug_1", "hook_1", "support(mug_1,hook_1)", seed, seed / 15,
+                    rgb, np.ones((60, 80), np.float32), mask, part, part)
+
+
+def test_store_round_trip_dedup_and_reopen(tmp_path):
+    store = ExemplarStore(tmp_path)
+    first = store.add(_exemplar(0))
+    assert first is not None
+    assert store.add(_exemplar(0)) is None  # the same frame again: skipped
+    assert store.add(_exemplar(1)) is not None  # a different image
+    assert store.count("MugSuppByHook") == 2
+    items = store.list("MugSuppByHook")
+    data = store.load(items[0])
+    assert data["part_mask"].sum() == 100 and data["rgb"].shape == (60, 80, 3)
+    sums = store.checksums()
+    store.close()
+    again = ExemplarStore(tmp_path)
+    assert again.checksums() == sums and again.recovered == 0
+
+
+def test_corrupt_exemplar_is_detected(tmp_path):
+    store = ExemplarStore(tmp_path)
+    store.add(_exemplar(0))
+    item = store.list()[0]
+    item.path.write_bytes(item.path.read_bytes()[:-20])
+    with pytest.raises(OSError, match="corrupt"):
+        store.load(item)
+
+
+def test_writer_killed_mid_write_leaves_no_visible_half_exemplar(tmp_path):
+    """SIGKILL a writer process while it is adding exemplars in a loop, then reopen."""
+    script = textwrap.dedent(f"""
+        import sys, numpy as np
+        sys.path.insert(0, {str(tmp_path)!r})
+        from services.part_learning.store import Exemplar, ExemplarStore
+        s = ExemplarStore({str(tmp_path / 'store')!r}, dedup_bits=-1)
+        rng = np.random.default_rng(0)
+        mask = np.ones((240, 320), bool)
+        i = 0
+        print("ready", flush=True)
+        while True:
+            rgb = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+            s.add(Exemplar("C", "o", "h", "s", i, 0.0, rgb, rng.random((240, 320), dtype=np.float32),
+                           mask, mask, mask))
+            i += 1
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    import time
+    time.sleep(1.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    store = ExemplarStore(tmp_path / "store")
+    items = store.list()
+    assert items, "the writer stored nothing before it was killed"
+    for item in items:  # every visible exemplar is complete and matches its checksum
+        assert store.load(item)["rgb"].shape == (240, 320, 3)
+    leftovers = [p for p in (tmp_path / "store" / "exemplars").rglob("*") if p.name.endswith(".tmp")]
+    assert not leftovers
