@@ -1,5 +1,3 @@
-import time
-
 import pytest
 
 from hanging.bus import open_session
@@ -26,12 +24,3 @@ def peer_factory(router_endpoint):
     yield make
     for s in sessions:
         s.close()
-
-
-def wait_until(predicate, timeout: float = 5.0, period: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(period)
-    return predicate()

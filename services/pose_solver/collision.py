@@ -1,8 +1,8 @@
 """Collision geometry for the pose solver: a voxel grid (broad phase) and python-fcl boxes.
 
-Every voxel of a cloud becomes an axis-aligned box (in the cloud's own frame); obstacle boxes
-are grown by the clearance, so "no overlap" means the moved object stays ``clearance_m`` away
-from every seen obstacle surface.
+Every voxel of a cloud becomes an axis-aligned box (in the cloud's own frame) of edge
+``BOX_FRACTION * voxel``; obstacle boxes are grown by the clearance, so "no overlap" means the
+moved object stays ``clearance_m`` away from every seen obstacle surface sample.
 """
 
 from __future__ import annotations
@@ -36,16 +36,22 @@ def box_model(centres: np.ndarray, size: float) -> fcl.BVHModel:
     return model
 
 
+BOX_FRACTION = 0.6  # fcl box edge per voxel
+
+
 class FclChecker:
     """Exact overlap check of a moved object (voxel boxes) against static obstacle boxes."""
 
     def __init__(self, object_rel: np.ndarray, obstacle_points: np.ndarray, voxel_m: float,
                  clearance_m: float) -> None:
-        self._object = fcl.CollisionObject(box_model(object_rel, voxel_m))
-        self._env = fcl.CollisionObject(box_model(obstacle_points, voxel_m + 2 * clearance_m))
+        # Boxes are smaller than a voxel: a point is a sample *on* a surface, and a full voxel box
+        # would thicken every surface by half a voxel on each side, closing handle holes.
+        edge = BOX_FRACTION * voxel_m
+        self._object = fcl.CollisionObject(box_model(object_rel, edge))
+        self._env = fcl.CollisionObject(box_model(obstacle_points, edge + 2 * clearance_m))
         self._object_rel = object_rel
         self._env_tree = cKDTree(obstacle_points)
-        self._gap = voxel_m + clearance_m  # centre distance at which two boxes touch (face on)
+        self._gap = edge + clearance_m  # centre distance at which two boxes touch (face on)
         self.queries = 0
 
     def clearance(self, rotation: np.ndarray, translation: np.ndarray) -> float:
@@ -79,9 +85,9 @@ class VoxelGrid:
         self.shape = idx.max(0) + 1 + pad
         occupied = np.zeros(tuple(self.shape), dtype=bool)
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        # Grow by one cell (26 neighbours): two points in neighbouring cells can be closer than a voxel,
+        # Grow by one cell (6 neighbours): two points in neighbouring cells can be closer than a voxel,
         # which the exact fcl check would call an overlap; the broad phase must not let them by.
-        occupied = binary_dilation(occupied, generate_binary_structure(3, 3))
+        occupied = binary_dilation(occupied, generate_binary_structure(3, 1))
         self.flat = occupied.ravel()
         self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.int64)
 

@@ -15,7 +15,7 @@ class PoseSolverConfig:
     revolve_unseen: bool = True  # complete the object's hidden side by its symmetry axis
     # Constraints.
     contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
-    clearance_m: float = 0.0015  # fcl: object boxes may come no closer than this to obstacles
+    clearance_m: float = 0.001  # fcl: object boxes may come no closer than this to obstacles
     gap_voxels: int = 1  # free voxels left between the resting point and the supporter's top
     # Search.
     yaw_step_deg: float = 15.0

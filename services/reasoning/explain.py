@@ -86,6 +86,37 @@ class Explainer:
                        if line.strip().rstrip(".") == str(atom))
         return Explanation(str(atom), True, because, inputs)
 
+    def explain_tree(self, facts: str, text: str, depth: int = 3) -> str:
+        """The explanation and, recursively to ``depth``, those of its premises."""
+        atom = str(atom_from_text(text))
+        model = self.program.solve(facts, shown_only=False)
+        if atom not in {str(a) for a in model}:
+            return f"{atom}: not believed"
+        by_head: dict[str, list[Justification]] = {}
+        for j in self._justifications(model):
+            by_head.setdefault(j.atom, []).append(j)
+        lines: list[str] = []
+
+        def walk(a: str, level: int, seen: frozenset[str]) -> None:
+            pad = "  " * level
+            justs = by_head.get(a, [])
+            if not justs:
+                lines.append(f"{pad}{a}  [input]")
+                return
+            lines.append(f"{pad}{a}")
+            for j in justs[:1] if level else justs:  # first derivation below the top
+                lines.append(f"{pad}  <- {j.rule.file}:{j.rule.line} {j.rule.comment[:80]}")
+                if level + 1 >= depth:
+                    continue
+                for b in j.body:
+                    if b.startswith("not ") or b in seen:
+                        lines.append(f"{pad}    {b}")
+                    else:
+                        walk(b, level + 2, seen | {b})
+
+        walk(atom, 0, frozenset({atom}))
+        return "\n".join(lines)
+
     def _justifications(self, model: list[clingo.Symbol]) -> list[Justification]:
         ctl = clingo.Control(["--warn=none"])
         ctl.add("base", [], "".join(f"{a}.\n" for a in model) + self._just_text)

@@ -23,3 +23,14 @@ def loopback_router(endpoint: str) -> BusConfig:
 
 def loopback_peer(endpoint: str, robot: str = "sim_0") -> BusConfig:
     return BusConfig(mode="peer", connect=(endpoint,), listen=("tcp/127.0.0.1:0",), robot=robot)
+
+
+def wait_until(predicate, timeout: float = 5.0, period: float = 0.02) -> bool:
+    """Poll ``predicate`` until it is true or ``timeout`` seconds have passed."""
+    import time
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period)
+    return bool(predicate())

@@ -11,7 +11,7 @@ from hanging import codec, keys
 from hanging.bus import RequestError, Runtime
 from hanging.schema import Action, ActionResult, Frame, ServiceStatus, Triple, TripleBatch
 
-from ..conftest import wait_until
+from hanging.testing import wait_until
 from .examples import FRAME, TRIPLE
 
 pytestmark = pytest.mark.bus

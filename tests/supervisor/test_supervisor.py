@@ -14,7 +14,7 @@ from hanging.bus import open_session
 from hanging.testing import free_port, loopback_peer
 from services.supervisor.core import ChildState, GraphError, RestartPolicy, load_graph
 
-from ..conftest import wait_until
+from hanging.testing import wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = Path(__file__).with_name("tiny_service.py")

@@ -1,0 +1,49 @@
+"""Simulation bus adapter: frames out at a fixed rate (latest-only), actions in (queryable)."""
+
+from __future__ import annotations
+
+from hanging import keys
+from hanging.bus import Runtime
+from hanging.schema import Action, ActionResult
+
+from .config import SimConfig
+from .core import SimWorld
+from .scene import load_scene, random_scene
+
+
+def build_scene(spec: str):
+    if spec.startswith("random:"):
+        return random_scene(int(spec.split(":", 1)[1]))
+    return load_scene(spec)
+
+
+class SimNode:
+    def __init__(self, rt: Runtime, cfg: SimConfig, world: SimWorld | None = None):
+        self.rt, self.cfg = rt, cfg
+        self.world = world or SimWorld(build_scene(cfg.scene), render=True, timestep=cfg.timestep)
+        self.steps_per_frame = max(1, round(1.0 / (cfg.rate_hz * cfg.timestep)))
+        # Frames: DROP under congestion - a slow reader gets the newest, never a queue.
+        self.frames = rt.publisher(keys.frames(rt.robot, cfg.camera), drop_when_congested=True)
+        self.gt = (rt.publisher(keys.ground_truth(rt.robot, cfg.camera), drop_when_congested=True)
+                   if cfg.publish_ground_truth else None)
+        rt.queryable(keys.sim_action(rt.robot), Action, self.on_action)
+        if cfg.clock == "realtime":
+            rt.every(1.0 / cfg.rate_hz, self.tick, name="physics+render")
+        self.publish_frame()
+
+    def tick(self) -> None:
+        self.world.step(self.steps_per_frame)
+        self.publish_frame()
+
+    def publish_frame(self) -> None:
+        frame, gt = self.world.render(self.cfg.camera)
+        self.frames.put(frame)
+        if self.gt is not None:
+            self.gt.put(gt)
+        self.rt.counters.extra["sim_time_s"] = round(self.world.time, 3)
+
+    def on_action(self, action: Action, _env) -> ActionResult:
+        result = self.world.apply(action)
+        if action.kind == "step" and result.ok and self.cfg.clock == "lockstep":
+            self.publish_frame()  # lock-step: a frame after every step request
+        return result

@@ -1,0 +1,275 @@
+"""The Reasoner core: scripted perception sequences, persistence, conflicts, concepts, errors."""
+
+import pytest
+
+from hanging.schema import ActionResult, Goal, PoseCandidate, Pose, Query, SolveReply, \
+    SolveRequest, Triple, TripleBatch
+from services.reasoning.core import Reasoner, UnknownClassError, UnknownObjectError, \
+    UnknownPredicateError
+from services.reasoning.goals import UnknownGoalError
+
+OBJECTS = {"mug_1": "mug", "hook_1": "hook", "gripper_1": "gripper"}
+
+
+def T(text: str) -> Triple:
+    """'contacts a b' / '-contacts a b' / 'moves_down a' as a Triple."""
+    words = text.split()
+    neg = words[0].startswith("-")
+    return Triple(words[0].lstrip("-"), words[1], words[2] if len(words) > 2 else "", neg)
+
+
+def batch(*texts: str, iteration: int = 0) -> TripleBatch:
+    return TripleBatch(frame_id=iteration, stamp=0.0, iteration=iteration,
+                       triples=tuple(T(t) for t in texts))
+
+
+@pytest.fixture
+def reasoner():
+    r = Reasoner()
+    r.register_objects(OBJECTS)
+    return r
+
+
+def schemas(out) -> dict[str, tuple[str, int]]:
+    return {s.situation_id: (s.schema, s.since_iteration) for s in out.belief.situations}
+
+
+def queries(out) -> set[tuple[str, str, str]]:
+    return {(q.predicate, q.subject, q.object) for q in out.queries.queries}
+
+
+SUPPORT_QUERIES = {("relative_movement", "mug_1", "floor"), ("contact", "mug_1", "")}
+
+
+def test_lift_carry_rehang_sequence(reasoner):
+    r = reasoner
+    # 1. hanging on the hook
+    out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), now=0.1)
+    s = schemas(out)
+    assert s["support(mug_1,hook_1)"] == ("Support", 1)
+    assert "movement(mug_1)" not in s
+    assert SUPPORT_QUERIES <= queries(out)
+    assert [c.concept for c in out.concepts] == ["MugSuppByHook"]
+
+    # 2. the gripper closes on the mug; two contacts, so no new supporter is diagnosed and
+    # the old Support persists
+    out = r.step(batch("contacts mug_1 hook_1", "contacts mug_1 gripper_1",
+                       "stillness mug_1 floor"), now=0.2)
+    s = schemas(out)
+    assert s["support(mug_1,hook_1)"] == ("Support", 1)
+    assert "support(mug_1,gripper_1)" not in s
+    assert out.concepts == ()  # the concept exists already
+
+    # 3. lifted off the hook: Support by the hook fails, Support by the gripper and
+    # Transportation hold
+    out = r.step(batch("-contacts mug_1 hook_1", "contacts mug_1 gripper_1",
+                       "departs mug_1 floor", "-moves_down mug_1"), now=0.3)
+    s = schemas(out)
+    assert "support(mug_1,hook_1)" not in s
+    assert "fails(support(mug_1,hook_1),no_contact)" in out.belief.facts
+    assert s["support(mug_1,gripper_1)"] == ("Support", 3)
+    assert s["transportation(mug_1,gripper_1)"] == ("Transportation", 3)
+    assert s["contact(gripper_1,mug_1)"] == ("Contact", 2)  # same id since it began
+    assert SUPPORT_QUERIES <= queries(out)
+
+    # 4. carried: nothing new said about contact; beliefs persist with their ids
+    out = r.step(batch("departs mug_1 floor", "-moves_down mug_1"), now=0.4)
+    s = schemas(out)
+    assert s["transportation(mug_1,gripper_1)"] == ("Transportation", 3)
+    assert s["contact(gripper_1,mug_1)"] == ("Contact", 2)
+
+    # 5. on the hook again, still held: movement ends, so Transportation ends
+    out = r.step(batch("contacts mug_1 hook_1", "contacts mug_1 gripper_1",
+                       "stillness mug_1 floor"), now=0.5)
+    s = schemas(out)
+    assert "transportation(mug_1,gripper_1)" not in s
+    assert "movement(mug_1)" not in s
+    assert "support(mug_1,gripper_1)" in s
+
+    # 6. released: Support by the hook again, a new situation with the stable id
+    out = r.step(batch("-contacts mug_1 gripper_1", "contacts mug_1 hook_1",
+                       "stillness mug_1 floor"), now=0.6)
+    s = schemas(out)
+    assert s["support(mug_1,hook_1)"] == ("Support", 6)
+    assert "support(mug_1,gripper_1)" not in s
+    assert "contact(gripper_1,mug_1)" not in s
+    assert SUPPORT_QUERIES <= queries(out)
+    assert out.belief.iteration == 6 and out.belief.stamp == 0.6
+
+
+def test_falling_mug_ends_support_by_failed_expectation(reasoner):
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    out = reasoner.step(batch("moves_down mug_1"), 0.1)
+    assert "support(mug_1,hook_1)" not in schemas(out)
+    assert "fails(support(mug_1,hook_1),moves_down)" in out.belief.facts
+    assert "movement(mug_1)" in schemas(out)
+    # no support believed any more: no support queries
+    assert not SUPPORT_QUERIES & queries(out)
+
+
+def test_believed_contact_is_rechecked_until_contradicted(reasoner):
+    out = reasoner.step(batch("contacts hook_1 gripper_1"), 0.0)
+    assert ("contact", "gripper_1", "hook_1") in queries(out)
+    out = reasoner.step(batch(), 0.1)
+    assert "contact(gripper_1,hook_1)" in schemas(out)
+    out = reasoner.step(batch("-contacts gripper_1 hook_1"), 0.2)
+    assert "contact(gripper_1,hook_1)" not in schemas(out)
+
+
+def test_conflicting_contact_keeps_the_previous_belief(reasoner):
+    # Priority P1: contacts and -contacts of one pair in one frame cancel; persistence decides.
+    reasoner.step(batch("contacts mug_1 hook_1"), 0.0)
+    out = reasoner.step(batch("contacts mug_1 hook_1", "-contacts hook_1 mug_1"), 0.1)
+    assert "contact(hook_1,mug_1)" in schemas(out)
+    assert out.conflicts == ("contact hook_1 mug_1",)
+
+
+def test_conflicting_contact_without_previous_belief_is_not_believed(reasoner):
+    out = reasoner.step(batch("contacts mug_1 hook_1", "-contacts mug_1 hook_1",
+                              "stillness mug_1 floor"), 0.0)
+    assert "contact(hook_1,mug_1)" not in schemas(out)
+    assert "support(mug_1,hook_1)" not in schemas(out)
+    assert out.conflicts == ("contact hook_1 mug_1",)
+
+
+def test_conflicting_vertical_movement_cancels(reasoner):
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    out = reasoner.step(batch("moves_down mug_1", "-moves_down mug_1"), 0.1)
+    assert "support(mug_1,hook_1)" in schemas(out)  # neither is used; support persists
+    assert "moves_down mug_1" in out.conflicts
+
+
+def test_second_concept_pairs(reasoner):
+    reasoner.register_objects({"pan_1": "pan", "peg_1": "peg", "mug_2": "mug"})
+    out = reasoner.step(batch("contacts pan_1 hook_1", "-moves_down pan_1",
+                              "contacts mug_2 peg_1", "stillness mug_2 floor"), 0.0)
+    names = sorted(c.concept for c in out.concepts)
+    assert names == ["MugSuppByPeg", "PanSuppByHook"]
+    ev = {c.concept: c for c in out.concepts}["PanSuppByHook"]
+    assert (ev.supportee_class, ev.supporter_class) == ("Pan", "Hook")
+    assert "isPartOf some (Pan" in ev.definition and "above some Hook" in ev.definition
+    assert 'isa(region(pan_1,hook_1),"PanSuppByHook")' in out.belief.facts
+    assert 'isa(region(mug_2,peg_1),"MugSuppByPeg")' in out.belief.facts
+
+
+def test_new_concept_becomes_a_class_perception_may_report(reasoner):
+    with pytest.raises(UnknownClassError, match="mug_supp_by_hook"):
+        reasoner.register_objects({"mug_supp_by_hook_1": "mug_supp_by_hook"})
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    reasoner.register_objects({"mug_supp_by_hook_1": "mug_supp_by_hook"})
+    assert reasoner.objects["mug_supp_by_hook_1"] == "MugSuppByHook"
+
+
+def test_unknown_predicate_is_named(reasoner):
+    with pytest.raises(UnknownPredicateError, match="'touches'"):
+        reasoner.step(batch("touches mug_1 hook_1"), 0.0)
+    with pytest.raises(UnknownPredicateError, match="-approaches"):
+        reasoner.step(batch("-approaches mug_1 hook_1"), 0.0)
+
+
+def test_unknown_class_and_ids_are_named(reasoner):
+    with pytest.raises(UnknownClassError, match="'teapot'"):
+        reasoner.register_objects({"teapot_1": "teapot"})
+    with pytest.raises(UnknownObjectError, match="'Mug-1'"):
+        reasoner.register_objects({"Mug-1": "mug"})
+    with pytest.raises(UnknownObjectError, match="'kettle'"):
+        reasoner.step(batch("contacts kettle_2 hook_1"), 0.0)
+    assert issubclass(UnknownPredicateError, ValueError)
+
+
+def test_unregistered_ids_take_their_class_from_the_prefix():
+    r = Reasoner()
+    out = r.step(batch("contacts mug_7 hook_3", "stillness mug_7 floor"), 0.0)
+    assert "support(mug_7,hook_3)" in schemas(out)
+
+
+def test_check_support_goal(reasoner):
+    reasoner.add_goal(Goal("g1", "check_support", ("mug_1", "hook_1")))
+    out = reasoner.step(batch(), 0.0)
+    assert {("contact", "mug_1", "hook_1"), ("relative_movement", "mug_1", "floor")} <= \
+        queries(out)
+    assert out.goals[0].state == "active"
+    out = reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.1)
+    assert out.goals[0].state == "succeeded"
+
+    reasoner.add_goal(Goal("g2", "check_support", ("mug_1", "gripper_1")))
+    out = reasoner.step(batch("-contacts mug_1 gripper_1"), 0.2)
+    assert {g.goal_id: g.state for g in out.goals}["g2"] == "failed"
+
+
+def test_learn_support_goal_succeeds_with_the_concept(reasoner):
+    reasoner.add_goal(Goal("g1", "learn_support", ("mug_1", "hook_1")))
+    out = reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    assert out.goals[0].state == "succeeded"
+    assert "MugSuppByHook" in out.goals[0].detail
+
+
+def test_hang_goal_state_machine(reasoner):
+    r = reasoner
+    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    out = r.step(batch("contacts mug_1 gripper_1", "-moves_down mug_1"), 0.0)
+    (look,) = out.decisions
+    assert (look.kind, look.object_id) == ("look_at", "hook_1")
+    assert r.step(batch(), 0.1).decisions == ()  # waits for the action result
+    r.on_action_result(ActionResult(look.action_id, True))
+    (solve,) = r.step(batch(), 0.2).decisions
+    assert isinstance(solve, SolveRequest)
+    assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \
+        ("hang", "mug_1", "hook_1", "whole")  # no MugSuppByHook concept yet
+    good, bad = Pose((0.1, 0, 0.7)), Pose((0.5, 0, 0.7))
+    r.on_solve_reply(SolveReply(solve.request_id, True,
+                                (PoseCandidate(bad, 0.9), PoseCandidate(good, 0.8))))
+    (place,) = r.step(batch(), 0.3).decisions
+    assert (place.kind, place.pose) == ("place", bad)
+    r.on_action_result(ActionResult(place.action_id, True))
+    # the first placement falls: the expectation fails, the next candidate is placed
+    out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), 0.4)
+    assert out.goals[0].state == "active"
+    (place2,) = r.step(batch(), 0.5).decisions
+    assert place2.pose == good
+    r.on_action_result(ActionResult(place2.action_id, True))
+    out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.6)
+    assert out.goals[0].state == "succeeded"
+    assert out.goals[0].detail == "Support(mug_1, hook_1) holds"
+
+
+def test_hang_uses_the_functional_part_once_learned(reasoner):
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = reasoner.step(batch(), 0.1).decisions
+    reasoner.on_action_result(ActionResult(look.action_id, True))
+    (solve,) = reasoner.step(batch(), 0.2).decisions
+    assert solve.mode == "part"
+    reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="overlap"))
+    out = reasoner.step(batch(), 0.3)
+    assert out.goals[0].state == "failed" and "overlap" in out.goals[0].detail
+
+
+def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
+    reasoner.register_objects({"table_1": "table"})
+    reasoner.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
+    (look,) = reasoner.step(batch(), 0.0).decisions
+    reasoner.on_action_result(ActionResult(look.action_id, True))
+    (solve,) = reasoner.step(batch(), 0.1).decisions
+    assert (solve.goal, solve.supporter_id) == ("set_down", "table_1")
+    reasoner.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
+    (place,) = reasoner.step(batch(), 0.2).decisions
+    reasoner.on_action_result(ActionResult(place.action_id, True))
+    out = reasoner.step(batch("-contacts mug_1 hook_1", "contacts mug_1 table_1",
+                              "stillness mug_1 floor"), 0.3)
+    assert out.goals[0].state == "succeeded"
+
+
+def test_bad_goals_are_rejected(reasoner):
+    with pytest.raises(UnknownGoalError, match="'fly'"):
+        reasoner.add_goal(Goal("x", "fly", ("mug_1",)))
+    with pytest.raises(UnknownGoalError, match="2 argument"):
+        reasoner.add_goal(Goal("x", "hang", ("mug_1",)))
+    with pytest.raises(UnknownObjectError):
+        reasoner.add_goal(Goal("x", "hang", ("mug_1", "cloud_1")))
+
+
+def test_objects_query_is_always_asked(reasoner):
+    out = reasoner.step(batch(), 0.0)
+    assert Query("objects", "") in out.queries.queries
+    assert out.queries.iteration == 1
