@@ -37,6 +37,14 @@ CREATE TABLE IF NOT EXISTS exemplars (
     part_pixels INTEGER NOT NULL
 );
 CREATE INDEX IF NOT EXISTS by_concept ON exemplars(concept);
+CREATE TABLE IF NOT EXISTS concepts (
+    concept TEXT PRIMARY KEY,
+    supportee_class TEXT NOT NULL,
+    supporter_class TEXT NOT NULL,
+    definition TEXT NOT NULL,
+    ontology_path TEXT NOT NULL,
+    created REAL NOT NULL
+);
 """
 
 
@@ -124,6 +132,17 @@ class ExemplarStore:
             (ex.concept, ex.object_id, ex.supporter_id, ex.situation_id, ex.frame_id, ex.stamp,
              time.time(), name, digest, phash.tobytes(), int(ex.part_mask.sum())))
         return int(cur.lastrowid)
+
+    def save_concept(self, concept: str, supportee_class: str, supporter_class: str,
+                     definition: str, ontology_path: str) -> None:
+        """Remember a concept, so a restarted service resumes without waiting to be told."""
+        self.db.execute(
+            "INSERT OR REPLACE INTO concepts VALUES (?,?,?,?,?,?)",
+            (concept, supportee_class, supporter_class, definition, ontology_path, time.time()))
+
+    def known_concepts(self) -> list[tuple[str, str, str, str, str]]:
+        return list(self.db.execute("SELECT concept, supportee_class, supporter_class, "
+                                    "definition, ontology_path FROM concepts ORDER BY created"))
 
     # --- reading ----------------------------------------------------------------------------
     def count(self, concept: str | None = None) -> int:

@@ -172,7 +172,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
         pose = default_pose if k == 0 else random_view(rng, w, scene, default_pose)
         w.apply(Action("v", "move_camera", pose=pose))
         p = Perception(model, cfg)
-        p.set_queries(QuerySet(0, (Query("objects"),)))
+        p.set_queries(QuerySet(0, (Query("objects", ""),)))
         f0, _ = w.render("head_cam")
         p.process(f0)  # learn the ids first
         _frame(w, p, scores, classes,
@@ -181,7 +181,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
     # 2. camera moves, the world is still: everything must read still and not moving down
     p = Perception(model, cfg)
     w.apply(Action("v", "move_camera", pose=default_pose))
-    p.set_queries(QuerySet(0, (Query("objects"),)))
+    p.set_queries(QuerySet(0, (Query("objects", ""),)))
     p.process(w.render("head_cam")[0])
     eye0 = np.asarray(default_pose.position)
     target = eye0 + poses.to_matrix(default_pose)[:3, 2] * 1.2
@@ -209,7 +209,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
         w.step(steps)
     w.apply(Action("v", "look_at", object_id=mug))
     p = Perception(model, cfg)
-    p.set_queries(QuerySet(0, (Query("objects"),)))
+    p.set_queries(QuerySet(0, (Query("objects", ""),)))
     p.process(w.render("head_cam")[0])
     for direction, kind in ((np.array([0.25, 0.0, 0.0]), "carry_x+"), (np.array([-0.25, 0.0, 0.0]), "carry_x-")):
         here = np.asarray(w.object_pose(mug).position)

@@ -22,6 +22,9 @@ from .model_store import Manifest, save_model
 from .segmentation import SegModel, UNet, to_input
 
 
+IGNORE = 255  # label value for pixels whose class is unknown: no loss there
+
+
 @dataclass(frozen=True, slots=True)
 class TrainConfig:
     model_root: str = "var/models"
@@ -71,7 +74,9 @@ def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: l
 
 
 def class_weights(ds: Dataset) -> torch.Tensor:
-    counts = np.bincount(ds.labels.ravel(), minlength=len(ds.classes)).astype(np.float64)
+    flat = ds.labels.ravel()
+    flat = flat[flat != IGNORE]  # pixels whose class is unknown carry no weight
+    counts = np.bincount(flat, minlength=len(ds.classes)).astype(np.float64)
     freq = counts / counts.sum()
     w = np.where(counts > 0, 1.0 / np.sqrt(np.maximum(freq, 1e-6)), 0.0)
     w = w / w[counts > 0].mean()
@@ -92,12 +97,12 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     losses = []
     for step in range(cfg.steps):
         x, y = _batch(ds, rng, cfg, focus_idx)
-        loss = F.cross_entropy(net(x), y, weight=weights)
+        loss = F.cross_entropy(net(x), y, weight=weights, ignore_index=IGNORE)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         sched.step()
-        losses.append(float(loss))
+        losses.append(loss.item())
         if on_step is not None:
             on_step(step + 1, losses[-1])
     net.eval()

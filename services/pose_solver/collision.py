@@ -1,34 +1,28 @@
 """Collision geometry for the pose solver: a voxel grid (broad phase) and python-fcl boxes.
 
-Every voxel of a cloud becomes an axis-aligned box (in the cloud's own frame) of edge
-``BOX_FRACTION * voxel``; obstacle boxes are grown by the clearance, so "no overlap" means the
-moved object stays ``clearance_m`` away from every seen obstacle surface sample.
+Every point of a (voxelised) cloud becomes a small icosahedron of radius half a voxel, in the
+cloud's own frame; obstacle blobs are grown by the clearance, so "no overlap" means the moved
+object's surface samples stay a voxel plus ``clearance_m`` away from every seen obstacle sample.
 """
 
 from __future__ import annotations
 
 import fcl
+import trimesh
 import numpy as np
 from scipy.ndimage import binary_dilation, generate_binary_structure
 from scipy.spatial import cKDTree
 
-_CUBE_CORNERS = np.array(
-    [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float64
-)
-_CUBE_FACES = np.array(
-    [
-        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
-    ],
-    dtype=np.int64,
-)
+_ICO = trimesh.creation.icosahedron()  # unit circumradius, 20 faces: a near-isotropic blob
+_ICO_VERTS = np.array(_ICO.vertices, dtype=np.float64)
+_ICO_FACES = np.array(_ICO.faces, dtype=np.int64)
 
 
-def box_model(centres: np.ndarray, size: float) -> fcl.BVHModel:
-    """One fcl BVH mesh made of a cube of edge ``size`` around every centre."""
+def blob_model(centres: np.ndarray, radius: float) -> fcl.BVHModel:
+    """One fcl BVH mesh made of an icosahedron of circumradius ``radius`` around every centre."""
     n = len(centres)
-    verts = (centres[:, None, :] + _CUBE_CORNERS[None] * size).reshape(-1, 3)
-    faces = (_CUBE_FACES[None] + 8 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    verts = (centres[:, None, :] + _ICO_VERTS[None] * radius).reshape(-1, 3)
+    faces = (_ICO_FACES[None] + len(_ICO_VERTS) * np.arange(n)[:, None, None]).reshape(-1, 3)
     model = fcl.BVHModel()
     model.beginModel(len(verts), len(faces))
     model.addSubModel(verts, faces)
@@ -36,30 +30,28 @@ def box_model(centres: np.ndarray, size: float) -> fcl.BVHModel:
     return model
 
 
-BOX_FRACTION = 0.6  # fcl box edge per voxel
-
-
 class FclChecker:
     """Exact overlap check of a moved object (voxel boxes) against static obstacle boxes."""
 
     def __init__(self, object_rel: np.ndarray, obstacle_points: np.ndarray, voxel_m: float,
                  clearance_m: float) -> None:
-        # Boxes are smaller than a voxel: a point is a sample *on* a surface, and a full voxel box
-        # would thicken every surface by half a voxel on each side, closing handle holes.
-        edge = BOX_FRACTION * voxel_m
-        self._object = fcl.CollisionObject(box_model(object_rel, edge))
-        self._env = fcl.CollisionObject(box_model(obstacle_points, edge + 2 * clearance_m))
+        # Each point is a sample on a surface spaced about a voxel from its neighbours; a blob of
+        # radius half a voxel closes the gaps between samples without thickening the surface
+        # more than needed (full voxel boxes closed handle holes: their corners reach 0.87 vox).
+        radius = 0.5 * voxel_m
+        self._object = fcl.CollisionObject(blob_model(object_rel, radius))
+        self._env = fcl.CollisionObject(blob_model(obstacle_points, radius + clearance_m))
         self._object_rel = object_rel
         self._env_tree = cKDTree(obstacle_points)
-        self._gap = edge + clearance_m  # centre distance at which two boxes touch (face on)
+        self._gap = 2 * radius + clearance_m  # centre distance at which two boxes touch (face on)
         self.queries = 0
 
     def clearance(self, rotation: np.ndarray, translation: np.ndarray) -> float:
         """Free distance between object and obstacles in metres; < 0 when fcl finds overlap.
 
-        The overlap decision is fcl's (box meshes); the reported margin is the nearest
+        The overlap decision is fcl's (blob meshes); the reported margin is the nearest
         voxel-centre distance minus one voxel and the clearance (fcl's own BVH distance query
-        takes ~100 ms on these box soups, too slow for a search).
+        takes ~100 ms on these blob soups, too slow for a search).
         """
         self.queries += 1
         self._object.setTransform(fcl.Transform(rotation, translation))

@@ -8,14 +8,14 @@ from dataclasses import dataclass
 @dataclass(frozen=True, slots=True)
 class PoseSolverConfig:
     # Geometry from perception.
-    voxel_m: float = 0.004  # resolution of every cloud and of the collision grid
+    voxel_m: float = 0.003  # resolution of every cloud and of the collision grid
     workspace_margin_m: float = 0.30  # obstacles further than this from the supporter are dropped
     min_points: int = 20  # a cloud with fewer points counts as "not in view"
     part_class: str = "MugSuppByHook"  # ObjectMask.class_name of the functional part
     revolve_unseen: bool = True  # complete the object's hidden side by its symmetry axis
     # Constraints.
     contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
-    clearance_m: float = 0.001  # fcl: object boxes may come no closer than this to obstacles
+    clearance_m: float = 0.0005  # fcl: object boxes may come no closer than this to obstacles
     gap_voxels: int = 1  # free voxels left between the resting point and the supporter's top
     # Search.
     yaw_step_deg: float = 15.0

@@ -8,7 +8,7 @@ Constraints, from the naive theory of support (margins in metres, > 0 means met)
   part has material above the supporter (resting on it) and below it in the same column, the
   object surrounds the supporter in the cross-section there, and the supporter sticks out past
   the part on both sides along its own axis (a hook through a handle, not a handle on a tip);
-* ``no_overlap``: the whole moved object, as voxel boxes, does not overlap the supporter or any
+* ``no_overlap``: the whole moved object, as voxel-sized blobs, does not overlap the supporter or any
   obstacle (python-fcl), with ``clearance_m`` to spare.
 
 Mode ``part``: G is the functional part (e.g. the perceived MugSuppByHook region). Mode
@@ -146,8 +146,7 @@ class _Search:
         self.extent = extent
         self.grid = VoxelGrid(self.env, self.vox, pad_m=extent + 0.02)
         self.sup_tree = cKDTree(sup)
-        self.fcl = FclChecker(np.unique(np.rint((obj - self.pivot) / self.vox), axis=0) * self.vox,
-                              self.env, self.vox, cfg.clearance_m)
+        self.fcl = FclChecker(obj - self.pivot, self.env, self.vox, cfg.clearance_m)
         self.evaluated = 0
 
     # ---------------------------------------------------------------- orientations

@@ -98,7 +98,7 @@ class Explainer:
         lines: list[str] = []
 
         def walk(a: str, level: int, seen: frozenset[str]) -> None:
-            pad = "  " * level
+            pad = "    " * level
             justs = by_head.get(a, [])
             if not justs:
                 lines.append(f"{pad}{a}  [input]")
@@ -106,13 +106,11 @@ class Explainer:
             lines.append(f"{pad}{a}")
             for j in justs[:1] if level else justs:  # first derivation below the top
                 lines.append(f"{pad}  <- {j.rule.file}:{j.rule.line} {j.rule.comment[:80]}")
-                if level + 1 >= depth:
-                    continue
                 for b in j.body:
-                    if b.startswith("not ") or b in seen:
+                    if b.startswith("not ") or b in seen or level + 1 >= depth:
                         lines.append(f"{pad}    {b}")
                     else:
-                        walk(b, level + 2, seen | {b})
+                        walk(b, level + 1, seen | {b})
 
         walk(atom, 0, frozenset({atom}))
         return "\n".join(lines)

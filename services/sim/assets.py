@@ -451,9 +451,11 @@ def external(
     else:
         raise AssetError(f"collision must be one of {COLLISION_MODES}, got {collision!r}")
     good = []
-    for p in pieces:
-        if len(p) >= 4 and _hull(p).volume > 1e-10:
-            good.append(np.asarray(_hull(p).vertices))
+    with np.errstate(invalid="ignore", divide="ignore"):  # flat parts (plates of zero volume)
+        for p in pieces:
+            hull = _hull(p) if len(p) >= 4 else None
+            if hull is not None and hull.volume > 1e-10:
+                good.append(np.asarray(hull.vertices))
     if not good and triangle_mesh is None:
         raise AssetError(f"{src.name}: {collision} produced no usable convex piece")
     verts, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)

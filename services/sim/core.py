@@ -186,6 +186,10 @@ class SimWorld:
         if isinstance(body, sapien.physx.PhysxRigidDynamicComponent):
             if not body.mass > 0:
                 raise BuildError(f"{spec.id}: computed mass {body.mass} is not positive")
+            if spec.mass is not None:  # PhysX's cooked hulls differ a little from ours: rescale
+                scale = spec.mass / body.mass
+                body.set_mass(spec.mass)
+                body.set_inertia(np.asarray(body.inertia) * scale)
             body.set_max_depenetration_velocity(self.max_depenetration_velocity)
             body.set_solver_position_iterations(self.solver_position_iterations)
             body.set_solver_velocity_iterations(2)

@@ -68,7 +68,7 @@ def test_tiny_training_run_saves_a_loadable_model_that_perception_uses(sim, tmp_
     w = sim(random_scene(7, resolution=(160, 120)), render=True)
     frame, _ = w.render("head_cam")
     p = Perception(model)
-    p.set_queries(QuerySet(1, (Query("objects"),)))
+    p.set_queries(QuerySet(1, (Query("objects", ""),)))
     batch, masks = p.process(frame)
     assert batch.frame_id == frame.frame_id and batch.iteration == 1
     assert {t.subject for t in batch.triples} == {m.object_id for m in masks.objects}

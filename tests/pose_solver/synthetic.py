@@ -36,7 +36,7 @@ def make_mug(radius=0.04, height=0.10, wall=0.005, major=0.028, minor=0.006) -> 
     shell.apply_translation([0, 0, height / 2])
     bottom = trimesh.creation.cylinder(radius=radius, height=wall)
     bottom.apply_translation([0, 0, wall / 2])
-    centre = np.array([radius, 0.0, 0.55 * height])
+    centre = np.array([radius + 0.006, 0.0, 0.55 * height])  # ring centre a little outside the wall
     torus = trimesh.creation.torus(major_radius=major, minor_radius=minor)
     torus.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
     torus.apply_translation(centre)
@@ -54,7 +54,7 @@ class Hook:
     peg_radius: float
 
 
-def make_hook(height=0.45, length=0.12, radius=0.006, rise_deg=12.0, x=0.0, y=0.0) -> Hook:
+def make_hook(height=0.45, length=0.12, radius=0.004, rise_deg=12.0, x=0.0, y=0.0) -> Hook:
     plate = trimesh.creation.box([0.012, 0.08, 0.16])
     plate.apply_translation([x - 0.006, y, height])
     d = np.array([np.cos(np.deg2rad(rise_deg)), 0.0, np.sin(np.deg2rad(rise_deg))])

@@ -31,7 +31,7 @@ def test_why_walks_back_to_perception_inputs():
     ex = Explainer(r.program)
     moves = ex.explain(r.last_facts, "-moves_dir(mug_1,down)")
     assert any("down_ev(mug_1,no)" in j.body for j in moves.because)
-    tree = ex.explain_tree(r.last_facts, "support mug_1 hook_1", depth=4)
+    tree = ex.explain_tree(r.last_facts, "support mug_1 hook_1", depth=5)
     assert "obs(stillness,mug_1,floor)" in tree  # the chain reaches the perception input
     assert "20_support.lp" in tree and "10_physics.lp" in tree
     contact = ex.explain(r.last_facts, "contact hook_1 mug_1")

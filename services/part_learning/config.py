@@ -1,0 +1,19 @@
+"""Part-learning service settings."""
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class PartLearningConfig:
+    store_dir: str = "var/exemplars"
+    model_root: str = "var/models"
+    camera: str = "head_cam"
+    min_exemplars: int = 12  # train when a concept has this many
+    retrain_growth: float = 2.0  # retrain again when the count has grown by this factor
+    max_exemplars_per_concept: int = 200
+    part_radius_m: float = 0.035  # geodesic growth of the contact mask (labels.py)
+    part_max_step_m: float = 0.008
+    min_part_px: int = 8  # smaller grown parts are not worth storing
+    finetune_steps: int = 250
+    dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
+    frame_memory: int = 60  # frames kept to pair with masks that arrive later

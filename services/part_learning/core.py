@@ -1,0 +1,110 @@
+"""Part-learning core (pure): collect exemplars of functional-part concepts, decide retraining.
+
+Inputs are what the agent itself believes and perceives: ConceptEvents and BeliefStates from
+the reasoner, Frames from the camera, MaskSets (object and contact masks) from perception. An
+exemplar is stored when a Support situation of a known concept's class pair holds and
+perception reported the contact between its supportee and supporter in that frame.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet
+
+from .config import PartLearningConfig
+from .labels import geodesic_part
+from .store import Exemplar, ExemplarStore
+
+
+@dataclass(frozen=True, slots=True)
+class Support:
+    situation_id: str
+    supportee: str
+    supporter: str
+
+
+def supports_in(beliefs: BeliefState) -> list[Support]:
+    out = []
+    for s in beliefs.situations:
+        if s.schema != "Support":
+            continue
+        roles = dict(s.roles)
+        if "Supportee" in roles and "Supporter" in roles:
+            out.append(Support(s.situation_id, roles["Supportee"], roles["Supporter"]))
+    return out
+
+
+class PartLearner:
+    def __init__(self, store: ExemplarStore, cfg: PartLearningConfig = PartLearningConfig()):
+        self.store, self.cfg = store, cfg
+        self.concepts: dict[tuple[str, str], ConceptEvent] = {}
+        self.supports: list[Support] = []
+        self.frames: OrderedDict[int, Frame] = OrderedDict()
+        self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
+        self.skipped_duplicates = 0
+        for name, c, h, definition, path in store.known_concepts():  # resume after a restart
+            self.concepts[(c, h)] = ConceptEvent(name, c, h, definition, store.count(name), path)
+
+    def on_concept(self, ev: ConceptEvent) -> None:
+        if (ev.supportee_class, ev.supporter_class) not in self.concepts:
+            self.store.save_concept(ev.concept, ev.supportee_class, ev.supporter_class,
+                                    ev.definition, ev.ontology_path)
+        self.concepts[(ev.supportee_class, ev.supporter_class)] = ev
+
+    def on_beliefs(self, beliefs: BeliefState) -> None:
+        self.supports = supports_in(beliefs)
+
+    def on_frame(self, frame: Frame) -> None:
+        self.frames[frame.frame_id] = frame
+        while len(self.frames) > self.cfg.frame_memory:
+            self.frames.popitem(last=False)
+
+    def on_masks(self, masks: MaskSet) -> list[int]:
+        """Store the exemplars this MaskSet shows; return their ids."""
+        frame = self.frames.get(masks.frame_id)
+        if frame is None or not self.concepts or not self.supports:
+            return []
+        objects = {m.object_id: m for m in masks.objects}
+        stored = []
+        for sup in self.supports:
+            e, r = objects.get(sup.supportee), objects.get(sup.supporter)
+            if e is None or r is None:
+                continue
+            concept = self.concepts.get((e.class_name, r.class_name))
+            if concept is None or self.store.count(concept.concept) >= self.cfg.max_exemplars_per_concept:
+                continue
+            contact = None
+            for c in masks.contacts:
+                if (c.subject, c.object) == (sup.supportee, sup.supporter):
+                    contact = c.subject_mask
+                elif (c.object, c.subject) == (sup.supportee, sup.supporter):
+                    contact = c.object_mask
+            if contact is None or not contact.any():
+                continue
+            part = geodesic_part(frame.depth, frame.intrinsics, e.mask, contact,
+                                 self.cfg.part_radius_m, self.cfg.part_max_step_m)
+            if part.sum() < self.cfg.min_part_px:
+                continue
+            ex = Exemplar(concept.concept, sup.supportee, sup.supporter, sup.situation_id,
+                          frame.frame_id, frame.stamp, frame.rgb, frame.depth, e.mask, contact, part)
+            new_id = self.store.add(ex)
+            if new_id is None:
+                self.skipped_duplicates += 1
+            else:
+                stored.append(new_id)
+        return stored
+
+    def due_for_training(self) -> list[ConceptEvent]:
+        """Concepts with enough exemplars that have not been trained on this many yet."""
+        due = []
+        for ev in self.concepts.values():
+            n = self.store.count(ev.concept)
+            last = self.trained_at.get(ev.concept)
+            if n >= self.cfg.min_exemplars and (last is None or n >= last * self.cfg.retrain_growth):
+                due.append(ev)
+        return due
+
+    def mark_trained(self, concept: str, count: int) -> None:
+        self.trained_at[concept] = count

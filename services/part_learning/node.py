@@ -1,0 +1,116 @@
+"""Part-learning bus adapter: watch beliefs, masks and frames; store exemplars; retrain; announce.
+
+Training runs on its own thread of this process (never under the node lock), reports Progress
+on the bus, writes the new model version atomically, then announces it; perception switches.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from hanging import keys
+from hanging.bus import Runtime
+from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet, ModelAnnouncement, Progress
+
+from .config import PartLearningConfig
+from .core import PartLearner
+from .store import ExemplarStore
+from .trainer import FinetuneConfig, TooFewExemplars, finetune
+
+
+class PartLearningNode:
+    def __init__(self, rt: Runtime, cfg: PartLearningConfig):
+        self.rt, self.cfg = rt, cfg
+        self.store = ExemplarStore(cfg.store_dir, dedup_bits=cfg.dedup_bits)
+        if self.store.recovered:
+            rt.log.warning("recovered the exemplar store: removed %d half-written files",
+                           self.store.recovered)
+        self.core = PartLearner(self.store, cfg)
+        self._resume_trained()
+        self.training: threading.Thread | None = None
+        self.progress = rt.publisher(keys.progress(rt.robot, "part_learning"))
+        self.models = rt.publisher(keys.models(rt.robot))
+        rt.subscribe(keys.concepts(rt.robot), ConceptEvent, lambda ev, _e: self.core.on_concept(ev))
+        rt.subscribe(keys.beliefs(rt.robot), BeliefState, lambda b, _e: self.core.on_beliefs(b))
+        rt.subscribe(keys.frames(rt.robot, cfg.camera), Frame,
+                     lambda f, _e: self.core.on_frame(f), max_queue=cfg.frame_memory)
+        rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
+        rt.every(1.0, self.maybe_train, name="train-trigger")
+        self._count()
+
+    def _resume_trained(self) -> None:
+        from services.perception.model_store import ModelStoreError, load_latest
+        try:
+            _model, manifest, _ = load_latest(self.cfg.model_root)
+        except ModelStoreError:
+            return
+        for concept, _c, _h, _d, _p in self.store.known_concepts():
+            if concept in manifest.classes:
+                self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)))
+
+    def _count(self) -> None:
+        self.rt.counters.extra.update(exemplars=self.store.count(),
+                                      duplicates_skipped=self.core.skipped_duplicates,
+                                      concepts=len(self.core.concepts))
+
+    def on_masks(self, masks: MaskSet, _env) -> None:
+        new = self.core.on_masks(masks)
+        if new:
+            for ev in self.core.concepts.values():
+                self.progress.put(Progress(f"collect:{ev.concept}", self.store.count(ev.concept),
+                                           self.cfg.min_exemplars, f"exemplar {new[-1]} stored"))
+        self._count()
+
+    def maybe_train(self) -> None:
+        if self.training is not None and self.training.is_alive():
+            return
+        due = self.core.due_for_training()
+        if due:
+            ev = due[0]
+            self.core.mark_trained(ev.concept, self.store.count(ev.concept))
+            self.training = threading.Thread(target=self._train, args=(ev,), daemon=True,
+                                             name=f"train:{ev.concept}")
+            self.training.start()
+
+    def _train(self, ev: ConceptEvent) -> None:
+        from services.perception.model_store import load_latest, save_model, version_dir
+        task = f"train:{ev.concept}"
+        t0 = time.time()
+        try:
+            base, manifest, _ = load_latest(self.cfg.model_root)
+            total = self.cfg.finetune_steps
+
+            def on_step(step, loss):
+                if step % 10 == 0 or step == total:
+                    self.progress.put(Progress(task, step, total, f"loss {loss:.3f}",
+                                               (("loss", float(loss)),)))
+
+            model, metrics = finetune(self.store, ev.concept, ev.supportee_class, base,
+                                      FinetuneConfig(min_exemplars=self.cfg.min_exemplars,
+                                                     steps=total), on_step)
+            metrics["seconds_from_trigger"] = round(time.time() - t0, 1)
+            saved = save_model(self.cfg.model_root, model, train_data_hash=_exemplar_hash(self.store, ev.concept),
+                               metrics=metrics, parent_version=manifest.version, created_unix=time.time())
+            path = str(version_dir(self.cfg.model_root, saved.version).resolve())
+            self.models.put(ModelAnnouncement(saved.version, path, saved.classes,
+                                              (("part_iou", metrics["val_part"]["iou"]),
+                                               ("train_seconds", metrics["train_seconds"]))))
+            self.progress.put(Progress(task, total, total, f"model v{saved.version} live"))
+            self.rt.log.info("trained %s: model v%d %s", ev.concept, saved.version, metrics["val_part"])
+        except TooFewExemplars as exc:
+            self.rt.log.warning("not training: %s", exc)
+        except Exception as exc:  # noqa: BLE001 - a failed training must not kill the service
+            self.rt.counters.last_error = f"{task}: {type(exc).__name__}: {exc}"[:300]
+            self.rt.log.exception("training %s failed", ev.concept)
+
+    def close(self) -> None:
+        self.store.close()
+
+
+def _exemplar_hash(store: ExemplarStore, concept: str) -> str:
+    import hashlib
+    h = hashlib.sha256()
+    for item in store.list(concept):
+        h.update(item.sha256.encode())
+    return h.hexdigest()
