@@ -35,7 +35,7 @@ up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
-exerted(F) :- exerts(X,F).
+exerted(react(O,D)) :- exerts(X,react(O,D)).
 unexplained(react(O,up)) :- force(react(O,up)), not exerted(react(O,up)).
 
 % (5) things that touch exert forces on one another: push(A,B) from A on B.
@@ -43,10 +43,9 @@ force(push(A,B)) :- touching(A,B).
 exerts(A,push(A,B)) :- touching(A,B).
 affects(push(A,B),B) :- touching(A,B).
 
-% (4) a force exerted by anything but the floor (or a part of the floor) means contact.
-remote(floor).
-remote(P) :- has_part(floor,P).
-in_contact(O1,O2) :- exerts(O1,F), affects(F,O2), not remote(O1), O1 != O2.
+% (4) a force exerted by anything but the floor means contact. (Parts of the floor only exist
+% for contact forces, see (10), so they are not exempt.)
+in_contact(O1,O2) :- exerts(O1,F), affects(F,O2), O1 != floor, O1 != O2.
 % (6) the floor exerts an upward force only through contact.
 in_contact(floor,O) :- exerts(floor,F), affects(F,O), dir(F,up).
 in_contact(A,B) :- touching(A,B).
@@ -59,8 +58,9 @@ below(A,B) :- ev(below,A,B).
 % (10) a force exerted by an entity is exerted by a part of it, and (11) a force affecting an
 % entity affects a part of it. The part is region(O,X): the part of O through which O and X
 % interact (for a contact it is what perception's contact mask shows). Parts are not split
-% further, which keeps the model finite.
-has_part(O,region(O,X)) :- entity(O), exerts(O,F), affects(F,X), entity(X).
-exerts(region(O,X),F) :- entity(O), exerts(O,F), affects(F,X), entity(X).
-has_part(O,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X).
-affects(F,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X).
+% further, which keeps the model finite. Gravity acts on the whole object, so it gets no
+% region (the region would be the object itself).
+has_part(O,region(O,X)) :- entity(O), exerts(O,F), affects(F,X), entity(X), not gravity(F).
+exerts(region(O,X),F) :- entity(O), exerts(O,F), affects(F,X), entity(X), not gravity(F).
+has_part(O,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X), not gravity(F).
+affects(F,region(O,X)) :- entity(O), affects(F,O), exerts(X,F), entity(X), not gravity(F).

@@ -205,3 +205,18 @@ def load_latest(root: Path | str) -> tuple[SegModel, Manifest, list[str]]:
             skipped.append(str(e))
     detail = "; ".join(skipped) if skipped else "no seg-vNNNN directories"
     raise ModelStoreError(f"no loadable model under {root}: {detail}")
+
+
+def load_newer(root: Path | str, current_version: int) -> tuple[SegModel | None, Manifest | None, list[str]]:
+    """For live reload: the newest loadable version above ``current_version`` (or None), and
+    the errors of the newer ones refused. The caller keeps its model when None comes back."""
+    skipped: list[str] = []
+    for v in reversed(versions(root)):
+        if v <= current_version:
+            break
+        try:
+            model, manifest = load_model(version_dir(root, v))
+            return model, manifest, skipped
+        except ModelStoreError as e:
+            skipped.append(str(e))
+    return None, None, skipped

@@ -31,33 +31,46 @@ def blob_model(centres: np.ndarray, radius: float) -> fcl.BVHModel:
 
 
 class FclChecker:
-    """Exact overlap check of a moved object (voxel boxes) against static obstacle boxes."""
+    """Exact overlap check of a moved object against static obstacles, both as fcl blob meshes.
+
+    Only samples that can matter go into fcl: object samples within reach of some obstacle
+    sample at the queried pose, and the obstacle samples near those. Samples further apart than
+    two blob radii plus the clearance cannot overlap, so this is exact, and it keeps each fcl
+    model to a few hundred blobs (a BVH of the whole mug, 150k triangles, takes 0.6 s to build).
+    """
 
     def __init__(self, object_rel: np.ndarray, obstacle_points: np.ndarray, voxel_m: float,
                  clearance_m: float) -> None:
         # Each point is a sample on a surface spaced about a voxel from its neighbours; a blob of
         # radius half a voxel closes the gaps between samples without thickening the surface
         # more than needed (full voxel boxes closed handle holes: their corners reach 0.87 vox).
-        radius = 0.5 * voxel_m
-        self._object = fcl.CollisionObject(blob_model(object_rel, radius))
-        self._env = fcl.CollisionObject(blob_model(obstacle_points, radius + clearance_m))
+        self.radius = 0.5 * voxel_m
+        self.clearance = clearance_m
         self._object_rel = object_rel
+        self._env = obstacle_points
         self._env_tree = cKDTree(obstacle_points)
-        self._gap = 2 * radius + clearance_m  # centre distance at which two boxes touch (face on)
+        self._gap = 2 * self.radius + clearance_m  # centre distance at which two blobs touch
         self.queries = 0
 
-    def clearance(self, rotation: np.ndarray, translation: np.ndarray) -> float:
+    def clearance_at(self, rotation: np.ndarray, translation: np.ndarray) -> float:
         """Free distance between object and obstacles in metres; < 0 when fcl finds overlap.
 
-        The overlap decision is fcl's (blob meshes); the reported margin is the nearest
-        voxel-centre distance minus one voxel and the clearance (fcl's own BVH distance query
-        takes ~100 ms on these blob soups, too slow for a search).
+        The overlap decision is fcl's; the reported margin is the nearest sample-centre
+        distance minus the touching distance (two blob radii plus the clearance).
         """
         self.queries += 1
-        self._object.setTransform(fcl.Transform(rotation, translation))
         centres = self._object_rel @ rotation.T + translation
-        margin = float(self._env_tree.query(centres)[0].min()) - self._gap
-        if fcl.collide(self._object, self._env, fcl.CollisionRequest(), fcl.CollisionResult()):
+        reach = 2 * self._gap
+        d, _ = self._env_tree.query(centres, distance_upper_bound=reach)
+        margin = float(d.min()) - self._gap if np.isfinite(d.min()) else reach
+        near = centres[np.isfinite(d)]
+        if len(near) == 0:
+            return max(margin, 1e-5)
+        env_idx = np.unique(np.concatenate(
+            [np.asarray(i, dtype=np.int64) for i in self._env_tree.query_ball_point(near, reach)]))
+        moving = fcl.CollisionObject(blob_model(near, self.radius))
+        fixed = fcl.CollisionObject(blob_model(self._env[env_idx], self.radius + self.clearance))
+        if fcl.collide(moving, fixed, fcl.CollisionRequest(), fcl.CollisionResult()):
             return min(margin, -1e-4)
         return max(margin, 1e-5)
 
@@ -108,7 +121,7 @@ class VoxelGrid:
         lin_off = offsets @ self.strides
         n = len(self.flat)
         hit = np.zeros(len(offsets), dtype=bool)
-        step = max(1, len(cells) // 256)
+        step = max(1, len(cells) // 128)
         for part in (lin_cells[::step], lin_cells):
             todo = np.nonzero(~hit)[0]
             if len(todo) == 0:

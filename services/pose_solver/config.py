@@ -19,8 +19,8 @@ class PoseSolverConfig:
     gap_voxels: int = 1  # free voxels left between the resting point and the supporter's top
     # Search.
     yaw_step_deg: float = 15.0
-    tilts_deg: tuple[float, ...] = (0.0, -20.0, 20.0, -40.0, 40.0, -60.0, 60.0)  # about axis 2
-    side_tilts_deg: tuple[float, ...] = (-20.0, 20.0)  # about the object's main horizontal axis
+    tilts_deg: tuple[float, ...] = (0.0, -25.0, 25.0, -50.0, 50.0)  # about the minor horizontal axis
+    side_tilts_deg: tuple[float, ...] = ()  # about the object's main horizontal axis
     rest_points: int = 24  # resting-point samples of the moved geometry per orientation
     supporter_points: int = 16  # top-surface samples of the supporter
     verify_top: int = 24  # candidates checked exactly (fcl) after the voxel broad phase

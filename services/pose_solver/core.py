@@ -176,7 +176,9 @@ class _Search:
             axis = _line_frame(self.sup, p, 0.03)
             if axis is None:
                 continue
-            tops.append({"point": p, "index": self.grid.index(p[None])[0], "axis": axis})
+            ax = self._axial(self.sup, p, axis, 0.015)
+            tops.append({"point": p, "index": self.grid.index(p[None])[0], "axis": axis,
+                         "span": (float(ax.min()), float(ax.max()))})
             if len(tops) >= self.cfg.supporter_points:
                 break
         return tops
@@ -195,6 +197,9 @@ class _Search:
             return SolveReply("", False, failing_constraint="contact",
                               reason="supporter has no top surface to rest on")
         t_idx = np.array([t["index"] for t in tops])
+        t_axes = np.array([t["axis"] for t in tops])
+        t_span = np.array([t["span"] for t in tops])
+        t_horizontal = np.abs(t_axes[:, 2]) < 0.7  # a vertical supporter cannot pass under a part
         failures: Counter = Counter()
         survivors = []
         timed_out = False
@@ -227,8 +232,18 @@ class _Search:
             o_idx = np.rint((self.obj - self.pivot) @ rot.T / vox).astype(np.int64)
             k = (t_idx[None, :, :] + lift - rest[:, None, :]).reshape(-1, 3)
             self.evaluated += len(k)
-            hits = self.grid.hits_offsets(o_idx, k)
-            failures["no_overlap"] += int(hits.sum())
+            ok = np.ones(len(k), dtype=bool)
+            if self.mode == "part":
+                # the supporter must stick out past the part on both sides along its axis
+                pa = g_rel @ t_axes.T  # (N, T)
+                ra = (rest * vox) @ t_axes.T  # (R, T)
+                beyond = np.minimum(t_span[None, :, 1] - (pa.max(0)[None] - ra),
+                                    (pa.min(0)[None] - ra) - t_span[None, :, 0])
+                ok = (beyond > 0).reshape(-1) & np.tile(t_horizontal, len(rest))
+                failures["through_opening"] += int((~ok).sum())
+            hits = np.ones(len(k), dtype=bool)
+            hits[ok] = self.grid.hits_offsets(o_idx, k[ok])
+            failures["no_overlap"] += int((hits & ok).sum())
             free = np.nonzero(~hits)[0]
             if len(free) == 0:
                 continue
@@ -256,6 +271,7 @@ class _Search:
             per_orientation[oi] += 1
             good.append(self.hang_candidate(score, rot, trans, tops[ti], margins))
         if good:
+            good.sort(key=lambda c: c.score, reverse=True)
             return SolveReply("", True, tuple(good), evaluated=self.evaluated,
                               reason="time_limit" if timed_out else "")
         worst = failures.most_common(1)[0][0] if failures else "contact"
@@ -282,7 +298,7 @@ class _Search:
             if len(g_near) and len(s_near) else -tol
         if self.mode == "part":
             margins["through_opening"] = self.through_margin(rot, trans, g, top)
-        clear = self.fcl.clearance(rot, trans)
+        clear = self.fcl.clearance_at(rot, trans)
         margins["no_overlap"] = clear if clear < 0 else clear + 1e-9
         return margins
 
@@ -449,7 +465,7 @@ class _Search:
         for score, rot, trans in good:
             if len(out) >= n_out or clock() > deadline:
                 break
-            clear = self.fcl.clearance(rot, trans)
+            clear = self.fcl.clearance_at(rot, trans)
             if clear <= 0:
                 failures["no_overlap"] += 1
                 continue

@@ -56,9 +56,31 @@ SCHEMA_OF_TERM = {
 }
 
 
-def name_of(sym: clingo.Symbol) -> str:
-    """A clingo symbol as a plain name: strings unquoted, terms as clingo prints them."""
-    return sym.string if sym.type == clingo.SymbolType.String else str(sym)
+def split_atom(text: str) -> tuple[str, list[str]]:
+    """``"p(a,f(b,c),\"S\")"`` -> ``("p", ["a", "f(b,c)", "\"S\""])``, as clingo prints."""
+    open_at = text.find("(")
+    if open_at < 0:
+        return text, []
+    args, depth, quoted, start = [], 0, False, open_at + 1
+    for i in range(open_at + 1, len(text) - 1):
+        ch = text[i]
+        if ch == '"' and text[i - 1] != "\\":
+            quoted = not quoted
+        elif quoted:
+            continue
+        elif ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            args.append(text[start:i])
+            start = i + 1
+    args.append(text[start:len(text) - 1])
+    return text[:open_at], args
+
+
+def unquote(text: str) -> str:
+    return text[1:-1] if len(text) >= 2 and text[0] == text[-1] == '"' else text
 
 
 class Reasoner:
@@ -74,7 +96,7 @@ class Reasoner:
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
         self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations)
         self.iteration = 0
-        self._prev: dict[str, tuple[clingo.Symbol, int]] = {}  # situation id -> (term, since)
+        self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration
         self.last_facts = ""  # the facts of the last step, for explanations
         self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
 
@@ -111,7 +133,7 @@ class Reasoner:
                        for pair in ((t.subject, t.object), (t.object, t.subject))}
         lines = [f'entity({o}).cls({o},"{c}").' for o, c in self.objects.items()]
         lines += [f'sub("{c}","{p}").' for c, p in self.class_parent.items()]
-        lines += [f"prev({term})." for term, _ in self._prev.values()]
+        lines += [f"prev({term})." for term in self._prev]
         lines += obs
         return "\n".join(lines)
 
@@ -164,45 +186,44 @@ class Reasoner:
 
     # --- emit ---------------------------------------------------------------------------
     def _emit(self, atoms: list[clingo.Symbol], now: float) -> ReasoningOutput:
+        # Atoms are read as text: one C call per atom instead of one per argument access.
         situations: list[Situation] = []
-        new_prev: dict[str, tuple[clingo.Symbol, int]] = {}
+        new_prev: dict[str, int] = {}  # situation id (its term) -> since iteration
         queries: list[Query] = []
         facts: list[str] = []
         conflicts: list[str] = []
         failed: dict[tuple[str, str], str] = {}
         moving_down: set[str] = set()
-        instances: list[tuple[clingo.Symbol, str, str]] = []
-        for a in atoms:
-            args = a.arguments
-            if a.name == "holds":
-                term = args[0]
-                sid = str(term)
-                since = self._prev[sid][1] if sid in self._prev else self.iteration
-                new_prev[sid] = (term, since)
-                schema, roles = SCHEMA_OF_TERM[term.name]
-                participants = [name_of(x) for x in term.arguments]
-                situations.append(Situation(sid, schema, _roles(term.name, roles, participants),
+        instances: list[tuple[str, str, str]] = []
+        for text in map(str, atoms):
+            name, args = split_atom(text)
+            if name == "holds":
+                sid = args[0]
+                since = self._prev.get(sid, self.iteration)
+                new_prev[sid] = since
+                term, participants = split_atom(sid)
+                schema, roles = SCHEMA_OF_TERM[term]
+                situations.append(Situation(sid, schema, _roles(term, roles, participants),
                                             since))
-            elif a.name == "query":
-                queries.append(Query(name_of(args[0]), name_of(args[1]), name_of(args[2])))
-            elif a.name == "fails":
-                e, r = (name_of(x) for x in args[0].arguments)
-                failed[(e, r)] = name_of(args[1])
-                facts.append(str(a))
-            elif a.name == "conflict":
-                conflicts.append(" ".join(name_of(x) for x in args).strip())
-                facts.append(str(a))
-            elif a.name == "concept_instance":
-                instances.append((args[0], name_of(args[1]), name_of(args[2])))
+            elif name == "query":
+                queries.append(Query(*(unquote(a) for a in args)))
+            elif name == "fails":
+                failed[tuple(split_atom(args[0])[1])] = args[1]
+                facts.append(text)
+            elif name == "conflict":
+                conflicts.append(" ".join(unquote(a) for a in args).strip())
+                facts.append(text)
+            elif name == "concept_instance":
+                instances.append((args[0], unquote(args[1]), unquote(args[2])))
             else:
-                if a.name == "moves_dir" and a.positive:
-                    moving_down.add(name_of(args[0]))
-                facts.append(str(a))
+                if name == "moves_dir":
+                    moving_down.add(args[0])
+                facts.append(text)
         self._prev = new_prev
 
         events, concept_of_pair = self._concepts(instances, facts)
-        supports = frozenset((name_of(s.arguments[0]), name_of(s.arguments[1]))
-                             for s, _ in new_prev.values() if s.name == "support")
+        supports = frozenset(tuple(split_atom(sid)[1]) for sid in new_prev
+                             if sid.startswith("support("))
         no_contact = frozenset(self._apart)
         view = BeliefView(self.iteration, supports, failed, no_contact, frozenset(moving_down),
                           concept_of_pair, dict(self.objects), frozenset(self.concepts))
@@ -229,8 +250,9 @@ class Reasoner:
         concept_of_pair: dict[tuple[str, str], str] = {}
         for part, c, h in instances:
             name = V.concept_name(c, h)
-            whole = name_of(part.arguments[0])
-            supporter = name_of(part.arguments[1]) if part.name == "region" else ""
+            kind, part_args = split_atom(part)
+            whole = part_args[0]
+            supporter = part_args[1] if kind == "region" else ""
             concept_of_pair[(whole, supporter)] = name
             facts += [f'isa({part},"{name}")', f"has_part({whole},{part})"]
             if (c, h) not in self.concepts:

@@ -89,3 +89,16 @@ def test_extend_classes_keeps_old_weights_and_predictions(tmp_path):
     assert man.classes[-1] == "MugSuppByHook" and man.parent_version == 1
     with pytest.raises(ValueError):
         extend_classes(m, ("Mug",))
+
+
+def test_live_reload_skips_a_half_written_newer_version(tmp_path):
+    from services.perception.model_store import load_newer
+
+    save_model(tmp_path, small_model(1), train_data_hash="a", metrics={})
+    model, manifest, skipped = load_newer(tmp_path, 0)
+    assert manifest.version == 1
+    assert load_newer(tmp_path, 1) == (None, None, [])  # nothing newer: keep the current one
+    save_model(tmp_path, small_model(2), train_data_hash="b", metrics={})
+    (version_dir(tmp_path, 2) / "weights.pt").write_bytes(b"")  # crashed writer
+    model, manifest, skipped = load_newer(tmp_path, 1)
+    assert model is None and "seg-v0002" in skipped[0]

@@ -42,17 +42,22 @@ def test_axiom_1_force_on_object_has_exerter_or_is_flagged(program):
     assert "unexplained(react(mug_1,up))" in m
     # Every other force in the model has an exerter.
     forces = {a[len("force("):-1] for a in m if a.startswith("force(")}
-    for f in forces - {"react(mug_1,up)"}:
-        assert f"exerted({f})" in m, f
+    exerted = {a[a.index(",") + 1:-1] for a in m if a.startswith("exerts(")}
+    assert forces - exerted == {"react(mug_1,up)"}
+    hanging = model(program, MUG_HOOK, HANGING)
+    assert not any(a.startswith("unexplained(") for a in hanging)
 
 
 def test_axiom_4_force_by_non_floor_means_contact_and_floor_is_exempt(program):
     m = model(program, MUG_HOOK, HANGING)
     assert "in_contact(hook_1,mug_1)" in m
     assert "in_contact(hook_1,region(mug_1,hook_1))" in m  # via the part (11)
-    # Gravity from the floor (or a part of it) acts at a distance: no contact from it.
+    # Gravity from the floor acts at a distance: no contact from it, and no part of the floor
+    # or of the mug is singled out for it.
     assert "in_contact(floor,mug_1)" not in m
-    assert "in_contact(region(floor,mug_1),mug_1)" not in m
+    assert not any("region(floor,mug_1)" in a or "region(mug_1,floor)" in a for a in m)
+    on_floor = model(program, MUG, "obs(contacts,mug_1,floor).")
+    assert "in_contact(region(floor,mug_1),mug_1)" in on_floor  # contact forces do
 
 
 def test_axiom_5_contact_means_mutual_forces(program):

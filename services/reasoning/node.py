@@ -1,0 +1,115 @@
+"""Reasoning bus adapter: triples in, beliefs/queries/decisions out.
+
+One iteration per TripleBatch from perception; when perception is silent (no queries yet, or
+nothing to answer) an idle tick runs an iteration with no observations, so the agent always
+re-asks what it needs. Decisions (simulation actions, pose-solver requests) are carried out by a
+worker thread, so a slow action never stalls the perception-action loop; their replies come
+back into the core between iterations.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import replace
+
+from hanging import keys
+from hanging.bus import RequestError, Runtime
+from hanging.schema import (Action, ActionResult, BeliefState, Goal, GoalStatus, MaskSet,
+                            SolveReply, SolveRequest, TripleBatch)
+
+from .config import ReasoningConfig
+from .core import Reasoner
+from .ontology_store import OntologyStore
+
+IDLE_TICK_S = 0.2
+IDLE_AFTER_S = 0.5
+
+
+class ReasoningNode:
+    def __init__(self, rt: Runtime, cfg: ReasoningConfig):
+        self.rt, self.cfg = rt, cfg
+        self.core = Reasoner(cfg)
+        self.ontology = OntologyStore(cfg.grown_ontology_dir, cfg.ontology_path or None)
+        self.last_batch_at = 0.0
+        self.last_belief = BeliefState(0, 0.0)
+        self.last_goals: dict[str, GoalStatus] = {}
+        self.stage_ms: list[float] = []
+        self.queries = rt.publisher(keys.queries(rt.robot))
+        self.beliefs = rt.publisher(keys.beliefs(rt.robot))
+        self.goal_status = rt.publisher(keys.goal_status(rt.robot))
+        self.concepts = rt.publisher(keys.concepts(rt.robot))
+        self.decisions: queue.Queue = queue.Queue()
+        rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
+        rt.subscribe(keys.triples(rt.robot), TripleBatch, self.on_batch)
+        rt.queryable(keys.goals(rt.robot), Goal, self.on_goal)
+        rt.queryable(keys.beliefs(rt.robot), None, lambda _r, _e: self.last_belief)
+        rt.every(IDLE_TICK_S, self.idle_tick, name="idle")
+        threading.Thread(target=self._carry_out, daemon=True, name="decisions").start()
+
+    # --- inputs ---------------------------------------------------------------------------
+    def on_masks(self, masks: MaskSet, _env) -> None:
+        self.core.register_objects({m.object_id: m.class_name for m in masks.objects})
+
+    def on_goal(self, goal: Goal, _env) -> GoalStatus:
+        self.core.add_goal(goal)  # a bad goal raises: the requester gets an error reply
+        self.rt.log.info("goal %s: %s %s", goal.goal_id, goal.kind, " ".join(goal.args))
+        return GoalStatus(goal.goal_id, "active", "accepted")
+
+    def on_batch(self, batch: TripleBatch, _env) -> None:
+        self.last_batch_at = time.monotonic()
+        self.iterate(batch)
+
+    def idle_tick(self) -> None:
+        if time.monotonic() - self.last_batch_at >= IDLE_AFTER_S:
+            self.iterate(TripleBatch(frame_id=0, stamp=0.0, iteration=self.core.iteration))
+
+    # --- one iteration ----------------------------------------------------------------------
+    def iterate(self, batch: TripleBatch) -> None:
+        t0 = time.perf_counter()
+        out = self.core.step(batch, time.time())
+        self.rt.counters.extra["iteration"] = out.belief.iteration
+        self.queries.put(out.queries)
+        self.last_belief = out.belief
+        self.beliefs.put(out.belief)
+        for ev in out.concepts:
+            path = self.ontology.add_concept(ev.concept, ev.supportee_class, ev.supporter_class)
+            self.rt.log.info("new concept %s (%s); ontology saved as %s", ev.concept,
+                             ev.definition, path)
+            self.concepts.put(replace(ev, ontology_path=str(path.resolve())))
+        for status in out.goals:
+            if self.last_goals.get(status.goal_id) != status:
+                self.last_goals[status.goal_id] = status
+                self.goal_status.put(status)
+                self.rt.log.info("goal %s %s: %s", status.goal_id, status.state, status.detail)
+        for decision in out.decisions:
+            self.decisions.put(decision)
+        if out.conflicts:
+            self.rt.counters.extra["conflicts"] = self.rt.counters.extra.get("conflicts", 0) + len(out.conflicts)
+        ms = (time.perf_counter() - t0) * 1000
+        self.rt.counters.extra["ms_iteration"] = round(ms, 2)
+
+    # --- decisions --------------------------------------------------------------------------
+    def _carry_out(self) -> None:
+        while not self.rt.stop_event.is_set():
+            try:
+                decision = self.decisions.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if isinstance(decision, Action):
+                try:
+                    result = self.rt.request(keys.sim_action(self.rt.robot), decision,
+                                             ActionResult, timeout_s=30.0)
+                except RequestError as exc:
+                    result = ActionResult(decision.action_id, False, str(exc))
+                with self.rt.lock:
+                    self.core.on_action_result(result)
+            elif isinstance(decision, SolveRequest):
+                try:
+                    reply = self.rt.request(keys.solve(self.rt.robot), decision, SolveReply,
+                                            timeout_s=decision.time_limit_s + 10.0)
+                except RequestError as exc:
+                    reply = SolveReply(decision.request_id, False, reason=str(exc))
+                with self.rt.lock:
+                    self.core.on_solve_reply(reply)
