@@ -92,7 +92,8 @@ class VoxelGrid:
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
         # Grow by one cell (6 neighbours): two points in neighbouring cells can be closer than a voxel,
         # which the exact fcl check would call an overlap; the broad phase must not let them by.
-        occupied = binary_dilation(occupied, generate_binary_structure(3, 1))
+        core = (slice(pad - 1, -pad + 1),) * 3  # the padding is empty: dilate only the middle
+        occupied[core] = binary_dilation(occupied[core], generate_binary_structure(3, 1))
         self.flat = occupied.ravel()
         self.strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], dtype=np.int64)
 

@@ -119,12 +119,19 @@ def _rot(axis: np.ndarray, deg: float) -> np.ndarray:
     return Rotation.from_rotvec(axis / np.linalg.norm(axis) * np.deg2rad(deg)).as_matrix()
 
 
-def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
-    """Main direction of ``points`` near ``centre`` (a hook's local axis), unit, or None."""
+def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float,
+                elongated: bool = False) -> np.ndarray | None:
+    """Main direction of ``points`` near ``centre`` (a hook's local axis), unit, or None.
+
+    With ``elongated``, None also where the points are not line-like (second principal spread
+    above 0.4 of the first: a plate or a blob, nothing that can pass through an opening).
+    """
     near = points[np.linalg.norm(points - centre, axis=1) < radius]
     if len(near) < 5:
         return None
     _, s, vt = np.linalg.svd(near - near.mean(0), full_matrices=False)
+    if elongated and s[1] > 0.4 * s[0]:
+        return None
     return vt[0]
 
 
@@ -171,12 +178,14 @@ class _Search:
         top = np.array([(i, j, k + 1) not in keys for i, j, k in idx])
         cand = self.sup[top]
         tops = []
-        for i in _fps(cand, self.cfg.supporter_points * 2):
+        for i in _fps(cand, self.cfg.supporter_points * 6):
             p = cand[i]
-            axis = _line_frame(self.sup, p, 0.03)
+            axis = _line_frame(self.sup, p, 0.03, elongated=self.mode == "part")
             if axis is None:
                 continue
             ax = self._axial(self.sup, p, axis, 0.015)
+            if self.mode == "part" and (abs(axis[2]) > 0.7 or np.ptp(ax) < 0.03):
+                continue  # through_opening needs a roughly horizontal, elongated supporter here
             tops.append({"point": p, "index": self.grid.index(p[None])[0], "axis": axis,
                          "span": (float(ax.min()), float(ax.max()))})
             if len(tops) >= self.cfg.supporter_points:

@@ -19,6 +19,7 @@ triangle mesh caused. Precompute the cache for shipped scenes with
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -337,7 +338,17 @@ def procedural(generator: str, params: dict) -> Geometry:
     if generator not in GENERATORS:
         raise AssetError(f"unknown generator {generator!r}; known: {sorted(GENERATORS)}")
     try:
-        return GENERATORS[generator](**params)
+        key = json.dumps(params, sort_keys=True)
+    except TypeError:
+        raise AssetError(f"{generator}: params must be JSON data, got {params!r}") from None
+    return _procedural_cached(generator, key)
+
+
+@functools.lru_cache(maxsize=256)
+def _procedural_cached(generator: str, params_json: str) -> Geometry:
+    """Resets and repeated scenes rebuild the same geometry: build it once per process."""
+    try:
+        return GENERATORS[generator](**json.loads(params_json))
     except TypeError as exc:  # unknown parameter names
         raise AssetError(f"{generator}: {exc}") from None
 

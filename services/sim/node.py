@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hanging import keys
 from hanging.bus import Runtime
-from hanging.schema import Action, ActionResult
+from hanging.schema import Action, ActionResult, GroundTruthQuery, GroundTruthReport
 
 from .config import SimConfig
 from .core import SimWorld
@@ -27,13 +27,36 @@ class SimNode:
         self.gt = (rt.publisher(keys.ground_truth(rt.robot, cfg.camera), drop_when_congested=True)
                    if cfg.publish_ground_truth else None)
         rt.queryable(keys.sim_action(rt.robot), Action, self.on_action)
+        # Evaluation only (demo report, benchmarks): the agent's services never ask this.
+        rt.queryable(keys.ground_truth_eval(rt.robot), GroundTruthQuery, self.on_ground_truth)
+        self._last_positions: dict[str, tuple] = {}
         if cfg.clock == "realtime":
             rt.every(1.0 / cfg.rate_hz, self.tick, name="physics+render")
         self.publish_frame()
 
     def tick(self) -> None:
+        self._last_positions = {i: self.world.object_pose(i).position for i in self.world.object_ids}
         self.world.step(self.steps_per_frame)
         self.publish_frame()
+
+    def on_ground_truth(self, q: GroundTruthQuery, _env) -> GroundTruthReport:
+        w = self.world
+        for oid in (q.object_id, q.supporter_id):
+            if oid and oid not in w.object_ids:
+                return GroundTruthReport(q.object_id, q.supporter_id, False,
+                                         reason=f"unknown object {oid!r}")
+        pose = w.object_pose(q.object_id)
+        before = self._last_positions.get(q.object_id, pose.position)
+        moved = sum((a - b) ** 2 for a, b in zip(pose.position, before)) ** 0.5
+        dt = self.steps_per_frame * self.cfg.timestep
+        report = dict(on_floor=w.is_on_floor(q.object_id), at_rest=moved / dt < 0.01, pose=pose)
+        if q.supporter_id:
+            report["touching"] = frozenset((q.object_id, q.supporter_id)) in w.true_contacts()
+            try:
+                report["hooked"] = w.is_hooked(q.object_id, q.supporter_id)
+            except ValueError as exc:  # not a mug/hook pair: "hooked" does not apply
+                report["reason"] = str(exc)
+        return GroundTruthReport(q.object_id, q.supporter_id, True, **report)
 
     def publish_frame(self) -> None:
         frame, gt = self.world.render(self.cfg.camera)

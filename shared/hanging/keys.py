@@ -104,6 +104,10 @@ def ground_truth(robot: str, camera: str = "head_cam") -> str:
     return data_key(robot, "sim", "gt", "frame", camera)
 
 
+def ground_truth_eval(robot: str) -> str:
+    return data_key(robot, "sim", "gt", "eval")
+
+
 def sim_action(robot: str) -> str:
     return data_key(robot, "sim", "rpc", "action")
 

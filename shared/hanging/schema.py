@@ -268,6 +268,29 @@ class ServiceStatus:
     counters: tuple[tuple[str, float], ...] = field(default_factory=tuple)
 
 
+@dataclass(frozen=True, slots=True)
+class GroundTruthQuery:
+    """Evaluation only: ask the simulation how an object really rests."""
+
+    object_id: str
+    supporter_id: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruthReport:
+    """Evaluation only: the simulation's truth about one object (never read by the agent)."""
+
+    object_id: str
+    supporter_id: str
+    known: bool  # False: unknown object ids (see reason)
+    on_floor: bool = False
+    at_rest: bool = False
+    touching: bool = False  # touches the supporter
+    hooked: bool = False  # the supporter passes through the object's handle opening
+    pose: Pose = Pose()
+    reason: str = ""
+
+
 MESSAGE_TYPES: dict[str, type] = {
     cls.__name__: cls
     for cls in (
@@ -295,5 +318,7 @@ MESSAGE_TYPES: dict[str, type] = {
         ConceptEvent,
         Progress,
         ServiceStatus,
+        GroundTruthQuery,
+        GroundTruthReport,
     )
 }

@@ -29,6 +29,8 @@ SUBJECTS: tuple[Subject, ...] = (
             note="15 Hz default; DROP congestion control: a slow reader gets the newest"),
     Subject(keys.ground_truth, s.GroundTruthFrame, "latest-only stream", "sim",
             "training-label generation and evaluation only (never the agent)"),
+    Subject(keys.ground_truth_eval, s.GroundTruthQuery, "request/reply", "sim",
+            "evaluation only (demo report, benchmarks)", reply=s.GroundTruthReport),
     Subject(keys.sim_action, s.Action, "request/reply", "reasoning", "sim", reply=s.ActionResult),
     Subject(keys.queries, s.QuerySet, "stream", "reasoning", "perception",
             note="a new set replaces the previous one"),

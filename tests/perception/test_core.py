@@ -148,3 +148,18 @@ def test_swap_model_takes_effect_on_the_next_frame(rig, caster):
     batch, _ = perception.process(other.feed(frame, labels))
     assert other.calls == 1 and seg.calls == 1
     assert "is_a mug_1 Mug" in texts(batch)  # ids survive the swap
+
+
+def test_core_modules_never_import_the_bus():
+    import ast
+    import pathlib
+
+    import services.perception as pkg
+
+    for path in pathlib.Path(pkg.__file__).parent.glob("*.py"):
+        if path.name in ("node.py", "main.py"):
+            continue
+        tree = ast.parse(path.read_text())
+        names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        names |= {(n.module or "").split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert not names & {"zenoh", "msgpack"}, path.name

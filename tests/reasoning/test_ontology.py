@@ -66,8 +66,11 @@ def test_shipped_file_is_what_the_build_script_makes(tmp_path):
     out = tmp_path / "hanging.owl"
     subprocess.run([sys.executable, str(ROOT / "tools" / "build_ontology.py"), "--out",
                     str(out)], check=True, capture_output=True)
-    assert out.read_text() == shipped_ontology_path().read_text(), \
-        "ontology/hanging.owl is stale: run tools/build_ontology.py"
+    # owlready2 writes anonymous class expressions in varying order: compare the lines as a
+    # multiset, which still catches any added, removed or changed axiom.
+    built = sorted(out.read_text().splitlines())
+    shipped = sorted(shipped_ontology_path().read_text().splitlines())
+    assert built == shipped, "ontology/hanging.owl is stale: run tools/build_ontology.py"
 
 
 @pytest.mark.java

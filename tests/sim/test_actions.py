@@ -1,0 +1,104 @@
+"""Actions: typed results, bad actions refused with a reason, visible motions, seeded resets."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hanging.schema import Action, Pose
+from services.sim import poses
+from services.sim.core import SimWorld
+from services.sim.scene import hang_pose, load_scene, random_scene
+
+SCENES = Path(__file__).resolve().parents[2] / "services" / "sim" / "scenes"
+
+
+@pytest.fixture
+def world():
+    return SimWorld(load_scene(SCENES / "hook_wall.json"), render=False)
+
+
+@pytest.mark.parametrize("action,words", [
+    (Action("a", "fly", "mug_1"), "unknown action kind 'fly'"),
+    (Action("a", "pick", "no_such_mug"), "unknown object id 'no_such_mug'"),
+    (Action("a", "pick", "wall_1"), "wall_1 is a static body"),
+    (Action("a", "pick"), "needs an object_id"),
+    (Action("a", "place", "mug_3", Pose((50.0, 0.0, 1.0))), "beyond its reach"),
+    (Action("a", "place", "mug_3", Pose((0.5, 0.0, -1.0))), "outside the workspace"),
+    (Action("a", "place", "mug_3", Pose((math.nan, 0.0, 1.0))), "non-finite"),
+    (Action("a", "place", "mug_3"), "needs a pose"),
+    (Action("a", "carry", pose=Pose((0.5, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))), "zero quaternion"),
+    (Action("a", "step", params=(("n", -3.0),)), "whole number"),
+    (Action("a", "step", params=(("steps", 3.0),)), "unknown parameter 'steps'"),
+    (Action("a", "push", "mug_5", params=(("vx", 0.0),)), "must be non-zero"),
+    (Action("a", "push", "mug_5", params=(("vx", 30.0),)), "at most 3 m/s"),
+    (Action("a", "release"), "holds nothing"),
+    (Action("a", "reset", params=(("seed", -1.0),)), "non-negative"),
+    (Action("a", "look_at"), "needs an object_id or params"),
+    (Action("a", "move_camera", "tail_cam", Pose((0.0, 0.0, 1.0))), "unknown camera 'tail_cam'"),
+])
+def test_bad_actions_are_refused_with_a_reason(world, action, words):
+    before = {i: world.object_pose(i) for i in world.object_ids}
+    result = world.apply(action)
+    assert result.ok is False and result.action_id == "a"
+    assert words in result.reason
+    assert {i: world.object_pose(i) for i in world.object_ids} == before  # nothing changed
+    assert world.apply(Action("s", "step", params=(("n", 5.0),))).ok  # the simulation goes on
+    assert world.time == pytest.approx(5 * world.timestep)
+
+
+def test_pick_carry_release_moves_visibly_over_steps(world):
+    start = np.array(world.object_pose("mug_3").position)
+    assert world.apply(Action("p", "pick", "mug_3")).ok
+    assert world.held_object == "mug_3"
+    target = Pose((0.5, -0.2, 1.1), (1.0, 0.0, 0.0, 0.0))
+    r = world.apply(Action("c", "carry", pose=target, params=(("speed", 0.5),)))
+    assert r.ok and world.busy
+    distance = np.linalg.norm(np.subtract(target.position, start))
+    n_steps = round(distance / 0.5 / world.timestep)
+    world.step(n_steps // 2)
+    halfway = np.array(world.object_pose("mug_3").position)
+    assert 0.3 < np.linalg.norm(halfway - start) / distance < 0.7  # in between: motion is visible
+    while world.busy:
+        world.step(10)
+    world.step(1)
+    assert np.allclose(world.object_pose("mug_3").position, target.position, atol=1e-3)
+    assert world.apply(Action("r", "release")).ok and world.held_object is None
+    world.settle(2.0)
+    assert world.is_on_floor("mug_3")  # dropped from 1.1 m above the floor
+
+
+def test_place_on_hook_hangs_and_place_on_tip_does_not(world):
+    hook = world._objects["hook_3"]
+    seg = poses.transform_points(world.object_pose("hook_3"), hook.geometry.hook_segments[4])
+    pose = hang_pose(world._objects["mug_5"].geometry, seg, 0.7, 0.005)
+    r = world.apply(Action("h", "place", "mug_5", pose, params=(("settle", 2.0),)))
+    assert r.ok, r.reason
+    assert world.is_hooked("mug_5", "hook_3") and not world.is_on_floor("mug_5")
+    above = Pose((0.5, 0.3, 0.5))
+    assert world.apply(Action("d", "place", "mug_5", above, params=(("settle", 2.0),))).ok
+    assert world.is_on_floor("mug_5") and not world.is_hooked("mug_5", "hook_3")
+
+
+def test_push_moves_an_object(world):
+    world.settle(0.2)
+    start = np.array(world.object_pose("mug_5").position)
+    assert world.apply(Action("p", "push", "mug_5", params=(("vy", -1.5),))).ok
+    world.settle(1.0)
+    moved = np.array(world.object_pose("mug_5").position) - start
+    assert moved[1] < -0.05  # friction 0.8 stops 1.5 m/s in about 0.14 m
+
+
+def test_seeded_reset_is_reproducible():
+    world = SimWorld(random_scene(1), render=False)
+    world.settle(0.3)
+    assert world.apply(Action("r", "reset", params=(("seed", 3.0),))).ok
+    assert world.time == 0.0
+    world.settle(0.5)
+    after_reset = [world.object_pose(i) for i in world.object_ids]
+    fresh = SimWorld(random_scene(3), render=False)
+    fresh.settle(0.5)
+    assert after_reset == [fresh.object_pose(i) for i in fresh.object_ids]
+    assert world.apply(Action("r", "reset", params=(("seed", 4.0),))).ok
+    assert [world.object_pose(i) for i in world.object_ids] != after_reset
