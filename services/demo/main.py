@@ -1,0 +1,143 @@
+"""`hang demo`: the whole story with real services over Zenoh, then a report.
+
+    hang demo [--scene FILE] [--seed N] [--trials N] [--out DIR] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from rich.console import Console
+
+from hanging.bus import BusConfig, Runtime, open_session
+from hanging.testing import free_port
+
+from .observer import Observer
+from .scenario import Scenario, ScenarioConfig
+
+ROOT = Path(__file__).resolve().parents[2]
+BASE_MODELS = ROOT / "var" / "models"
+
+
+def parse(argv):
+    p = argparse.ArgumentParser(prog="hang demo", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scene", default=str(ROOT / "services/sim/scenes/hook_wall.json"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=None)
+    p.add_argument("--out", default="")
+    p.add_argument("--quick", action="store_true", help="small and fast (CI): every phase still runs")
+    p.add_argument("--port", type=int, default=0, help="router port (default: a free one)")
+    return p.parse_args(argv)
+
+
+def ensure_base_model(console: Console, quick: bool) -> Path:
+    """The agent starts knowing whole objects only: train that model once if there is none."""
+    from services.perception.model_store import ModelStoreError, load_latest
+    try:
+        _m, manifest, _ = load_latest(BASE_MODELS)
+        if not any("SuppBy" in c for c in manifest.classes):
+            return BASE_MODELS / f"seg-v{manifest.version:04d}"
+    except ModelStoreError:
+        pass
+    from services.perception.train import TrainConfig, run_training
+    console.rule("phase 0: training the whole-object segmentation network (once)")
+    cfg = TrainConfig(model_root=str(BASE_MODELS))
+    if quick:
+        cfg = replace(cfg, train_scenes=12, val_scenes=3, views_per_scene=6, steps=250)
+    manifest = run_training(cfg, console)
+    return BASE_MODELS / f"seg-v{manifest.version:04d}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
+    console = Console()
+    say = lambda text: console.print(f"[dim]{time.strftime('%H:%M:%S')}[/] {text}")  # noqa: E731
+    out = Path(args.out or ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S"))
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.monotonic()
+    timings = {}
+    base = ensure_base_model(console, args.quick)
+    timings["base_model"] = round(time.monotonic() - t_start, 1)
+    # Each run works in its own var/: its models (the base copied in), exemplars, ontology.
+    var = out / "var"
+    models = var / "models"
+    models.mkdir(parents=True, exist_ok=True)
+    if not (models / base.name).exists():
+        shutil.copytree(base, models / base.name)
+    min_ex = 8 if args.quick else 16
+    env = {
+        "HANGING_SIM_SCENE": str(Path(args.scene).resolve()),
+        "HANGING_PERCEPTION_MODEL_ROOT": str(models),
+        "HANGING_PART_LEARNING_MODEL_ROOT": str(models),
+        "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
+        "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(min_ex),
+        "HANGING_PART_LEARNING_FINETUNE_STEPS": "120" if args.quick else "250",
+        "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
+    }
+    port = args.port or free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    from services.supervisor.core import load_graph
+    from services.supervisor.runner import run as run_supervisor
+    graph = replace(load_graph(ROOT / "deploy" / "graph.yml"), router_listen=endpoint)
+    stop, ready = threading.Event(), threading.Event()
+    sup = threading.Thread(target=run_supervisor, args=(graph, stop),
+                           kwargs=dict(extra_env=env, log_dir=out / "logs",
+                                       on_ready=lambda _s: ready.set()), daemon=True)
+    console.rule("starting the services (logs in %s)" % (out / "logs"))
+    sup.start()
+    result = {}
+    try:
+        if not ready.wait(180):
+            console.print("[red]services did not all come alive; see the logs[/]")
+            return 1
+        timings["services_up"] = round(time.monotonic() - t_start, 1)
+        with open_session(BusConfig(connect=(endpoint,), robot=graph.robot)) as session:
+            rt = Runtime(session, graph.robot, "demo")
+            obs = Observer(rt)
+            obs.on_change = lambda c: console.print(
+                f"  [cyan]belief[/] {c.change}{c.schema} {c.situation} (iteration {c.iteration})")
+            obs.start()
+            cfg = ScenarioConfig(min_exemplars=min_ex, trials=args.trials or (3 if args.quick else 5),
+                                 seed=args.seed)
+            sc = Scenario(rt, obs, cfg, say)
+            result = run_story(sc, console)
+            result["timings"] = {**timings, **sc.timings,
+                                 "total": round(time.monotonic() - t_start, 1)}
+            from .report import write_report
+            write_report(out, sc, obs, result, console)
+            rt.close()
+    finally:
+        stop.set()
+        sup.join(timeout=30)
+    console.print(f"report: {out / 'report.html'}")
+    return 0 if result.get("completed") else 1
+
+
+def run_story(sc: Scenario, console: Console) -> dict:
+    phases = {}
+    for name, fn in (("observe", sc.observe), ("concept", sc.concept), ("collect", sc.collect),
+                     ("retrain", sc.retrain), ("recognise", sc.recognise)):
+        console.rule(name)
+        phases[name] = bool(fn())
+        if not phases[name] and name in ("observe", "concept", "retrain"):
+            console.print(f"[red]phase {name} did not complete[/]")
+            break
+    if phases.get("retrain"):
+        for i in range(sc.cfg.trials):
+            console.rule(f"trial {i + 1}/{sc.cfg.trials}")
+            if i > 0:
+                sc.reset(sc.cfg.seed + i)
+            sc.hang_trial()
+            sc.unhook_trial()
+    return {"phases": phases, "completed": all(phases.get(p) for p in ("observe", "concept", "retrain"))}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

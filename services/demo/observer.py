@@ -1,0 +1,131 @@
+"""What the demo watches on the bus: beliefs, goals, concepts, models, progress, pictures.
+
+Everything here is the agent's own output, except the ground-truth frames, which are read on
+the simulation's separate ``gt`` key space for evaluation and never reach the agent.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+from hanging import keys
+from hanging.bus import Runtime
+from hanging.schema import (BeliefState, ConceptEvent, Frame, GoalStatus, GroundTruthFrame,
+                            MaskSet, ModelAnnouncement, Progress, ServiceStatus, TripleBatch)
+
+
+@dataclass
+class BeliefChange:
+    t: float
+    iteration: int
+    change: str  # "+" or "-"
+    situation: str
+    schema: str
+
+
+@dataclass
+class Observer:
+    rt: Runtime
+    keep_frames: int = 40
+    beliefs: BeliefState | None = None
+    changes: list[BeliefChange] = field(default_factory=list)
+    goals: dict[str, GoalStatus] = field(default_factory=dict)
+    concepts: list[ConceptEvent] = field(default_factory=list)
+    models: list[ModelAnnouncement] = field(default_factory=list)
+    progress: dict[str, Progress] = field(default_factory=dict)
+    batches: int = 0
+    batch_times: list[float] = field(default_factory=list)
+    frames: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> Frame
+    masks: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> MaskSet
+    triples: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> TripleBatch
+    gt: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> GroundTruthFrame
+    statuses: dict[str, ServiceStatus] = field(default_factory=dict)
+    on_change: object = None  # callable(BeliefChange) for live display
+    cond: threading.Condition = field(default_factory=threading.Condition)
+
+    def start(self) -> None:
+        r, rob = self.rt, self.rt.robot
+        r.subscribe(keys.beliefs(rob), BeliefState, self._on_beliefs)
+        r.subscribe(keys.goal_status(rob), GoalStatus, self._on(lambda m: self.goals.__setitem__(m.goal_id, m)))
+        r.subscribe(keys.concepts(rob), ConceptEvent, self._on(self.concepts.append))
+        r.subscribe(keys.models(rob), ModelAnnouncement, self._on(self.models.append))
+        r.subscribe(keys.progress(rob, "part_learning"), Progress,
+                    self._on(lambda m: self.progress.__setitem__(m.task, m)))
+        r.subscribe(keys.frames(rob), Frame, self._on(lambda m: self._keep(self.frames, m.frame_id, m)),
+                    max_queue=8)
+        r.subscribe(keys.masks(rob), MaskSet, self._on(lambda m: self._keep(self.masks, m.frame_id, m)))
+        r.subscribe(keys.triples(rob), TripleBatch, self._on(self._on_triples))
+        r.subscribe(keys.ground_truth(rob), GroundTruthFrame,
+                    self._on(lambda m: self._keep(self.gt, m.frame_id, m)), max_queue=8)
+        r.subscribe(keys.status_pattern(rob), ServiceStatus,
+                    self._on(lambda m: self.statuses.__setitem__(f"{m.service}/{m.instance}", m)))
+
+    def _on(self, fn):
+        def handler(msg, _env):
+            with self.cond:
+                fn(msg)
+                self.cond.notify_all()
+        return handler
+
+    def _keep(self, store: OrderedDict, key: int, value) -> None:
+        store[key] = value
+        while len(store) > self.keep_frames:
+            store.popitem(last=False)
+
+    def _on_triples(self, batch: TripleBatch) -> None:
+        self.batches += 1
+        self.batch_times.append(time.monotonic())
+        self._keep(self.triples, batch.frame_id, batch)
+
+    def _on_beliefs(self, b: BeliefState, _env) -> None:
+        with self.cond:
+            old = {s.situation_id: s for s in self.beliefs.situations} if self.beliefs else {}
+            new = {s.situation_id: s for s in b.situations}
+            now = time.monotonic()
+            for sid in new.keys() - old.keys():
+                self._change(BeliefChange(now, b.iteration, "+", sid, new[sid].schema))
+            for sid in old.keys() - new.keys():
+                self._change(BeliefChange(now, b.iteration, "-", sid, old[sid].schema))
+            self.beliefs = b
+            self.cond.notify_all()
+
+    def _change(self, c: BeliefChange) -> None:
+        self.changes.append(c)
+        if self.on_change is not None:
+            self.on_change(c)
+
+    # --- queries the scenario asks --------------------------------------------------------
+    def wait(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while not predicate():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(min(left, 0.5))
+        return True
+
+    def situations(self, schema: str) -> list[dict[str, str]]:
+        if self.beliefs is None:
+            return []
+        return [dict(s.roles) for s in self.beliefs.situations if s.schema == schema]
+
+    def supports(self) -> list[tuple[str, str]]:
+        return [(r.get("Supportee", ""), r.get("Supporter", "")) for r in self.situations("Support")]
+
+    def latest_objects(self) -> dict[str, str]:
+        """Object id -> class, from the newest MaskSet perception published."""
+        for ms in reversed(self.masks.values()):
+            if ms.objects:
+                return {m.object_id: m.class_name for m in ms.objects}
+        return {}
+
+    def loop_hz(self, window_s: float = 10.0) -> float:
+        now = time.monotonic()
+        recent = [t for t in self.batch_times if now - t <= window_s]
+        if len(recent) < 2:
+            return 0.0
+        return (len(recent) - 1) / (recent[-1] - recent[0])

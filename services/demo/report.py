@@ -1,0 +1,226 @@
+"""The demo's output folder: report.json (docs/report.md), report.html, the grown ontology, a
+Rerun recording of frames, masks and beliefs."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import shutil
+import statistics
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from hanging.files import write_atomic, write_json_atomic
+from hanging.ids import whole_of
+
+from .observer import Observer
+from .scenario import Scenario
+
+PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
+                    [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60], [250, 190, 212]],
+                   np.uint8)
+
+
+def figure(frame, masks, concept: str) -> np.ndarray:
+    """Like the paper's Figure 3: RGB | object segmentation | contact masks and parts."""
+    rgb = frame.rgb.copy()
+    seg = (rgb * 0.35).astype(np.uint8)
+    for i, m in enumerate(o for o in masks.objects if o.class_name != concept):
+        seg[m.mask] = PALETTE[i % len(PALETTE)]
+    contact = (rgb * 0.6).astype(np.uint8)
+    for c in masks.contacts:
+        contact[c.subject_mask | c.object_mask] = (255, 230, 0)
+    for m in masks.objects:
+        if m.class_name == concept:
+            contact[m.mask] = (255, 0, 255)
+            seg[m.mask] = (255, 0, 255)
+    return np.concatenate([rgb, seg, contact], axis=1)
+
+
+def png_b64(img_rgb: np.ndarray) -> str:
+    ok, buf = cv2.imencode(".png", img_rgb[..., ::-1])
+    return base64.b64encode(buf.tobytes()).decode() if ok else ""
+
+
+def part_scores(obs: Observer, concept: str, hanging: set[str]) -> dict:
+    """Predicted part pixels vs the simulation's true handle pixels (evaluation only)."""
+    res = {k: {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0} for k in ("on_hook", "off_hook")}
+    for fid, ms in obs.masks.items():
+        gt = obs.gt.get(fid)
+        if gt is None:
+            continue
+        wholes = {m.object_id: m for m in ms.objects if m.class_name == "Mug"}
+        parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
+        for mug_id, whole in wholes.items():
+            # the true handle pixels of the sim object this perceived mug overlaps most
+            inst = gt.instance[whole.mask]
+            if inst.size == 0:
+                continue
+            sim_index = np.bincount(inst).argmax()
+            if sim_index == 0:
+                continue
+            true_handle = (gt.instance == sim_index) & (gt.part > 0)
+            key = "on_hook" if mug_id in hanging else "off_hook"
+            r = res[key]
+            pred = parts[mug_id].mask if mug_id in parts else np.zeros_like(true_handle)
+            r["pred"] += int(pred.sum())
+            r["hit"] += int((pred & true_handle).sum())
+            r["true"] += int(true_handle.sum())
+            if true_handle.sum() >= 10:
+                r["frames"] += 1
+                r["detected"] += int((pred & true_handle).any())
+    out = {}
+    for k, r in res.items():
+        union = r["pred"] + r["true"] - r["hit"]
+        out[k] = {"precision": r["hit"] / r["pred"] if r["pred"] else None,
+                  "detection_rate": r["detected"] / r["frames"] if r["frames"] else None,
+                  "iou": r["hit"] / union if union else None,
+                  "frames_with_visible_handle": r["frames"]}
+    return out
+
+
+def hanging_summary(sc: Scenario) -> dict:
+    out = {}
+    for goal, key in (("hang", "hanging"), ("unhook", "unhooking")):
+        trials = [t for t in sc.trials if t.goal == goal]
+        successes = sum(t.success for t in trials)
+        out[key] = {"trials": len(trials), "successes": successes,
+                    "success_rate": successes / len(trials) if trials else None,
+                    "agent_believed_success": sum(t.agent_state == "succeeded" for t in trials),
+                    "median_goal_s": statistics.median([t.seconds for t in trials]) if trials else None,
+                    "details": [t.__dict__ | {"success": t.success} for t in trials]}
+    return out
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+    pkgs = ("eclipse-zenoh", "sapien", "torch", "clingo", "owlready2", "open3d-cpu", "python-fcl")
+    out = {}
+    for p in pkgs:
+        try:
+            out[p] = md.version(p)
+        except md.PackageNotFoundError:
+            out[p] = None
+    from hanging.schema import SCHEMA_VERSION
+    out["schema"] = SCHEMA_VERSION
+    return out
+
+
+def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) -> dict:
+    concept = sc.cfg.concept
+    hanging = {e for e, r in obs.supports() if obs.latest_objects().get(r) == "Hook"}
+    concepts = [{"name": c.concept, "definition": c.definition, "supportee": c.supportee_class,
+                 "supporter": c.supporter_class, "ontology": c.ontology_path,
+                 "exemplars": obs.progress.get(f"collect:{c.concept}").done
+                 if obs.progress.get(f"collect:{c.concept}") else 0} for c in obs.concepts]
+    stages = {}
+    for key, st in obs.statuses.items():
+        for name, value in st.counters:
+            if name.startswith("ms_"):
+                stages[f"{st.service}.{name[3:]}"] = value
+    report = {
+        "completed": result.get("completed", False),
+        "phases": result.get("phases", {}),
+        "concepts": concepts,
+        "parts": part_scores(obs, concept, hanging),
+        **hanging_summary(sc),
+        "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(30.0), 2),
+                 "last_ms_per_stage": stages,
+                 "reasoner_iterations": obs.beliefs.iteration if obs.beliefs else 0},
+        "timings": result.get("timings", {}),
+        "models": [{"version": m.version, "classes": list(m.classes), "metrics": dict(m.metrics)}
+                   for m in obs.models],
+        "belief_changes": [c.__dict__ for c in obs.changes[-200:]],
+        "notes": sc.notes,
+        "versions": versions(),
+    }
+    write_json_atomic(out / "report.json", report)
+    grown = [c["ontology"] for c in concepts if c["ontology"]]
+    if grown and Path(grown[-1]).is_file():
+        shutil.copy(grown[-1], out / Path(grown[-1]).name)
+    pictures = {}
+    for name, fid in sc.snapshots.items():
+        if fid in obs.frames and fid in obs.masks:
+            pictures[name] = png_b64(figure(obs.frames[fid], obs.masks[fid], concept))
+    write_atomic(out / "report.html", render_html(report, pictures).encode())
+    record_rerun(out / "recording.rrd", obs, concept)
+    summary_table(report, console)
+    return report
+
+
+def render_html(report: dict, pictures: dict[str, str]) -> str:
+    esc = html.escape
+    rows = "".join(f"<tr><td>{esc(k)}</td><td>{v}</td></tr>" for k, v in report["timings"].items())
+    pics = "".join(f"<figure><img src='data:image/png;base64,{b}'><figcaption>{esc(n)}: RGB | "
+                   f"segmentation | contact masks (yellow) and learned part (magenta)</figcaption>"
+                   f"</figure>" for n, b in pictures.items())
+    concepts = "".join(f"<li><b>{esc(c['name'])}</b> &equiv; {esc(c['definition'])} "
+                       f"({c['exemplars']} exemplars)</li>" for c in report["concepts"]) or "<li>none</li>"
+    trials = "".join(
+        f"<tr><td>{esc(d['goal'])}</td><td>{esc(d['mug'])}</td><td>{esc(d['target'])}</td>"
+        f"<td>{esc(d['agent_state'])}: {esc(d['agent_detail'])}</td><td>{d['success']}</td>"
+        f"<td>{d['seconds']}</td></tr>"
+        for key in ("hanging", "unhooking") for d in report[key]["details"])
+    curve = ""
+    for m in report["models"]:
+        curve += f"<li>model v{m['version']}: {esc(', '.join(m['classes']))} &mdash; {esc(json.dumps(m['metrics'])[:400])}</li>"
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>hanging-around demo</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}} img{{max-width:100%}}
+table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}</style></head><body>
+<h1>hanging-around: demo report</h1>
+<p>Completed: <b>{report['completed']}</b>. Phases: {esc(json.dumps(report['phases']))}</p>
+<h2>What the agent saw</h2>{pics or '<p>no pictures captured</p>'}
+<h2>New concepts (grown ontology)</h2><ul>{concepts}</ul>
+<h2>Models</h2><ul>{curve or '<li>none</li>'}</ul>
+<h2>Functional part recognition (vs simulation ground truth)</h2><pre>{esc(json.dumps(report['parts'], indent=2))}</pre>
+<h2>Hanging and unhooking</h2><table><tr><th>goal</th><th>mug</th><th>target</th><th>agent</th><th>success (truth)</th><th>s</th></tr>{trials}</table>
+<pre>{esc(json.dumps({k: {kk: vv for kk, vv in report[k].items() if kk != 'details'} for k in ('hanging', 'unhooking')}, indent=2))}</pre>
+<h2>Loop</h2><pre>{esc(json.dumps(report['loop'], indent=2))}</pre>
+<h2>Timings (s)</h2><table>{rows}</table>
+<h2>Notes</h2><pre>{esc(chr(10).join(report['notes']))}</pre>
+</body></html>"""
+
+
+def record_rerun(path: Path, obs: Observer, concept: str) -> None:
+    import rerun as rr
+    rec = rr.RecordingStream("hanging_around_demo")
+    rec.save(str(path))
+    for fid, frame in obs.frames.items():
+        rec.set_time("frame", sequence=fid)
+        rec.log("camera/rgb", rr.Image(frame.rgb))
+        rec.log("camera/depth", rr.DepthImage(frame.depth, meter=1.0))
+        ms = obs.masks.get(fid)
+        if ms is not None:
+            seg = np.zeros(frame.depth.shape, np.uint16)
+            for i, m in enumerate(ms.objects, start=1):
+                seg[m.mask] = i
+            rec.log("camera/objects", rr.SegmentationImage(seg))
+        tb = obs.triples.get(fid)
+        if tb is not None:
+            rec.log("beliefs/triples", rr.TextLog("; ".join(t.text() for t in tb.triples)))
+    for c in obs.changes:
+        rec.set_time("iteration", sequence=c.iteration)
+        rec.log("beliefs/changes", rr.TextLog(f"{c.change}{c.schema} {c.situation}"))
+    rec.flush()
+
+
+def summary_table(report: dict, console) -> None:
+    from rich.table import Table
+    t = Table(title="hanging-around demo summary")
+    t.add_column("what")
+    t.add_column("result")
+    t.add_row("completed", str(report["completed"]))
+    for c in report["concepts"]:
+        t.add_row(f"concept {c['name']}", f"{c['exemplars']} exemplars")
+    for k in ("on_hook", "off_hook"):
+        p = report["parts"][k]
+        t.add_row(f"part {k}", f"precision {p['precision']}, detection {p['detection_rate']}, iou {p['iou']}")
+    for k in ("hanging", "unhooking"):
+        h = report[k]
+        t.add_row(k, f"{h['successes']}/{h['trials']} (agent believed {h['agent_believed_success']})")
+    t.add_row("loop", f"{report['loop']['hz']} Hz")
+    t.add_row("total time", f"{report['timings'].get('total')} s")
+    console.print(t)

@@ -1,0 +1,226 @@
+"""The paper's story, driven only through goals given to the reasoner.
+
+Phases: observe (beliefs of Support form) -> concept (MugSuppByHook is created) -> collect
+(exemplars while the camera moves) -> retrain (a new model goes live) -> recognise (the part
+is seen on mugs that are not hanging) -> hang / unhook trials. The scenario reads the agent's
+own outputs to pick goal arguments (which mugs it sees, which hooks it believes are free) and
+reads simulation ground truth only to score the outcome.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from hanging import keys
+from hanging.bus import RequestError, Runtime
+from hanging.ids import whole_of
+from hanging.schema import (Action, ActionResult, Goal, GoalStatus, GroundTruthQuery,
+                            GroundTruthReport)
+
+from .observer import Observer
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    concept: str = "MugSuppByHook"
+    observe_timeout_s: float = 90.0
+    collect_timeout_s: float = 240.0
+    train_timeout_s: float = 420.0
+    goal_timeout_s: float = 120.0
+    min_exemplars: int = 12
+    trials: int = 3
+    seed: int = 0
+
+
+@dataclass
+class TrialResult:
+    goal: str
+    mode: str
+    mug: str
+    target: str
+    agent_state: str
+    agent_detail: str
+    seconds: float
+    truth: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        t = self.truth
+        if self.goal == "hang":
+            return bool(t.get("hooked") and t.get("touching") and not t.get("on_floor"))
+        return bool(t.get("touching") and not t.get("on_floor") and not t.get("hooked_before_still"))
+
+
+class Scenario:
+    def __init__(self, rt: Runtime, observer: Observer, cfg: ScenarioConfig, say):
+        self.rt, self.obs, self.cfg, self.say = rt, observer, cfg, say
+        self.timings: dict[str, float] = {}
+        self.trials: list[TrialResult] = []
+        self.snapshots: dict[str, int] = {}  # picture name -> frame id
+        self.notes: list[str] = []
+        self._goal_n = 0
+
+    # --- helpers --------------------------------------------------------------------------
+    def goal(self, kind: str, *args: str) -> str:
+        self._goal_n += 1
+        gid = f"g{self._goal_n}_{kind}"
+        reply = self.rt.request(keys.goals(self.rt.robot), Goal(gid, kind, tuple(args)), GoalStatus,
+                                timeout_s=10.0)
+        self.say(f"goal {gid}: {kind} {' '.join(args)} -> {reply.state}")
+        return gid
+
+    def wait_goal(self, gid: str, timeout: float) -> GoalStatus:
+        self.obs.wait(lambda: self.obs.goals.get(gid) is not None
+                      and self.obs.goals[gid].state != "active", timeout)
+        return self.obs.goals.get(gid, GoalStatus(gid, "timeout", f"no result in {timeout:.0f} s"))
+
+    def truth(self, obj: str, supporter: str) -> dict:
+        try:
+            r = self.rt.request(keys.ground_truth_eval(self.rt.robot),
+                                GroundTruthQuery(obj, supporter), GroundTruthReport, timeout_s=5.0)
+        except RequestError as exc:
+            return {"error": str(exc)}
+        return {"known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
+                "touching": r.touching, "hooked": r.hooked, "reason": r.reason}
+
+    def act(self, kind: str, **params: float) -> ActionResult:
+        """Environment operations of the experimenter (scene resets), not the agent's actions."""
+        return self.rt.request(keys.sim_action(self.rt.robot),
+                               Action(f"demo_{kind}_{time.time_ns()}", kind,
+                                      params=tuple(params.items())), ActionResult, timeout_s=60.0)
+
+    def _phase(self, name: str, t0: float) -> None:
+        self.timings[name] = round(time.monotonic() - t0, 2)
+
+    def snapshot(self, name: str) -> None:
+        if self.obs.masks:
+            self.snapshots[name] = next(reversed(self.obs.masks))
+
+    # --- phases ---------------------------------------------------------------------------
+    def observe(self) -> bool:
+        t0 = time.monotonic()
+        self.say("phase 1: look around; beliefs of Support should form")
+        self.goal("learn_support")
+        ok = self.obs.wait(lambda: any(self._class(e) == "Mug" and self._class(r) == "Hook"
+                                       for e, r in self.obs.supports()), self.cfg.observe_timeout_s)
+        self.snapshot("observe")
+        self._phase("observe", t0)
+        if not ok:
+            self.notes.append("no Support(mug, hook) belief formed in time")
+        return ok
+
+    def concept(self) -> bool:
+        t0 = time.monotonic()
+        self.say(f"phase 2: waiting for the concept {self.cfg.concept}")
+        ok = self.obs.wait(lambda: any(c.concept == self.cfg.concept for c in self.obs.concepts),
+                           self.cfg.observe_timeout_s)
+        self._phase("concept", t0)
+        return ok
+
+    def collect(self) -> bool:
+        t0 = time.monotonic()
+        self.say("phase 2b: collecting exemplars while the camera moves")
+        task = f"collect:{self.cfg.concept}"
+        targets = sorted({r for e, r in self.obs.supports() if self._class(r) == "Hook"})
+        i = 0
+        while time.monotonic() - t0 < self.cfg.collect_timeout_s:
+            p = self.obs.progress.get(task)
+            if p is not None and p.done >= self.cfg.min_exemplars:
+                break
+            if targets:  # look at each supporting hook in turn: new views of the same support
+                gid = self.goal("look", targets[i % len(targets)])
+                self.wait_goal(gid, 15.0)
+                i += 1
+            self.obs.wait(lambda: False, 3.0)
+        self.snapshot("collect")
+        self._phase("collect", t0)
+        p = self.obs.progress.get(task)
+        return p is not None and p.done >= self.cfg.min_exemplars
+
+    def retrain(self) -> bool:
+        t0 = time.monotonic()
+        self.say("phase 3: perception retrains with the new class")
+        ok = self.obs.wait(lambda: any(self.cfg.concept in m.classes for m in self.obs.models),
+                           self.cfg.train_timeout_s)
+        if ok:
+            version = max(m.version for m in self.obs.models if self.cfg.concept in m.classes)
+            ok = self.obs.wait(lambda: any(
+                dict(s.counters).get("model_version", 0) >= version
+                for k, s in self.obs.statuses.items() if k.startswith("perception/")), 30.0)
+        self._phase("retrain", t0)
+        return ok
+
+    def recognise(self) -> bool:
+        t0 = time.monotonic()
+        self.say("phase 3b: is the part seen on mugs that are not hanging?")
+        hanging = {e for e, r in self.obs.supports() if self._class(r) == "Hook"}
+        standing = [o for o, c in self.obs.latest_objects().items() if c == "Mug" and o not in hanging]
+        for mug in standing[:2]:
+            self.wait_goal(self.goal("look", mug), 15.0)
+            seen = self.obs.wait(lambda: self._parts_on({mug}), 10.0)
+            self.say(f"  part on {mug} (not hanging): {'seen' if seen else 'not seen'}")
+            if seen:
+                self.snapshot("recognise")
+        self._phase("recognise", t0)
+        return "recognise" in self.snapshots
+
+    def _parts_on(self, wholes: set[str]) -> bool:
+        for ms in reversed(self.obs.masks.values()):
+            for m in ms.objects:
+                if m.class_name == self.cfg.concept and whole_of(m.object_id, self.cfg.concept) in wholes:
+                    return True
+        return False
+
+    def _class(self, obj: str) -> str:
+        return self.obs.latest_objects().get(obj, "")
+
+    def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
+        supported = {e for e, _ in self.obs.supports()}
+        supporters = {r for _, r in self.obs.supports()}
+        objects = self.obs.latest_objects()
+        mugs = [o for o, c in objects.items() if c == "Mug" and o not in
+                {e for e, r in self.obs.supports() if objects.get(r) == "Hook"}]
+        hooks = [o for o, c in objects.items() if c == "Hook" and o not in supporters]
+        if not mugs or not hooks:
+            self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
+            return None
+        mug, hook = mugs[0], hooks[0]
+        t0 = time.monotonic()
+        gid = self.goal("hang", mug, hook)
+        st = self.wait_goal(gid, self.cfg.goal_timeout_s)
+        self.obs.wait(lambda: False, 2.0)
+        res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,
+                          round(time.monotonic() - t0, 2), self.truth(mug, hook))
+        self.trials.append(res)
+        self.snapshot(f"hang_{len(self.trials)}")
+        self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
+                 f"truth: hooked={res.truth.get('hooked')} on_floor={res.truth.get('on_floor')}")
+        _ = supported
+        return res
+
+    def unhook_trial(self) -> TrialResult | None:
+        objects = self.obs.latest_objects()
+        hanging = [(e, r) for e, r in self.obs.supports() if objects.get(r) == "Hook"]
+        tables = [o for o, c in objects.items() if c == "Table"]
+        if not hanging or not tables:
+            self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
+            return None
+        (mug, hook), table = hanging[0], tables[0]
+        t0 = time.monotonic()
+        gid = self.goal("unhook", mug, table)
+        st = self.wait_goal(gid, self.cfg.goal_timeout_s)
+        self.obs.wait(lambda: False, 2.0)
+        truth = self.truth(mug, table)
+        truth["hooked_before_still"] = self.truth(mug, hook).get("hooked", False)
+        res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
+                          round(time.monotonic() - t0, 2), truth)
+        self.trials.append(res)
+        self.say(f"  unhook {mug} from {hook} onto {table}: agent says {st.state}; "
+                 f"truth: on table={truth.get('touching')} still hooked={truth['hooked_before_still']}")
+        return res
+
+    def reset(self, seed: int) -> None:
+        self.say(f"reset the scene (seed {seed})")
+        self.act("reset", seed=float(seed))
+        self.obs.wait(lambda: False, 3.0)

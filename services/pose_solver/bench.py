@@ -1,0 +1,270 @@
+"""`hang bench hanging`: solve, place and let physics judge, in randomised SAPIEN scenes.
+
+Per trial: build a random hook scene (mug sizes and handle shapes, hook kinds and heights, mug
+start on the table or the floor), render 3 views (two of the hook, one of the mug), build the
+clouds from those views and the masks, solve, place the mug at the best candidate, wait 3 s of
+simulated time and judge with the simulation's ground truth. On failure the next candidate is
+tried (up to ``tries``), as the agent's verify-and-retry loop would.
+
+Success (hang) = at rest, off the floor, touching the hook AND hooked (a hook segment passes
+through the handle opening). "supported" (off the floor and touching the hook, at rest, but
+not hooked) is reported separately: a mug on a hook's tip is supported but not hanging.
+
+Stand-ins, stated in the output: ``mask_source="gt"`` takes object and handle masks from the
+simulation's GroundTruthFrame (until the perceived MugSuppByHook part is wired in), and the
+mug's current pose estimate is the simulator's pose of the mug (``pose_source="sim"``: where
+the agent's gripper last put it). Neither reaches the solver's constraints: it sees only the
+depth clouds cut out by the masks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from hanging.schema import Action, MaskSet, ObjectMask, Pose
+from services.pose_solver.config import PoseSolverConfig
+from services.pose_solver.core import solve
+from services.pose_solver.geometry import GeometryError, clouds_from_views
+
+
+def gt_masks(gt, part_class: str) -> MaskSet:
+    """Object masks (and the handle as the part) from the simulation's ground truth."""
+    objs = []
+    for i, (oid, cls) in enumerate(zip(gt.object_ids, gt.object_classes), start=1):
+        m = gt.instance == i
+        if not m.any():
+            continue
+        objs.append(ObjectMask(oid, cls, m))
+        if cls == "Mug":
+            part = m & (gt.part > 0)
+            if part.any():
+                objs.append(ObjectMask(oid, part_class, part))
+    return MaskSet(gt.frame_id, gt.stamp, tuple(objs))
+
+
+def perceive(world, targets_and_eyes, part_class: str):
+    from services.sim import poses
+
+    frames, masks = [], []
+    for eye, target in targets_and_eyes:
+        world.apply(Action("cam", "move_camera", pose=poses.look_at(eye, target)))
+        frame, gt = world.render("head_cam")
+        frames.append(frame)
+        masks.append(gt_masks(gt, part_class))
+    return frames, masks
+
+
+def _hook_views(hook_pos: np.ndarray, mug_pos: np.ndarray):
+    # hooks stick out of the wall along -x (towards the robot); look from the front-left,
+    # the front-right and at the mug
+    return [
+        (hook_pos + [-0.42, 0.22, 0.18], hook_pos + [-0.06, 0.0, 0.0]),
+        (hook_pos + [-0.42, -0.22, 0.05], hook_pos + [-0.06, 0.0, 0.0]),
+        (mug_pos + [-0.35, 0.0, 0.35], mug_pos),
+    ]
+
+
+def _at_rest(world, mug: str) -> bool:
+    a = world.object_pose(mug)
+    world.settle(0.2)
+    b = world.object_pose(mug)
+    dq = abs(float(np.dot(a.orientation, b.orientation)))
+    return bool(np.linalg.norm(np.subtract(a.position, b.position)) < 0.003 and dq > np.cos(np.radians(2) / 2))
+
+
+def hang_outcome(world, mug: str, hook: str) -> dict:
+    world.settle(2.8)
+    rest = _at_rest(world, mug)
+    touching = frozenset((mug, hook)) in world.true_contacts()
+    floor = world.is_on_floor(mug)
+    hooked = world.is_hooked(mug, hook)
+    return {"rest": rest, "touching": touching, "on_floor": floor, "hooked": hooked,
+            "success": rest and touching and not floor and hooked,
+            "supported": rest and touching and not floor}
+
+
+def _pick_scene(seed: int, goal: str):
+    from services.sim.scene import random_scene
+
+    rng = np.random.default_rng(seed + 7919)
+    hooks = int(rng.integers(1, 4))
+    if goal == "hang":
+        scene = random_scene(seed, hooks=hooks, hanging=int(rng.integers(0, hooks)), on_table=1,
+                             on_floor=1)
+    else:
+        scene = random_scene(seed, hooks=hooks, hanging=1, on_table=1, on_floor=0)
+    return scene, rng
+
+
+def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3) -> dict:
+    from services.sim.core import SimWorld
+
+    scene, rng = _pick_scene(seed, "hang")
+    world = SimWorld(scene, render=True)
+    world.settle(0.3)
+    mugs = [o.id for o in scene.objects if o.cls == "Mug"]
+    hooks = [o.id for o in scene.objects if o.cls == "Hook"]
+    busy = {h for h in hooks for m in mugs if world.is_hooked(m, h)}
+    free_hooks = [h for h in hooks if h not in busy]
+    free_mugs = [m for m in mugs if not any(world.is_hooked(m, h) for h in hooks)]
+    hook = free_hooks[int(rng.integers(len(free_hooks)))]
+    mug = free_mugs[int(rng.integers(len(free_mugs)))]
+    hook_kind = scene.object(hook).geometry.params.get("kind", "")
+    start = world.object_pose(mug)
+    views = _hook_views(np.asarray(world.object_pose(hook).position), np.asarray(start.position))
+    frames, masks = perceive(world, views, cfg.part_class)
+    out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
+           "mug_start": "floor" if start.position[2] < 0.1 else "table"}
+    try:
+        clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
+                                   part_class=cfg.part_class, need_part=mode == "part")
+    except GeometryError as exc:
+        return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
+                "solve_s": 0.0, "evaluated": 0, "tries": 0}
+    reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                  supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                  object_pose=start, goal="hang", mode=mode, config=cfg)
+    out.update(ok=reply.ok, solve_s=reply.solve_s, evaluated=reply.evaluated,
+               candidates=len(reply.candidates), failing=reply.failing_constraint,
+               reason=reply.reason[:200])
+    results = []
+    for cand in reply.candidates[:tries]:
+        r = world.apply(Action("place", "place", object_id=mug, pose=cand.pose))
+        if not r.ok:
+            results.append({"placed": False, "reason": r.reason, "success": False, "supported": False})
+            continue
+        results.append({"placed": True, **hang_outcome(world, mug, hook)})
+        if results[-1]["success"]:
+            break
+        world.apply(Action("back", "place", object_id=mug, pose=start, params=(("settle", 0.5),)))
+    out.update(tries=len(results), outcomes=results,
+               first_success=bool(results and results[0]["success"]),
+               first_supported=bool(results and results[0]["supported"]),
+               success=any(r["success"] for r in results))
+    return out
+
+
+def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
+    """Take a hanging mug off its hook along the solved lift path and set it on the table."""
+    from services.sim.core import SimWorld
+
+    scene, rng = _pick_scene(seed, "set_down")
+    world = SimWorld(scene, render=True)
+    world.settle(0.5)
+    mugs = [o.id for o in scene.objects if o.cls == "Mug"]
+    hooks = [o.id for o in scene.objects if o.cls == "Hook"]
+    pairs = [(m, h) for m in mugs for h in hooks if world.is_hooked(m, h)]
+    out = {"seed": seed, "mode": "part", "goal": "set_down"}
+    if not pairs:
+        return {**out, "ok": False, "error": "no mug hangs in this scene", "success": False,
+                "first_success": False, "solve_s": 0.0, "evaluated": 0, "skipped": True}
+    mug, hook = pairs[0]
+    table = next(o.id for o in scene.objects if o.cls == "Table")
+    start = world.object_pose(mug)
+    hook_pos = np.asarray(world.object_pose(hook).position)
+    table_pos = np.asarray(world.object_pose(table).position) + [0, 0, 0.72]
+    views = _hook_views(hook_pos, np.asarray(start.position))[:2] + [
+        (table_pos + [-0.45, 0.0, 0.45], table_pos)]
+    frames, masks = perceive(world, views, cfg.part_class)
+    out.update(mug=mug, hook=hook, hook_kind=scene.object(hook).geometry.params.get("kind", ""))
+    try:
+        clouds = clouds_from_views(frames, masks, mug, table, voxel_m=cfg.voxel_m,
+                                   part_class=cfg.part_class, workspace_margin_m=0.6)
+    except GeometryError as exc:
+        return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
+                "solve_s": 0.0, "evaluated": 0}
+    reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                  supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                  object_pose=start, goal="set_down", mode="part", config=cfg)
+    out.update(ok=reply.ok, solve_s=reply.solve_s, evaluated=reply.evaluated,
+               candidates=len(reply.candidates), failing=reply.failing_constraint,
+               reason=reply.reason[:200])
+    results = []
+    for cand in reply.candidates[:tries]:
+        # follow the lift path with the gripper (the mug held kinematically), then place
+        path_ok = world.apply(Action("pick", "pick", object_id=mug)).ok
+        for wp in cand.approach if path_ok else ():
+            if not world.apply(Action("carry", "carry", pose=wp, params=(("speed", 0.3),))).ok:
+                path_ok = False
+                break
+            for _ in range(3000):
+                if not world.busy:
+                    break
+                world.step(10)
+        r = world.apply(Action("place", "place", object_id=mug, pose=cand.pose))
+        if not r.ok:
+            results.append({"placed": False, "reason": r.reason, "success": False})
+            continue
+        world.settle(2.8)
+        rest = _at_rest(world, mug)
+        on_table = frozenset((mug, table)) in world.true_contacts()
+        hooked = world.is_hooked(mug, hook)
+        results.append({"placed": True, "path_followed": path_ok, "rest": rest,
+                        "on_table": on_table, "hooked": hooked,
+                        "on_floor": world.is_on_floor(mug),
+                        "success": rest and on_table and not hooked})
+        if results[-1]["success"]:
+            break
+        world.apply(Action("back", "place", object_id=mug, pose=start, params=(("settle", 0.5),)))
+    out.update(tries=len(results), outcomes=results,
+               first_success=bool(results and results[0]["success"]),
+               success=any(r["success"] for r in results))
+    return out
+
+
+def _summary(trials: list[dict]) -> dict:
+    solve_s = [t["solve_s"] for t in trials if t.get("solve_s")]
+    n = len(trials)
+    return {
+        "trials": n,
+        "success_rate": sum(t["success"] for t in trials) / n if n else 0.0,
+        "first_candidate_success_rate": sum(t["first_success"] for t in trials) / n if n else 0.0,
+        "first_candidate_supported_not_hooked": sum(
+            bool(t.get("first_supported")) and not t["first_success"] for t in trials),
+        "no_solution": sum(not t.get("ok", False) for t in trials),
+        "solve_s_median": float(np.median(solve_s)) if solve_s else None,
+        "solve_s_p90": float(np.percentile(solve_s, 90)) if solve_s else None,
+        "candidates_evaluated_median": float(np.median([t["evaluated"] for t in trials])) if n else 0,
+    }
+
+
+def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part", "whole"),
+        set_down_trials: int | None = None, tries: int = 3, seed0: int = 1000, **config) -> dict:
+    """Run the hanging benchmark and write the JSON report to ``out_path`` (atomically)."""
+    if mask_source != "gt":
+        raise ValueError(f"mask_source {mask_source!r}: only 'gt' (ground-truth stand-in) is wired")
+    cfg = replace(PoseSolverConfig(), **config)
+    started = time.time()
+    per_mode, all_trials = {}, []
+    for mode in modes:
+        rows = [hang_trial(seed0 + i, mode, cfg, tries) for i in range(trials)]
+        per_mode[mode] = _summary(rows)
+        all_trials += rows
+    n_down = trials // 5 if set_down_trials is None else set_down_trials
+    down = [set_down_trial(seed0 + 500 + i, cfg, tries) for i in range(n_down)]
+    down_ran = [t for t in down if not t.get("skipped")]
+    report = {
+        "bench": "hanging",
+        "mask_source": mask_source,
+        "pose_source": "sim",
+        "success": "at rest, off the floor, touching the hook and hooked (sim ground truth)",
+        "tries_per_trial": tries,
+        "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
+        "modes": per_mode,
+        "set_down": _summary(down_ran) if down_ran else {"trials": 0},
+        "wall_s": time.time() - started,
+        "trials": all_trials + down,
+    }
+    folder = os.path.dirname(os.path.abspath(out_path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(report, f, indent=1, default=str)
+    os.replace(tmp, out_path)
+    return report
