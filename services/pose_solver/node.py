@@ -1,0 +1,85 @@
+"""Pose-solver bus adapter: the solve queryable, fed by the views it has seen.
+
+It keeps the most recent frames paired with perception's masks (by frame id). A request names
+the object and the supporter; if the request carries no views, the solver merges the recent
+views that show them. The object's pose is not known to the agent, so candidates are rigid
+*transforms of what was seen* (object_pose = identity): the place action applies them to the
+object's current pose (``relative=1``).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+from hanging import keys
+from hanging.bus import Runtime
+from hanging.schema import Frame, MaskSet, Pose, SolveReply, SolveRequest
+
+from .config import PoseSolverConfig
+from .core import error_reply, solve
+from .geometry import GeometryError, clouds_from_views
+
+MAX_VIEWS = 4
+
+
+class PoseSolverNode:
+    def __init__(self, rt: Runtime, cfg: PoseSolverConfig):
+        self.rt, self.cfg = rt, cfg
+        self.frames: OrderedDict[int, Frame] = OrderedDict()
+        self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
+        rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
+        rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
+        rt.queryable(keys.solve(rt.robot), SolveRequest, self.on_solve)
+
+    def on_frame(self, frame: Frame, _env) -> None:
+        self.frames[frame.frame_id] = frame
+        while len(self.frames) > 30:
+            self.frames.popitem(last=False)
+
+    def on_masks(self, masks: MaskSet, _env) -> None:
+        frame = self.frames.get(masks.frame_id)
+        if frame is not None and masks.objects:
+            self.views[masks.frame_id] = (frame, masks)
+            while len(self.views) > 60:
+                self.views.popitem(last=False)
+
+    def _views_with(self, *ids: str) -> tuple[list[Frame], list[MaskSet]]:
+        picked = []
+        for frame, masks in reversed(self.views.values()):
+            present = {m.object_id for m in masks.objects}
+            if set(ids) <= present:
+                # prefer views from different camera poses: skip near-identical ones
+                if all(_apart(frame.camera_pose, f.camera_pose) for f, _ in picked):
+                    picked.append((frame, masks))
+            if len(picked) >= MAX_VIEWS:
+                break
+        return [f for f, _ in picked], [m for _, m in picked]
+
+    def on_solve(self, req: SolveRequest, _env) -> SolveReply:
+        frames, masks = (list(req.frames), list(req.masks)) if req.frames else \
+            self._views_with(req.object_id, req.supporter_id)
+        if not frames:
+            return error_reply(req.request_id, "not_in_view",
+                               f"no recent view shows both {req.object_id!r} and {req.supporter_id!r}")
+        try:
+            clouds = clouds_from_views(frames, masks, req.object_id, req.supporter_id,
+                                       voxel_m=self.cfg.voxel_m, part_class=self.cfg.part_class,
+                                       workspace_margin_m=self.cfg.workspace_margin_m,
+                                       min_points=self.cfg.min_points,
+                                       revolve_unseen=self.cfg.revolve_unseen,
+                                       need_part=req.mode == "part" or req.goal == "set_down")
+        except GeometryError as exc:
+            return error_reply(req.request_id, exc.problem, exc.detail)
+        reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                      supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                      object_pose=Pose(), goal=req.goal, mode=req.mode, config=self.cfg,
+                      request_id=req.request_id, max_candidates=req.max_candidates,
+                      time_limit_s=min(req.time_limit_s, self.cfg.time_limit_s))
+        self.rt.counters.extra.update(last_solve_s=round(reply.solve_s, 3),
+                                      last_evaluated=reply.evaluated)
+        return reply
+
+
+def _apart(a: Pose, b: Pose, min_m: float = 0.05) -> bool:
+    return sum((x - y) ** 2 for x, y in zip(a.position, b.position)) ** 0.5 >= min_m or \
+        abs(sum(x * y for x, y in zip(a.orientation, b.orientation))) < 0.995
