@@ -62,6 +62,14 @@ class Geometry:
     handle_opening: np.ndarray | None = None
     hook_segments: np.ndarray | None = None
 
+    def __post_init__(self) -> None:
+        # geometry is cached and shared between worlds: make its arrays read-only
+        arrays = [*self.pieces, self.visual_vertices, self.visual_faces, self.visual_part,
+                  *(self.triangle_mesh or ()), self.handle_opening, self.hook_segments]
+        for a in arrays:
+            if a is not None:
+                a.flags.writeable = False
+
     @property
     def volume(self) -> float:
         return float(sum(trimesh.convex.convex_hull(p).volume for p in self.pieces))
