@@ -4,26 +4,34 @@
 
 isa(O,C) :- cls(O,C).
 isa(O,D) :- isa(O,C), sub(C,D).
-obj(O) :- isa(O,"Object").
+% typical(O): an observed entity of class Object. The physics below reasons about entities;
+% obj/1 adds their parts, by (8).
+typical(O) :- isa(O,"Object").
+obj(O) :- typical(O).
 direction(up;down).
 opposite(up,down).
 opposite(down,up).
 
-% (8) typical objects have only typical parts.
-obj(P) :- obj(O), has_part(O,P).
+% (8) typical objects have only typical parts. (Gravity and (7) are applied to the whole
+% entity, not again to each of its parts: a part moves with its whole. This also keeps obj/1
+% out of the recursive core of the program, which made grounding grow quadratically.)
+obj(P) :- typical(O), has_part(O,P).
 
 % (2) gravity is a force with direction down.
 force(F) :- gravity(F).
 dir(F,down) :- gravity(F).
 
 % (3) every typical object is affected by a gravity force grav(O) exerted by the floor.
-gravity(grav(O)) :- obj(O).
-exerts(floor,grav(O)) :- obj(O).
-affects(grav(O),O) :- obj(O).
+gravity(grav(O)) :- typical(O).
+exerts(floor,grav(O)) :- typical(O).
+affects(grav(O),O) :- typical(O).
 
 % (7) a typical object that does not move in the direction of a force on it is affected by a
 % force react(O,D2) in the opposite direction, which it does not exert itself.
-force(react(O,D2)) :- obj(O), affects(F,O), dir(F,D), -moves_dir(O,D), opposite(D,D2).
+% directed(F,O,D): force F acts on O in direction D. (A separate atom so that the grounder
+% joins F first; written inline the rule grounded in quadratic time.)
+directed(F,O,D) :- affects(F,O), dir(F,D).
+force(react(O,D2)) :- directed(F,O,D), typical(O), -moves_dir(O,D), opposite(D,D2).
 affects(react(O,D2),O) :- force(react(O,D2)).
 dir(react(O,D2),D2) :- force(react(O,D2)).
 

@@ -2,7 +2,7 @@
 
 % (16) diagnosis: a typical object touching something below it and not moving down is the
 % supportee of a Support situation support(E,R) with that supporter.
-holds(support(E,R)) :- touching(E,R), below(R,E), -moves_dir(E,down), obj(E), entity(E),
+holds(support(E,R)) :- touching(E,R), below(R,E), -moves_dir(E,down), typical(E), entity(E),
                        entity(R).
 
 % Persistence: a believed Support holds until an expectation fails.

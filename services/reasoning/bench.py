@@ -53,30 +53,44 @@ def scene(n_objects: int) -> tuple[dict[str, str], list[list[Triple]]]:
     return objects, [frame, second]
 
 
-def time_clingo(objects, frames, iterations: int) -> dict:
+def time_clingo(objects, frames, iterations: int) -> tuple[dict, object]:
+    """Wall-clock and CPU time per phase. On a shared machine the wall clock includes time
+    spent waiting for a core; the CPU time (this process; clingo runs in it) does not."""
     r = Reasoner()
     r.register_objects(objects)
-    ingest, infer, emit, total = [], [], [], []
+    phases = ("ingest", "infer", "emit")
+    wall: dict[str, list[float]] = {p: [] for p in (*phases, "total")}
+    cpu: dict[str, list[float]] = {p: [] for p in (*phases, "total")}
+    out = None
     for k in range(iterations):
         batch = TripleBatch(k, k * 0.1, k, tuple(frames[k % 2]))
         r.iteration += 1
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         facts = r._facts(batch)
         r.last_facts = facts
-        t1 = time.perf_counter()
+        w1, c1 = time.perf_counter(), time.process_time()
         atoms = r.program.solve(facts)
-        t2 = time.perf_counter()
+        w2, c2 = time.perf_counter(), time.process_time()
         out = r._emit(atoms, k * 0.1)
-        t3 = time.perf_counter()
-        ingest.append(t1 - t0)
-        infer.append(t2 - t1)
-        emit.append(t3 - t2)
-        total.append(t3 - t0)
-    ms = lambda xs: round(1000 * statistics.median(xs), 3)  # noqa: E731
-    return {"ms_per_iteration": ms(total), "ingest_ms": ms(ingest), "infer_ms": ms(infer),
-            "emit_ms": ms(emit), "p90_ms": round(1000 * sorted(total)[int(0.9 * len(total))], 3),
-            "iterations": iterations, "situations": len(out.belief.situations),
-            "queries": len(out.queries.queries)}, out
+        w3, c3 = time.perf_counter(), time.process_time()
+        for p, (a, b, x, y) in zip(phases, ((w0, w1, c0, c1), (w1, w2, c1, c2),
+                                            (w2, w3, c2, c3))):
+            wall[p].append(b - a)
+            cpu[p].append(y - x)
+        wall["total"].append(w3 - w0)
+        cpu["total"].append(c3 - c0)
+
+    def ms(xs: list[float]) -> float:
+        return round(1000 * statistics.median(xs), 3)
+
+    res = {"ms_per_iteration": ms(wall["total"]), "cpu_ms_per_iteration": ms(cpu["total"]),
+           "p90_ms": round(1000 * sorted(wall["total"])[int(0.9 * iterations)], 3)}
+    for p in phases:
+        res[f"{p}_ms"] = ms(wall[p])
+        res[f"{p}_cpu_ms"] = ms(cpu[p])
+    res.update(iterations=iterations, situations=len(out.belief.situations),
+               queries=len(out.queries.queries))
+    return res, out
 
 
 def time_pellet(objects, triples) -> tuple[dict, frozenset]:
@@ -115,6 +129,8 @@ def run(out_path: str, sizes=SIZES, iterations: int = 50, pellet: bool = True,
             row["pellet"] = pellet_res
             row["ratio_pellet_over_clingo"] = round(
                 pellet_res["ms_per_iteration"] / clingo_res["ms_per_iteration"], 1)
+            row["ratio_pellet_only_over_clingo"] = round(
+                pellet_res["pellet_ms"] / clingo_res["ms_per_iteration"], 1)
             row["same_conclusions"] = ours == got
             row["conclusions"] = len(got)
         results.append(row)
@@ -124,7 +140,7 @@ def run(out_path: str, sizes=SIZES, iterations: int = 50, pellet: bool = True,
                 "Pellet: build owlready2 world + SWRL rules, run Pellet (JVM start included), "
                 "read conclusions",
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "platform": platform.platform()},
+                    "platform": platform.platform(), "load_avg_1m": os.getloadavg()[0]},
         "results": results,
     }
     _write_atomic(Path(out_path), json.dumps(report, indent=2))

@@ -56,11 +56,17 @@ SCHEMA_OF_TERM = {
 }
 
 
+_READ = frozenset(("holds", "query", "fails", "conflict", "concept_instance", "moves_dir"))
+
+
 def split_atom(text: str) -> tuple[str, list[str]]:
     """``"p(a,f(b,c),\"S\")"`` -> ``("p", ["a", "f(b,c)", "\"S\""])``, as clingo prints."""
     open_at = text.find("(")
     if open_at < 0:
         return text, []
+    inner = text[open_at + 1:-1]
+    if "(" not in inner and '"' not in inner:  # the common flat case
+        return text[:open_at], inner.split(",")
     args, depth, quoted, start = [], 0, False, open_at + 1
     for i in range(open_at + 1, len(text) - 1):
         ch = text[i]
@@ -99,13 +105,16 @@ class Reasoner:
         self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration
         self.last_facts = ""  # the facts of the last step, for explanations
         self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
+        self._explainer = None
 
     # --- inputs between iterations ------------------------------------------------------
     def register_objects(self, classes: Mapping[str, str]) -> None:
         """Object ids -> class names (perception's ObjectMask.class_name, any spelling)."""
-        for object_id, class_name in classes.items():
+        checked = {}
+        for object_id, class_name in classes.items():  # all or nothing
             self._check_id(object_id)
-            self.objects[object_id] = self._ontology_class(class_name)
+            checked[object_id] = self._ontology_class(class_name)
+        self.objects.update(checked)
 
     def add_goal(self, goal: Goal) -> None:
         for arg in goal.args:
@@ -126,6 +135,14 @@ class Reasoner:
         atoms = self.program.solve(facts)
         return self._emit(atoms, now)
 
+    def explain(self, text: str, depth: int = 6) -> str:
+        """``hang why "<triple>"``: the rules and facts the belief came from, last iteration."""
+        from services.reasoning.explain import Explainer  # built on demand: rewrites the rules
+
+        if self._explainer is None:
+            self._explainer = Explainer(self.program)
+        return self._explainer.explain_tree(self.last_facts, text, depth)
+
     # --- ingest -------------------------------------------------------------------------
     def _facts(self, batch: TripleBatch) -> str:
         obs = [self._obs_fact(t) for t in batch.triples]  # registers objects it meets
@@ -133,6 +150,7 @@ class Reasoner:
                        for pair in ((t.subject, t.object), (t.object, t.subject))}
         lines = [f'entity({o}).cls({o},"{c}").' for o, c in self.objects.items()]
         lines += [f'sub("{c}","{p}").' for c, p in self.class_parent.items()]
+        lines += [f'part_concept("{c}").' for c in self.concepts.values()]
         lines += [f"prev({term})." for term in self._prev]
         lines += obs
         return "\n".join(lines)
@@ -196,7 +214,11 @@ class Reasoner:
         moving_down: set[str] = set()
         instances: list[tuple[str, str, str]] = []
         for text in map(str, atoms):
-            name, args = split_atom(text)
+            name = text[:text.find("(")]
+            if name not in _READ:
+                facts.append(text)  # below/2, -moves_dir/2, unexplained/1: kept as text
+                continue
+            args = split_atom(text)[1]
             if name == "holds":
                 sid = args[0]
                 since = self._prev.get(sid, self.iteration)
@@ -215,9 +237,8 @@ class Reasoner:
                 facts.append(text)
             elif name == "concept_instance":
                 instances.append((args[0], unquote(args[1]), unquote(args[2])))
-            else:
-                if name == "moves_dir":
-                    moving_down.add(args[0])
+            elif name == "moves_dir":
+                moving_down.add(args[0])
                 facts.append(text)
         self._prev = new_prev
 

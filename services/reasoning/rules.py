@@ -41,24 +41,21 @@ class RuleProgram:
         if not self.files:
             raise RuleFileError(f"no rule files (*.lp) in {self.rules_dir}")
         self.text = "\n".join(f.read_text() for f in self.files)
-        self.rules = self._parse()
+        self.statements = self._parse()  # parsed once; each solve adds them without parsing
+        self.rules = [s for s in self.statements if s.ast_type == ast.ASTType.Rule]
         self.solve("")  # grounding errors (unsafe variables, ...) surface here, at start
 
     def _parse(self) -> list[ast.AST]:
-        rules: list[ast.AST] = []
+        statements: list[ast.AST] = []
         messages: list[str] = []
 
-        def keep(stm: ast.AST) -> None:
-            if stm.ast_type == ast.ASTType.Rule:
-                rules.append(stm)
-
         try:
-            ast.parse_files([str(f) for f in self.files], keep,
+            ast.parse_files([str(f) for f in self.files], statements.append,
                             logger=lambda _code, msg: messages.append(msg), message_limit=20)
         except RuntimeError as exc:
             detail = "; ".join(m.strip() for m in messages) or str(exc)
             raise RuleFileError(f"malformed rule file: {detail}") from None
-        return rules
+        return statements
 
     def solve(self, facts: str, shown_only: bool = True) -> list[clingo.Symbol]:
         """Ground the program with ``facts`` and return the atoms of its single answer set."""
@@ -66,7 +63,9 @@ class RuleProgram:
         ctl = clingo.Control(["--warn=none"], logger=lambda _c, m: messages.append(m),
                              message_limit=20)
         try:
-            ctl.add("base", [], self.text)
+            with ast.ProgramBuilder(ctl) as builder:
+                for statement in self.statements:
+                    builder.add(statement)
             ctl.add("base", [], facts)
             ctl.ground([("base", [])])
         except RuntimeError as exc:

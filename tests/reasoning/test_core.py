@@ -158,6 +158,11 @@ def test_new_concept_becomes_a_class_perception_may_report(reasoner):
     reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
     reasoner.register_objects({"mug_supp_by_hook_1": "mug_supp_by_hook"})
     assert reasoner.objects["mug_supp_by_hook_1"] == "MugSuppByHook"
+    # the reported part touching the hook is typical (an Object) but makes no concept of its own
+    out = reasoner.step(batch("contacts mug_supp_by_hook_1 hook_1",
+                              "stillness mug_supp_by_hook_1 floor"), 0.1)
+    assert "support(mug_supp_by_hook_1,hook_1)" in schemas(out)
+    assert out.concepts == ()
 
 
 def test_unknown_predicate_is_named(reasoner):
@@ -273,3 +278,27 @@ def test_objects_query_is_always_asked(reasoner):
     out = reasoner.step(batch(), 0.0)
     assert Query("objects", "") in out.queries.queries
     assert out.queries.iteration == 1
+
+
+def test_explain_from_the_reasoner(reasoner):
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    text = reasoner.explain("support mug_1 hook_1")
+    assert text.startswith("holds(support(mug_1,hook_1))")
+    assert "20_support.lp" in text and "obs(contacts,mug_1,hook_1)" in text
+
+
+def test_core_is_pure():
+    import ast
+    from pathlib import Path
+
+    import services.reasoning.core as core
+
+    src = Path(core.__file__).parent
+    for name in ("core.py", "goals.py", "rules.py", "explain.py", "dependency.py", "vocab.py",
+                 "concepts.py"):
+        tree = ast.parse((src / name).read_text())
+        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+                    for a in n.names}
+        imported |= {n.module.split(".")[0] for n in ast.walk(tree)
+                     if isinstance(n, ast.ImportFrom) and n.module}
+        assert not imported & {"zenoh", "msgpack", "time"}, name

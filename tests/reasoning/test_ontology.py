@@ -82,3 +82,13 @@ def test_consistent_with_hermit(onto):
     with onto:
         owl.sync_reasoner_hermit(world, infer_property_values=False, debug=0)
     assert list(world.inconsistent_classes()) == []
+
+
+def test_situation_schemas_and_roles_on_the_bus_exist(onto):
+    from services.reasoning.core import SCHEMA_OF_TERM
+
+    for schema, roles in SCHEMA_OF_TERM.values():
+        assert isinstance(onto[schema], owl.ThingClass), schema
+        assert isinstance(onto[V.SITUATION_CLASS[schema]], owl.ThingClass)
+        for role in roles:
+            assert onto[V.ROLE] in onto[role].ancestors(), role
