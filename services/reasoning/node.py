@@ -17,7 +17,7 @@ from dataclasses import replace
 from hanging import keys
 from hanging.bus import RequestError, Runtime
 from hanging.schema import (Action, ActionResult, BeliefState, Goal, GoalStatus, MaskSet,
-                            SolveReply, SolveRequest, TripleBatch)
+                            SolveReply, SolveRequest, TripleBatch, WhyQuery, WhyReply)
 
 from .config import ReasoningConfig
 from .core import Reasoner
@@ -45,6 +45,8 @@ class ReasoningNode:
         rt.subscribe(keys.triples(rt.robot), TripleBatch, self.on_batch)
         rt.queryable(keys.goals(rt.robot), Goal, self.on_goal)
         rt.queryable(keys.beliefs(rt.robot), None, lambda _r, _e: self.last_belief)
+        rt.queryable(keys.why(rt.robot), WhyQuery,
+                     lambda q, _e: WhyReply(self.core.explain(q.text), self.core.iteration))
         rt.every(IDLE_TICK_S, self.idle_tick, name="idle")
         threading.Thread(target=self._carry_out, daemon=True, name="decisions").start()
 

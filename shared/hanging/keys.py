@@ -132,6 +132,10 @@ def goals(robot: str) -> str:
     return data_key(robot, "reasoning", "rpc", "goal")
 
 
+def why(robot: str) -> str:
+    return data_key(robot, "reasoning", "rpc", "why")
+
+
 def goal_status(robot: str) -> str:
     return data_key(robot, "reasoning", "pub", "goal_status")
 

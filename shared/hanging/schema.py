@@ -291,6 +291,19 @@ class GroundTruthReport:
     reason: str = ""
 
 
+@dataclass(frozen=True, slots=True)
+class WhyQuery:
+    """Ask the reasoner where a belief came from, e.g. "support mug_1 hook_1"."""
+
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class WhyReply:
+    text: str
+    iteration: int = 0
+
+
 MESSAGE_TYPES: dict[str, type] = {
     cls.__name__: cls
     for cls in (
@@ -320,5 +333,7 @@ MESSAGE_TYPES: dict[str, type] = {
         ServiceStatus,
         GroundTruthQuery,
         GroundTruthReport,
+        WhyQuery,
+        WhyReply,
     )
 }

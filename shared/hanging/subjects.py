@@ -38,6 +38,7 @@ SUBJECTS: tuple[Subject, ...] = (
     Subject(keys.masks, s.MaskSet, "stream", "perception", "reasoning, part_learning, pose_solver"),
     Subject(keys.beliefs, s.BeliefState, "state", "reasoning", "hang spy, demo, part_learning"),
     Subject(keys.goals, s.Goal, "request/reply", "demo, users", "reasoning", reply=s.GoalStatus),
+    Subject(keys.why, s.WhyQuery, "request/reply", "reasoning", "hang why", reply=s.WhyReply),
     Subject(keys.goal_status, s.GoalStatus, "stream", "reasoning", "demo, users"),
     Subject(keys.concepts, s.ConceptEvent, "stream", "reasoning", "part_learning, demo"),
     Subject(keys.models, s.ModelAnnouncement, "stream", "part_learning", "perception"),

@@ -47,6 +47,8 @@ def examples():
         "ConceptEvent": s.ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 3, "x.owl"),
         "Progress": s.Progress("train", 3, 10, "loss 0.5", (("loss", 0.5),)),
         "ServiceStatus": s.ServiceStatus("sim", "main", 42, 1.5, 10, 9, 1, "bad", (("x", 1.0),)),
+        "WhyQuery": s.WhyQuery("support mug_1 hook_1"),
+        "WhyReply": s.WhyReply("because", 3),
         "GroundTruthQuery": s.GroundTruthQuery("mug_1", "hook_1"),
         "GroundTruthReport": s.GroundTruthReport("mug_1", "hook_1", True, False, True, True, True, POSE),
     }
