@@ -24,7 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args.log_level)
     stop = threading.Event()
     install_stop_handlers(stop)
-    cfg = BusConfig(mode="router", listen=tuple(args.listen or [DEFAULT_ROUTER]),
+    # With a config file, its listen endpoints apply unless --listen is given.
+    default_listen = [] if args.zenoh_config else [DEFAULT_ROUTER]
+    cfg = BusConfig(mode="router", listen=tuple(args.listen or default_listen),
                     connect=tuple(args.connect), config_file=args.zenoh_config)
     with open_session(cfg):
         print(f"router listening on {', '.join(cfg.listen)}", flush=True)
