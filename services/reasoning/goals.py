@@ -6,9 +6,20 @@ inference. The machine only *reads* beliefs (Support holds? an expectation faile
 rules derive, so the physics stays in ontology/rules/.
 
 Phases of "hang" and "unhook" (both put an object onto a supporter):
-    look --ActionResult ok--> solve --SolveReply ok--> place --ActionResult ok--> verify
+    look --ActionResult ok--> solve --SolveReply ok--> pick --ok--> carry (each approach
+    waypoint, then the target; the robot moves the object, so perception sees it move with
+    the gripper: Transportation) --> release --ok--> verify
     verify --Support(e, r) believed--> succeeded
-    verify --expectation failed / timeout--> place with the next candidate, or failed
+    verify --expectation failed / timeout--> look again and re-solve from what is seen now
+    (the object has moved, so old candidates no longer apply), up to ``max_attempts``.
+
+Poses from the solver are rigid transforms of what was seen (the agent does not know an
+object's true pose), so carry actions say ``relative=1``: the simulation applies them to the
+object's pose at the moment it was picked.
+
+"learn_support" with no arguments explores: every movable object in view is asked about
+(contact with anything, movement relative to the floor) until a functional-part concept is
+created.
 """
 
 from __future__ import annotations
@@ -38,6 +49,8 @@ class BeliefView:
     concepts: dict[tuple[str, str], str]  # (supportee, supporter) -> concept of its part
     classes: dict[str, str]  # object id -> class
     concept_pairs: frozenset[tuple[str, str]] = frozenset()  # (supportee, supporter) classes
+    movable: frozenset[str] = frozenset()  # objects of classes that forces can move
+    now: float = 0.0  # seconds (the clock the node passes to Reasoner.step)
 
 
 @dataclass
@@ -51,6 +64,8 @@ class GoalRun:
     candidates: list[PoseCandidate] = field(default_factory=list)
     attempt: int = 0
     phase_since: int = 0
+    waypoints: list = field(default_factory=list)  # poses still to carry through
+    until: float = 0.0  # a carry motion is under way until this time
 
     def status(self) -> GoalStatus:
         return GoalStatus(self.goal.goal_id, self.state, self.detail)
@@ -60,6 +75,8 @@ def validate_goal(goal: Goal) -> None:
     if goal.kind not in GOAL_KINDS:
         raise UnknownGoalError(f"unknown goal kind {goal.kind!r}; known: {', '.join(GOAL_KINDS)}")
     need = 1 if goal.kind == "look" else 2
+    if goal.kind == "learn_support" and not goal.args:
+        return  # explore every movable object in view
     if len(goal.args) != need:
         raise UnknownGoalError(f"goal {goal.kind!r} takes {need} argument(s), got {goal.args!r}")
 
@@ -67,9 +84,12 @@ def validate_goal(goal: Goal) -> None:
 class GoalMachine:
     """Runs every goal one step per reasoning iteration."""
 
-    def __init__(self, verify_iterations: int, check_iterations: int) -> None:
+    def __init__(self, verify_iterations: int, check_iterations: int, max_attempts: int = 3,
+                 carry_s: float = 1.5) -> None:
         self.verify_iterations = verify_iterations
         self.check_iterations = check_iterations
+        self.max_attempts = max_attempts
+        self.carry_s = carry_s
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -83,11 +103,14 @@ class GoalMachine:
             return
         run.waiting_for = ""
         if not result.ok:
-            if run.phase == "place" and self._next_candidate(run):
+            if run.phase in ("carry", "release") and self._retry(run, f"{run.phase}: {result.reason}"):
                 return
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
-        run.phase = {"look": "solve", "place": "verify"}.get(run.phase, run.phase)
+        if run.phase == "carry":
+            run.phase = "carrying"  # the motion runs on; step() waits until ``until``
+            return
+        run.phase = {"look": "solve", "pick": "carry", "release": "verify"}.get(run.phase, run.phase)
         run.detail = f"{run.phase}"
 
     def on_solve_reply(self, reply: SolveReply) -> None:
@@ -100,8 +123,9 @@ class GoalMachine:
             self._finish(run, FAILED, f"pose solver found no pose: {why}")
             return
         run.candidates = list(reply.candidates)
-        run.attempt = 0
-        run.phase = "place"
+        best = run.candidates[0]
+        run.waypoints = list(best.approach) + [best.pose]
+        run.phase = "pick"
 
     # --- one iteration -------------------------------------------------------------------
     def step(self, view: BeliefView) -> tuple[list[Query], list[Action | SolveRequest]]:
@@ -115,6 +139,12 @@ class GoalMachine:
                 queries.append(Query("objects", g.args[0]))
                 decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0]))
                 self._finish(run, SUCCEEDED, "looked")
+                continue
+            if g.kind == "learn_support" and not g.args:
+                for o in sorted(view.movable):
+                    queries += [Query("contact", o, ""), Query("relative_movement", o, "floor")]
+                if view.concepts:
+                    self._finish(run, SUCCEEDED, "learned " + ", ".join(sorted(set(view.concepts.values()))))
                 continue
             e, r = g.args
             queries += [Query("contact", e, r), Query("relative_movement", e, "floor")]
@@ -148,22 +178,34 @@ class GoalMachine:
         g = run.goal
         if run.waiting_for:
             return []
-        if run.phase == "start":
+        if run.phase in ("start", "look"):
             run.phase = "look"
-            run.waiting_for = f"{g.goal_id}/look"
+            run.waiting_for = f"{g.goal_id}/look{run.attempt}"
             return [Action(run.waiting_for, "look_at", r)]
         if run.phase == "solve":
-            run.waiting_for = f"{g.goal_id}/solve"
+            run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).
             pair = (view.classes.get(e, ""), view.classes.get(r, ""))
             mode = "part" if pair in view.concept_pairs else "whole"
             goal_word = "hang" if g.kind == "hang" else "set_down"
             return [SolveRequest(run.waiting_for, goal_word, e, r, mode=mode)]
-        if run.phase == "place":
-            cand = run.candidates[run.attempt]
-            run.waiting_for = f"{g.goal_id}/place{run.attempt}"
+        if run.phase == "pick":
+            run.waiting_for = f"{g.goal_id}/pick{run.attempt}"
+            return [Action(run.waiting_for, "pick", e)]
+        if run.phase == "carrying":
+            if view.now < run.until:
+                return []
+            run.phase = "carry" if run.waypoints else "release"
+        if run.phase == "carry":
+            pose = run.waypoints.pop(0)
+            run.waiting_for = f"{g.goal_id}/carry{run.attempt}_{len(run.waypoints)}"
+            run.until = view.now + self.carry_s + 0.3
+            return [Action(run.waiting_for, "carry", e, pose=pose,
+                           params=(("relative", 1.0), ("duration", self.carry_s)))]
+        if run.phase == "release":
+            run.waiting_for = f"{g.goal_id}/release{run.attempt}"
             run.phase_since = view.iteration
-            return [Action(run.waiting_for, "place", e, pose=cand.pose)]
+            return [Action(run.waiting_for, "release", e)]
         if run.phase == "verify":
             if (e, r) in view.supports:
                 self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
@@ -171,17 +213,17 @@ class GoalMachine:
                     view.iteration - run.phase_since >= self.verify_iterations):
                 why = view.failed_supports.get((e, r)) or (
                     "moves down" if e in view.moving_down else "support not seen")
-                if self._next_candidate(run):
-                    run.detail = f"candidate {run.attempt - 1} failed ({why}); retrying"
-                else:
+                if not self._retry(run, why):
                     self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
         return []
 
-    def _next_candidate(self, run: GoalRun) -> bool:
-        if run.attempt + 1 >= len(run.candidates):
+    def _retry(self, run: GoalRun, why: str) -> bool:
+        """Look again and re-solve from the object's new position (old poses are stale)."""
+        if run.attempt + 1 >= self.max_attempts:
             return False
         run.attempt += 1
-        run.phase = "place"
+        run.phase, run.waypoints = "look", []
+        run.detail = f"attempt {run.attempt} failed ({why}); looking again"
         return True
 
     def _waiting(self, reply_id: str) -> GoalRun | None:

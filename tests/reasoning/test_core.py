@@ -209,6 +209,23 @@ def test_learn_support_goal_succeeds_with_the_concept(reasoner):
     assert "MugSuppByHook" in out.goals[0].detail
 
 
+def _carry_out(r, first_decision, t):
+    """Answer pick, carry (until the motion time passes) and release; return the time."""
+    d = first_decision
+    kinds = []
+    while d is not None:
+        kinds.append(d.kind)
+        r.on_action_result(ActionResult(d.action_id, True))
+        t += 0.1
+        out = r.step(batch(), t)
+        if d.kind == "carry":
+            assert dict(d.params)["relative"] == 1.0  # poses are transforms of what was seen
+            t += 5.0  # the motion finishes
+            out = r.step(batch(), t)
+        d = out.decisions[0] if out.decisions else None
+    return kinds, t
+
+
 def test_hang_goal_state_machine(reasoner):
     r = reasoner
     r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
@@ -221,21 +238,38 @@ def test_hang_goal_state_machine(reasoner):
     assert isinstance(solve, SolveRequest)
     assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \
         ("hang", "mug_1", "hook_1", "whole")  # no MugSuppByHook concept yet
-    good, bad = Pose((0.1, 0, 0.7)), Pose((0.5, 0, 0.7))
-    r.on_solve_reply(SolveReply(solve.request_id, True,
-                                (PoseCandidate(bad, 0.9), PoseCandidate(good, 0.8))))
-    (place,) = r.step(batch(), 0.3).decisions
-    assert (place.kind, place.pose) == ("place", bad)
-    r.on_action_result(ActionResult(place.action_id, True))
-    # the first placement falls: the expectation fails, the next candidate is placed
-    out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), 0.4)
-    assert out.goals[0].state == "active"
-    (place2,) = r.step(batch(), 0.5).decisions
-    assert place2.pose == good
-    r.on_action_result(ActionResult(place2.action_id, True))
-    out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.6)
+    above, target = Pose((0.1, 0, 0.8)), Pose((0.1, 0, 0.7))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(target, 0.9, (), (above,)),)))
+    (pick,) = r.step(batch(), 0.3).decisions
+    assert (pick.kind, pick.object_id) == ("pick", "mug_1")
+    kinds, t = _carry_out(r, pick, 0.3)
+    assert kinds == ["pick", "carry", "carry", "release"]  # through the approach, then the target
+    # the mug falls: the expectation fails, the agent looks again and re-solves
+    out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), t + 0.1)
+    assert out.goals[0].state == "active" and "looking again" in out.goals[0].detail
+    (look2,) = r.step(batch(), t + 0.2).decisions
+    assert look2.kind == "look_at"
+    r.on_action_result(ActionResult(look2.action_id, True))
+    (solve2,) = r.step(batch(), t + 0.3).decisions
+    assert isinstance(solve2, SolveRequest) and solve2.request_id != solve.request_id
+    r.on_solve_reply(SolveReply(solve2.request_id, True, (PoseCandidate(target, 0.9),)))
+    (pick2,) = r.step(batch(), t + 0.4).decisions
+    kinds, t = _carry_out(r, pick2, t + 0.4)
+    assert kinds == ["pick", "carry", "release"]
+    out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 0.1)
     assert out.goals[0].state == "succeeded"
     assert out.goals[0].detail == "Support(mug_1, hook_1) holds"
+
+
+def test_learn_support_without_arguments_explores_movable_objects(reasoner):
+    reasoner.register_objects({"mug_1": "Mug", "hook_1": "Hook", "table_1": "Table"})
+    reasoner.add_goal(Goal("l", "learn_support", ()))
+    out = reasoner.step(batch(), 0.0)
+    qs = {(q.predicate, q.subject, q.object) for q in out.queries.queries}
+    assert ("contact", "mug_1", "") in qs and ("relative_movement", "mug_1", "floor") in qs
+    assert not any(q[1] in ("hook_1", "table_1") for q in qs if q[0] == "contact")
+    out = reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.1)
+    assert out.goals[0].state == "succeeded" and "MugSuppByHook" in out.goals[0].detail
 
 
 def test_hang_uses_the_functional_part_once_learned(reasoner):
@@ -258,10 +292,11 @@ def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     (solve,) = reasoner.step(batch(), 0.1).decisions
     assert (solve.goal, solve.supporter_id) == ("set_down", "table_1")
     reasoner.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
-    (place,) = reasoner.step(batch(), 0.2).decisions
-    reasoner.on_action_result(ActionResult(place.action_id, True))
+    (pick,) = reasoner.step(batch(), 0.2).decisions
+    kinds, t = _carry_out(reasoner, pick, 0.2)
+    assert kinds == ["pick", "carry", "release"]
     out = reasoner.step(batch("-contacts mug_1 hook_1", "contacts mug_1 table_1",
-                              "stillness mug_1 floor"), 0.3)
+                              "stillness mug_1 floor"), t + 0.1)
     assert out.goals[0].state == "succeeded"
 
 
