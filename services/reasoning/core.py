@@ -145,7 +145,18 @@ class Reasoner:
 
     # --- ingest -------------------------------------------------------------------------
     def _facts(self, batch: TripleBatch) -> str:
-        obs = [self._obs_fact(t) for t in batch.triples]  # registers objects it meets
+        # Perception's object reports (is_a, has_part) are class knowledge, not observations
+        # for the rules: they register objects and their perceived parts.
+        obs = []
+        for t in batch.triples:
+            if t.predicate == "is_a" and not t.negated:
+                self.register_objects({t.subject: t.object})
+            elif t.predicate == "has_part" and not t.negated:
+                self._ensure_object(t.subject)
+                self._ensure_object(t.object)
+                obs.append(f"has_part({t.subject},{t.object}).")
+            else:
+                obs.append(self._obs_fact(t))  # registers objects it meets
         self._apart = {pair for t in batch.triples if t.predicate == "contacts" and t.negated
                        for pair in ((t.subject, t.object), (t.object, t.subject))}
         lines = [f'entity({o}).cls({o},"{c}").' for o, c in self.objects.items()]
@@ -163,7 +174,7 @@ class Reasoner:
                 f"known: {', '.join(V.PERCEPTION_PREDICATES)}")
         self._ensure_object(s)
         if p == "moves_down":
-            if o:
+            if o and o != V.THE_FLOOR:  # movement relative to the floor: "" or "floor"
                 raise ValueError(f"moves_down takes one argument: {t.text()!r}")
             return f"obs({'n' if neg else ''}moves_down,{s})."
         if not o:

@@ -337,3 +337,11 @@ def test_core_is_pure():
         imported |= {n.module.split(".")[0] for n in ast.walk(tree)
                      if isinstance(n, ast.ImportFrom) and n.module}
         assert not imported & {"zenoh", "msgpack", "time"}, name
+
+
+def test_object_reports_register_classes_and_parts(reasoner):
+    from hanging.schema import Triple, TripleBatch
+    tb = TripleBatch(1, 0.1, 1, (Triple("is_a", "mug_7", "Mug"), Triple("is_a", "hook_3", "Hook"),
+                                 Triple("moves_down", "mug_7", "floor", negated=True)))
+    reasoner.step(tb, 0.0)
+    assert reasoner.objects["mug_7"] == "Mug" and reasoner.objects["hook_3"] == "Hook"
