@@ -64,8 +64,15 @@ class Geometry:
 
     def __post_init__(self) -> None:
         # geometry is cached and shared between worlds: make its arrays read-only
-        arrays = [*self.pieces, self.visual_vertices, self.visual_faces, self.visual_part,
-                  *(self.triangle_mesh or ()), self.handle_opening, self.hook_segments]
+        arrays = [
+            *self.pieces,
+            self.visual_vertices,
+            self.visual_faces,
+            self.visual_part,
+            *(self.triangle_mesh or ()),
+            self.handle_opening,
+            self.hook_segments,
+        ]
         for a in arrays:
             if a is not None:
                 a.flags.writeable = False
@@ -76,7 +83,11 @@ class Geometry:
 
     @property
     def bounds(self) -> np.ndarray:
-        pts = np.concatenate([*self.pieces, self.visual_vertices]) if self.pieces else self.visual_vertices
+        pts = (
+            np.concatenate([*self.pieces, self.visual_vertices])
+            if self.pieces
+            else self.visual_vertices
+        )
         return np.stack([pts.min(axis=0), pts.max(axis=0)])
 
 
@@ -112,11 +123,15 @@ def _from_pieces(pieces: list[np.ndarray], part_of_piece: list[int], **extra) ->
 
 def box_points(half: tuple[float, float, float], center=(0.0, 0.0, 0.0)) -> np.ndarray:
     hx, hy, hz = half
-    corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = np.array(
+        [[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    )
     return corners + np.asarray(center, dtype=np.float64)
 
 
-def _section(center: np.ndarray, u: np.ndarray, v: np.ndarray, radius: float, sides: int = 8) -> np.ndarray:
+def _section(
+    center: np.ndarray, u: np.ndarray, v: np.ndarray, radius: float, sides: int = 8
+) -> np.ndarray:
     angles = np.arange(sides) * 2 * math.pi / sides
     return center + radius * (np.cos(angles)[:, None] * u + np.sin(angles)[:, None] * v)
 
@@ -136,7 +151,9 @@ def rod_pieces(path: np.ndarray, radius: float, sides: int = 8) -> list[np.ndarr
         u /= np.linalg.norm(u)
         v = np.cross(d, u)
         a2, b2 = a - d * radius * 0.5, b + d * radius * 0.5
-        pieces.append(np.concatenate([_section(a2, u, v, radius, sides), _section(b2, u, v, radius, sides)]))
+        pieces.append(
+            np.concatenate([_section(a2, u, v, radius, sides), _section(b2, u, v, radius, sides)])
+        )
     return pieces
 
 
@@ -151,15 +168,22 @@ def _check_positive(name: str, **values: float) -> None:
 HANDLE_SHAPES = ("round", "square", "d")
 
 
-def _handle_path(shape: str, x0: float, x_wall: float, reach: float, z_top: float, z_bot: float, n: int = 10) -> np.ndarray:
-    """Points (x, z) of a handle curve from (x0, z_top) round to (x0, z_bot); x_wall = body surface."""
+def _handle_path(
+    shape: str, x0: float, x_wall: float, reach: float, z_top: float, z_bot: float, n: int = 10
+) -> np.ndarray:
+    """Points (x, z) of a handle curve from (x0, z_top) round to (x0, z_bot).
+
+    ``x_wall`` is the body surface, ``reach`` how far the curve sticks out beyond it.
+    """
     zc, half = (z_top + z_bot) / 2, (z_top - z_bot) / 2
     if shape == "round":
         th = np.linspace(math.pi / 2, -math.pi / 2, n + 1)
         arc = np.stack([x_wall + reach * np.cos(th), zc + half * np.sin(th)], axis=1)
         return np.concatenate([[[x0, z_top]], arc, [[x0, z_bot]]])
     if shape == "square":
-        return np.array([[x0, z_top], [x_wall + reach, z_top], [x_wall + reach, z_bot], [x0, z_bot]])
+        return np.array(
+            [[x0, z_top], [x_wall + reach, z_top], [x_wall + reach, z_bot], [x0, z_bot]]
+        )
     if shape == "d":
         rc = 0.5 * min(reach, half)
         xo = x_wall + reach
@@ -187,21 +211,34 @@ def make_mug(
     between its attachment points; how far it sticks out beyond the body). The hole is what
     is left inside after subtracting half the handle thickness.
     """
-    _check_positive("mug", radius=radius, height=height, wall=wall, handle_height=handle_height,
-                    handle_reach=handle_reach, handle_thickness=handle_thickness)
+    _check_positive(
+        "mug",
+        radius=radius,
+        height=height,
+        wall=wall,
+        handle_height=handle_height,
+        handle_reach=handle_reach,
+        handle_thickness=handle_thickness,
+    )
     if wall >= radius * 0.5:
         raise AssetError(f"mug: wall {wall} must be less than half the radius {radius}")
     if handle_height + handle_thickness > height:
-        raise AssetError(f"mug: handle_height {handle_height} + thickness does not fit the body height {height}")
+        raise AssetError(
+            f"mug: handle_height {handle_height} + thickness does not fit the body height {height}"
+        )
     t = handle_thickness / 2
     if handle_reach - t < 0.01 or handle_height - 2 * t < 0.01:
-        raise AssetError("mug: handle hole would be under 1 cm; increase handle_reach/handle_height")
+        raise AssetError(
+            "mug: handle hole would be under 1 cm; increase handle_reach/handle_height"
+        )
     pieces: list[np.ndarray] = []
     parts: list[int] = []
     # bottom disc
     ang = np.linspace(0, 2 * math.pi, segments, endpoint=False)
     ring = np.stack([radius * np.cos(ang), radius * np.sin(ang)], axis=1)
-    pieces.append(np.concatenate([np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, wall)]]))
+    pieces.append(
+        np.concatenate([np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, wall)]])
+    )
     parts.append(0)
     # wall ring segments: outer arc (3 points) and inner chord, bottom to rim
     inner = radius - wall
@@ -211,7 +248,9 @@ def make_mug(
         xy = [(radius * math.cos(a), radius * math.sin(a)) for a in (a0, am, a1)]
         xy += [(inner * math.cos(a), inner * math.sin(a)) for a in (a0, a1)]
         xy = np.array(xy)
-        pieces.append(np.concatenate([np.c_[xy, np.full(5, wall * 0.5)], np.c_[xy, np.full(5, height)]]))
+        pieces.append(
+            np.concatenate([np.c_[xy, np.full(5, wall * 0.5)], np.c_[xy, np.full(5, height)]])
+        )
         parts.append(0)
     # handle along +x, in the plane y = 0, attached to the wall
     z_mid = height * 0.55
@@ -287,8 +326,13 @@ def make_hook(
     return _from_pieces(pieces, [0] * len(pieces), hook_segments=segments)
 
 
-def make_coat_rack(height: float = 1.6, arms: int = 4, arm_length: float = 0.14, radius: float = 0.008,
-                   arm_heights: tuple[float, ...] | list[float] = ()) -> Geometry:
+def make_coat_rack(
+    height: float = 1.6,
+    arms: int = 4,
+    arm_length: float = 0.14,
+    radius: float = 0.008,
+    arm_heights: tuple[float, ...] | list[float] = (),
+) -> Geometry:
     """A free-standing rack: base plate, vertical pole, ``arms`` arms tilted up round the pole."""
     _check_positive("coat_rack", height=height, arm_length=arm_length, radius=radius)
     pole_r = 0.02
@@ -303,7 +347,9 @@ def make_coat_rack(height: float = 1.6, arms: int = 4, arm_length: float = 0.14,
         start = np.array([0, 0, heights[i]]) + d * pole_r * 0.5
         tip = start + arm_length * (d * math.cos(th) + np.array([0, 0, math.sin(th)]))
         pieces += rod_pieces(np.array([start, tip]), radius)
-        pieces.append(np.asarray(trimesh.creation.icosphere(subdivisions=1, radius=radius * 2).vertices) + tip)
+        pieces.append(
+            np.asarray(trimesh.creation.icosphere(subdivisions=1, radius=radius * 2).vertices) + tip
+        )
         segs.append([start, tip])
     return _from_pieces(pieces, [0] * len(pieces), hook_segments=np.array(segs))
 
@@ -318,12 +364,18 @@ def make_box(size: tuple[float, float, float] | list[float]) -> Geometry:
     return _from_pieces([box_points(tuple(s / 2 for s in size))], [0])
 
 
-def make_table(size: tuple[float, float] | list[float] = (0.8, 0.6), height: float = 0.72,
-               top_thickness: float = 0.03, leg: float = 0.04) -> Geometry:
+def make_table(
+    size: tuple[float, float] | list[float] = (0.8, 0.6),
+    height: float = 0.72,
+    top_thickness: float = 0.03,
+    leg: float = 0.04,
+) -> Geometry:
     """A table standing on z = 0 with its top surface at ``height``."""
     if len(size) != 2:
         raise AssetError(f"table: size must be 2 numbers (x, y), got {size!r}")
-    _check_positive("table", sx=size[0], sy=size[1], height=height, top_thickness=top_thickness, leg=leg)
+    _check_positive(
+        "table", sx=size[0], sy=size[1], height=height, top_thickness=top_thickness, leg=leg
+    )
     sx, sy = size[0] / 2, size[1] / 2
     pieces = [box_points((sx, sy, top_thickness / 2), center=(0, 0, height - top_thickness / 2))]
     leg_h = (height - top_thickness) / 2
@@ -390,7 +442,9 @@ def _obj_groups(path: Path) -> list[np.ndarray]:
         elif line.startswith(("o ", "g ")):
             current = line[2:].strip() + f"#{len(groups)}"
         elif line.startswith("f "):
-            groups.setdefault(current, set()).update(int(t.split("/")[0]) - 1 for t in line.split()[1:])
+            groups.setdefault(current, set()).update(
+                int(t.split("/")[0]) - 1 for t in line.split()[1:]
+            )
     verts = np.array(vertices, dtype=np.float64)
     return [verts[sorted(ids)] for ids in groups.values()]
 
@@ -401,7 +455,9 @@ def mesh_hash(path: Path, *params) -> str:
     return digest.hexdigest()[:20]
 
 
-def coacd_pieces(mesh: trimesh.Trimesh, key: str, cache_dir: Path = COACD_CACHE_DIR) -> list[np.ndarray]:
+def coacd_pieces(
+    mesh: trimesh.Trimesh, key: str, cache_dir: Path = COACD_CACHE_DIR
+) -> list[np.ndarray]:
     """CoACD decomposition, cached as ``<key>.npz``. Computing it takes tens of seconds."""
     cache = cache_dir / f"{key}.npz"
     if cache.exists():
@@ -410,7 +466,9 @@ def coacd_pieces(mesh: trimesh.Trimesh, key: str, cache_dir: Path = COACD_CACHE_
     import coacd  # imported lazily: only needed on a cache miss
 
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=COACD_THRESHOLD)
+    parts = coacd.run_coacd(
+        coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=COACD_THRESHOLD
+    )
     pieces = [np.asarray(v, dtype=np.float64) for v, _ in parts]
     if not pieces:
         raise AssetError(f"CoACD returned no pieces for cache key {key}")
@@ -418,11 +476,14 @@ def coacd_pieces(mesh: trimesh.Trimesh, key: str, cache_dir: Path = COACD_CACHE_
     fd, tmp = tempfile.mkstemp(dir=cache_dir, suffix=".npz")
     os.close(fd)
     np.savez(tmp, **{f"piece_{i}": p for i, p in enumerate(pieces)})
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600; the cache is shared and committed
     os.replace(tmp, cache)
     return pieces
 
 
-def _part_labels(vertices: np.ndarray, faces: np.ndarray, part_box: np.ndarray | None) -> np.ndarray:
+def _part_labels(
+    vertices: np.ndarray, faces: np.ndarray, part_box: np.ndarray | None
+) -> np.ndarray:
     if part_box is None:
         return np.zeros(len(faces), dtype=np.uint8)
     centroids = vertices[faces].mean(axis=1)
@@ -453,9 +514,15 @@ def external(
     src = collision_path or path
     triangle_mesh = None
     if collision == "coacd":
-        pieces = coacd_pieces(_load_mesh(src, scale, up_axis), mesh_hash(src, scale.tolist(), up_axis, COACD_THRESHOLD))
+        pieces = coacd_pieces(
+            _load_mesh(src, scale, up_axis),
+            mesh_hash(src, scale.tolist(), up_axis, COACD_THRESHOLD),
+        )
     elif collision == "components":
-        pieces = [np.asarray(c.vertices) for c in _load_mesh(src, scale, up_axis).split(only_watertight=False)]
+        pieces = [
+            np.asarray(c.vertices)
+            for c in _load_mesh(src, scale, up_axis).split(only_watertight=False)
+        ]
     elif collision == "convex_parts":
         if src.suffix.lower() != ".obj":
             raise AssetError(f"{src.name}: convex_parts needs an OBJ with one group per piece")

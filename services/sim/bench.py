@@ -11,14 +11,13 @@ import dataclasses
 import json
 import os
 import platform
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-
 from hanging.schema import Pose
+
 from services.sim import poses
 from services.sim.core import SimWorld, rendering_available
 from services.sim.scene import GeometrySpec, ObjectSpec, Scene, load_scene, random_scene
@@ -28,8 +27,12 @@ HOOK_WALL = Path(__file__).resolve().parent / "scenes" / "hook_wall.json"
 
 def _stats(ms: list[float]) -> dict:
     arr = np.asarray(ms)
-    return {"mean_ms": round(float(arr.mean()), 3), "p50_ms": round(float(np.percentile(arr, 50)), 3),
-            "p90_ms": round(float(np.percentile(arr, 90)), 3), "n": len(ms)}
+    return {
+        "mean_ms": round(float(arr.mean()), 3),
+        "p50_ms": round(float(np.percentile(arr, 50)), 3),
+        "p90_ms": round(float(np.percentile(arr, 90)), 3),
+        "n": len(ms),
+    }
 
 
 def _render_timing(width: int, height: int, renders: int, steps_between: int) -> dict:
@@ -56,10 +59,20 @@ def _ten_falling_mugs() -> Scene:
     mugs = []
     for i in range(10):
         params = {"radius": 0.04, "height": 0.1, "handle_shape": ["round", "square", "d"][i % 3]}
-        rot = poses.rotation(Pose((0, 0, 0), tuple(rng.normal(size=4) / 2 + np.array([1, 0, 0, 0]))))
+        rot = poses.rotation(
+            Pose((0, 0, 0), tuple(rng.normal(size=4) / 2 + np.array([1, 0, 0, 0])))
+        )
         pos = (0.3 + 0.12 * (i % 5), -0.15 + 0.3 * (i // 5), 0.3 + 0.1 * i)
-        mugs.append(ObjectSpec(f"mug_{i + 1}", "Mug", GeometrySpec("mug", params), poses.make_pose(pos, rot),
-                               body="dynamic", mass=0.3))
+        mugs.append(
+            ObjectSpec(
+                f"mug_{i + 1}",
+                "Mug",
+                GeometrySpec("mug", params),
+                poses.make_pose(pos, rot),
+                body="dynamic",
+                mass=0.3,
+            )
+        )
     return Scene("ten_falling_mugs", tuple(mugs), robot=base.robot)
 
 
@@ -77,23 +90,40 @@ def _physics_timing(steps: int) -> dict:
     t0 = time.perf_counter()
     hook.step(steps)
     scene_ms = (time.perf_counter() - t0) * 1000 / steps
-    return {"dynamic_objects": 10, "timestep_s": world.timestep, "steps": steps,
-            "moving_ms_per_step": round(moving, 4), "settled_ms_per_step": round(settled, 4),
-            "random_scene_dynamic_objects": dynamic, "random_scene_ms_per_step": round(scene_ms, 4)}
+    return {
+        "dynamic_objects": 10,
+        "timestep_s": world.timestep,
+        "steps": steps,
+        "moving_ms_per_step": round(moving, 4),
+        "settled_ms_per_step": round(settled, 4),
+        "random_scene_dynamic_objects": dynamic,
+        "random_scene_ms_per_step": round(scene_ms, 4),
+    }
 
 
-def run(out_path: str, renders: int = 30, steps: int = 500, rate_hz: float = 15.0, **_ignored) -> dict:
+def run(
+    out_path: str, renders: int = 30, steps: int = 500, rate_hz: float = 15.0, **_ignored
+) -> dict:
     """Measure and write JSON to ``out_path``; returns the same dict."""
-    result: dict = {"service": "sim", "host": platform.node(), "cpu_count": os.cpu_count(),
-                    "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    result: dict = {
+        "service": "sim",
+        "host": platform.node(),
+        "cpu_count": os.cpu_count(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
     result["physics"] = _physics_timing(steps)
     ok, why = rendering_available()
     if ok:
         steps_per_frame = max(1, round(1.0 / (rate_hz * 1 / 500)))
-        result["render"] = {f"{w}x{h}": _render_timing(w, h, renders, steps_per_frame) for w, h in ((320, 240), (640, 480))}
+        result["render"] = {
+            f"{w}x{h}": _render_timing(w, h, renders, steps_per_frame)
+            for w, h in ((320, 240), (640, 480))
+        }
         # what the core alone allows: one frame = the physics steps of one frame period + render
-        for key, r in result["render"].items():
-            frame_ms = r["mean_ms"] + steps_per_frame * result["physics"]["random_scene_ms_per_step"]
+        for r in result["render"].values():
+            frame_ms = (
+                r["mean_ms"] + steps_per_frame * result["physics"]["random_scene_ms_per_step"]
+            )
             r["max_frames_per_s"] = round(1000 / frame_ms, 1)
     else:
         result["render"] = {"skipped": why}
@@ -102,6 +132,7 @@ def run(out_path: str, renders: int = 30, steps: int = 500, rate_hz: float = 15.
     fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".json.tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(result, f, indent=2)
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600
     os.replace(tmp, out)
     return result
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import sapien
-
 from hanging.schema import Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose
+
 from services.sim import assets, poses
 from services.sim.scene import CameraSpec, ObjectSpec, Scene, random_scene
 
@@ -54,7 +54,9 @@ def _pose(sp: sapien.Pose) -> Pose:
 def _flat_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
     """Unshared vertices with face normals: flat shading for faceted convex pieces."""
     tri = vertices[faces].reshape(-1, 3).astype(np.float32)
-    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    n = np.cross(
+        vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
+    )
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     normals = np.repeat(n, 3, axis=0).astype(np.float32)
     idx = np.arange(len(tri), dtype=np.uint32).reshape(-1, 3)
@@ -63,7 +65,7 @@ def _flat_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...
 
 @dataclass
 class _Motion:
-    """A gripper motion that advances with step(): linear in position, slerp in orientation."""
+    """A gripper or camera motion advanced by step(): linear in position, slerp in rotation."""
 
     start: Pose
     target: Pose
@@ -83,8 +85,14 @@ class _Object:
 class SimWorld:
     """One simulated scene. ``render=False`` builds physics only and needs no Vulkan."""
 
-    def __init__(self, scene: Scene, render: bool = True, timestep: float = 1 / 500,
-                 max_depenetration_velocity: float = 1.0, solver_position_iterations: int = 12):
+    def __init__(
+        self,
+        scene: Scene,
+        render: bool = True,
+        timestep: float = 1 / 500,
+        max_depenetration_velocity: float = 1.0,
+        solver_position_iterations: int = 12,
+    ):
         if not 1e-5 <= timestep <= 0.05:
             raise ValueError(f"timestep {timestep} s is outside [1e-5, 0.05]")
         self.render_enabled = render
@@ -104,7 +112,9 @@ class SimWorld:
             try:
                 systems.append(sapien.render.RenderSystem())
             except Exception as exc:
-                raise RenderUnavailable(f"SAPIEN rendering unavailable ({exc}); use render=False") from None
+                raise RenderUnavailable(
+                    f"SAPIEN rendering unavailable ({exc}); use render=False"
+                ) from None
         self._sapien = sapien.Scene(systems)
         self._sapien.set_timestep(self.timestep)
         if self.render_enabled:
@@ -122,7 +132,8 @@ class SimWorld:
             self._add_camera(cam)
         self._steps = 0
         self._frame_id = 0
-        self._motion: _Motion | None = None
+        self._motion: _Motion | None = None  # the gripper's
+        self._camera_motions: dict[str, _Motion] = {}
         self._held: str | None = None
         self._grasp: Pose | None = None  # object pose in the gripper frame while held
         self._by_render_id = self._render_lookup()
@@ -151,7 +162,9 @@ class SimWorld:
 
     @staticmethod
     def _floor_visual(sx, sy, color) -> sapien.render.RenderShapeBox:
-        shape = sapien.render.RenderShapeBox([sx / 2, sy / 2, 0.005], sapien.render.RenderMaterial(base_color=list(color)))
+        shape = sapien.render.RenderShapeBox(
+            [sx / 2, sy / 2, 0.005], sapien.render.RenderMaterial(base_color=list(color))
+        )
         shape.set_local_pose(sapien.Pose([0, 0, -0.005]))
         return shape
 
@@ -172,17 +185,26 @@ class SimWorld:
         expected = 0
         if geom.triangle_mesh is not None and spec.body != "dynamic":
             v, f = geom.triangle_mesh
-            body.attach(sapien.physx.PhysxCollisionShapeTriangleMesh(v.astype(np.float32), f.astype(np.uint32), np.ones(3, np.float32), mat))
+            body.attach(
+                sapien.physx.PhysxCollisionShapeTriangleMesh(
+                    v.astype(np.float32), f.astype(np.uint32), np.ones(3, np.float32), mat
+                )
+            )
             expected = 1
         else:
             for piece in geom.pieces:
-                shape = sapien.physx.PhysxCollisionShapeConvexMesh(piece.astype(np.float32), np.ones(3, np.float32), mat)
-                shape.set_density(density)  # PhysX then computes mass, centre and inertia from the pieces
+                shape = sapien.physx.PhysxCollisionShapeConvexMesh(
+                    piece.astype(np.float32), np.ones(3, np.float32), mat
+                )
+                # PhysX then computes mass, centre of mass and inertia from the pieces
+                shape.set_density(density)
                 body.attach(shape)
             expected = len(geom.pieces)
         n_shapes = len(body.collision_shapes)
         if n_shapes == 0 or n_shapes != expected:
-            raise BuildError(f"{spec.id}: {n_shapes} collision shapes built from {expected} pieces (cooking failed)")
+            raise BuildError(
+                f"{spec.id}: {n_shapes} collision shapes from {expected} pieces (cooking failed)"
+            )
         if isinstance(body, sapien.physx.PhysxRigidDynamicComponent):
             if not body.mass > 0:
                 raise BuildError(f"{spec.id}: computed mass {body.mass} is not positive")
@@ -203,7 +225,9 @@ class SimWorld:
             for part in (0, 1):
                 faces = geom.visual_faces[geom.visual_part == part]
                 if len(faces):
-                    shape = sapien.render.RenderShapeTriangleMesh(*_flat_mesh(geom.visual_vertices, faces), material)
+                    shape = sapien.render.RenderShapeTriangleMesh(
+                        *_flat_mesh(geom.visual_vertices, faces), material
+                    )
                     rb.attach(shape)
                     if part == 1:
                         handle_shapes.append(shape)
@@ -222,11 +246,17 @@ class SimWorld:
         if self.render_enabled:
             rb = sapien.render.RenderBodyComponent()
             hx, hy, hz = (s / 2 for s in scene.robot.gripper_size)
-            rb.attach(sapien.render.RenderShapeBox([hx, hy, hz], sapien.render.RenderMaterial(base_color=[0.15, 0.15, 0.2, 1.0])))
+            rb.attach(
+                sapien.render.RenderShapeBox(
+                    [hx, hy, hz], sapien.render.RenderMaterial(base_color=[0.15, 0.15, 0.2, 1.0])
+                )
+            )
             entity.add_component(rb)
         entity.set_pose(_sp(self._gripper_pose))
         self._sapien.add_entity(entity)
-        self._objects[GRIPPER_ID] = _Object(ObjectSpec(GRIPPER_ID, "Gripper", None), None, entity, None)
+        self._objects[GRIPPER_ID] = _Object(
+            ObjectSpec(GRIPPER_ID, "Gripper", None), None, entity, None
+        )
 
     def _add_camera(self, cam: CameraSpec) -> None:
         component = None
@@ -253,10 +283,9 @@ class SimWorld:
 
     def _render_lookup(self) -> np.ndarray:
         """Entity per_scene_id -> 1-based index into object_ids (0 = background)."""
-        ids = self.object_ids
-        size = max(int(o.entity.per_scene_id) for o in self._objects.values()) + 1
-        lut = np.zeros(size + 64, dtype=np.int32)
-        for i, obj_id in enumerate(ids, start=1):
+        size = max(int(e.per_scene_id) for e in self._sapien.entities) + 1
+        lut = np.zeros(size, dtype=np.int32)
+        for i, obj_id in enumerate(self.object_ids, start=1):
             lut[int(self._objects[obj_id].entity.per_scene_id)] = i
         return lut
 
@@ -277,8 +306,8 @@ class SimWorld:
 
     @property
     def busy(self) -> bool:
-        """True while a carry motion is under way; step() until it is False."""
-        return self._motion is not None
+        """True while a carry or timed camera motion is under way; step() until it is False."""
+        return self._motion is not None or bool(self._camera_motions)
 
     @property
     def held_object(self) -> str | None:
@@ -301,6 +330,11 @@ class SimWorld:
         self.step(max(0, round(seconds / self.timestep)))
 
     def _advance_motion(self) -> None:
+        for name, cm in list(self._camera_motions.items()):
+            fraction = (self._steps + 1 - cm.start_step) / cm.n_steps
+            self._set_camera_pose(name, poses.interpolate(cm.start, cm.target, fraction))
+            if fraction >= 1.0:
+                del self._camera_motions[name]
         m = self._motion
         if m is None:
             return
@@ -331,20 +365,31 @@ class SimWorld:
         depth[position[..., 3] >= 1.0] = 0.0  # nothing hit: the far plane
         entity_ids = seg[..., 1].astype(np.int64)
         lut = self._by_render_id
-        instance = np.where(entity_ids < len(lut), lut[np.minimum(entity_ids, len(lut) - 1)], 0).astype(np.int32)
+        instance = np.where(
+            entity_ids < len(lut), lut[np.minimum(entity_ids, len(lut) - 1)], 0
+        ).astype(np.int32)
         handle_ids = [i for o in self._objects.values() for i in o.handle_shape_ids]
         part = np.isin(seg[..., 0], handle_ids).astype(np.uint8)
         k = component.get_intrinsic_matrix()
-        intr = CameraIntrinsics(spec.width, spec.height, float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
+        intr = CameraIntrinsics(
+            spec.width, spec.height, float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])
+        )
         self._frame_id += 1
         ids = self.object_ids
         frame = Frame(self._frame_id, self.time, camera, rgb, depth, intr, pose_cv)
-        gt = GroundTruthFrame(self._frame_id, self.time, camera, instance, ids,
-                              tuple(self.object_class(i) for i in ids), part,
-                              tuple(self.object_pose(i) for i in ids))
+        gt = GroundTruthFrame(
+            self._frame_id,
+            self.time,
+            camera,
+            instance,
+            ids,
+            tuple(self.object_class(i) for i in ids),
+            part,
+            tuple(self.object_pose(i) for i in ids),
+        )
         return frame, gt
 
-    # ------------------------------------------------------------------ ground truth (evaluation only)
+    # ------------------------------------------------------ ground truth (evaluation only)
 
     def object_pose(self, obj_id: str) -> Pose:
         if obj_id == GRIPPER_ID:
@@ -353,7 +398,13 @@ class SimWorld:
 
     def _world_points(self, obj_id: str) -> np.ndarray:
         geom = self._objects[obj_id].geometry
-        return poses.transform_points(self.object_pose(obj_id), np.concatenate(geom.pieces))
+        if obj_id == GRIPPER_ID:
+            local = assets.box_points(tuple(s / 2 for s in self.scene.robot.gripper_size))
+        elif geom is None:
+            raise ValueError(f"{obj_id} has no geometry of its own")
+        else:
+            local = np.concatenate(geom.pieces) if geom.pieces else geom.triangle_mesh[0]
+        return poses.transform_points(self.object_pose(obj_id), local)
 
     def true_contacts(self) -> set[frozenset[str]]:
         """Pairs of object ids whose collision shapes touch (from the last physics step)."""
@@ -365,6 +416,9 @@ class SimWorld:
         return pairs
 
     def is_on_floor(self, obj_id: str) -> bool:
+        """Touching the floor, or with its lowest point within 5 mm of it."""
+        if obj_id == FLOOR_ID:
+            return False
         if frozenset((obj_id, FLOOR_ID)) in self.true_contacts():
             return True
         return bool(self._world_points(obj_id)[:, 2].min() < 0.005)
@@ -377,7 +431,9 @@ class SimWorld:
         if hook.geometry is None or hook.geometry.hook_segments is None:
             raise ValueError(f"{hook_id} has no hook segments")
         polygon = poses.transform_points(self.object_pose(mug_id), mug.geometry.handle_opening)
-        segments = poses.transform_points(self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)).reshape(-1, 2, 3)
+        segments = poses.transform_points(
+            self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)
+        ).reshape(-1, 2, 3)
         return any(segment_through_polygon(s[0], s[1], polygon) for s in segments)
 
     # ------------------------------------------------------------------ actions
@@ -388,13 +444,12 @@ class SimWorld:
         if handler is None:
             return self._result(action, False, f"unknown action kind {action.kind!r}")
         try:
-            params = dict(action.params)
-            reason = handler(action, params)
+            handler(action, dict(action.params))
         except _Refused as exc:
             return self._result(action, False, str(exc))
         except Exception as exc:  # never let a bad action take the simulation down
             return self._result(action, False, f"{type(exc).__name__}: {exc}")
-        return self._result(action, reason is None, reason or "")
+        return self._result(action, True, "")
 
     def _result(self, action: Action, ok: bool, reason: str) -> ActionResult:
         return ActionResult(action.action_id, ok, reason, self.time)
@@ -406,13 +461,17 @@ class SimWorld:
             raise _Refused(f"unknown object id {obj_id!r}")
         obj = self._objects[obj_id]
         if movable and obj.spec.body != "dynamic":
-            raise _Refused(f"{obj_id} is a {obj.spec.body if obj.geometry else 'static'} body and cannot be moved")
+            raise _Refused(
+                f"{obj_id} is a {obj.spec.body if obj.geometry else 'static'} body: it cannot move"
+            )
         return obj
 
     def _check_params(self, params: dict, allowed: set[str]) -> None:
         extra = sorted(set(params) - allowed)
         if extra:
-            raise _Refused(f"unknown parameter {extra[0]!r} (allowed: {', '.join(sorted(allowed)) or 'none'})")
+            raise _Refused(
+                f"unknown parameter {extra[0]!r} (allowed: {', '.join(sorted(allowed)) or 'none'})"
+            )
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:
@@ -423,8 +482,10 @@ class SimWorld:
         base = np.asarray(self.scene.robot.base)
         dist = float(np.linalg.norm(p - base))
         if dist > self.scene.robot.reach:
-            raise _Refused(f"{what}: position {tuple(round(v, 3) for v in p)} is {dist:.2f} m from the robot base, "
-                           f"beyond its reach of {self.scene.robot.reach:.2f} m")
+            raise _Refused(
+                f"{what}: position {tuple(round(v, 3) for v in p)} is {dist:.2f} m from the base, "
+                f"beyond its reach of {self.scene.robot.reach:.2f} m"
+            )
         if not WORKSPACE_Z[0] <= p[2] <= WORKSPACE_Z[1]:
             raise _Refused(f"{what}: height {p[2]:.3f} m is outside the workspace {WORKSPACE_Z}")
         w, x, y, z = pose.orientation
@@ -449,22 +510,50 @@ class SimWorld:
             self._build(self.scene)
 
     def _act_move_camera(self, action: Action, params: dict) -> None:
-        self._check_params(params, set())
+        """Camera ``object_id`` (default head_cam) to ``pose`` (OpenCV camera-to-world) at once,
+        or over ``duration`` s; without a pose, at velocity ``vx``, ``vy``, ``vz`` m/s for
+        ``duration`` s (default 1). Timed moves advance with step(); busy is True meanwhile."""
+        self._check_params(params, {"duration", "vx", "vy", "vz"})
         name = action.object_id or "head_cam"
         if name not in self._cameras:
             raise _Refused(f"unknown camera {name!r}")
-        pose = action.pose
-        if pose is None or not poses.is_finite(pose):
-            raise _Refused("move_camera needs a finite pose (camera-to-world, OpenCV axes)")
-        if np.abs(pose.position).max() > 20:
-            raise _Refused(f"move_camera: position {pose.position} is outside the scene")
-        self._set_camera_pose(name, poses.make_pose(pose.position, poses.rotation(pose)))
+        start = self.camera_pose(name)
+        duration = float(params.get("duration", 0.0 if action.pose is not None else 1.0))
+        if not 0 <= duration <= 60:
+            raise _Refused(f"move_camera: duration must be in [0, 60] s, got {duration}")
+        if action.pose is not None:
+            if {"vx", "vy", "vz"} & set(params):
+                raise _Refused("move_camera: give a pose or a velocity, not both")
+            if not poses.is_finite(action.pose):
+                raise _Refused("move_camera: pose has non-finite values or a zero quaternion")
+            target = poses.make_pose(action.pose.position, poses.rotation(action.pose))
+        else:
+            v = np.array([params.get(k, 0.0) for k in ("vx", "vy", "vz")], dtype=float)
+            if not np.all(np.isfinite(v)) or not 0 < np.linalg.norm(v) <= 2.0 or duration == 0:
+                raise _Refused(
+                    "move_camera needs a pose, or a velocity of at most 2 m/s and a duration"
+                )
+            target = Pose(
+                tuple(float(x) for x in np.add(start.position, v * duration)), start.orientation
+            )
+        if np.abs(target.position).max() > 20:
+            raise _Refused(f"move_camera: position {target.position} is outside the scene")
+        if duration == 0:
+            self._camera_motions.pop(name, None)
+            self._set_camera_pose(name, target)
+        else:
+            n_steps = max(1, round(duration / self.timestep))
+            self._camera_motions[name] = _Motion(start, target, self._steps, n_steps)
 
     def _act_look_at(self, action: Action, params: dict) -> None:
         self._check_params(params, {"x", "y", "z"})
         if action.object_id:
             obj = self._object(action.object_id)
-            target = self._world_points(action.object_id).mean(axis=0) if obj.geometry else np.array(self.object_pose(action.object_id).position)
+            target = (
+                self._world_points(action.object_id).mean(axis=0)
+                if obj.geometry
+                else np.array(self.object_pose(action.object_id).position)
+            )
         elif {"x", "y", "z"} <= set(params):
             target = np.array([params["x"], params["y"], params["z"]], dtype=float)
         else:
@@ -472,6 +561,7 @@ class SimWorld:
         eye = self.camera_pose("head_cam").position
         if np.linalg.norm(target - np.asarray(eye)) < 1e-3:
             raise _Refused("look_at: target is at the camera position")
+        self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
 
     def _act_pick(self, action: Action, params: dict) -> None:
@@ -480,8 +570,16 @@ class SimWorld:
         if self._held is not None:
             raise _Refused(f"the gripper already holds {self._held}")
         pts = self._world_points(action.object_id)
-        top = np.array([pts[:, 0].mean(), pts[:, 1].mean(), pts[:, 2].max() + self.scene.robot.gripper_size[2] / 2])
-        grip = self._check_reachable(Pose(tuple(top), (1.0, 0.0, 0.0, 0.0)), f"pick {action.object_id}")
+        top = np.array(
+            [
+                pts[:, 0].mean(),
+                pts[:, 1].mean(),
+                pts[:, 2].max() + self.scene.robot.gripper_size[2] / 2,
+            ]
+        )
+        grip = self._check_reachable(
+            Pose(tuple(top), (1.0, 0.0, 0.0, 0.0)), f"pick {action.object_id}"
+        )
         self._motion = None
         self._gripper_pose = grip
         self._held = action.object_id
@@ -558,7 +656,9 @@ class SimWorld:
         obj = self._object(action.object_id, movable=True)
         if self._held == action.object_id:
             raise _Refused(f"push: {action.object_id} is held by the gripper")
-        v = np.array([params.get("vx", 0.0), params.get("vy", 0.0), params.get("vz", 0.0)], dtype=float)
+        v = np.array(
+            [params.get("vx", 0.0), params.get("vy", 0.0), params.get("vz", 0.0)], dtype=float
+        )
         if not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0 or np.linalg.norm(v) > 3.0:
             raise _Refused(f"push: velocity {v.tolist()} must be non-zero and at most 3 m/s")
         obj.body.set_linear_velocity((np.asarray(obj.body.linear_velocity) + v).tolist())

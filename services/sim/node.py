@@ -24,8 +24,11 @@ class SimNode:
         self.steps_per_frame = max(1, round(1.0 / (cfg.rate_hz * cfg.timestep)))
         # Frames: DROP under congestion - a slow reader gets the newest, never a queue.
         self.frames = rt.publisher(keys.frames(rt.robot, cfg.camera), drop_when_congested=True)
-        self.gt = (rt.publisher(keys.ground_truth(rt.robot, cfg.camera), drop_when_congested=True)
-                   if cfg.publish_ground_truth else None)
+        self.gt = (
+            rt.publisher(keys.ground_truth(rt.robot, cfg.camera), drop_when_congested=True)
+            if cfg.publish_ground_truth
+            else None
+        )
         rt.queryable(keys.sim_action(rt.robot), Action, self.on_action)
         # Evaluation only (demo report, benchmarks): the agent's services never ask this.
         rt.queryable(keys.ground_truth_eval(rt.robot), GroundTruthQuery, self.on_ground_truth)
@@ -43,8 +46,9 @@ class SimNode:
         w = self.world
         for oid in (q.object_id, q.supporter_id):
             if oid and oid not in w.object_ids:
-                return GroundTruthReport(q.object_id, q.supporter_id, False,
-                                         reason=f"unknown object {oid!r}")
+                return GroundTruthReport(
+                    q.object_id, q.supporter_id, False, reason=f"unknown object {oid!r}"
+                )
         pose = w.object_pose(q.object_id)
         before = self._last_positions.get(q.object_id, pose.position)
         moved = sum((a - b) ** 2 for a, b in zip(pose.position, before)) ** 0.5

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
-
 from hanging.schema import Pose
+from scipy.spatial.transform import Rotation, Slerp
 
 # columns: OpenCV optical axes (x right, y down, z forward) expressed in SAPIEN's camera entity
 # frame (x forward, y left, z up)
@@ -76,5 +75,8 @@ def interpolate(a: Pose, b: Pose, fraction: float) -> Pose:
 
 
 def is_finite(pose: Pose) -> bool:
+    """All seven numbers finite and a quaternion that can be normalised."""
     values = np.asarray([*pose.position, *pose.orientation], dtype=float)
-    return bool(np.all(np.isfinite(values))) and np.linalg.norm(values[3:]) > 1e-6 if len(values) == 7 else False
+    if values.shape != (7,) or not np.all(np.isfinite(values)):
+        return False
+    return bool(np.linalg.norm(values[3:]) > 1e-6)

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from hanging.schema import Pose
 from scipy.spatial.transform import Rotation
 
-from hanging.schema import Pose
 from services.sim import assets, poses
 
 BODY_TYPES = ("static", "kinematic", "dynamic")
@@ -49,8 +49,16 @@ class GeometrySpec:
     def build(self) -> assets.Geometry:
         if self.generator is not None:
             return assets.procedural(self.generator, self.params)
-        return assets.external(self.mesh, np.asarray(self.scale), self.up_axis, self.collision,
-                               self.collision_mesh, self.handle_box, self.handle_opening, self.hook_segments)
+        return assets.external(
+            self.mesh,
+            np.asarray(self.scale),
+            self.up_axis,
+            self.collision,
+            self.collision_mesh,
+            self.handle_box,
+            self.handle_opening,
+            self.hook_segments,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,22 +144,41 @@ class _Reader:
             self.fail(where, f"expected an object, got {type(value).__name__}")
         unknown = sorted(set(value) - allowed)
         if unknown:
-            self.fail(f"{where}.{unknown[0]}" if where else unknown[0], f"unknown field (allowed: {', '.join(sorted(allowed))})")
+            self.fail(
+                f"{where}.{unknown[0]}" if where else unknown[0],
+                f"unknown field (allowed: {', '.join(sorted(allowed))})",
+            )
         return value
 
     def number(self, value, where: str, lo: float = -math.inf, hi: float = math.inf) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
             self.fail(where, f"expected a number, got {value!r}")
         if not lo <= value <= hi:
             self.fail(where, f"{value} is outside [{lo}, {hi}]")
         return float(value)
 
-    def vec(self, value, where: str, n: int, lo: float = -math.inf, hi: float = math.inf) -> tuple[float, ...]:
-        if not isinstance(value, list) or len(value) != n or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+    def vec(
+        self, value, where: str, n: int, lo: float = -math.inf, hi: float = math.inf
+    ) -> tuple[float, ...]:
+        if (
+            not isinstance(value, list)
+            or len(value) != n
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
+        ):
             self.fail(where, f"expected {n} numbers, got {value!r}")
         return tuple(self.number(v, f"{where}[{i}]", lo, hi) for i, v in enumerate(value))
 
-    def string(self, value, where: str, choices: tuple[str, ...] | None = None, pattern: re.Pattern | None = None) -> str:
+    def string(
+        self,
+        value,
+        where: str,
+        choices: tuple[str, ...] | None = None,
+        pattern: re.Pattern | None = None,
+    ) -> str:
         if not isinstance(value, str):
             self.fail(where, f"expected a string, got {value!r}")
         if choices is not None and value not in choices:
@@ -194,7 +221,21 @@ class _Reader:
 
 
 def _geometry(r: _Reader, d, where: str) -> GeometrySpec:
-    d = r.obj(d, where, {"generator", "params", "mesh", "scale", "up_axis", "collision", "collision_mesh", "handle", "hook_segments"})
+    d = r.obj(
+        d,
+        where,
+        {
+            "generator",
+            "params",
+            "mesh",
+            "scale",
+            "up_axis",
+            "collision",
+            "collision_mesh",
+            "handle",
+            "hook_segments",
+        },
+    )
     has_gen, has_mesh = "generator" in d, "mesh" in d
     if has_gen == has_mesh:
         r.fail(where, "give exactly one of 'generator' or 'mesh'")
@@ -206,23 +247,53 @@ def _geometry(r: _Reader, d, where: str) -> GeometrySpec:
         spec = GeometrySpec(generator=gen, params=params)
     else:
         scale = d.get("scale", 1.0)
-        scale = (r.number(scale, f"{where}.scale", 1e-4, 1e3),) * 3 if not isinstance(scale, list) else r.vec(scale, f"{where}.scale", 3, 1e-4, 1e3)
+        scale = (
+            (r.number(scale, f"{where}.scale", 1e-4, 1e3),) * 3
+            if not isinstance(scale, list)
+            else r.vec(scale, f"{where}.scale", 3, 1e-4, 1e3)
+        )
         handle = r.obj(d.get("handle", {}), f"{where}.handle", {"box", "opening"})
         box = opening = segments = None
         if "box" in handle:
-            box = np.array([r.vec(c, f"{where}.handle.box[{i}]", 3) for i, c in enumerate(_list(r, handle["box"], f"{where}.handle.box", 2))])
+            box = np.array(
+                [
+                    r.vec(c, f"{where}.handle.box[{i}]", 3)
+                    for i, c in enumerate(_list(r, handle["box"], f"{where}.handle.box", 2))
+                ]
+            )
         if "opening" in handle:
-            opening = np.array([r.vec(c, f"{where}.handle.opening[{i}]", 3) for i, c in enumerate(_list(r, handle["opening"], f"{where}.handle.opening", None, 3))])
+            opening = np.array(
+                [
+                    r.vec(c, f"{where}.handle.opening[{i}]", 3)
+                    for i, c in enumerate(
+                        _list(r, handle["opening"], f"{where}.handle.opening", None, 3)
+                    )
+                ]
+            )
         if "hook_segments" in d:
             segs = _list(r, d["hook_segments"], f"{where}.hook_segments", None, 1)
-            segments = np.array([[r.vec(p, f"{where}.hook_segments[{i}][{j}]", 3) for j, p in enumerate(_list(r, s, f"{where}.hook_segments[{i}]", 2))] for i, s in enumerate(segs)])
+            segments = np.array(
+                [
+                    [
+                        r.vec(p, f"{where}.hook_segments[{i}][{j}]", 3)
+                        for j, p in enumerate(_list(r, s, f"{where}.hook_segments[{i}]", 2))
+                    ]
+                    for i, s in enumerate(segs)
+                ]
+            )
         spec = GeometrySpec(
             mesh=r.path(d["mesh"], f"{where}.mesh"),
             scale=scale,
             up_axis=r.string(d.get("up_axis", "z"), f"{where}.up_axis", assets.UP_AXES),
-            collision=r.string(d.get("collision", "coacd"), f"{where}.collision", assets.COLLISION_MODES),
-            collision_mesh=r.path(d["collision_mesh"], f"{where}.collision_mesh") if "collision_mesh" in d else None,
-            handle_box=box, handle_opening=opening, hook_segments=segments,
+            collision=r.string(
+                d.get("collision", "coacd"), f"{where}.collision", assets.COLLISION_MODES
+            ),
+            collision_mesh=r.path(d["collision_mesh"], f"{where}.collision_mesh")
+            if "collision_mesh" in d
+            else None,
+            handle_box=box,
+            handle_opening=opening,
+            hook_segments=segments,
         )
     return spec
 
@@ -235,7 +306,11 @@ def _list(r: _Reader, value, where: str, n: int | None = None, at_least: int = 0
 
 
 def _object(r: _Reader, d, where: str) -> ObjectSpec:
-    d = r.obj(d, where, {"id", "class", "geometry", "pose", "body", "mass", "friction", "restitution", "color"})
+    d = r.obj(
+        d,
+        where,
+        {"id", "class", "geometry", "pose", "body", "mass", "friction", "restitution", "color"},
+    )
     for key in ("id", "class", "geometry"):
         if key not in d:
             r.fail(f"{where}.{key}", "missing")
@@ -258,20 +333,32 @@ def _object(r: _Reader, d, where: str) -> ObjectSpec:
 
 
 def _camera(r: _Reader, d, where: str) -> CameraSpec:
-    d = r.obj(d, where, {"name", "resolution", "fovy_deg", "fx", "fy", "cx", "cy", "near", "far", "pose"})
+    d = r.obj(
+        d, where, {"name", "resolution", "fovy_deg", "fx", "fy", "cx", "cy", "near", "far", "pose"}
+    )
     if "fovy_deg" in d and ("fx" in d or "fy" in d):
         r.fail(f"{where}.fovy_deg", "give either fovy_deg or fx/fy, not both")
-    width, height = (int(v) for v in r.vec(d.get("resolution", [320, 240]), f"{where}.resolution", 2, 16, 4096))
+    width, height = (
+        int(v) for v in r.vec(d.get("resolution", [320, 240]), f"{where}.resolution", 2, 16, 4096)
+    )
     near = r.number(d.get("near", 0.05), f"{where}.near", 1e-3, 10)
     far = r.number(d.get("far", 10.0), f"{where}.far", near + 1e-3, 1000)
     return CameraSpec(
         name=r.string(d.get("name", "head_cam"), f"{where}.name", pattern=ID_PATTERN),
-        width=width, height=height,
+        width=width,
+        height=height,
         fovy_deg=r.number(d.get("fovy_deg", 60.0), f"{where}.fovy_deg", 1, 170),
-        fx=r.number(d.get("fx", 0.0), f"{where}.fx", 0, 1e5), fy=r.number(d.get("fy", 0.0), f"{where}.fy", 0, 1e5),
-        cx=r.number(d.get("cx", 0.0), f"{where}.cx", 0, width), cy=r.number(d.get("cy", 0.0), f"{where}.cy", 0, height),
-        near=near, far=far,
-        pose=r.pose(d.get("pose", {"position": [0, 0, 1.2], "look_at": [1, 0, 1]}), f"{where}.pose", allow_look_at=True),
+        fx=r.number(d.get("fx", 0.0), f"{where}.fx", 0, 1e5),
+        fy=r.number(d.get("fy", 0.0), f"{where}.fy", 0, 1e5),
+        cx=r.number(d.get("cx", 0.0), f"{where}.cx", 0, width),
+        cy=r.number(d.get("cy", 0.0), f"{where}.cy", 0, height),
+        near=near,
+        far=far,
+        pose=r.pose(
+            d.get("pose", {"position": [0, 0, 1.2], "look_at": [1, 0, 1]}),
+            f"{where}.pose",
+            allow_look_at=True,
+        ),
     )
 
 
@@ -287,7 +374,9 @@ def _robot(r: _Reader, d, where: str) -> RobotSpec:
         base=r.vec(d.get("base", [0, 0, 0]), f"{where}.base", 3, -100, 100),
         reach=r.number(d.get("reach", 1.8), f"{where}.reach", 0.1, 20),
         gripper_pose=r.pose(grip.get("pose", {"position": [0.3, 0, 1.0]}), f"{where}.gripper.pose"),
-        gripper_size=r.vec(grip.get("size", [0.04, 0.08, 0.04]), f"{where}.gripper.size", 3, 1e-3, 1),
+        gripper_size=r.vec(
+            grip.get("size", [0.04, 0.08, 0.04]), f"{where}.gripper.size", 3, 1e-3, 1
+        ),
         cameras=cameras,
     )
 
@@ -303,8 +392,15 @@ def parse_scene(data, file_name: str = "<scene>", base_dir: Path | str = ".") ->
         if obj.id in seen:
             r.fail(f"objects[{i}].id", f"duplicate id {obj.id!r} (also objects[{seen[obj.id]}])")
         seen[obj.id] = i
-        if obj.geometry.collision == "mesh" and obj.geometry.mesh is not None and obj.body == "dynamic":
-            r.fail(f"objects[{i}].geometry.collision", "'mesh' (triangle mesh) works only for static or kinematic bodies")
+        if (
+            obj.geometry.collision == "mesh"
+            and obj.geometry.mesh is not None
+            and obj.body == "dynamic"
+        ):
+            r.fail(
+                f"objects[{i}].geometry.collision",
+                "'mesh' (triangle mesh) works only for static or kinematic bodies",
+            )
     return Scene(
         name=r.string(d.get("name", Path(file_name).stem), "name"),
         objects=objects,
@@ -318,7 +414,9 @@ def parse_scene(data, file_name: str = "<scene>", base_dir: Path | str = ".") ->
     )
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
+def load_scene(path: str | os.PathLike, build_geometry: bool = True) -> Scene:
+    """Read and validate a scene file; with ``build_geometry`` also build every object's
+    geometry (procedural parameters, mesh files, CoACD cache) so that those fail here too."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -327,9 +425,14 @@ def load_scene(path: str | os.PathLike) -> Scene:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise SceneError(f"{path.name}: line {exc.lineno} column {exc.colno}: invalid JSON ({exc.msg})") from None
+        raise SceneError(
+            f"{path.name}: line {exc.lineno} column {exc.colno}: invalid JSON ({exc.msg})"
+        ) from None
     scene = parse_scene(data, path.name, path.parent)
-    return Scene(scene.name, scene.objects, scene.floor, scene.robot, source=str(path))
+    scene = Scene(scene.name, scene.objects, scene.floor, scene.robot, source=str(path))
+    if build_geometry:
+        check_geometry(scene)
+    return scene
 
 
 def check_geometry(scene: Scene) -> None:
@@ -345,7 +448,9 @@ def check_geometry(scene: Scene) -> None:
 # ----------------------------------------------------------------------------- hanging poses
 
 
-def hang_pose(mug: assets.Geometry, segment_world: np.ndarray, fraction: float, hook_radius: float) -> Pose:
+def hang_pose(
+    mug: assets.Geometry, segment_world: np.ndarray, fraction: float, hook_radius: float
+) -> Pose:
     """A mug pose with the hook segment through its handle hole, resting near the hole's top.
 
     The handle (+x of the mug) points up; the hole's normal (mug y) runs along the segment.
@@ -361,15 +466,25 @@ def hang_pose(mug: assets.Geometry, segment_world: np.ndarray, fraction: float, 
     hole = mug.handle_opening
     x_in = hole[:, 0].max()
     z_mid = (hole[:, 2].max() + hole[:, 2].min()) / 2
-    anchor = np.array([x_in - hook_radius - 0.004, 0.0, z_mid])  # mug-frame point that sits on the hook
+    anchor = np.array(
+        [x_in - hook_radius - 0.004, 0.0, z_mid]
+    )  # mug-frame point that sits on the hook
     point = p0 + fraction * (p1 - p0)
     return poses.make_pose(point - rot.apply(anchor), rot)
 
 
 # ----------------------------------------------------------------------------- random scenes
 
-MUG_COLORS = [(0.85, 0.2, 0.2), (0.2, 0.45, 0.85), (0.95, 0.8, 0.2), (0.25, 0.7, 0.35),
-              (0.9, 0.9, 0.88), (0.6, 0.3, 0.7), (0.95, 0.5, 0.15), (0.15, 0.15, 0.18)]
+MUG_COLORS = [
+    (0.85, 0.2, 0.2),
+    (0.2, 0.45, 0.85),
+    (0.95, 0.8, 0.2),
+    (0.25, 0.7, 0.35),
+    (0.9, 0.9, 0.88),
+    (0.6, 0.3, 0.7),
+    (0.95, 0.5, 0.15),
+    (0.15, 0.15, 0.18),
+]
 
 
 def _random_mug_params(rng: np.random.Generator) -> dict:
@@ -377,7 +492,8 @@ def _random_mug_params(rng: np.random.Generator) -> dict:
     height = float(rng.uniform(0.085, 0.12))
     thick = float(rng.uniform(0.007, 0.01))
     return {
-        "radius": round(radius, 4), "height": round(height, 4),
+        "radius": round(radius, 4),
+        "height": round(height, 4),
         "wall": round(float(rng.uniform(0.004, 0.007)), 4),
         "handle_shape": str(rng.choice(assets.HANDLE_SHAPES)),
         "handle_height": round(float(rng.uniform(0.045, min(0.07, height - thick - 0.015))), 4),
@@ -393,7 +509,14 @@ def random_scene(seed: int, **options) -> Scene:
     resolution=(320, 240). Hook kinds, heights and lengths, mug sizes, handle shapes and colours
     and the camera placement are drawn from ``numpy.random.default_rng(seed)``.
     """
-    opts = {"hooks": 3, "hanging": 2, "on_table": 2, "on_floor": 1, "support": "wall", "resolution": (320, 240)}
+    opts = {
+        "hooks": 3,
+        "hanging": 2,
+        "on_table": 2,
+        "on_floor": 1,
+        "support": "wall",
+        "resolution": (320, 240),
+    }
     unknown = set(options) - set(opts)
     if unknown:
         raise TypeError(f"random_scene: unknown options {sorted(unknown)}")
@@ -406,35 +529,74 @@ def random_scene(seed: int, **options) -> Scene:
     yaw180 = (0.0, 0.0, 0.0, 1.0)  # hooks point -x, out of the wall towards the robot
     hang_sites: list[tuple[str, np.ndarray, float]] = []  # (hook id, world segment, hook radius)
     if opts["support"] == "wall":
-        objects.append(ObjectSpec("wall_1", "Wall", GeometrySpec("box", {"size": [0.1, 3.0, 2.5]}),
-                                  Pose((wall_x + 0.05, 0.0, 1.25)), color=(0.85, 0.85, 0.8, 1.0)))
+        objects.append(
+            ObjectSpec(
+                "wall_1",
+                "Wall",
+                GeometrySpec("box", {"size": [0.1, 3.0, 2.5]}),
+                Pose((wall_x + 0.05, 0.0, 1.25)),
+                color=(0.85, 0.85, 0.8, 1.0),
+            )
+        )
         ys = np.linspace(-0.45, 0.45, opts["hooks"]) if opts["hooks"] > 1 else np.array([0.0])
         for i, y in enumerate(ys, start=1):
             kind = str(rng.choice(assets.HOOK_KINDS))
-            params = {"kind": kind, "length": round(float(rng.uniform(0.12, 0.16)), 3),
-                      "radius": round(float(rng.uniform(0.005, 0.008)), 4)}
+            params = {
+                "kind": kind,
+                "length": round(float(rng.uniform(0.12, 0.16)), 3),
+                "radius": round(float(rng.uniform(0.005, 0.008)), 4),
+            }
             if kind == "peg":
                 params["tilt_deg"] = round(float(rng.uniform(5, 15)), 1)
-            pose = Pose((wall_x, float(y + rng.uniform(-0.03, 0.03)), round(float(rng.uniform(1.0, 1.45)), 3)), yaw180)
-            spec = ObjectSpec(f"hook_{i}", "Hook", GeometrySpec("hook", params), pose,
-                              color=(0.3, 0.3, 0.32, 1.0), friction=0.6)
+            pose = Pose(
+                (
+                    wall_x,
+                    float(y + rng.uniform(-0.03, 0.03)),
+                    round(float(rng.uniform(1.0, 1.45)), 3),
+                ),
+                yaw180,
+            )
+            spec = ObjectSpec(
+                f"hook_{i}",
+                "Hook",
+                GeometrySpec("hook", params),
+                pose,
+                color=(0.3, 0.3, 0.32, 1.0),
+                friction=0.6,
+            )
             objects.append(spec)
             geom = spec.geometry.build()
-            seg = geom.hook_segments[len(geom.hook_segments) // 2] if kind == "s_hook" else geom.hook_segments[0]
+            seg = (
+                geom.hook_segments[len(geom.hook_segments) // 2]
+                if kind == "s_hook"
+                else geom.hook_segments[0]
+            )
             hang_sites.append((spec.id, poses.transform_points(pose, seg), params["radius"]))
     else:
         params = {"height": 1.6, "arms": max(opts["hooks"], 2), "arm_length": 0.16}
-        pose = Pose((0.9, 0.0, 0.0), poses.wxyz(Rotation.from_euler("z", float(rng.uniform(0, 90)), degrees=True)))
-        spec = ObjectSpec("rack_1", "Rack", GeometrySpec("coat_rack", params), pose, color=(0.45, 0.3, 0.2, 1.0))
+        pose = Pose(
+            (0.9, 0.0, 0.0),
+            poses.wxyz(Rotation.from_euler("z", float(rng.uniform(0, 90)), degrees=True)),
+        )
+        spec = ObjectSpec(
+            "rack_1", "Rack", GeometrySpec("coat_rack", params), pose, color=(0.45, 0.3, 0.2, 1.0)
+        )
         objects.append(spec)
         geom = spec.geometry.build()
         for seg in geom.hook_segments:
             hang_sites.append((spec.id, poses.transform_points(pose, seg), 0.008))
     table_x = round(float(rng.uniform(0.55, 0.7)), 3)
-    table_y = round(float(rng.choice([-0.75, 0.75])), 3)
+    table_y = round(float(rng.choice([-0.55, 0.55])), 3)
     table_h = 0.72
-    objects.append(ObjectSpec("table_1", "Table", GeometrySpec("table", {"size": [0.6, 0.5], "height": table_h}),
-                              Pose((table_x, table_y, 0.0)), color=(0.6, 0.45, 0.3, 1.0)))
+    objects.append(
+        ObjectSpec(
+            "table_1",
+            "Table",
+            GeometrySpec("table", {"size": [0.6, 0.5], "height": table_h}),
+            Pose((table_x, table_y, 0.0)),
+            color=(0.6, 0.45, 0.3, 1.0),
+        )
+    )
     mug_n = 0
 
     def add_mug(pose_fn) -> None:
@@ -443,9 +605,18 @@ def random_scene(seed: int, **options) -> Scene:
         params = _random_mug_params(rng)
         color = MUG_COLORS[int(rng.integers(len(MUG_COLORS)))]
         geom = assets.make_mug(**params)
-        objects.append(ObjectSpec(f"mug_{mug_n}", "Mug", GeometrySpec("mug", params), pose_fn(geom, params),
-                                  body="dynamic", mass=round(float(rng.uniform(0.2, 0.35)), 3), friction=0.8,
-                                  color=(*color, 1.0)))
+        objects.append(
+            ObjectSpec(
+                f"mug_{mug_n}",
+                "Mug",
+                GeometrySpec("mug", params),
+                pose_fn(geom, params),
+                body="dynamic",
+                mass=round(float(rng.uniform(0.2, 0.35)), 3),
+                friction=0.8,
+                color=(*color, 1.0),
+            )
+        )
 
     for site in rng.permutation(len(hang_sites))[: opts["hanging"]]:
         _, seg, hook_r = hang_sites[int(site)]
@@ -454,26 +625,52 @@ def random_scene(seed: int, **options) -> Scene:
     for i in range(opts["on_table"]):
         dx, dy = slots[i % len(slots)]
         yaw = float(rng.uniform(0, 360))
-        add_mug(lambda g, p, dx=dx, dy=dy, yaw=yaw: poses.make_pose(
-            (table_x + dx, table_y + dy, table_h + 0.001), Rotation.from_euler("z", yaw, degrees=True)))
+        add_mug(
+            lambda g, p, dx=dx, dy=dy, yaw=yaw: poses.make_pose(
+                (table_x + dx, table_y + dy, table_h + 0.001),
+                Rotation.from_euler("z", yaw, degrees=True),
+            )
+        )
     for i in range(opts["on_floor"]):
-        pos = (float(rng.uniform(0.35, 0.8)), float(rng.uniform(-0.3, 0.3)) + 0.3 * i, 0.001)
+        # on the floor, on the side away from the table, 14 cm apart, clear of a rack's base
+        y0 = 0.05 if opts["support"] == "wall" else 0.35
+        y = -np.sign(table_y) * (y0 + 0.14 * i) + float(rng.uniform(-0.02, 0.02))
+        pos = (float(rng.uniform(0.6, 0.85)), float(y), 0.001)
         yaw = float(rng.uniform(0, 360))
-        add_mug(lambda g, p, pos=pos, yaw=yaw: poses.make_pose(pos, Rotation.from_euler("z", yaw, degrees=True)))
-    eye = (float(rng.uniform(-0.2, 0.1)), float(rng.uniform(-0.25, 0.25)), float(rng.uniform(1.2, 1.5)))
-    target = (wall_x - 0.2, 0.0, float(rng.uniform(0.7, 0.95)))
+        add_mug(
+            lambda g, p, pos=pos, yaw=yaw: poses.make_pose(
+                pos, Rotation.from_euler("z", yaw, degrees=True)
+            )
+        )
+    eye = (
+        float(rng.uniform(-0.45, -0.2)),
+        float(rng.uniform(-0.2, 0.2)),
+        float(rng.uniform(1.3, 1.5)),
+    )
+    look_z = (0.8, 0.95) if opts["support"] == "wall" else (0.95, 1.05)
+    target = (wall_x - 0.3, 0.0, float(rng.uniform(*look_z)))
     w, h = opts["resolution"]
     camera = CameraSpec(width=int(w), height=int(h), pose=poses.look_at(eye, target))
-    robot = RobotSpec(cameras=(camera,))
-    return Scene(f"random_{seed}", tuple(objects), robot=robot, source=f"random_scene(seed={seed})",
-                 seed=int(seed), options=dict(options))
+    gripper = Pose((0.3, float(np.sign(table_y)) * 0.5, 1.25))
+    robot = RobotSpec(gripper_pose=gripper, cameras=(camera,))
+    return Scene(
+        f"random_{seed}",
+        tuple(objects),
+        robot=robot,
+        source=f"random_scene(seed={seed})",
+        seed=int(seed),
+        options=dict(options),
+    )
 
 
 # ----------------------------------------------------------------------------- saving
 
 
 def _pose_json(p: Pose) -> dict:
-    return {"position": [round(v, 6) for v in p.position], "orientation": [round(v, 6) for v in p.orientation]}
+    return {
+        "position": [round(v, 6) for v in p.position],
+        "orientation": [round(v, 6) for v in p.orientation],
+    }
 
 
 def scene_to_json(scene: Scene, base_dir: Path | str = ".") -> dict:
@@ -485,25 +682,63 @@ def scene_to_json(scene: Scene, base_dir: Path | str = ".") -> dict:
         if g.generator is not None:
             geom = {"generator": g.generator, "params": g.params}
         else:
-            geom = {"mesh": os.path.relpath(g.mesh, base_dir), "scale": list(g.scale), "up_axis": g.up_axis, "collision": g.collision}
+            geom = {
+                "mesh": os.path.relpath(g.mesh, base_dir),
+                "scale": list(g.scale),
+                "up_axis": g.up_axis,
+                "collision": g.collision,
+            }
             if g.collision_mesh is not None:
                 geom["collision_mesh"] = os.path.relpath(g.collision_mesh, base_dir)
-            handle = {k: v.tolist() for k, v in (("box", g.handle_box), ("opening", g.handle_opening)) if v is not None}
+            handle = {
+                k: v.tolist()
+                for k, v in (("box", g.handle_box), ("opening", g.handle_opening))
+                if v is not None
+            }
             if handle:
                 geom["handle"] = handle
             if g.hook_segments is not None:
                 geom["hook_segments"] = g.hook_segments.tolist()
-        d = {"id": o.id, "class": o.cls, "geometry": geom, "pose": _pose_json(o.pose), "body": o.body,
-             "friction": o.friction, "restitution": o.restitution, "color": list(o.color)}
+        d = {
+            "id": o.id,
+            "class": o.cls,
+            "geometry": geom,
+            "pose": _pose_json(o.pose),
+            "body": o.body,
+            "friction": o.friction,
+            "restitution": o.restitution,
+            "color": list(o.color),
+        }
         if o.mass is not None:
             d["mass"] = o.mass
         objs.append(d)
     r = scene.robot
-    cams = [{"name": c.name, "resolution": [c.width, c.height], **({"fx": c.fx, "fy": c.fy} if c.fx else {"fovy_deg": c.fovy_deg}),
-             "near": c.near, "far": c.far, "pose": _pose_json(c.pose)} for c in r.cameras]
-    return {"name": scene.name, "floor": {"size": list(scene.floor.size), "friction": scene.floor.friction, "color": list(scene.floor.color)},
-            "objects": objs,
-            "robot": {"base": list(r.base), "reach": r.reach, "gripper": {"pose": _pose_json(r.gripper_pose), "size": list(r.gripper_size)}, "cameras": cams}}
+    cams = [
+        {
+            "name": c.name,
+            "resolution": [c.width, c.height],
+            **({"fx": c.fx, "fy": c.fy} if c.fx else {"fovy_deg": c.fovy_deg}),
+            "near": c.near,
+            "far": c.far,
+            "pose": _pose_json(c.pose),
+        }
+        for c in r.cameras
+    ]
+    return {
+        "name": scene.name,
+        "floor": {
+            "size": list(scene.floor.size),
+            "friction": scene.floor.friction,
+            "color": list(scene.floor.color),
+        },
+        "objects": objs,
+        "robot": {
+            "base": list(r.base),
+            "reach": r.reach,
+            "gripper": {"pose": _pose_json(r.gripper_pose), "size": list(r.gripper_size)},
+            "cameras": cams,
+        },
+    }
 
 
 def save_scene(scene: Scene, path: str | os.PathLike) -> None:
@@ -511,8 +746,11 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     path = Path(path)
     text = json.dumps(scene_to_json(scene, path.parent), indent=1)
     # keep short number lists on one line: a scene file is read by people
-    text = re.sub(r"\[\s+([-0-9.e,\s]+?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
+    text = re.sub(
+        r"\[\s+([-0-9.e,\s]+?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text
+    )
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text + "\n")
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600
     os.replace(tmp, path)

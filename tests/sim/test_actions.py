@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hanging.schema import Action, Pose
+
 from services.sim import poses
 from services.sim.core import SimWorld
 from services.sim.scene import hang_pose, load_scene, random_scene
@@ -19,25 +19,31 @@ def world():
     return SimWorld(load_scene(SCENES / "hook_wall.json"), render=False)
 
 
-@pytest.mark.parametrize("action,words", [
-    (Action("a", "fly", "mug_1"), "unknown action kind 'fly'"),
-    (Action("a", "pick", "no_such_mug"), "unknown object id 'no_such_mug'"),
-    (Action("a", "pick", "wall_1"), "wall_1 is a static body"),
-    (Action("a", "pick"), "needs an object_id"),
-    (Action("a", "place", "mug_3", Pose((50.0, 0.0, 1.0))), "beyond its reach"),
-    (Action("a", "place", "mug_3", Pose((0.5, 0.0, -1.0))), "outside the workspace"),
-    (Action("a", "place", "mug_3", Pose((math.nan, 0.0, 1.0))), "non-finite"),
-    (Action("a", "place", "mug_3"), "needs a pose"),
-    (Action("a", "carry", pose=Pose((0.5, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))), "zero quaternion"),
-    (Action("a", "step", params=(("n", -3.0),)), "whole number"),
-    (Action("a", "step", params=(("steps", 3.0),)), "unknown parameter 'steps'"),
-    (Action("a", "push", "mug_5", params=(("vx", 0.0),)), "must be non-zero"),
-    (Action("a", "push", "mug_5", params=(("vx", 30.0),)), "at most 3 m/s"),
-    (Action("a", "release"), "holds nothing"),
-    (Action("a", "reset", params=(("seed", -1.0),)), "non-negative"),
-    (Action("a", "look_at"), "needs an object_id or params"),
-    (Action("a", "move_camera", "tail_cam", Pose((0.0, 0.0, 1.0))), "unknown camera 'tail_cam'"),
-])
+@pytest.mark.parametrize(
+    "action,words",
+    [
+        (Action("a", "fly", "mug_1"), "unknown action kind 'fly'"),
+        (Action("a", "pick", "no_such_mug"), "unknown object id 'no_such_mug'"),
+        (Action("a", "pick", "wall_1"), "wall_1 is a static body"),
+        (Action("a", "pick"), "needs an object_id"),
+        (Action("a", "place", "mug_3", Pose((50.0, 0.0, 1.0))), "beyond its reach"),
+        (Action("a", "place", "mug_3", Pose((0.5, 0.0, -1.0))), "outside the workspace"),
+        (Action("a", "place", "mug_3", Pose((math.nan, 0.0, 1.0))), "non-finite"),
+        (Action("a", "place", "mug_3"), "needs a pose"),
+        (Action("a", "carry", pose=Pose((0.5, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))), "zero quaternion"),
+        (Action("a", "step", params=(("n", -3.0),)), "whole number"),
+        (Action("a", "step", params=(("steps", 3.0),)), "unknown parameter 'steps'"),
+        (Action("a", "push", "mug_5", params=(("vx", 0.0),)), "must be non-zero"),
+        (Action("a", "push", "mug_5", params=(("vx", 30.0),)), "at most 3 m/s"),
+        (Action("a", "release"), "holds nothing"),
+        (Action("a", "reset", params=(("seed", -1.0),)), "non-negative"),
+        (Action("a", "look_at"), "needs an object_id or params"),
+        (
+            Action("a", "move_camera", "tail_cam", Pose((0.0, 0.0, 1.0))),
+            "unknown camera 'tail_cam'",
+        ),
+    ],
+)
 def test_bad_actions_are_refused_with_a_reason(world, action, words):
     before = {i: world.object_pose(i) for i in world.object_ids}
     result = world.apply(action)
@@ -79,6 +85,20 @@ def test_place_on_hook_hangs_and_place_on_tip_does_not(world):
     above = Pose((0.5, 0.3, 0.5))
     assert world.apply(Action("d", "place", "mug_5", above, params=(("settle", 2.0),))).ok
     assert world.is_on_floor("mug_5") and not world.is_hooked("mug_5", "hook_3")
+
+
+def test_camera_moves_by_velocity_over_steps(world):
+    start = np.array(world.camera_pose().position)
+    r = world.apply(Action("v", "move_camera", params=(("vy", 0.2), ("duration", 0.5))))
+    assert r.ok, r.reason
+    world.settle(0.25)
+    assert world.busy
+    assert np.allclose(np.array(world.camera_pose().position) - start, [0, 0.05, 0], atol=1e-3)
+    world.settle(0.3)
+    assert not world.busy
+    assert np.allclose(np.array(world.camera_pose().position) - start, [0, 0.1, 0], atol=1e-6)
+    bad = world.apply(Action("w", "move_camera", params=(("vy", 9.0),)))
+    assert not bad.ok and "at most 2 m/s" in bad.reason
 
 
 def test_push_moves_an_object(world):

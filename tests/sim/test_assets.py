@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hanging.schema import Pose
 from scipy.spatial import ConvexHull
 
-from hanging.schema import Pose
 from services.sim import assets
 from services.sim.core import BuildError, SimWorld
 from services.sim.scene import GeometrySpec, ObjectSpec, Scene, load_scene
@@ -41,16 +41,27 @@ def _rod_points(centre, radius, axis=1, half_length=0.03):
 
 @pytest.mark.parametrize("shape", assets.HANDLE_SHAPES)
 def test_mug_handle_hole_is_open(shape):
-    mug = assets.make_mug(handle_shape=shape, handle_reach=0.03, handle_height=0.05, handle_thickness=0.008)
+    mug = assets.make_mug(
+        handle_shape=shape, handle_reach=0.03, handle_height=0.05, handle_thickness=0.008
+    )
     hole = mug.handle_opening
-    centre = np.array([(hole[:, 0].min() + hole[:, 0].max()) / 2, 0.0, (hole[:, 2].min() + hole[:, 2].max()) / 2])
+    centre = np.array(
+        [(hole[:, 0].min() + hole[:, 0].max()) / 2, 0.0, (hole[:, 2].min() + hole[:, 2].max()) / 2]
+    )
     # a 7 mm rod through the hole touches no collision piece; a solid hull would fill it
     assert not _inside_any(mug.pieces, _rod_points(centre, 0.007)).any()
     assert _inside_any([np.concatenate(mug.pieces)], centre[None])[0]
     # the handle really surrounds the hole: pieces above and below and outside it
-    assert _inside_any(mug.pieces, np.array([[centre[0], 0, hole[:, 2].max() + 0.003],
-                                             [centre[0], 0, hole[:, 2].min() - 0.003],
-                                             [hole[:, 0].max() + 0.003, 0, centre[2]]])).all()
+    assert _inside_any(
+        mug.pieces,
+        np.array(
+            [
+                [centre[0], 0, hole[:, 2].max() + 0.003],
+                [centre[0], 0, hole[:, 2].min() - 0.003],
+                [hole[:, 0].max() + 0.003, 0, centre[2]],
+            ]
+        ),
+    ).all()
 
 
 def test_mug_handle_triangles_are_labelled():
@@ -81,12 +92,18 @@ def test_hooks_have_pieces_and_segments(kind):
 def test_beer_mug_coacd_is_cached_and_keeps_the_hole():
     spec = load_scene(SCENES / "beermug_rack.json").object("beermug_1").geometry
     key = assets.mesh_hash(spec.mesh, list(spec.scale), spec.up_axis, assets.COACD_THRESHOLD)
-    assert (assets.COACD_CACHE_DIR / f"{key}.npz").is_file(), "precompute: python -m services.sim.assets precompute"
+    assert (assets.COACD_CACHE_DIR / f"{key}.npz").is_file(), (
+        "precompute: python -m services.sim.assets precompute"
+    )
     geom = spec.build()
     assert len(geom.pieces) > 10
     hole = geom.handle_opening
-    centre = np.array([(hole[:, 0].min() + hole[:, 0].max()) / 2, 0.0, (hole[:, 2].min() + hole[:, 2].max()) / 2])
-    assert not _inside_any(geom.pieces, _rod_points(centre, 0.0102)).any()  # the NDF peg radius fits
+    centre = np.array(
+        [(hole[:, 0].min() + hole[:, 0].max()) / 2, 0.0, (hole[:, 2].min() + hole[:, 2].max()) / 2]
+    )
+    assert not _inside_any(
+        geom.pieces, _rod_points(centre, 0.0102)
+    ).any()  # the NDF peg radius fits
     assert geom.visual_part.sum() > 0
 
 
@@ -108,6 +125,12 @@ def test_dynamic_bodies_get_geometric_inertia_and_capped_depenetration():
 
 
 def test_degenerate_geometry_fails_loudly():
-    flat = ObjectSpec("box_1", "Box", GeometrySpec("box", {"size": [0.1, 0.1, 0.0]}), Pose((0, 0, 1)), body="dynamic")
+    flat = ObjectSpec(
+        "box_1",
+        "Box",
+        GeometrySpec("box", {"size": [0.1, 0.1, 0.0]}),
+        Pose((0, 0, 1)),
+        body="dynamic",
+    )
     with pytest.raises(BuildError, match="box_1"):
         SimWorld(Scene("flat", (flat,)), render=False)

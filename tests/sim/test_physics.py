@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hanging.schema import Pose
 from scipy.spatial.transform import Rotation
 
-from hanging.schema import Pose
 from services.sim import poses
 from services.sim.core import SimWorld
 from services.sim.scene import GeometrySpec, ObjectSpec, Scene, load_scene, random_scene
@@ -14,7 +14,10 @@ from services.sim.scene import GeometrySpec, ObjectSpec, Scene, load_scene, rand
 SCENES = Path(__file__).resolve().parents[2] / "services" / "sim" / "scenes"
 
 
-@pytest.mark.parametrize("kind,handle", [("peg", "round"), ("l_hook", "square"), ("s_hook", "d"), ("coat_rack_arm", "round")])
+@pytest.mark.parametrize(
+    "kind,handle",
+    [("peg", "round"), ("l_hook", "square"), ("s_hook", "d"), ("coat_rack_arm", "round")],
+)
 def test_mug_hung_by_handle_stays_on_hook(scenes, kind, handle):
     world = SimWorld(scenes.hanging_mug(kind, handle), render=False)
     assert world.is_hooked("mug_1", "hook_1")
@@ -39,13 +42,24 @@ def test_mug_body_on_hook_tip_falls_to_floor(scenes):
 
 
 def test_mug_on_table_stays_on_table():
-    table = ObjectSpec("table_1", "Table", GeometrySpec("table", {"height": 0.72}), Pose((0.5, 0.0, 0.0)))
-    mug = ObjectSpec("mug_1", "Mug", GeometrySpec("mug", {"handle_shape": "d"}),
-                     poses.make_pose((0.5, 0.1, 0.7205), Rotation.from_euler("z", 40, degrees=True)), body="dynamic", mass=0.3)
+    table = ObjectSpec(
+        "table_1", "Table", GeometrySpec("table", {"height": 0.72}), Pose((0.5, 0.0, 0.0))
+    )
+    mug = ObjectSpec(
+        "mug_1",
+        "Mug",
+        GeometrySpec("mug", {"handle_shape": "d"}),
+        poses.make_pose((0.5, 0.1, 0.7205), Rotation.from_euler("z", 40, degrees=True)),
+        body="dynamic",
+        mass=0.3,
+    )
     world = SimWorld(Scene("table_test", (table, mug)), render=False)
     world.settle(3.0)
     p = world.object_pose("mug_1")
-    assert abs(p.position[2] - 0.72) < 0.005 and np.hypot(p.position[0] - 0.5, p.position[1] - 0.1) < 0.005
+    assert (
+        abs(p.position[2] - 0.72) < 0.005
+        and np.hypot(p.position[0] - 0.5, p.position[1] - 0.1) < 0.005
+    )
     assert world.true_contacts() == {frozenset(("mug_1", "table_1"))}
     assert not world.is_on_floor("mug_1")
 
@@ -64,9 +78,16 @@ def test_real_beer_mug_hangs_on_ndf_rack_peg():
 def test_real_beer_mug_dropped_beside_the_peg_is_not_hooked():
     scene = load_scene(SCENES / "beermug_rack.json")
     mug = scene.object("beermug_1")
-    moved = Pose((mug.pose.position[0], mug.pose.position[1] + 0.12, mug.pose.position[2]), mug.pose.orientation)
-    objects = tuple(ObjectSpec(o.id, o.cls, o.geometry, moved, o.body, o.mass, o.friction) if o.id == "beermug_1" else o
-                    for o in scene.objects)
+    moved = Pose(
+        (mug.pose.position[0], mug.pose.position[1] + 0.12, mug.pose.position[2]),
+        mug.pose.orientation,
+    )
+    objects = tuple(
+        ObjectSpec(o.id, o.cls, o.geometry, moved, o.body, o.mass, o.friction)
+        if o.id == "beermug_1"
+        else o
+        for o in scene.objects
+    )
     world = SimWorld(Scene(scene.name, objects, robot=scene.robot), render=False)
     world.settle(3.0)
     assert not world.is_hooked("beermug_1", "rack_1")
@@ -86,8 +107,13 @@ def test_hook_wall_scene_hangs_what_it_says():
 def test_random_scene_hanging_mugs_stay_hooked(seed):
     scene = random_scene(seed)
     world = SimWorld(scene, render=False)
-    hung = [(m, h) for m in world.object_ids if m.startswith("mug") for h in world.object_ids
-            if h.startswith("hook") and world.is_hooked(m, h)]
+    hung = [
+        (m, h)
+        for m in world.object_ids
+        if m.startswith("mug")
+        for h in world.object_ids
+        if h.startswith("hook") and world.is_hooked(m, h)
+    ]
     assert len(hung) == 2
     world.settle(2.0)
     for mug, hook in hung:

@@ -4,11 +4,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hanging.schema import Action, Pose
+
 from services.sim import poses
 from services.sim.core import GRIPPER_ID, SimWorld
-from services.sim.scene import CameraSpec, GeometrySpec, ObjectSpec, RobotSpec, Scene, load_scene, random_scene
+from services.sim.scene import (
+    CameraSpec,
+    GeometrySpec,
+    ObjectSpec,
+    RobotSpec,
+    Scene,
+    load_scene,
+    random_scene,
+)
 
 pytestmark = pytest.mark.render
 SCENES = Path(__file__).resolve().parents[2] / "services" / "sim" / "scenes"
@@ -24,16 +32,26 @@ def hook_wall(needs_render):
 def _back_project(frame) -> np.ndarray:
     """World points of every pixel (H, W, 3), from depth, intrinsics and the OpenCV camera pose."""
     k = frame.intrinsics
-    v, u = np.mgrid[0:k.height, 0:k.width]
+    v, u = np.mgrid[0 : k.height, 0 : k.width]
     z = frame.depth
     cam = np.stack([(u + 0.5 - k.cx) * z / k.fx, (v + 0.5 - k.cy) * z / k.fy, z], axis=-1)
-    return poses.transform_points(frame.camera_pose, cam.reshape(-1, 3)).reshape(k.height, k.width, 3)
+    return poses.transform_points(frame.camera_pose, cam.reshape(-1, 3)).reshape(
+        k.height, k.width, 3
+    )
 
 
 def test_depth_matches_distance_to_wall(needs_render):
-    wall = ObjectSpec("wall_1", "Wall", GeometrySpec("box", {"size": [0.1, 6.0, 4.0]}), Pose((2.05, 0.0, 2.0)))
+    wall = ObjectSpec(
+        "wall_1", "Wall", GeometrySpec("box", {"size": [0.1, 6.0, 4.0]}), Pose((2.05, 0.0, 2.0))
+    )
     camera = CameraSpec(pose=poses.look_at((0.0, 0.3, 1.2), (1.0, 0.3, 1.2)))
-    world = SimWorld(Scene("depth_test", (wall,), robot=RobotSpec(gripper_pose=Pose((0.0, 3.0, 0.2)), cameras=(camera,))))
+    world = SimWorld(
+        Scene(
+            "depth_test",
+            (wall,),
+            robot=RobotSpec(gripper_pose=Pose((0.0, 3.0, 0.2)), cameras=(camera,)),
+        )
+    )
     frame, gt = world.render()
     assert frame.rgb.shape == (240, 320, 3) and frame.rgb.dtype == np.uint8
     assert frame.depth.shape == (240, 320) and frame.depth.dtype == np.float32
@@ -52,7 +70,17 @@ def test_instance_masks_match_object_ids(hook_wall):
     present = set(np.unique(gt.instance)) - {0}
     assert len(gt.object_ids) == len(gt.object_classes) == len(gt.object_poses)
     names = {gt.object_ids[i - 1] for i in present}
-    assert {"wall_1", "hook_1", "mug_1", "mug_2", "mug_3", "mug_4", "mug_5", "table_1", "floor"} <= names
+    assert {
+        "wall_1",
+        "hook_1",
+        "mug_1",
+        "mug_2",
+        "mug_3",
+        "mug_4",
+        "mug_5",
+        "table_1",
+        "floor",
+    } <= names
     points = _back_project(frame)
     for i in present:
         obj_id = gt.object_ids[i - 1]
@@ -74,7 +102,9 @@ def test_part_mask_is_mug_handle_pixels(hook_wall):
     assert handle.sum() > 30
     owners = {gt.object_classes[i - 1] for i in np.unique(gt.instance[handle]) if i}
     assert owners == {"Mug"}
-    mug_pixels = np.isin(gt.instance, [i + 1 for i, c in enumerate(gt.object_classes) if c == "Mug"])
+    mug_pixels = np.isin(
+        gt.instance, [i + 1 for i, c in enumerate(gt.object_classes) if c == "Mug"]
+    )
     assert handle.sum() < 0.5 * mug_pixels.sum()
 
 
@@ -85,6 +115,7 @@ def test_lockstep_frames_are_reproducible_and_640x480_works(needs_render):
         world.apply(Action("p", "push", "mug_3", params=(("vx", 0.3),)))
         world.step(100)
         return world.render()
+
     (fa, ga), (fb, gb) = run(11), run(11)
     assert fa.rgb.shape == (480, 640, 3) and fa.depth.shape == (480, 640)
     assert np.array_equal(fa.rgb, fb.rgb) and np.array_equal(fa.depth, fb.depth)

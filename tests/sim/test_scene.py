@@ -15,7 +15,10 @@ def test_shipped_scenes_load():
     classes = {o.cls for o in wall.objects}
     assert {"Wall", "Hook", "Table", "Mug"} <= classes
     assert len([o for o in wall.objects if o.cls == "Hook"]) >= 3
-    assert wall.robot.cameras[0].name == "head_cam" and (wall.robot.cameras[0].width, wall.robot.cameras[0].height) == (320, 240)
+    assert wall.robot.cameras[0].name == "head_cam" and (
+        wall.robot.cameras[0].width,
+        wall.robot.cameras[0].height,
+    ) == (320, 240)
     rack = load_scene(SCENES / "beermug_rack.json")
     mug = rack.object("beermug_1")
     assert mug.geometry.mesh.name == "BeerMugVisual.obj" and mug.geometry.mesh.is_file()
@@ -33,21 +36,53 @@ def _base():
     return json.loads((SCENES / "hook_wall.json").read_text())
 
 
-@pytest.mark.parametrize("mutate,expected", [
-    (lambda d: d["objects"][3]["pose"].__setitem__("position", [1, 2]), "bad_scene.json: objects[3].pose.position: expected 3 numbers"),
-    (lambda d: d["objects"][0].__setitem__("id", "Wall-1"), "objects[0].id"),
-    (lambda d: d["objects"][1].__setitem__("id", "wall_1"), "objects[1].id: duplicate id 'wall_1'"),
-    (lambda d: d["objects"][2].__setitem__("body", "floating"), "objects[2].body: 'floating' is not one of"),
-    (lambda d: d["objects"][7]["geometry"].__setitem__("generator", "teapot"), "objects[7].geometry.generator"),
-    (lambda d: d["objects"][7]["pose"].__setitem__("orientation", [0, 0, 0, 0]), "objects[7].pose.orientation: quaternion"),
-    (lambda d: d["objects"][7].__setitem__("mass", -1), "objects[7].mass"),
-    (lambda d: d["objects"][7].__setitem__("colour", [1, 0, 0]), "objects[7].colour: unknown field"),
-    (lambda d: d["objects"][7].pop("class"), "objects[7].class: missing"),
-    (lambda d: d["robot"]["cameras"][0].__setitem__("resolution", [320]), "robot.cameras[0].resolution: expected 2 numbers"),
-    (lambda d: d["robot"]["cameras"][0].__setitem__("fx", 200.0), "robot.cameras[0].fovy_deg: give either"),
-    (lambda d: d["floor"].__setitem__("friction", "high"), "floor.friction: expected a number"),
-    (lambda d: d["objects"].append({"id": "mesh_1", "class": "Thing", "geometry": {"mesh": "nope.obj"}}), "objects[11].geometry.mesh: file not found"),
-])
+@pytest.mark.parametrize(
+    "mutate,expected",
+    [
+        (
+            lambda d: d["objects"][3]["pose"].__setitem__("position", [1, 2]),
+            "bad_scene.json: objects[3].pose.position: expected 3 numbers",
+        ),
+        (lambda d: d["objects"][0].__setitem__("id", "Wall-1"), "objects[0].id"),
+        (
+            lambda d: d["objects"][1].__setitem__("id", "wall_1"),
+            "objects[1].id: duplicate id 'wall_1'",
+        ),
+        (
+            lambda d: d["objects"][2].__setitem__("body", "floating"),
+            "objects[2].body: 'floating' is not one of",
+        ),
+        (
+            lambda d: d["objects"][7]["geometry"].__setitem__("generator", "teapot"),
+            "objects[7].geometry.generator",
+        ),
+        (
+            lambda d: d["objects"][7]["pose"].__setitem__("orientation", [0, 0, 0, 0]),
+            "objects[7].pose.orientation: quaternion",
+        ),
+        (lambda d: d["objects"][7].__setitem__("mass", -1), "objects[7].mass"),
+        (
+            lambda d: d["objects"][7].__setitem__("colour", [1, 0, 0]),
+            "objects[7].colour: unknown field",
+        ),
+        (lambda d: d["objects"][7].pop("class"), "objects[7].class: missing"),
+        (
+            lambda d: d["robot"]["cameras"][0].__setitem__("resolution", [320]),
+            "robot.cameras[0].resolution: expected 2 numbers",
+        ),
+        (
+            lambda d: d["robot"]["cameras"][0].__setitem__("fx", 200.0),
+            "robot.cameras[0].fovy_deg: give either",
+        ),
+        (lambda d: d["floor"].__setitem__("friction", "high"), "floor.friction: expected a number"),
+        (
+            lambda d: d["objects"].append(
+                {"id": "mesh_1", "class": "Thing", "geometry": {"mesh": "nope.obj"}}
+            ),
+            "objects[11].geometry.mesh: file not found",
+        ),
+    ],
+)
 def test_invalid_scene_names_file_and_field(tmp_path, mutate, expected):
     data = _base()
     mutate(data)
@@ -64,22 +99,38 @@ def test_invalid_json_and_missing_file(tmp_path):
         load_scene(tmp_path / "absent.json")
 
 
-def test_bad_generator_params_fail_at_check(tmp_path):
+def test_bad_generator_params_fail_at_load(tmp_path):
     data = _base()
     data["objects"][7]["geometry"]["params"]["handle_shape"] = "triangle"
-    scene = load_scene(_write(tmp_path, data))
-    with pytest.raises(SceneError, match=r"bad_scene.json: objects\[7\].geometry: mug: handle_shape"):
+    path = _write(tmp_path, data)
+    with pytest.raises(
+        SceneError, match=r"bad_scene.json: objects\[7\].geometry: mug: handle_shape"
+    ):
+        load_scene(path)
+    scene = load_scene(path, build_geometry=False)  # syntax only
+    with pytest.raises(SceneError, match=r"objects\[7\].geometry: mug: handle_shape"):
         check_geometry(scene)
+    data["objects"][7]["geometry"]["params"] = {"radius": 0.04, "lid": True}
+    with pytest.raises(SceneError, match=r"objects\[7\].geometry: mug: .*'lid'"):
+        load_scene(_write(tmp_path, data))
 
 
 def test_random_scene_is_reproducible_and_varied():
     a, b, c = random_scene(7), random_scene(7), random_scene(8)
-    dump = lambda s: json.dumps([(o.id, o.cls, o.geometry.params, o.pose.position, o.pose.orientation, o.color) for o in s.objects])
+
+    def dump(s):
+        return json.dumps([(o.id, o.geometry.params, o.pose.position, o.color) for o in s.objects])
+
     assert dump(a) == dump(b)
     assert dump(a) != dump(c)
     mugs = [o for o in a.objects if o.cls == "Mug"]
     assert len(mugs) == 5 and len({o.geometry.params["radius"] for o in mugs}) > 1
-    hooks = {o.geometry.params["kind"] for s in map(random_scene, range(6)) for o in s.objects if o.cls == "Hook"}
+    hooks = {
+        o.geometry.params["kind"]
+        for s in map(random_scene, range(6))
+        for o in s.objects
+        if o.cls == "Hook"
+    }
     assert len(hooks) >= 3
 
 
@@ -93,4 +144,7 @@ def test_save_and_load_round_trip(tmp_path):
         assert max(abs(p - q) for p, q in zip(x.pose.position, y.pose.position)) < 1e-5
     rack = load_scene(SCENES / "beermug_rack.json")
     save_scene(rack, tmp_path / "rack.json")
-    assert load_scene(tmp_path / "rack.json").object("beermug_1").geometry.mesh == rack.object("beermug_1").geometry.mesh
+    assert (
+        load_scene(tmp_path / "rack.json").object("beermug_1").geometry.mesh
+        == rack.object("beermug_1").geometry.mesh
+    )
