@@ -136,6 +136,7 @@ class SimWorld:
         self._camera_motions: dict[str, _Motion] = {}
         self._held: str | None = None
         self._grasp: Pose | None = None  # object pose in the gripper frame while held
+        self._pick_pose: Pose | None = None  # the held object's pose when it was picked
         self._by_render_id = self._render_lookup()
 
     def _add_floor(self, scene: Scene) -> None:
@@ -583,7 +584,8 @@ class SimWorld:
         self._motion = None
         self._gripper_pose = grip
         self._held = action.object_id
-        self._grasp = poses.compose(poses.inverse(grip), self.object_pose(action.object_id))
+        self._pick_pose = self.object_pose(action.object_id)
+        self._grasp = poses.compose(poses.inverse(grip), self._pick_pose)
         obj.body.set_linear_velocity([0, 0, 0])
         obj.body.set_angular_velocity([0, 0, 0])
         obj.body.set_kinematic(True)
@@ -593,8 +595,8 @@ class SimWorld:
         """Move the gripper (and what it holds) so that the held object - or, holding nothing,
         the gripper - reaches ``pose``, over several steps at ``speed`` m/s (default 0.3) or in
         ``duration`` s. Returns at once; the motion advances with step() until busy is False."""
-        self._check_params(params, {"speed", "duration"})
-        target = self._check_reachable(action.pose, "carry")
+        self._check_params(params, {"speed", "duration", "relative"})
+        target = self._check_reachable(self._target(action, params), "carry")
         if self._held is not None:
             grip_target = poses.compose(target, poses.inverse(self._grasp))
             self._check_reachable(grip_target, "carry (gripper)")
@@ -618,9 +620,9 @@ class SimWorld:
     def _act_place(self, action: Action, params: dict) -> None:
         """Put the object at ``pose`` (teleport), release it, and let physics act from the
         next step on; ``settle`` s (default 0) of physics run before the reply."""
-        self._check_params(params, {"settle"})
+        self._check_params(params, {"settle", "relative"})
         obj = self._object(action.object_id, movable=True)
-        pose = self._check_reachable(action.pose, f"place {action.object_id}")
+        pose = self._check_reachable(self._target(action, params), f"place {action.object_id}")
         settle = float(params.get("settle", 0.0))
         if not 0 <= settle <= 30:
             raise _Refused(f"place: settle must be in [0, 30] s, got {settle}")
@@ -633,6 +635,18 @@ class SimWorld:
         obj.body.wake_up()
         if settle:
             self.settle(settle)
+
+    def _target(self, action: Action, params: dict) -> Pose | None:
+        """The action's target pose. With ``relative=1`` the pose is a rigid transform, in the
+        world frame, of the object as it was when picked (or as it is, if not held): what an
+        agent that only sees points can ask for, without knowing the object's own frame."""
+        if not params.get("relative") or action.pose is None:
+            return action.pose
+        obj_id = action.object_id or self._held
+        if obj_id is None:
+            raise _Refused("a relative pose needs an object (or something held)")
+        base = self._pick_pose if (obj_id == self._held and self._pick_pose) else self.object_pose(obj_id)
+        return poses.compose(action.pose, base)
 
     def _act_release(self, action: Action, params: dict) -> None:
         self._check_params(params, set())

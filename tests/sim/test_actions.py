@@ -122,3 +122,24 @@ def test_seeded_reset_is_reproducible():
     assert after_reset == [fresh.object_pose(i) for i in fresh.object_ids]
     assert world.apply(Action("r", "reset", params=(("seed", 4.0),))).ok
     assert [world.object_pose(i) for i in world.object_ids] != after_reset
+
+
+def test_relative_carry_applies_a_transform_to_the_picked_pose():
+    """Relative poses are transforms of the object as seen: two carries of the same transform
+    end at the same place (they refer to the pose at pick time, not the current one)."""
+    from services.sim.core import SimWorld
+    from services.sim.scene import load_scene
+    from hanging.schema import Action, Pose
+    import numpy as np
+    w = SimWorld(load_scene("services/sim/scenes/hook_wall.json"), render=False)
+    mug = next(i for i in w.object_ids if w.object_class(i) == "Mug" and w.object_pose(i).position[2] < 0.9
+               and w.object_pose(i).position[2] > 0.5)
+    start = np.array(w.object_pose(mug).position)
+    assert w.apply(Action("p", "pick", mug)).ok
+    lift = Pose((0.0, 0.0, 0.05))
+    for i in range(2):
+        assert w.apply(Action(f"c{i}", "carry", mug, lift, (("relative", 1.0), ("duration", 0.2)))).ok
+        while w.busy:
+            w.step(10)
+    end = np.array(w.object_pose(mug).position)
+    assert np.allclose(end - start, [0, 0, 0.05], atol=2e-3)
