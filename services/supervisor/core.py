@@ -106,6 +106,7 @@ class ChildState:
     started_at: float | None = None
     alive: bool = False  # its liveliness token is present
     last_exit: int | None = None
+    exited_at: float | None = None
     backoff_s: float = 0.0
     next_start_at: float = 0.0
     history: list[str] = field(default_factory=list)
@@ -117,7 +118,7 @@ class ChildState:
             self.backoff_s = policy.initial_s
         else:
             self.backoff_s = min(self.backoff_s * policy.factor, policy.max_s)
-        self.pid, self.alive, self.last_exit = None, False, code
+        self.pid, self.alive, self.last_exit, self.exited_at = None, False, code, now
         self.next_start_at = now + self.backoff_s
         self.history.append(f"exit {code} after {uptime:.1f} s, restart in {self.backoff_s:.1f} s")
         return self.backoff_s

@@ -108,7 +108,12 @@ class Supervisor:
         child = self.children.get(f"{service}/{instance}")
         if child is not None and child.state.alive != present:
             child.state.alive = present
-            log.info("%s is %s", child.name, "alive" if present else "gone")
+            if present and child.state.exited_at is not None:
+                log.warning("%s recovered %.1f s after it exited", child.name,
+                            time.monotonic() - child.state.exited_at)
+                child.state.exited_at = None
+            else:
+                log.info("%s is %s", child.name, "alive" if present else "gone")
 
     def all_alive(self) -> bool:
         return all(c.state.alive for n, c in self.children.items() if n != "router")
