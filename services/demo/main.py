@@ -48,7 +48,7 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
         pass
     from services.perception.train import TrainConfig, run_training
     console.rule("phase 0: training the whole-object segmentation network (once)")
-    cfg = TrainConfig(model_root=str(BASE_MODELS))
+    cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), steps=600)
     if quick:
         cfg = replace(cfg, train_scenes=12, val_scenes=3, views_per_scene=6, steps=250)
     manifest = run_training(cfg, console)
@@ -57,6 +57,8 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
+    from hanging.cli_args import setup_logging
+    setup_logging("WARNING")  # the supervisor's restarts and recoveries show up
     console = Console()
     say = lambda text: console.print(f"[dim]{time.strftime('%H:%M:%S')}[/] {text}")  # noqa: E731
     out = Path(args.out or ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S"))
