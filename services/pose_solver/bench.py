@@ -7,7 +7,10 @@ simulated time and judge with the simulation's ground truth. On failure the next
 tried (up to ``tries``), as the agent's verify-and-retry loop would.
 
 Success (hang) = at rest, off the floor, touching the hook AND hooked (a hook segment passes
-through the handle opening). "supported" (off the floor and touching the hook, at rest, but
+through the handle opening). "At rest" is bounded sway (< 1.5 cm from the mean over the last
+0.5 s) with no net descent (< 5 mm): the simulation has almost no damping, and even the mugs
+its own scene generator hangs keep swaying by 5-15 mm per 0.5 s after 6 s; ``still`` (sway
+< 2 mm) is reported next to it. "supported" (off the floor and touching the hook, at rest, but
 not hooked) is reported separately: a mug on a hook's tip is supported but not hanging.
 
 Stand-ins, stated in the output: ``mask_source="gt"`` takes object and handle masks from the
@@ -27,7 +30,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from hanging.schema import Action, MaskSet, ObjectMask, Pose
+from hanging.schema import Action, MaskSet, ObjectMask
 from services.pose_solver.config import PoseSolverConfig
 from services.pose_solver.core import solve
 from services.pose_solver.geometry import GeometryError, clouds_from_views
@@ -70,21 +73,29 @@ def _hook_views(hook_pos: np.ndarray, mug_pos: np.ndarray):
     ]
 
 
-def _at_rest(world, mug: str) -> bool:
-    a = world.object_pose(mug)
-    world.settle(0.2)
-    b = world.object_pose(mug)
-    dq = abs(float(np.dot(a.orientation, b.orientation)))
-    return bool(np.linalg.norm(np.subtract(a.position, b.position)) < 0.003 and dq > np.cos(np.radians(2) / 2))
+def _motion(world, mug: str, seconds: float = 0.5, samples: int = 10) -> dict:
+    """Sway and descent of the mug's frame origin over a short window."""
+    pts = []
+    for _ in range(samples):
+        world.settle(seconds / samples)
+        pts.append(world.object_pose(mug).position)
+    pts = np.asarray(pts)
+    sway = float(np.linalg.norm(pts - pts.mean(0), axis=1).max())
+    descent = float(pts[0, 2] - pts[-1, 2])
+    return {"sway_m": round(sway, 4), "descent_m": round(descent, 4),
+            # the simulation has almost no damping: even its own hang_pose mugs sway by
+            # several mm for many seconds, so "at rest" is bounded sway with no net descent
+            "rest": sway < 0.015 and descent < 0.005, "still": sway < 0.002}
 
 
 def hang_outcome(world, mug: str, hook: str) -> dict:
-    world.settle(2.8)
-    rest = _at_rest(world, mug)
+    world.settle(2.5)
+    motion = _motion(world, mug)
+    rest = motion["rest"]
     touching = frozenset((mug, hook)) in world.true_contacts()
     floor = world.is_on_floor(mug)
     hooked = world.is_hooked(mug, hook)
-    return {"rest": rest, "touching": touching, "on_floor": floor, "hooked": hooked,
+    return {**motion, "touching": touching, "on_floor": floor, "hooked": hooked,
             "success": rest and touching and not floor and hooked,
             "supported": rest and touching and not floor}
 
@@ -122,8 +133,19 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3) -> d
     out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
            "mug_start": "floor" if start.position[2] < 0.1 else "table"}
     try:
-        clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
-                                   part_class=cfg.part_class, need_part=mode == "part")
+        try:
+            clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
+                                       part_class=cfg.part_class, need_part=mode == "part")
+        except GeometryError as exc:
+            if exc.problem != "part_not_found":
+                raise
+            # the handle faces away: look at the mug from the other side too (active perception)
+            m = np.asarray(start.position)
+            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class)
+            frames, masks = frames + more[0], masks + more[1]
+            clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
+                                       part_class=cfg.part_class, need_part=mode == "part")
+        out["views"] = len(frames)
     except GeometryError as exc:
         return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
                 "solve_s": 0.0, "evaluated": 0, "tries": 0}
@@ -137,7 +159,8 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3) -> d
     for cand in reply.candidates[:tries]:
         r = world.apply(Action("place", "place", object_id=mug, pose=cand.pose))
         if not r.ok:
-            results.append({"placed": False, "reason": r.reason, "success": False, "supported": False})
+            results.append({"placed": False, "reason": r.reason, "success": False,
+                            "supported": False})
             continue
         results.append({"placed": True, **hang_outcome(world, mug, hook)})
         if results[-1]["success"]:
@@ -188,24 +211,31 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
     results = []
     for cand in reply.candidates[:tries]:
         # follow the lift path with the gripper (the mug held kinematically), then place
-        path_ok = world.apply(Action("pick", "pick", object_id=mug)).ok
+        picked = world.apply(Action("pick", "pick", object_id=mug))
+        path_ok, refused = picked.ok, picked.reason
         for wp in cand.approach if path_ok else ():
-            if not world.apply(Action("carry", "carry", pose=wp, params=(("speed", 0.3),))).ok:
-                path_ok = False
+            moved = world.apply(Action("carry", "carry", pose=wp, params=(("speed", 0.3),)))
+            if not moved.ok:
+                path_ok, refused = False, moved.reason
                 break
             for _ in range(3000):
                 if not world.busy:
                     break
                 world.step(10)
+        # did the lift path alone take the handle off the hook? (if the gripper could not
+        # follow it - out of reach - the mug is placed directly: a teleport, as in `hang`)
+        freed = not world.is_hooked(mug, hook) if path_ok else None
         r = world.apply(Action("place", "place", object_id=mug, pose=cand.pose))
         if not r.ok:
             results.append({"placed": False, "reason": r.reason, "success": False})
             continue
-        world.settle(2.8)
-        rest = _at_rest(world, mug)
+        world.settle(2.5)
+        motion = _motion(world, mug)
+        rest = motion["rest"]
         on_table = frozenset((mug, table)) in world.true_contacts()
         hooked = world.is_hooked(mug, hook)
-        results.append({"placed": True, "path_followed": path_ok, "rest": rest,
+        results.append({"placed": True, "path_followed": path_ok, "freed_by_path": freed,
+                        "path_refused": "" if path_ok else refused[:120], **motion,
                         "on_table": on_table, "hooked": hooked,
                         "on_floor": world.is_on_floor(mug),
                         "success": rest and on_table and not hooked})
@@ -230,7 +260,8 @@ def _summary(trials: list[dict]) -> dict:
         "no_solution": sum(not t.get("ok", False) for t in trials),
         "solve_s_median": float(np.median(solve_s)) if solve_s else None,
         "solve_s_p90": float(np.percentile(solve_s, 90)) if solve_s else None,
-        "candidates_evaluated_median": float(np.median([t["evaluated"] for t in trials])) if n else 0,
+        "candidates_evaluated_median":
+            float(np.median([t["evaluated"] for t in trials])) if n else 0,
     }
 
 
@@ -239,8 +270,15 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
     """Run the hanging benchmark and write the JSON report to ``out_path`` (atomically)."""
     if mask_source != "gt":
         raise ValueError(f"mask_source {mask_source!r}: only 'gt' (ground-truth stand-in) is wired")
+    from services.sim.core import SimWorld
+    from services.sim.scene import random_scene
+
     cfg = replace(PoseSolverConfig(), **config)
     started = time.time()
+    # Keep one rendering world alive for the whole run: with none alive, SAPIEN rebuilds its
+    # render context for each new world and the first picture costs 8-12 s instead of 0.03 s.
+    keeper = SimWorld(random_scene(0, hooks=1, hanging=0, on_table=0, on_floor=0), render=True)
+    keeper.render()
     per_mode, all_trials = {}, []
     for mode in modes:
         rows = [hang_trial(seed0 + i, mode, cfg, tries) for i in range(trials)]
@@ -249,6 +287,7 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
     n_down = trials // 5 if set_down_trials is None else set_down_trials
     down = [set_down_trial(seed0 + 500 + i, cfg, tries) for i in range(n_down)]
     down_ran = [t for t in down if not t.get("skipped")]
+    first = [t["outcomes"][0] for t in down_ran if t.get("outcomes")]
     report = {
         "bench": "hanging",
         "mask_source": mask_source,
@@ -257,10 +296,13 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
         "tries_per_trial": tries,
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
         "modes": per_mode,
-        "set_down": _summary(down_ran) if down_ran else {"trials": 0},
+        "set_down": {**(_summary(down_ran) if down_ran else {"trials": 0}),
+                     "lift_path_followed": sum(bool(o.get("path_followed")) for o in first),
+                     "freed_by_lift_path": sum(bool(o.get("freed_by_path")) for o in first)},
         "wall_s": time.time() - started,
         "trials": all_trials + down,
     }
+    del keeper
     folder = os.path.dirname(os.path.abspath(out_path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, suffix=".json.tmp")

@@ -1,4 +1,4 @@
-"""Collision geometry for the pose solver: a voxel grid (broad phase) and python-fcl boxes.
+"""Collision geometry for the pose solver: a voxel grid (broad phase) and python-fcl blobs.
 
 Every point of a (voxelised) cloud becomes a small icosahedron of radius half a voxel, in the
 cloud's own frame; obstacle blobs are grown by the clearance, so "no overlap" means the moved
@@ -8,8 +8,8 @@ object's surface samples stay a voxel plus ``clearance_m`` away from every seen 
 from __future__ import annotations
 
 import fcl
-import trimesh
 import numpy as np
+import trimesh
 from scipy.ndimage import binary_dilation, generate_binary_structure
 from scipy.spatial import cKDTree
 
@@ -90,8 +90,8 @@ class VoxelGrid:
         self.shape = idx.max(0) + 1 + pad
         occupied = np.zeros(tuple(self.shape), dtype=bool)
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-        # Grow by one cell (6 neighbours): two points in neighbouring cells can be closer than a voxel,
-        # which the exact fcl check would call an overlap; the broad phase must not let them by.
+        # Grow by one cell (6 neighbours): two points in neighbouring cells can be closer than a
+        # voxel, which the exact fcl check calls an overlap; the broad phase should not pass them.
         core = (slice(pad - 1, -pad + 1),) * 3  # the padding is empty: dilate only the middle
         occupied[core] = binary_dilation(occupied[core], generate_binary_structure(3, 1))
         self.flat = occupied.ravel()

@@ -15,15 +15,15 @@ class PoseSolverConfig:
     revolve_unseen: bool = True  # complete the object's hidden side by its symmetry axis
     # Constraints.
     contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
-    clearance_m: float = 0.0005  # fcl: object boxes may come no closer than this to obstacles
+    clearance_m: float = 0.0005  # fcl: extra gap between object and obstacle sample blobs
     gap_voxels: int = 1  # free voxels left between the resting point and the supporter's top
     # Search.
     yaw_step_deg: float = 15.0
-    tilts_deg: tuple[float, ...] = (0.0, -25.0, 25.0, -50.0, 50.0)  # about the minor horizontal axis
+    # tilts about the object's minor horizontal axis (a mug's handle-hole axis)
+    tilts_deg: tuple[float, ...] = (0.0, -30.0, 30.0, -60.0, 60.0, -90.0, 90.0)
     side_tilts_deg: tuple[float, ...] = ()  # about the object's main horizontal axis
     rest_points: int = 24  # resting-point samples of the moved geometry per orientation
     supporter_points: int = 16  # top-surface samples of the supporter
-    verify_top: int = 24  # candidates checked exactly (fcl) after the voxel broad phase
     time_limit_s: float = 2.0
     max_candidates: int = 8
     # set_down

@@ -8,8 +8,8 @@ Constraints, from the naive theory of support (margins in metres, > 0 means met)
   part has material above the supporter (resting on it) and below it in the same column, the
   object surrounds the supporter in the cross-section there, and the supporter sticks out past
   the part on both sides along its own axis (a hook through a handle, not a handle on a tip);
-* ``no_overlap``: the whole moved object, as voxel-sized blobs, does not overlap the supporter or any
-  obstacle (python-fcl), with ``clearance_m`` to spare.
+* ``no_overlap``: the whole moved object, as voxel-sized blobs, does not overlap the supporter
+  or any obstacle (python-fcl), with ``clearance_m`` to spare.
 
 Mode ``part``: G is the functional part (e.g. the perceived MugSuppByHook region). Mode
 ``whole``: G is the whole object and only contact, above and no_overlap apply, as a naive solver
@@ -21,7 +21,18 @@ vertically below the contact (little swing after release).
 
 A target pose is a rigid transform applied to the observed object: ``p' = R (p - pivot) + t``.
 The reply gives the object frame's world pose after that transform, from ``object_pose``, the
-object's current pose estimate.
+object's current pose estimate. In mode ``part`` the best placements are then turned about the
+supporter's axis until the centre of mass hangs below it (no swing after release).
+
+Goal ``set_down``: the supporter is the table (its top = the highest horizontal RANSAC plane
+of the supporter cloud); the lift path raises the part off the obstacle it hangs on and slides
+it along that hook's axis past its free end (what the part says about how to leave), then the
+object is set in a stable resting orientation (trimesh stable poses of the cloud's hull, centre
+of mass inside the footprint) on a free spot of the table top.
+
+API: ``solve(...)`` on clouds (pure, time via ``clock``), and ``PoseSolver.handle(SolveRequest)``
+on frames + masks, for the bus queryable. Neither raises on bad input: a typed error reply has
+``failing_constraint == "input"`` and ``reason`` starting with the problem.
 """
 
 from __future__ import annotations
@@ -29,17 +40,19 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 
 import numpy as np
 import open3d as o3d
 import trimesh
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
-from hanging.schema import Pose, PoseCandidate, SolveReply
+from hanging.schema import Pose, PoseCandidate, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
-from services.pose_solver.geometry import matrix_pose, pose_matrix
+from services.pose_solver.geometry import (GeometryError, clouds_from_views, mass_centre,
+                                           matrix_pose, pose_matrix)
 
 GOALS = ("hang", "set_down")
 MODES = ("part", "whole")
@@ -98,6 +111,51 @@ def solve(
                       reply.reason, reply.evaluated, clock() - start)
 
 
+class PoseSolver:
+    """Request-level solver: SolveRequest (frames + masks) in, SolveReply out; never raises."""
+
+    def __init__(self, config: PoseSolverConfig = PoseSolverConfig(),
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        self.config = config
+        self.clock = clock
+
+    def handle(self, request: SolveRequest) -> SolveReply:
+        cfg, start = self.config, self.clock()
+        if request.goal not in GOALS:
+            return error_reply(request.request_id, "unknown_goal",
+                               f"{request.goal!r}, expected one of {GOALS}")
+        if request.mode not in MODES:
+            return error_reply(request.request_id, "unknown_mode",
+                               f"{request.mode!r}, expected one of {MODES}")
+        try:
+            clouds = clouds_from_views(
+                request.frames, request.masks, request.object_id, request.supporter_id,
+                voxel_m=cfg.voxel_m, part_class=cfg.part_class,
+                workspace_margin_m=cfg.workspace_margin_m if request.goal == "hang" else 0.6,
+                min_points=cfg.min_points, revolve_unseen=cfg.revolve_unseen,
+                need_part=request.mode == "part" or request.goal == "set_down")
+        except GeometryError as exc:
+            return error_reply(request.request_id, exc.problem, exc.detail, self.clock() - start)
+        pose = request.object_pose
+        if pose is None:
+            pose = Pose(tuple(float(v) for v in clouds.object_points.mean(0)))
+        remaining = request.time_limit_s - (self.clock() - start)
+        reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                      supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                      object_pose=pose, goal=request.goal, mode=request.mode, config=cfg,
+                      request_id=request.request_id, max_candidates=request.max_candidates,
+                      time_limit_s=max(remaining, 0.05), clock=self.clock)
+        return replace(reply, solve_s=self.clock() - start)
+
+
+def _worst(failures: Counter, checked: Counter, default: str) -> str:
+    """The constraint that failed most: highest share of the candidates it was checked on."""
+    rates = {k: failures[k] / checked[k] for k in failures if checked[k]}
+    if not rates:
+        return default
+    return max(rates, key=lambda k: (rates[k], failures[k]))
+
+
 def _fps(points: np.ndarray, k: int) -> np.ndarray:
     """Indices of k farthest-point samples (deterministic: starts at the lowest point)."""
     if len(points) <= k:
@@ -141,19 +199,23 @@ class _Search:
         self.obj, self.part, self.sup = obj, part, sup
         self.geom = part if mode == "part" else obj
         self.pivot = obj.mean(0)
-        self.com = obj.mean(0)  # the (completed) surface cloud's centroid stands in for the COM
+        # centre of mass from a thin-walled body-of-revolution model of the cloud (the plain
+        # centroid of surface samples sat 13 mm too high on sim mugs, tilting hung mugs 15 deg)
+        self.com = mass_centre(obj, self.vox, part)
         self.pose = pose_matrix(object_pose)
-        extent = float(np.linalg.norm(obj.max(0) - obj.min(0)))
-        lo, hi = sup.min(0) - 1.5 * extent - 0.05, sup.max(0) + 1.5 * extent + 0.05
-        others = [np.asarray(p, float) for p in obstacles.values() if len(p)]
-        others = [p[np.all((p >= lo) & (p <= hi), axis=1)] for p in others]
-        self.obstacle_ids = [k for k, p in obstacles.items() if len(p)]
-        self.obstacle_list = others
-        self.env = np.concatenate([sup, *others]) if others else sup
-        self.extent = extent
-        self.grid = VoxelGrid(self.env, self.vox, pad_m=extent + 0.02)
+        self.extent = float(np.linalg.norm(obj.max(0) - obj.min(0)))
+        self.raw_obstacles = {k: np.asarray(p, float) for k, p in obstacles.items() if len(p)}
         self.sup_tree = cKDTree(sup)
-        self.fcl = FclChecker(obj - self.pivot, self.env, self.vox, cfg.clearance_m)
+
+    def use_region(self, lo, hi, extra=()) -> None:
+        """Collision geometry (grid + fcl) of the obstacles inside the box lo..hi, plus extra."""
+        others = [p[np.all((p >= lo) & (p <= hi), axis=1)] for p in self.raw_obstacles.values()]
+        self.obstacle_ids = list(self.raw_obstacles)
+        self.obstacle_list = others
+        parts = [p for p in (*extra, *others) if len(p)]
+        self.env = np.concatenate(parts) if parts else np.zeros((1, 3)) + 1e3
+        self.grid = VoxelGrid(self.env, self.vox, pad_m=self.extent + 0.02)
+        self.fcl = FclChecker(self.obj - self.pivot, self.env, self.vox, self.cfg.clearance_m)
         self.evaluated = 0
 
     # ---------------------------------------------------------------- orientations
@@ -201,8 +263,15 @@ class _Search:
     # ---------------------------------------------------------------- hang
     def hang(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox
+        sup = self.sup
+        reach = 1.5 * self.extent + 0.05
+        self.use_region(sup.min(0) - reach, sup.max(0) + reach, [sup])
         tops = self.supporter_tops()
         if not tops:
+            if self.mode == "part":
+                return SolveReply("", False, failing_constraint="through_opening",
+                                  reason="no roughly horizontal, elongated piece of the supporter "
+                                         "that could pass through the part's opening")
             return SolveReply("", False, failing_constraint="contact",
                               reason="supporter has no top surface to rest on")
         t_idx = np.array([t["index"] for t in tops])
@@ -210,6 +279,7 @@ class _Search:
         t_span = np.array([t["span"] for t in tops])
         t_horizontal = np.abs(t_axes[:, 2]) < 0.7  # a vertical supporter cannot pass under a part
         failures: Counter = Counter()
+        checked: Counter = Counter()
         survivors = []
         timed_out = False
         lift = np.array([0, 0, 1 + cfg.gap_voxels])
@@ -224,21 +294,24 @@ class _Search:
             keys = _keys(g_idx)
             below = np.isin(_keys(g_idx - [0, 0, 1]), keys)
             rest = g_idx[~below]  # downward-facing cells of G: where it can rest on something
+            o_idx = np.rint((self.obj - self.pivot) @ rot.T / vox).astype(np.int64)
             if self.mode == "part":
+                # a resting cell can only sit over an opening if the object (the part or the
+                # body that closes the handle's loop) continues below it in the same column
                 col = rest[:, 0] * 100003 + rest[:, 1]
-                allcol = g_idx[:, 0] * 100003 + g_idx[:, 1]
+                allcol = o_idx[:, 0] * 100003 + o_idx[:, 1]
                 order = np.argsort(allcol)
-                # lowest G cell in each resting cell's column
                 ucol, first = np.unique(allcol[order], return_index=True)
-                colmin = np.minimum.reduceat(g_idx[order, 2], first)
-                lowest = colmin[np.searchsorted(ucol, col)]
+                colmin = np.minimum.reduceat(o_idx[order, 2], first)
+                pos = np.minimum(np.searchsorted(ucol, col), len(ucol) - 1)
+                lowest = np.where(ucol[pos] == col, colmin[pos], rest[:, 2])
                 through = lowest <= rest[:, 2] - (cfg.gap_voxels + 3)
                 failures["through_opening"] += int((~through).sum()) * len(tops)
+                checked["through_opening"] += len(through) * len(tops)
                 rest = rest[through]
             if len(rest) == 0:
                 continue
             rest = rest[_fps(rest.astype(float), cfg.rest_points)]
-            o_idx = np.rint((self.obj - self.pivot) @ rot.T / vox).astype(np.int64)
             k = (t_idx[None, :, :] + lift - rest[:, None, :]).reshape(-1, 3)
             self.evaluated += len(k)
             ok = np.ones(len(k), dtype=bool)
@@ -250,9 +323,11 @@ class _Search:
                                     (pa.min(0)[None] - ra) - t_span[None, :, 0])
                 ok = (beyond > 0).reshape(-1) & np.tile(t_horizontal, len(rest))
                 failures["through_opening"] += int((~ok).sum())
+                checked["through_opening"] += len(ok)
             hits = np.ones(len(k), dtype=bool)
             hits[ok] = self.grid.hits_offsets(o_idx, k[ok])
             failures["no_overlap"] += int((hits & ok).sum())
+            checked["no_overlap"] += int(ok.sum())
             free = np.nonzero(~hits)[0]
             if len(free) == 0:
                 continue
@@ -272,22 +347,63 @@ class _Search:
                 break
             if per_orientation[oi] >= 2:
                 continue
+            if self.mode == "part":
+                rot, trans = self.equilibrium(rot, trans, tops[ti])
             margins = self.hang_margins(rot, trans, tops[ti])
             failed = [name for name in HANG_CONSTRAINTS[self.mode] if margins[name] <= 0]
+            for name in HANG_CONSTRAINTS[self.mode]:
+                checked[name] += 1
+                if name in failed:
+                    break
             if failed:
                 failures[failed[0]] += 1
                 continue
             per_orientation[oi] += 1
+            com = (self.com - self.pivot) @ rot.T + trans
+            contact = tops[ti]["point"]
+            score = -(float(np.linalg.norm(com[:2] - contact[:2]))
+                      + max(0.0, float(com[2] - contact[2])))
             good.append(self.hang_candidate(score, rot, trans, tops[ti], margins))
         if good:
             good.sort(key=lambda c: c.score, reverse=True)
             return SolveReply("", True, tuple(good), evaluated=self.evaluated,
                               reason="time_limit" if timed_out else "")
-        worst = failures.most_common(1)[0][0] if failures else "contact"
+        worst = _worst(failures, checked, "contact")
         return SolveReply("", False, failing_constraint=worst, evaluated=self.evaluated,
                           reason=("time_limit; " if timed_out else "")
                           + "no pose meets all constraints; failures: "
                           + ", ".join(f"{k}={v}" for k, v in failures.most_common()))
+
+    def equilibrium(self, rot, trans, top):
+        """Turn the placement about the contact so the centre of mass hangs below it.
+
+        A part threaded on a hook swings about the contact until its centre of mass is under
+        it; placing it there keeps it from swinging (the simulation has little damping). Tries
+        the full turn about the contact point (the handle can also tilt sideways on a tilted
+        hook), then the turn about the hook's axis only, then half of that; keeps the first
+        that does not overlap, else the placement as it was.
+        """
+        c, a = top["point"], top["axis"]
+        v = (self.com - self.pivot) @ rot.T + trans - c
+        if np.linalg.norm(v) < 1e-4:
+            return rot, trans
+        turns = []
+        full = np.cross(v / np.linalg.norm(v), -UP)
+        angle_full = float(np.arctan2(np.linalg.norm(full), v @ -UP / np.linalg.norm(v)))
+        if np.linalg.norm(full) > 1e-6:
+            turns.append(full / np.linalg.norm(full) * angle_full)
+        vp = v - (v @ a) * a
+        down = -UP - (-UP @ a) * a
+        if np.linalg.norm(vp) > 1e-4 and np.linalg.norm(down) > 1e-3:
+            vp, down = vp / np.linalg.norm(vp), down / np.linalg.norm(down)
+            angle = float(np.arctan2(np.cross(vp, down) @ a, vp @ down))
+            turns += [a * angle, a * angle * 0.5]
+        for rotvec in turns:
+            turn = Rotation.from_rotvec(rotvec).as_matrix()
+            r2, t2 = turn @ rot, turn @ (trans - c) + c
+            if not self._blocked(r2, t2):
+                return r2, t2
+        return rot, trans
 
     def hang_margins(self, rot, trans, top) -> dict[str, float]:
         cfg = self.cfg
@@ -331,7 +447,8 @@ class _Search:
         e2 = np.cross(axis, e1)
         pr = np.column_stack([slab @ e1, slab @ e2])
         pr = pr[np.linalg.norm(pr, axis=1) < 0.05]
-        sectors = np.unique(((np.arctan2(pr[:, 1], pr[:, 0]) + np.pi) / (np.pi / 6)).astype(int) % 12)
+        angle = np.arctan2(pr[:, 1], pr[:, 0]) + np.pi
+        sectors = np.unique((angle / (np.pi / 6)).astype(int) % 12)
         missing = max(0, 9 - len(sectors))
         if missing:
             return -0.005 * missing
@@ -399,13 +516,40 @@ class _Search:
         """The obstacle the part currently touches (the hook it hangs from)."""
         part = self.part if len(self.part) else self.obj
         best = None
-        for oid, pts in zip(self.obstacle_ids, self.obstacle_list):
+        lo, hi = self.obj.min(0) - 0.05, self.obj.max(0) + 0.05
+        for oid, pts in self.raw_obstacles.items():
+            pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
             if len(pts) == 0:
                 continue
             d = float(cKDTree(pts).query(part)[0].min())
             if d < 2 * self.cfg.contact_tolerance_m and (best is None or d < best[0]):
                 best = (d, oid, pts)
         return best
+
+    def resting_orientations(self, transforms, probs, min_margin: float = 0.012):
+        """Stable resting rotations, best first: (score, rotation).
+
+        trimesh's stable poses of the cloud's convex hull, kept only where the centre of mass
+        lies at least ``min_margin`` inside the support polygon (the hull of the points within
+        4 mm of the resting plane) - a mug on its side rests on a line and would roll.
+        """
+        out = []
+        for tf, prob in zip(transforms[:6], probs[:6]):
+            rot = tf[:3, :3]
+            o = (self.obj - self.pivot) @ rot.T
+            foot = o[o[:, 2] < o[:, 2].min() + 0.004, :2]
+            com = ((self.com - self.pivot) @ rot.T)[:2]
+            if len(foot) < 3:
+                continue
+            try:
+                eq = ConvexHull(foot).equations
+            except Exception:  # degenerate (a line of points): no area to rest on
+                continue
+            margin = float(-(eq[:, :2] @ com + eq[:, 2]).max())
+            if margin >= min_margin:
+                out.append((float(prob) + margin, rot))
+        out.sort(key=lambda r: r[0], reverse=True)
+        return out
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox
@@ -414,10 +558,12 @@ class _Search:
             return SolveReply("", False, failing_constraint="above",
                               reason="no horizontal top plane in the supporter cloud")
         height, top_pts = table
-        hull = Delaunay(top_pts[:, :2])
+        edges = ConvexHull(top_pts[:, :2]).equations  # a x + b y + c <= 0 inside, (a, b) unit
         eye = np.eye(3)
         lift_path = [np.zeros(3)]
         holder = self.holder()
+        # collision geometry around the object for the lift path (the table is far away)
+        self.use_region(self.obj.min(0) - 0.18, self.obj.max(0) + 0.18)
         lift_margin = vox
         if holder is not None:
             _, holder_id, hpts = holder
@@ -432,46 +578,74 @@ class _Search:
             self.sup = saved
             part = self.part if len(self.part) else self.obj
             slide = float(s_end - ((part - c) @ tip).min() + cfg.exit_margin_m)
-            up = UP * cfg.lift_m
-            lift_path = [up, up + tip * slide, up * 3 + tip * slide]
-            blocked = sum(self._blocked(eye, w) for w in np.linspace(up, up + tip * slide, 10))
+            # lift just off the hook (not so far that the loop's far side hits it), then
+            # slide out along the hook past its free end; keep the least blocked lift
+            best = None
+            for lift in (cfg.lift_m, cfg.lift_m * 0.6, cfg.lift_m * 0.3):
+                up = UP * lift
+                path = np.linspace(up, up + tip * slide, 12)
+                blocked = sum(self._blocked(eye, w) for w in path)
+                if best is None or blocked < best[0]:
+                    best = (blocked, up)
+                if blocked == 0:
+                    break
+            blocked, up = best
+            lift_path = [up, up + tip * slide, up + tip * slide + UP * 0.05]
             lift_margin = vox if blocked == 0 else -vox * blocked
         mesh = trimesh.PointCloud(self.obj).convex_hull
         try:
             transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=self.com)
         except Exception as exc:  # qhull / degenerate hull: say so instead of crashing the loop
-            return SolveReply("", False, failing_constraint="above", reason=f"no stable pose: {exc}")
-        good, failures = [], Counter()
+            return SolveReply("", False, failing_constraint="above",
+                              reason=f"no stable pose: {exc}")
+        good, failures, checked = [], Counter(), Counter()
         shrink = cfg.table_edge_margin_m
-        for tf, prob in list(zip(transforms, probs))[:2]:
-            r_stable = tf[:3, :3]
+        # collision geometry over the table top for the placement
+        t_lo = np.r_[top_pts[:, :2].min(0) - self.extent, height - 0.02]
+        t_hi = np.r_[top_pts[:, :2].max(0) + self.extent, height + self.extent + 0.1]
+        self.use_region(t_lo, t_hi, [self.sup[np.all((self.sup >= t_lo) & (self.sup <= t_hi), 1)]])
+        top_z = float(np.percentile(top_pts[:, 2], 95))  # plane inliers scatter by a voxel
+        lo, hi = top_pts[:, :2].min(0), top_pts[:, :2].max(0)
+        gx, gy = np.meshgrid(np.arange(lo[0], hi[0], 0.02), np.arange(lo[1], hi[1], 0.02))
+        xy = np.column_stack([gx.ravel(), gy.ravel()])
+        resting = self.resting_orientations(transforms, probs)
+        if not resting:
+            return SolveReply("", False, failing_constraint="support",
+                              reason="no resting face holds the centre of mass with margin")
+        for prob, r_stable in resting[:2]:
             for yaw in np.arange(0.0, 360.0, 45.0):
-                if clock() > deadline or len(good) >= 4 * n_out:
+                if clock() > deadline:
                     break
                 rot = _rot(UP, yaw) @ r_stable
                 o_rel = (self.obj - self.pivot) @ rot.T
-                foot = o_rel[o_rel[:, 2] < o_rel[:, 2].min() + 0.01]
-                lo, hi = top_pts[:, :2].min(0), top_pts[:, :2].max(0)
-                xs = np.arange(lo[0], hi[0], 0.03)
-                ys = np.arange(lo[1], hi[1], 0.03)
-                for x in xs:
-                    for y in ys:
-                        trans = np.array([x, y, height - o_rel[:, 2].min() + (1 + cfg.gap_voxels) * vox])
-                        self.evaluated += 1
-                        ring = foot[:, :2] + trans[:2]
-                        grown = ring + shrink * (ring - ring.mean(0)) / (
-                            np.linalg.norm(ring - ring.mean(0), axis=1)[:, None] + 1e-9)
-                        if np.any(hull.find_simplex(grown) < 0):
-                            failures["support"] += 1
-                            continue
-                        if self._blocked(rot, trans):
-                            failures["no_overlap"] += 1
-                            continue
-                        dist = float(np.linalg.norm(trans[:2] - self.pivot[:2]))
-                        good.append((float(prob) - 0.1 * dist, rot, trans))
+                z = top_z - o_rel[:, 2].min() + (1 + cfg.gap_voxels) * vox
+                trans = np.column_stack([xy, np.full(len(xy), z)])
+                self.evaluated += len(trans)
+                # support: the footprint lies on the seen table top, edge_margin inside its edges
+                foot = o_rel[o_rel[:, 2] < o_rel[:, 2].min() + 0.01, :2]
+                foot = foot[_fps(np.c_[foot, np.zeros(len(foot))], 24)]
+                pts = (foot[None] + xy[:, None]).reshape(-1, 2)
+                inset = -(pts @ edges[:, :2].T + edges[:, 2]).max(axis=1)
+                inset = inset.reshape(len(xy), -1).min(axis=1)
+                supported = inset > shrink
+                failures["support"] += int((~supported).sum())
+                checked["support"] += len(supported)
+                cand = np.nonzero(supported)[0]
+                if len(cand) == 0:
+                    continue
+                k = self.grid.index(trans[cand])
+                o_idx = np.rint(o_rel / vox).astype(np.int64)
+                hits = self.grid.hits_offsets(o_idx, k)
+                failures["no_overlap"] += int(hits.sum())
+                checked["no_overlap"] += len(hits)
+                for j in cand[~hits]:
+                    t = self.grid.position(self.grid.index(trans[j][None])[0])
+                    dist = float(np.linalg.norm(t[:2] - self.pivot[:2]))
+                    good.append((float(prob) - 0.1 * dist + min(float(inset[j]), 0.1), rot, t,
+                                 float(inset[j])))
         good.sort(key=lambda g: g[0], reverse=True)
         out = []
-        for score, rot, trans in good:
+        for score, rot, trans, inset_m in good:
             if len(out) >= n_out or clock() > deadline:
                 break
             clear = self.fcl.clearance_at(rot, trans)
@@ -480,7 +654,7 @@ class _Search:
                 continue
             low = float(((self.obj - self.pivot) @ rot.T + trans)[:, 2].min())
             margins = {"above": low - height, "no_overlap": clear, "lift_clear": lift_margin,
-                       "support": shrink}
+                       "support": inset_m}
             approach = [self._frame_pose(eye, self.pivot + w) for w in lift_path]
             approach.append(self._frame_pose(rot, trans + UP * 0.1))
             out.append(PoseCandidate(self._frame_pose(rot, trans), score,
@@ -488,7 +662,7 @@ class _Search:
         if out:
             return SolveReply("", True, tuple(out), evaluated=self.evaluated,
                               reason="" if lift_margin > 0 else "lift path touches obstacles")
-        worst = failures.most_common(1)[0][0] if failures else "support"
+        worst = _worst(failures, checked, "support")
         return SolveReply("", False, failing_constraint=worst, evaluated=self.evaluated,
                           reason="no free stable pose on the table; failures: "
                           + ", ".join(f"{k}={v}" for k, v in failures.most_common()))

@@ -16,10 +16,13 @@ How the unseen side is handled (one view never shows a whole mug):
    axes and world up, around which circles fit the points best, height slice by height slice);
    points that lie on those circles (the body) are copied around the axis in 30 degree steps.
    Points off the circles (the handle, the part) are kept as seen, never mirrored.
-3. **Conservative collision.** Every point stands for a full voxel box in collision checks and
-   obstacles keep an extra clearance (``clearance_m``), so a surface seen only sparsely still
-   blocks. Space that no view saw is *not* treated as an obstacle: a hidden obstacle behind the
-   supporter can be missed, which is why the agent should give views from two sides.
+3. **Conservative collision.** Every point stands for a blob of half a voxel in collision
+   checks (closing the gaps between neighbouring samples), the broad-phase grid is grown by one
+   cell, and obstacles keep an extra clearance (``clearance_m``), so a surface seen only
+   sparsely still blocks. Space that no view saw is *not* treated as an obstacle: a hidden
+   obstacle behind the supporter can be missed, which is why the agent should give views from
+   two sides of the supporter. With a single view the symmetry axis is often not found with
+   confidence (residual above two voxels) and the object cloud stays as seen.
 """
 
 from __future__ import annotations
@@ -153,7 +156,8 @@ def clouds_from_views(
     if not seen_obj:
         raise GeometryError("unknown_object", f"no mask for object {object_id!r} in any view")
     if not seen_sup:
-        raise GeometryError("unknown_supporter", f"no mask for supporter {supporter_id!r} in any view")
+        raise GeometryError("unknown_supporter",
+                            f"no mask for supporter {supporter_id!r} in any view")
     obj_pts = voxelise(np.concatenate(obj), voxel_m)
     sup_pts = voxelise(np.concatenate(sup), voxel_m)
     if len(obj_pts) < min_points:
@@ -165,7 +169,8 @@ def clouds_from_views(
     part_pts = voxelise(np.concatenate(part), voxel_m) if part else np.zeros((0, 3))
     if need_part and (not seen_part or len(part_pts) < min_points // 2):
         raise GeometryError(
-            "part_not_found", f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
+            "part_not_found",
+            f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
         )
     if revolve_unseen:
         is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
@@ -214,12 +219,18 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
             if len(sel) < 8:
                 continue
             centre, r = _circle_fit(sel)
-            d = np.abs(np.linalg.norm(sel - centre, axis=1) - r)
-            keep = sel[d < max(np.median(d) * 3, voxel_m)]
-            if len(keep) >= 6:
+            # a slice of a mug has two walls (outer, inner) and maybe a handle: fit again to
+            # the points on the outer side of the first circle, without far outliers (handle)
+            for _ in range(2):
+                d = np.linalg.norm(sel - centre, axis=1) - r
+                keep = sel[(d > -voxel_m) & (d < max(2 * np.median(np.abs(d)), voxel_m))]
+                if len(keep) < 6:
+                    break
                 centre, r = _circle_fit(keep)
+            d = np.abs(np.linalg.norm(sel - centre, axis=1) - r)
             centres.append(centre)
-            residuals.append(np.median(np.abs(np.linalg.norm(sel - centre, axis=1) - r)))
+            residuals.append(np.median(d[d < 3 * voxel_m]) if (d < 3 * voxel_m).sum() >= 6
+                             else np.inf)
         if len(centres) < 3:
             continue
         centre = np.median(np.array(centres), axis=0)
@@ -261,3 +272,60 @@ def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float =
         rot = Rotation.from_rotvec(axis * angle).as_matrix()
         copies.append((rel[body] @ rot.T) + origin)
     return np.concatenate(copies)
+
+
+def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | None = None,
+                rod_thickness_m: float = 0.008) -> np.ndarray:
+    """Centre of mass of a thin-walled body of revolution (a mug), from its surface samples.
+
+    The centroid of surface samples puts the centre of mass too high: a mug's bottom is solid
+    and its walls are thin. Along the fitted symmetry axis each 3-voxel slice gets the volume
+    of its ring between the outer radius and the cavity radius, and the slices below the
+    cavity's floor are solid discs; points off the body (the handle) count as a rod of
+    ``rod_thickness_m``. Without a confident axis it falls back to the samples' centroid.
+    """
+    if len(points) < 30:
+        return points.mean(0)
+    is_part = np.zeros(len(points), bool)
+    if part_points is not None and len(part_points):
+        is_part = cKDTree(part_points).query(points)[0] < voxel_m
+    origin, axis, residual = symmetry_axis(points[~is_part], voxel_m)
+    if not np.isfinite(residual) or residual > 2 * voxel_m:
+        return points.mean(0)
+    rel = points - origin
+    h = rel @ axis
+    r = np.linalg.norm(rel - np.outer(h, axis), axis=1)
+    step = 3 * voxel_m
+    body = ~is_part
+    edges = np.arange(h[body].min(), h[body].max() + step, step)
+    outer = np.full(len(edges) - 1, np.nan)
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        sel = body & (h >= lo) & (h < hi)
+        if sel.sum() >= 4:
+            outer[i] = np.percentile(r[sel], 90)
+    big = np.nanmedian(outer)
+    wall_in = min(float(np.percentile(r[body], 5)), big - voxel_m)  # the inner wall's radius
+    cavity = wall_in
+    interior = body & (r < wall_in - 2 * voxel_m)
+    if interior.sum() >= 10:
+        floor = np.percentile(h[interior], 5)  # the cavity's floor: lowest inside points
+    else:  # floor unseen (a deep mug seen from the side): as thick as the wall
+        floor = h[body].min() + (big - wall_in)
+    masses, heights = [], []
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        if np.isnan(outer[i]):
+            continue
+        inner = min(cavity, outer[i] - voxel_m)
+        solid = float(np.clip(floor - lo, 0.0, step))  # part of the slice below the floor
+        masses += [np.pi * outer[i] ** 2 * solid,
+                   np.pi * (outer[i] ** 2 - inner ** 2) * (step - solid)]
+        heights += [lo + solid / 2, lo + solid + (step - solid) / 2]
+    masses, heights = np.array(masses), np.array(heights)
+    total = masses.sum()
+    centre = origin + axis * float((masses * heights).sum() / total)
+    off_body = points[~body] if is_part.any() else points[r > big + 1.5 * voxel_m]
+    if len(off_body):
+        # a rod's volume per area of its surface is thickness / 4; half of it is seen
+        rod = len(off_body) * voxel_m ** 2 * rod_thickness_m / 4 * 2
+        centre = (centre * total + off_body.mean(0) * rod) / (total + rod)
+    return centre

@@ -203,6 +203,10 @@ class SolveRequest:
     masks: tuple[MaskSet, ...] = ()
     max_candidates: int = 8
     time_limit_s: float = 2.0
+    # the object's current pose estimate (where the agent last put it); candidate poses are
+    # rigid transforms of the observed object expressed for this frame. None: the frame at the
+    # object cloud's centroid with world axes.
+    object_pose: Pose | None = None
 
 
 @dataclass(frozen=True, slots=True)

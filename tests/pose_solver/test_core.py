@@ -1,0 +1,178 @@
+"""Pose solver core on synthetic clouds: real open3d, real fcl, no simulation."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import fcl
+import numpy as np
+import pytest
+
+from hanging.schema import MaskSet, ObjectMask, Pose, SolveRequest
+from services.pose_solver.core import PoseSolver, solve
+from services.pose_solver.geometry import pose_matrix
+
+
+def _bvh(mesh):
+    model = fcl.BVHModel()
+    model.beginModel(len(mesh.vertices), len(mesh.faces))
+    model.addSubModel(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))
+    model.endModel()
+    return fcl.CollisionObject(model)
+
+
+def _solve(clouds, synth, hook_scene, **kw):
+    _, pose, _, _, _ = hook_scene
+    return solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                 supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                 object_pose=synth.pose_of(pose), **kw)
+
+
+@pytest.fixture(scope="module")
+def part_reply(hook_clouds, synth, hook_scene):
+    return _solve(hook_clouds, synth, hook_scene, goal="hang", mode="part", time_limit_s=20.0)
+
+
+def test_part_mode_threads_the_handle_on_the_peg(part_reply, synth, hook_scene):
+    mug, _, hook, _, _ = hook_scene
+    assert part_reply.ok, part_reply.reason
+    assert part_reply.evaluated > 0
+    scores = [c.score for c in part_reply.candidates]
+    assert scores == sorted(scores, reverse=True)
+    best = part_reply.candidates[0]
+    margins = dict(best.margins)
+    for name in ("contact", "above", "through_opening", "no_overlap"):
+        assert margins[name] > 0, (name, margins)
+    # judged on the true meshes, not on the clouds the solver saw
+    target = pose_matrix(best.pose)
+    assert synth.peg_through_handle(mug, target, hook)
+    moved = mug.mesh.copy().apply_transform(target)
+    assert not fcl.collide(_bvh(moved), _bvh(hook.mesh), fcl.CollisionRequest(),
+                           fcl.CollisionResult())
+    result = fcl.DistanceResult()
+    assert fcl.distance(_bvh(moved), _bvh(hook.mesh), fcl.DistanceRequest(), result) < 0.015
+
+
+def test_most_part_candidates_are_threaded(part_reply, synth, hook_scene):
+    mug, _, hook, _, _ = hook_scene
+    threaded = [synth.peg_through_handle(mug, pose_matrix(c.pose), hook)
+                for c in part_reply.candidates]
+    assert sum(threaded) >= 0.75 * len(threaded)
+
+
+def test_approach_comes_from_the_free_end_of_the_peg(part_reply, hook_scene):
+    _, _, hook, _, _ = hook_scene
+    best = part_reply.candidates[0]
+    start = np.asarray(best.approach[0].position) - np.asarray(best.pose.position)
+    assert start @ hook.peg_dir > 0.05  # slid on from the tip side, not through the plate
+
+
+def test_whole_mode_uses_the_naive_constraints(hook_clouds, synth, hook_scene):
+    reply = _solve(hook_clouds, synth, hook_scene, goal="hang", mode="whole", time_limit_s=20.0)
+    assert reply.ok, reply.reason
+    names = {n for n, _ in reply.candidates[0].margins}
+    assert {"contact", "above", "no_overlap"} <= names
+    assert "through_opening" not in names
+
+
+def test_blocked_supporter_reports_no_overlap(hook_clouds, synth, hook_scene):
+    _, _, hook, _, _ = hook_scene
+    # a dense slab of obstacle points filling the space all around the peg
+    g = np.mgrid[-0.06:0.2:0.004, -0.1:0.1:0.004, 0.36:0.56:0.004].reshape(3, -1).T
+    g = g[np.linalg.norm(g[:, None] - hook_clouds.supporter_points[None, ::20], axis=2).min(1) > 0.008]
+    reply = solve(object_points=hook_clouds.object_points, part_points=hook_clouds.part_points,
+                  supporter_points=hook_clouds.supporter_points, obstacles={"crate": g},
+                  object_pose=synth.pose_of(hook_scene[1]), goal="hang", mode="part",
+                  time_limit_s=20.0)
+    assert not reply.ok
+    assert reply.failing_constraint == "no_overlap"
+
+
+def test_vertical_pole_cannot_pass_through_the_handle(hook_clouds, synth, hook_scene):
+    pole = synth.trimesh.creation.cylinder(radius=0.006, segment=[[0.0, 0.0, 0.2], [0.0, 0.0, 0.6]])
+    pts = synth.trimesh.sample.sample_surface_even(pole, 3000, seed=0)[0]
+    reply = solve(object_points=hook_clouds.object_points, part_points=hook_clouds.part_points,
+                  supporter_points=pts, obstacles={}, object_pose=synth.pose_of(hook_scene[1]),
+                  goal="hang", mode="part", time_limit_s=20.0)
+    assert not reply.ok
+    assert reply.failing_constraint == "through_opening"
+    # the naive whole-object solver happily balances the mug on the pole's top
+    naive = solve(object_points=hook_clouds.object_points, part_points=hook_clouds.part_points,
+                  supporter_points=pts, obstacles={}, object_pose=synth.pose_of(hook_scene[1]),
+                  goal="hang", mode="whole", time_limit_s=20.0)
+    assert naive.ok
+
+
+def test_time_limit_is_kept_with_an_injected_clock(hook_clouds, synth, hook_scene):
+    ticks = iter(np.arange(0.0, 1e6, 0.05))
+    reply = _solve(hook_clouds, synth, hook_scene, goal="hang", mode="part", time_limit_s=1.0,
+                   clock=lambda: float(next(ticks)))
+    assert "time_limit" in reply.reason
+    assert reply.solve_s <= 2.0
+
+
+@pytest.mark.parametrize("kw, problem", [
+    ({"goal": "fly"}, "unknown_goal"),
+    ({"mode": "half"}, "unknown_mode"),
+    ({"object_points": np.zeros((0, 3))}, "empty_mask"),
+    ({"supporter_points": np.zeros((3, 3))}, "supporter_out_of_view"),
+    ({"part_points": np.zeros((0, 3))}, "part_not_found"),
+    ({"object_points": np.full((50, 3), np.nan)}, "bad_cloud"),
+])
+def test_bad_input_gives_a_typed_error(hook_clouds, kw, problem):
+    args = dict(object_points=hook_clouds.object_points, part_points=hook_clouds.part_points,
+                supporter_points=hook_clouds.supporter_points, obstacles={},
+                object_pose=Pose(), goal="hang", mode="part")
+    args.update(kw)
+    reply = solve(**args)
+    assert not reply.ok
+    assert reply.failing_constraint == "input"
+    assert reply.reason.startswith(problem + ":")
+
+
+def _request(hook_scene, **kw):
+    _, pose, _, frames, masks = hook_scene
+    base = dict(request_id="r1", goal="hang", object_id="mug_1", supporter_id="hook_1",
+                frames=tuple(frames), masks=tuple(masks), time_limit_s=20.0)
+    base.update(kw)
+    return SolveRequest(**base)
+
+
+def test_request_level_solve(hook_scene, synth):
+    mug, pose, hook, _, _ = hook_scene
+    reply = PoseSolver().handle(_request(hook_scene, object_pose=synth.pose_of(pose)))
+    assert reply.ok and reply.request_id == "r1"
+    assert synth.peg_through_handle(mug, pose_matrix(reply.candidates[0].pose), hook)
+
+
+def test_request_errors_name_the_problem(hook_scene):
+    _, _, _, frames, masks = hook_scene
+    solver = PoseSolver()
+    assert solver.handle(_request(hook_scene, object_id="mug_9")).reason.startswith("unknown_object")
+    assert solver.handle(_request(hook_scene, supporter_id="hook_9")).reason.startswith(
+        "unknown_supporter")
+    assert solver.handle(_request(hook_scene, frames=())).reason.startswith("no_views")
+    blank = tuple(MaskSet(m.frame_id, m.stamp, tuple(
+        ObjectMask(o.object_id, o.class_name, np.zeros_like(o.mask)) if o.object_id == "mug_1"
+        else o for o in m.objects)) for m in masks)
+    assert solver.handle(_request(hook_scene, masks=blank)).reason.startswith("empty_mask")
+    out_of_view = tuple(MaskSet(m.frame_id, m.stamp, tuple(
+        ObjectMask(o.object_id, o.class_name, np.zeros_like(o.mask)) if o.object_id == "hook_1"
+        else o for o in m.objects)) for m in masks)
+    assert solver.handle(_request(hook_scene, masks=out_of_view)).reason.startswith(
+        "supporter_out_of_view")
+    no_part = tuple(MaskSet(m.frame_id, m.stamp, tuple(
+        o for o in m.objects if o.class_name != "MugSuppByHook")) for m in masks)
+    assert solver.handle(_request(hook_scene, masks=no_part)).reason.startswith("part_not_found")
+
+
+def test_core_is_pure():
+    root = Path(__file__).resolve().parents[2] / "services" / "pose_solver"
+    for name in ("core.py", "geometry.py", "collision.py", "config.py"):
+        tree = ast.parse((root / name).read_text())
+        mods = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+                for a in n.names}
+        mods |= {n.module.split(".")[0] for n in ast.walk(tree)
+                 if isinstance(n, ast.ImportFrom) and n.module}
+        assert not mods & {"zenoh", "msgpack", "sapien"}, (name, mods)

@@ -1,0 +1,87 @@
+"""Point clouds from depth frames and masks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from hanging.schema import CameraIntrinsics, Frame, MaskSet, ObjectMask, Pose
+from services.pose_solver.geometry import (GeometryError, back_project, clouds_from_views,
+                                           complete_by_revolution, symmetry_axis)
+
+
+def test_back_project_a_flat_wall():
+    k = CameraIntrinsics(8, 6, 4.0, 4.0, 4.0, 3.0)
+    depth = np.full((6, 8), 2.0, np.float32)
+    depth[0, 0] = 0.0  # no return: no point
+    # camera 1 m up, looking along world +x (OpenCV: z forward = world x, y down = world -z)
+    rot = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
+    from scipy.spatial.transform import Rotation
+    x, y, z, w = Rotation.from_matrix(rot).as_quat()
+    frame = Frame(0, 0.0, "cam", np.zeros((6, 8, 3), np.uint8), depth, k,
+                  Pose((0.0, 0.0, 1.0), (w, x, y, z)))
+    pts = back_project(frame, np.ones((6, 8), bool))
+    assert len(pts) == 47
+    assert np.allclose(pts[:, 0], 2.0)
+    centre = back_project(frame, np.pad(np.ones((1, 1), bool), ((3, 2), (4, 3))))
+    assert np.allclose(centre, [[2.0, 0.0, 1.0]])
+
+
+def test_clouds_lie_on_the_true_surfaces(hook_scene, hook_clouds, synth):
+    mug, pose, hook, _, _ = hook_scene
+    truth = cKDTree(synth.trimesh.sample.sample_surface_even(
+        mug.mesh.copy().apply_transform(pose), 60000, seed=1)[0])
+    # seen points (before completion) are within a few mm of the mesh
+    seen = clouds_from_views(*hook_scene[3:], "mug_1", "hook_1", voxel_m=0.003,
+                             revolve_unseen=False)
+    assert np.percentile(truth.query(seen.object_points)[0], 95) < 0.003
+    # the handle part is on the handle
+    handle = cKDTree(synth.trimesh.sample.sample_surface_even(
+        mug.handle.copy().apply_transform(pose), 20000, seed=1)[0])
+    assert np.percentile(handle.query(hook_clouds.part_points)[0], 95) < 0.003
+    hook_truth = cKDTree(synth.trimesh.sample.sample_surface_even(hook.mesh, 20000, seed=1)[0])
+    assert np.percentile(hook_truth.query(hook_clouds.supporter_points)[0], 95) < 0.003
+    # completion adds points mostly on the true body, not phantom ones
+    assert len(hook_clouds.object_points) > len(seen.object_points)
+    assert np.percentile(truth.query(hook_clouds.object_points)[0], 90) < 0.004
+
+
+def test_more_views_see_more_and_revolution_fills_the_back(hook_scene, synth):
+    mug, pose, _, frames, masks = hook_scene
+    one = clouds_from_views(frames[:1], masks[:1], "mug_1", "hook_1", voxel_m=0.003,
+                            revolve_unseen=False)
+    three = clouds_from_views(frames, masks, "mug_1", "hook_1", voxel_m=0.003,
+                              revolve_unseen=False)
+    assert len(three.object_points) > 1.3 * len(one.object_points)
+
+    def coverage(points):  # share of outer-wall cells (10 degrees x 1 cm) holding points
+        rel = points[:, :2] - pose[:2, 3]
+        r = np.linalg.norm(rel, axis=1)
+        wall = (r > mug.radius - 0.0015) & (r < mug.radius + 0.002)
+        sector = (np.degrees(np.arctan2(rel[wall, 1], rel[wall, 0])) // 10).astype(int)
+        level = (points[wall, 2] // 0.01).astype(int)
+        return len(set(zip(sector, level))) / (36 * int(np.ceil(mug.height / 0.01)))
+
+    two = clouds_from_views(frames[1:], masks[1:], "mug_1", "hook_1", voxel_m=0.003,
+                            revolve_unseen=False)
+    completed = complete_by_revolution(two.object_points, 0.003)
+    assert coverage(completed) >= coverage(two.object_points) + 0.1
+    assert coverage(completed) > 0.85
+    origin, axis, _ = symmetry_axis(two.object_points, 0.003)
+    assert abs(axis[2]) > 0.98  # the upright mug's axis is vertical
+    assert np.linalg.norm(origin[:2] - pose[:2, 3]) < 0.006
+
+
+def test_errors_name_the_problem(hook_scene):
+    _, _, _, frames, masks = hook_scene
+    with pytest.raises(GeometryError) as e:
+        clouds_from_views([], [], "mug_1", "hook_1")
+    assert e.value.problem == "no_views"
+    with pytest.raises(GeometryError) as e:
+        clouds_from_views(frames, masks, "mug_7", "hook_1")
+    assert e.value.problem == "unknown_object"
+    bad = [MaskSet(0, 0.0, (ObjectMask("mug_1", "Mug", np.ones((3, 3), bool)),))]
+    with pytest.raises(GeometryError) as e:
+        clouds_from_views(frames[:1], bad, "mug_1", "hook_1")
+    assert e.value.problem == "bad_mask"
