@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_MODEL_ROOT": str(models),
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(min_ex),
+        "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "120" if args.quick else "250",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
     }

@@ -17,3 +17,4 @@ class PartLearningConfig:
     finetune_steps: int = 250
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
+    train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one

@@ -100,6 +100,8 @@ class PartLearner:
         """Concepts with enough exemplars that have not been trained on this many yet."""
         due = []
         for ev in self.concepts.values():
+            if self.cfg.train_concepts and ev.concept not in self.cfg.train_concepts:
+                continue
             n = self.store.count(ev.concept)
             last = self.trained_at.get(ev.concept)
             if n >= self.cfg.min_exemplars and (last is None or n >= last * self.cfg.retrain_growth):

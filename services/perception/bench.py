@@ -9,7 +9,8 @@ Every frame is rendered in lock-step with the simulation and answered by the rea
   its mask; truth is the sim's contact set (touching collision shapes);
 * movement accuracy for scripted moves (a mug carried towards / away from an object, a mug
   dropped, everything static while the camera moves): perception's triple vs the label the
-  sim's own object velocities give with the same thresholds;
+  sim's own object velocities give with the same thresholds (truth speeds within 50 % of a
+  threshold are counted as ambiguous and not scored);
 * per-frame latency by stage (network, flow, contact, total) p50 / p99.
 """
 
@@ -32,6 +33,10 @@ from .model_store import load_latest
 
 HELD_OUT_FIRST_SEED = 950_000  # train uses 1000.., validation 900000..
 FRAME_DT = 0.1  # s of simulation between frames (10 Hz)
+SETTLE_S = 1.5  # physics before the first frame, so hanging mugs have stopped swinging
+# truth speeds within this fraction of a threshold are not scored: the sim's truth uses object
+# origins, perception the visible surface, so their projections differ slightly
+AMBIGUOUS = 0.5
 
 
 def _match_ids(masks, gt) -> dict[str, str]:
@@ -82,6 +87,7 @@ class _Scores:
             "movement": {"accuracy": round(m["right"] / (m["right"] + m["wrong"]), 4)
                          if m["right"] + m["wrong"] else None,
                          "right": m["right"], "wrong": m["wrong"], "unanswered": m["unanswered"],
+                         "ambiguous_not_scored": m["ambiguous"],
                          "by_kind": {k: dict(v) for k, v in self.movement_by_kind.items()}},
             "latency": lat,
         }
@@ -94,11 +100,15 @@ def _true_motion_label(w, s, o, prev_pos, dt: float, cfg: PerceptionConfig) -> s
     ps1 = np.asarray(w.object_pose(s).position)
     vs = (ps1 - prev_pos[s]) / dt
     if o == "floor":
+        if abs(abs(vs[2]) - cfg.moves_down_mps) < AMBIGUOUS * cfg.moves_down_mps:
+            return None
         return "moves_down" if vs[2] < -cfg.moves_down_mps else "-moves_down"
     po1 = np.asarray(w.object_pose(o).position)
     vo = (po1 - prev_pos[o]) / dt
     line = po1 - ps1
     speed = float(np.dot(vo - vs, line / np.linalg.norm(line)))
+    if abs(abs(speed) - cfg.approach_mps) < AMBIGUOUS * cfg.approach_mps:
+        return None  # too close to the threshold for the object-origin truth to be fair
     if speed <= -cfg.approach_mps:
         return "approaches"
     if speed >= cfg.approach_mps:
@@ -136,6 +146,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
                 continue
             label = _true_motion_label(w, gs, go, prev_pos, dt, p.config)
             if label is None:
+                scores.movement["ambiguous"] += 1
                 continue
             said = ("-" if t.negated else "") + t.predicate
             right = said == label
@@ -159,7 +170,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
 
     scene = random_scene(seed)
     w = SimWorld(scene, render=True)
-    w.step(60)
+    w.settle(SETTLE_S)
     classes = tuple(model.classes)
     steps = round(FRAME_DT / w.timestep)
     default_pose = scene.robot.cameras[0].pose

@@ -29,7 +29,8 @@ class FlowParams:
     win_size: int = 15
     max_level: int = 2
     min_tracked: int = 3  # fewer tracked points -> velocity unknown
-    max_fb_error_px: float = 1.0  # forward-backward consistency check
+    max_fb_error_px: float = 1.5  # forward-backward consistency check
+    land_margin_px: int = 2  # tracked points may land this close outside the current mask
     approach_mps: float = 0.03  # |relative speed along the line| above this is movement
     moves_down_mps: float = 0.03  # world -z speed above this is moving down
 
@@ -120,11 +121,14 @@ def object_motion(
     p1 = p1.reshape(-1, 2).astype(np.float64)
     fb = np.linalg.norm(back.reshape(-1, 2) - p0, axis=1)
     ok = (st.ravel() == 1) & (st_b.ravel() == 1) & (fb < params.max_fb_error_px)
-    # a tracked point must land on the same object in the current frame
+    # a tracked point must land on the same object in the current frame (grown by
+    # land_margin_px: a mask a few pixels short must not throw away good tracks)
     h, w = cur_mask.shape
     u1 = np.clip(np.rint(p1[:, 0]).astype(np.int64), 0, w - 1)
     v1 = np.clip(np.rint(p1[:, 1]).astype(np.int64), 0, h - 1)
-    ok &= cur_mask[v1, u1]
+    landing = cv2.dilate(cur_mask.astype(np.uint8), np.ones((3, 3), np.uint8),
+                         iterations=params.land_margin_px).astype(bool)
+    ok &= landing[v1, u1]
     d0 = _depth_at(prev.depth, p0)
     d1 = _depth_at(cur.depth, p1)
     ok &= (d0 > 0) & (d1 > 0)

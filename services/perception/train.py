@@ -2,7 +2,8 @@
 
 Training uses random crops (``crop``) of full-resolution frames, biased towards the small
 classes (mugs, hooks), so a step costs what a 128x128 image costs while the network learns at
-the resolution it runs at. Loss: class-weighted cross-entropy (weights ~ frequency^-1/2).
+the resolution it runs at. Loss: class-weighted cross-entropy (weights ~ frequency^-1/2)
+plus soft Dice.
 Validation: IoU per class on full frames of held-out scenes (other seeds).
 """
 
@@ -37,12 +38,13 @@ class TrainConfig:
     resolution: tuple[int, int] = (320, 240)
     crop: int = 128
     batch: int = 12
-    steps: int = 500
+    steps: int = 1000
     lr: float = 3e-3
     base_channels: int = 16
     seed: int = 0
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
+    dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
 
 
 def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: list[int]):
@@ -83,6 +85,22 @@ def class_weights(ds: Dataset) -> torch.Tensor:
     return torch.tensor(np.clip(w, 0.0, 10.0), dtype=torch.float32)
 
 
+def soft_dice_loss(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """1 - mean soft Dice over the classes present in the batch (IGNORE pixels left out).
+
+    Cross-entropy alone is dominated by the large classes' interiors; Dice scores each class's
+    overlap as a whole, which is what IoU measures on thin hooks and small mugs."""
+    k = logits.shape[1]
+    valid = (y != IGNORE).unsqueeze(1)
+    probs = logits.softmax(1) * valid
+    onehot = F.one_hot(torch.where(y == IGNORE, 0, y), k).permute(0, 3, 1, 2) * valid
+    inter = (probs * onehot).sum((0, 2, 3))
+    total = probs.sum((0, 2, 3)) + onehot.sum((0, 2, 3))
+    present = onehot.sum((0, 2, 3)) > 0
+    dice = (2 * inter + 1.0) / (total + 1.0)
+    return 1.0 - dice[present].mean()
+
+
 def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[float]:
     """Train ``model.net`` in place; ``on_step(step, loss)`` after each step. Returns losses."""
     torch.manual_seed(cfg.seed)
@@ -97,7 +115,9 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     losses = []
     for step in range(cfg.steps):
         x, y = _batch(ds, rng, cfg, focus_idx)
-        loss = F.cross_entropy(net(x), y, weight=weights, ignore_index=IGNORE)
+        logits = net(x)
+        loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
+        loss = loss + cfg.dice_weight * soft_dice_loss(logits, y)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
