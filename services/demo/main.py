@@ -113,9 +113,10 @@ def main(argv: list[str] | None = None) -> int:
             result = run_story(sc, console)
             result["timings"] = {**timings, **sc.timings,
                                  "total": round(time.monotonic() - t_start, 1)}
+            rt.close()  # stop observing before the report reads what was seen
             from .report import write_report
-            write_report(out, sc, obs, result, console)
-            rt.close()
+            with obs.cond:
+                write_report(out, sc, obs, result, console)
     finally:
         stop.set()
         sup.join(timeout=30)

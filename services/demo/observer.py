@@ -116,6 +116,17 @@ class Observer:
     def supports(self) -> list[tuple[str, str]]:
         return [(r.get("Supportee", ""), r.get("Supporter", "")) for r in self.situations("Support")]
 
+    def recent_supports(self, window_s: float = 20.0) -> list[tuple[str, str]]:
+        """Supports believed now or within the last ``window_s`` (beliefs can flicker)."""
+        now = time.monotonic()
+        out = set(self.supports())
+        ended = {c.situation for c in self.changes if c.change == "-" and now - c.t <= window_s}
+        for sid in ended:
+            if sid.startswith("support(") and sid.endswith(")"):
+                e, _, r = sid[len("support("):-1].partition(",")
+                out.add((e, r))
+        return sorted(out)
+
     def latest_objects(self) -> dict[str, str]:
         """Object id -> class, from the newest MaskSet perception published."""
         for ms in reversed(self.masks.values()):

@@ -154,7 +154,7 @@ class Scenario:
     def recognise(self) -> bool:
         t0 = time.monotonic()
         self.say("phase 3b: is the part seen on mugs that are not hanging?")
-        hanging = {e for e, r in self.obs.supports() if self._class(r) == "Hook"}
+        hanging = {e for e, _ in self._believed("Hook")}
         standing = [o for o, c in self.obs.latest_objects().items() if c == "Mug" and o not in hanging]
         for mug in standing[:2]:
             self.wait_goal(self.goal("look", mug), 15.0)
@@ -175,13 +175,18 @@ class Scenario:
     def _class(self, obj: str) -> str:
         return self.obs.latest_objects().get(obj, "")
 
-    def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
-        supported = {e for e, _ in self.obs.supports()}
-        supporters = {r for _, r in self.obs.supports()}
+    def _believed(self, supporter_class: str) -> list[tuple[str, str]]:
+        """(supportee, supporter) pairs the agent has believed lately, supporter of a class."""
         objects = self.obs.latest_objects()
-        mugs = [o for o, c in objects.items() if c == "Mug" and o not in
-                {e for e, r in self.obs.supports() if objects.get(r) == "Hook"}]
-        hooks = [o for o, c in objects.items() if c == "Hook" and o not in supporters]
+        return [(e, r) for e, r in self.obs.recent_supports() if objects.get(r) == supporter_class]
+
+    def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
+        objects = self.obs.latest_objects()
+        on_hooks = self._believed("Hook")
+        busy_hooks = {r for _, r in on_hooks}
+        mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
+                and e not in {m for m, _ in on_hooks}]
+        hooks = [o for o, c in sorted(objects.items()) if c == "Hook" and o not in busy_hooks]
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
             return None
@@ -196,13 +201,12 @@ class Scenario:
         self.snapshot(f"hang_{len(self.trials)}")
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
                  f"truth: hooked={res.truth.get('hooked')} on_floor={res.truth.get('on_floor')}")
-        _ = supported
         return res
 
     def unhook_trial(self) -> TrialResult | None:
         objects = self.obs.latest_objects()
-        hanging = [(e, r) for e, r in self.obs.supports() if objects.get(r) == "Hook"]
-        tables = [o for o, c in objects.items() if c == "Table"]
+        hanging = self._believed("Hook")
+        tables = sorted(o for o, c in objects.items() if c == "Table")
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None
