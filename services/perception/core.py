@@ -40,6 +40,7 @@ from .config import PerceptionConfig
 from .contact import contact
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
 from .flow import to_gray
+from .parts import attach_parts, related, split_parts
 from .segmentation import instances
 from .tracker import TrackedObject, Tracker
 
@@ -162,10 +163,16 @@ class Perception:
         view = FlowView(
             to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
         )
-        segs = instances(labels, tuple(self.model.classes), self.config.min_segment_px)
+        classes = tuple(self.model.classes)
+        part_of = dict(getattr(self.model, "part_of", ()))
+        labels, part_masks = split_parts(labels, classes, part_of)
+        segs = instances(labels, classes, self.config.min_segment_px)
         cents = [centroid(s.mask, view) for s in segs]
         tracked = self.tracker.update(segs, cents)
-        return _Seen(frame.frame_id, view, {o.object_id: o for o in tracked})
+        objects = {o.object_id: o for o in tracked}
+        for part in attach_parts(objects, part_masks, part_of, self.config.min_segment_px):
+            objects[part.object_id] = part
+        return _Seen(frame.frame_id, view, objects)
 
 
 class _Answer:
@@ -207,6 +214,11 @@ class _Answer:
                 if not q.subject or q.subject == obj.class_name:
                     self.triples.append(Triple("is_a", obj.object_id, obj.class_name))
                     self._show(obj)
+            for obj in self.cur.objects.values():  # each learned part names its whole
+                whole = next((w for w in self.cur.objects if w != obj.object_id
+                              and obj.object_id.startswith(w + "_")), None)
+                if whole is not None and obj.object_id in self.masks:
+                    self.triples.append(Triple("has_part", whole, obj.object_id))
             return
         s = self._visible(q.subject, "subject", q)
         if s is None:
@@ -220,7 +232,7 @@ class _Answer:
                     return
                 others = [o.object_id]
         else:
-            others = [i for i in self.cur.objects if i != s.object_id]
+            others = [i for i in self.cur.objects if i != s.object_id and not related(i, s.object_id)]
             if q.predicate == "relative_movement" and FLOOR not in others:
                 others.append(FLOOR)
         for oid in others:

@@ -191,7 +191,8 @@ def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
     except Exception as e:  # torch raises many types for bad pickles and shape mismatches
         raise ModelStoreError(f"{wpath}: weights do not load into the manifest's network: {e}") from e
     net.eval()
-    return SegModel(net, manifest.classes, manifest.input_size, manifest.version), manifest
+    part_of = tuple(sorted((manifest.metrics.get("part_of") or {}).items()))
+    return SegModel(net, manifest.classes, manifest.input_size, manifest.version, part_of), manifest
 
 
 def load_latest(root: Path | str) -> tuple[SegModel, Manifest, list[str]]:

@@ -84,7 +84,7 @@ def extend_classes(model: "SegModel", new_classes: tuple[str, ...] | list[str]) 
         head.bias.fill_(float(old.bias.min()) - 10.0)
         head.bias[: old.out_channels] = old.bias
     net.head = head
-    return SegModel(net, model.classes + new_classes, model.input_size, model.version)
+    return SegModel(net, model.classes + new_classes, model.input_size, model.version, model.part_of)
 
 
 def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
@@ -103,6 +103,7 @@ class SegModel:
     classes: tuple[str, ...]  # index = output channel; classes[0] is "background"
     input_size: tuple[int, int]  # (width, height) the network was trained for
     version: int = 0
+    part_of: tuple[tuple[str, str], ...] = ()  # learned part class -> its whole's class
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution."""

@@ -34,6 +34,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from hanging.ids import part_id
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
 
 SURROUNDINGS = "_surroundings"  # obstacle id for depth pixels that belong to no mask
@@ -100,8 +101,10 @@ def _object_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask 
 
 
 def _part_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask | None:
+    """The part region perception reported on this object (id from hanging.ids.part_id)."""
+    wanted = part_id(object_id, part_class)
     for m in masks.objects:
-        if m.object_id == object_id and m.class_name == part_class:
+        if m.class_name == part_class and m.object_id in (wanted, object_id):
             return m
     return None
 
