@@ -24,12 +24,19 @@ def split_parts(labels: np.ndarray, classes: tuple[str, ...],
         return labels, {}
     out = labels.copy()
     masks = {}
+    kernel = np.ones((3, 3), np.uint8)
     for part, whole in part_of.items():
         if part not in classes or whole not in classes:
             continue
         m = labels == classes.index(part)
-        out[m] = classes.index(whole)
-        masks[part] = m
+        whole_px = cv2.dilate((labels == classes.index(whole)).astype(np.uint8), kernel).astype(bool)
+        # Keep only part blobs that touch a whole: a part with no whole in view is noise.
+        n, comp = cv2.connectedComponents(m.astype(np.uint8), connectivity=8)
+        touching = np.unique(comp[m & whole_px])
+        keep = np.isin(comp, touching[touching > 0])
+        out[m] = 0
+        out[keep] = classes.index(whole)
+        masks[part] = keep
     return out, masks
 
 
