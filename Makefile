@@ -2,13 +2,20 @@
 PY := .venv/bin/python
 PYTEST := $(PY) -m pytest
 
-.PHONY: setup test test-fast test-all demo up lock bench clean
+.PHONY: setup test test-slow test-all test-fast demo up lock bench clean
 
 setup:
 	@bash tools/setup.sh
 
+# The everyday suite: every tier but the slow whole-system runs (under ~10 minutes).
 test: setup
-	$(PYTEST) -q
+	$(PYTEST) -q -m "not slow"
+
+# Whole-system runs: the quick demo, faults injected into it, fuzzing every key, two hosts.
+test-slow: setup
+	$(PYTEST) -q -m slow
+
+test-all: test test-slow
 
 test-fast: setup
 	$(PYTEST) -q -m "not slow and not graph and not render and not java"

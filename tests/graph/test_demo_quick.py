@@ -1,0 +1,30 @@
+"""The main job, small: `hang demo --quick` runs every phase for real over Zenoh."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def test_quick_demo_runs_the_whole_story(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "services.cli", "demo", "--quick", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=1800)
+    tail = (proc.stdout + proc.stderr)[-4000:]
+    assert proc.returncode == 0, tail
+    report = json.loads((out / "report.json").read_text())
+    assert report["completed"], report["notes"]
+    names = {c["name"]: c for c in report["concepts"]}
+    assert "MugSuppByHook" in names and names["MugSuppByHook"]["exemplars"] > 0
+    assert "SuppBy" in names["MugSuppByHook"]["definition"] or "Hook" in names["MugSuppByHook"]["definition"]
+    assert any("MugSuppByHook" in m["classes"] for m in report["models"]), "no retrained model"
+    assert (out / "report.html").stat().st_size > 10_000  # pictures are inlined
+    assert (out / "recording.rrd").stat().st_size > 0
+    assert list(out.glob("hanging-grown-v*.owl")), "grown ontology not saved with the report"
+    assert report["hanging"]["trials"] >= 1
+    assert report["loop"]["triple_batches"] > 0
