@@ -29,6 +29,7 @@ class ScenarioConfig:
     train_timeout_s: float = 420.0
     goal_timeout_s: float = 120.0
     min_exemplars: int = 12
+    min_views: int = 4  # camera moves while collecting
     trials: int = 3
     seed: int = 0
 
@@ -75,13 +76,32 @@ class Scenario:
                       and self.obs.goals[gid].state != "active", timeout)
         return self.obs.goals.get(gid, GoalStatus(gid, "timeout", f"no result in {timeout:.0f} s"))
 
+    def sim_id(self, perceived: str) -> str:
+        """Evaluation only: the simulation object a perceived object is (most pixel overlap)."""
+        import numpy as np
+        for fid in reversed(list(self.obs.masks)):
+            gt = self.obs.gt.get(fid)
+            if gt is None:
+                continue
+            for m in self.obs.masks[fid].objects:
+                if m.object_id == perceived and m.mask.any():
+                    counts = np.bincount(gt.instance[m.mask].ravel())
+                    counts[0] = 0
+                    if counts.any():
+                        return gt.object_ids[int(counts.argmax()) - 1]
+        return ""
+
     def truth(self, obj: str, supporter: str) -> dict:
+        """Simulation ground truth about a perceived object (scoring only, never the agent)."""
+        sim_obj, sim_sup = self.sim_id(obj), self.sim_id(supporter)
+        if not sim_obj or not sim_sup:
+            return {"error": f"cannot match {obj}/{supporter} to simulation objects"}
         try:
             r = self.rt.request(keys.ground_truth_eval(self.rt.robot),
-                                GroundTruthQuery(obj, supporter), GroundTruthReport, timeout_s=5.0)
+                                GroundTruthQuery(sim_obj, sim_sup), GroundTruthReport, timeout_s=5.0)
         except RequestError as exc:
             return {"error": str(exc)}
-        return {"known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
+        return {"sim_ids": [sim_obj, sim_sup], "known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
                 "touching": r.touching, "hooked": r.hooked, "reason": r.reason}
 
     def act(self, kind: str, **params: float) -> ActionResult:
@@ -126,12 +146,13 @@ class Scenario:
         i = 0
         while time.monotonic() - t0 < self.cfg.collect_timeout_s:
             p = self.obs.progress.get(task)
-            if p is not None and p.done >= self.cfg.min_exemplars:
+            # enough exemplars, and from several viewpoints (not one view of a swaying mug)
+            if p is not None and p.done >= self.cfg.min_exemplars and i >= self.cfg.min_views:
                 break
             if targets:  # look at each supporting hook in turn: new views of the same support
                 gid = self.goal("look", targets[i % len(targets)])
                 self.wait_goal(gid, 15.0)
-                i += 1
+            i += 1
             self.obs.wait(lambda: False, 3.0)
         self.snapshot("collect")
         self._phase("collect", t0)

@@ -206,7 +206,11 @@ class _Answer:
         return None
 
     def _show(self, obj: TrackedObject) -> None:
-        self.masks.setdefault(obj.object_id, ObjectMask(obj.object_id, obj.class_name, obj.mask))
+        if obj.object_id not in self.masks:
+            c = centroid(obj.mask, self.cur.view)  # where the agent can look or reach
+            pos = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
+            self.masks[obj.object_id] = ObjectMask(obj.object_id, obj.class_name, obj.mask,
+                                                   position=pos)
 
     def add(self, q: Query) -> None:
         if q.predicate == "objects":

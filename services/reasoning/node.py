@@ -33,6 +33,7 @@ class ReasoningNode:
         self.core = Reasoner(cfg)
         self.ontology = OntologyStore(cfg.grown_ontology_dir, cfg.ontology_path or None)
         self.last_batch_at = 0.0
+        self.positions: dict[str, tuple[float, float, float]] = {}  # where objects were seen
         self.last_belief = BeliefState(0, 0.0)
         self.last_goals: dict[str, GoalStatus] = {}
         self.stage_ms: list[float] = []
@@ -53,6 +54,23 @@ class ReasoningNode:
     # --- inputs ---------------------------------------------------------------------------
     def on_masks(self, masks: MaskSet, _env) -> None:
         self.core.register_objects({m.object_id: m.class_name for m in masks.objects})
+        for m in masks.objects:
+            if m.position is not None:
+                self.positions[m.object_id] = m.position
+
+    def grounded(self, action: Action) -> Action | str:
+        """The action as the robot can carry it out: object ids are the agent's own names,
+        so looking and grasping go to where the object was *seen*; carrying and releasing act
+        on whatever the gripper holds. Returns a reason string if it cannot be grounded."""
+        if action.kind in ("look_at", "pick") and action.object_id:
+            pos = self.positions.get(action.object_id)
+            if pos is None:
+                return f"{action.object_id} has not been seen with depth"
+            params = {**dict(action.params), "x": pos[0], "y": pos[1], "z": pos[2]}
+            return replace(action, object_id="", params=tuple(params.items()))
+        if action.kind in ("carry", "release", "place"):
+            return replace(action, object_id="") if action.kind != "place" else action
+        return action
 
     def on_goal(self, goal: Goal, _env) -> GoalStatus:
         self.core.add_goal(goal)  # a bad goal raises: the requester gets an error reply
@@ -100,11 +118,16 @@ class ReasoningNode:
             except queue.Empty:
                 continue
             if isinstance(decision, Action):
-                try:
-                    result = self.rt.request(keys.sim_action(self.rt.robot), decision,
-                                             ActionResult, timeout_s=30.0)
-                except RequestError as exc:
-                    result = ActionResult(decision.action_id, False, str(exc))
+                with self.rt.lock:
+                    action = self.grounded(decision)
+                if isinstance(action, str):
+                    result = ActionResult(decision.action_id, False, action)
+                else:
+                    try:
+                        result = self.rt.request(keys.sim_action(self.rt.robot), action,
+                                                 ActionResult, timeout_s=30.0)
+                    except RequestError as exc:
+                        result = ActionResult(decision.action_id, False, str(exc))
                 with self.rt.lock:
                     self.core.on_action_result(result)
             elif isinstance(decision, SolveRequest):

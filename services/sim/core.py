@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from dataclasses import replace
+
 import numpy as np
 import sapien
 from hanging.schema import Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose
@@ -566,7 +568,12 @@ class SimWorld:
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
 
     def _act_pick(self, action: Action, params: dict) -> None:
-        self._check_params(params, set())
+        """Grasp an object: by id, or (as an agent that only sees does) the movable object
+        nearest to the point ``x, y, z`` (within 8 cm)."""
+        self._check_params(params, {"x", "y", "z"})
+        if not action.object_id and {"x", "y", "z"} <= set(params):
+            action = replace(action, object_id=self._nearest_movable(
+                np.array([params["x"], params["y"], params["z"]], dtype=float)))
         obj = self._object(action.object_id, movable=True)
         if self._held is not None:
             raise _Refused(f"the gripper already holds {self._held}")
@@ -590,6 +597,18 @@ class SimWorld:
         obj.body.set_angular_velocity([0, 0, 0])
         obj.body.set_kinematic(True)
         obj.body.set_kinematic_target(obj.entity.get_pose())
+
+    def _nearest_movable(self, point: np.ndarray, reach_m: float = 0.08) -> str:
+        best, best_d = "", reach_m
+        for oid, o in self._objects.items():
+            if o.body is None or o.geometry is None or o.spec.body != "dynamic":
+                continue
+            d = float(np.min(np.linalg.norm(self._world_points(oid) - point, axis=1)))
+            if d < best_d:
+                best, best_d = oid, d
+        if not best:
+            raise _Refused(f"pick: nothing movable within {reach_m} m of {point.round(3).tolist()}")
+        return best
 
     def _act_carry(self, action: Action, params: dict) -> None:
         """Move the gripper (and what it holds) so that the held object - or, holding nothing,

@@ -117,6 +117,7 @@ class ObjectMask:
     class_name: str
     mask: np.ndarray  # (H, W) bool
     score: float = 1.0
+    position: Vec3 | None = None  # world point of the object seen (median of its pixels), m
 
 
 @dataclass(frozen=True, slots=True, eq=False)
