@@ -30,6 +30,7 @@ class ScenarioConfig:
     goal_timeout_s: float = 120.0
     min_exemplars: int = 12
     min_views: int = 4  # camera moves while collecting
+    close_m: float = 0.55  # how close the head goes to look at something
     trials: int = 3
     seed: int = 0
 
@@ -149,8 +150,9 @@ class Scenario:
             # enough exemplars, and from several viewpoints (not one view of a swaying mug)
             if p is not None and p.done >= self.cfg.min_exemplars and i >= self.cfg.min_views:
                 break
-            if targets:  # look at each supporting hook in turn: new views of the same support
-                gid = self.goal("look", targets[i % len(targets)])
+            if targets:  # go close to each supporting hook in turn, from a few angles
+                azimuth = (-30.0, 0.0, 30.0)[(i // len(targets)) % 3]
+                gid = self.goal("look", targets[i % len(targets)], str(self.cfg.close_m), str(azimuth))
                 self.wait_goal(gid, 15.0)
             i += 1
             self.obs.wait(lambda: False, 3.0)
@@ -178,7 +180,7 @@ class Scenario:
         hanging = {e for e, _ in self._believed("Hook")}
         standing = [o for o, c in self.obs.latest_objects().items() if c == "Mug" and o not in hanging]
         for mug in standing[:2]:
-            self.wait_goal(self.goal("look", mug), 15.0)
+            self.wait_goal(self.goal("look", mug, str(self.cfg.close_m)), 15.0)
             seen = self.obs.wait(lambda: self._parts_on({mug}), 10.0)
             self.say(f"  part on {mug} (not hanging): {'seen' if seen else 'not seen'}")
             if seen:

@@ -43,14 +43,20 @@ class PoseSolverNode:
             while len(self.views) > 60:
                 self.views.popitem(last=False)
 
-    def _views_with(self, *ids: str) -> tuple[list[Frame], list[MaskSet]]:
-        picked = []
+    def _views_with(self, object_id: str, supporter_id: str) -> tuple[list[Frame], list[MaskSet]]:
+        """Recent, distinct views that show the object or the supporter (at least one each
+        when available): the two need not be in the same picture."""
+        picked: list[tuple[Frame, MaskSet]] = []
+        have = {object_id: 0, supporter_id: 0}
         for frame, masks in reversed(self.views.values()):
-            present = {m.object_id for m in masks.objects}
-            if set(ids) <= present:
-                # prefer views from different camera poses: skip near-identical ones
-                if all(_apart(frame.camera_pose, f.camera_pose) for f, _ in picked):
-                    picked.append((frame, masks))
+            present = {m.object_id for m in masks.objects} & set(have)
+            if not present or not all(_apart(frame.camera_pose, f.camera_pose) for f, _ in picked):
+                continue
+            if len(picked) >= MAX_VIEWS - 1 and all(have[i] for i in present):
+                continue  # keep the last slot for whatever is still missing
+            picked.append((frame, masks))
+            for i in present:
+                have[i] += 1
             if len(picked) >= MAX_VIEWS:
                 break
         return [f for f, _ in picked], [m for _, m in picked]
@@ -60,7 +66,7 @@ class PoseSolverNode:
             self._views_with(req.object_id, req.supporter_id)
         if not frames:
             return error_reply(req.request_id, "not_in_view",
-                               f"no recent view shows both {req.object_id!r} and {req.supporter_id!r}")
+                               f"no recent view shows {req.object_id!r} or {req.supporter_id!r}")
         try:
             clouds = clouds_from_views(frames, masks, req.object_id, req.supporter_id,
                                        voxel_m=self.cfg.voxel_m, part_class=self.cfg.part_class,

@@ -21,7 +21,7 @@ from hanging.schema import Action, ActionResult, BeliefState, ConceptEvent, Goal
 from services.reasoning import vocab as V
 from services.reasoning.concepts import manchester_definition
 from services.reasoning.config import ReasoningConfig
-from services.reasoning.goals import BeliefView, GoalMachine
+from services.reasoning.goals import validate_goal, BeliefView, GoalMachine
 from services.reasoning.rules import RuleProgram
 
 
@@ -117,7 +117,9 @@ class Reasoner:
         self.objects.update(checked)
 
     def add_goal(self, goal: Goal) -> None:
-        for arg in goal.args:
+        validate_goal(goal)
+        objects = goal.args[:1] if goal.kind == "look" else goal.args  # look: then numbers
+        for arg in objects:
             self._ensure_object(arg)
         self.goals.add(goal, self.iteration)
 

@@ -77,6 +77,13 @@ def validate_goal(goal: Goal) -> None:
     need = 1 if goal.kind == "look" else 2
     if goal.kind == "learn_support" and not goal.args:
         return  # explore every movable object in view
+    if goal.kind == "look" and 1 <= len(goal.args) <= 3:
+        try:
+            [float(a) for a in goal.args[1:]]
+        except ValueError:
+            raise UnknownGoalError(f"look takes an object, then distance and azimuth numbers: "
+                                   f"{goal.args!r}") from None
+        return
     if len(goal.args) != need:
         raise UnknownGoalError(f"goal {goal.kind!r} takes {need} argument(s), got {goal.args!r}")
 
@@ -90,6 +97,7 @@ class GoalMachine:
         self.check_iterations = check_iterations
         self.max_attempts = max_attempts
         self.carry_s = carry_s
+        self.look_m = 0.7
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -136,8 +144,10 @@ class GoalMachine:
                 continue
             g = run.goal
             if g.kind == "look":
-                queries.append(Query("objects", g.args[0]))
-                decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0]))
+                # look [object] [distance m] [azimuth deg]: move the head for a closer/new view
+                params = tuple((k, float(v)) for k, v in zip(("distance", "azimuth"), g.args[1:]))
+                queries.append(Query("objects", ""))
+                decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0], params=params))
                 self._finish(run, SUCCEEDED, "looked")
                 continue
             if g.kind == "learn_support" and not g.args:
@@ -181,7 +191,8 @@ class GoalMachine:
         if run.phase in ("start", "look"):
             run.phase = "look"
             run.waiting_for = f"{g.goal_id}/look{run.attempt}"
-            return [Action(run.waiting_for, "look_at", r)]
+            # a close view of the supporter (and the object, if near) for the solver
+            return [Action(run.waiting_for, "look_at", r, params=(("distance", self.look_m),))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).

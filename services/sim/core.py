@@ -549,7 +549,10 @@ class SimWorld:
             self._camera_motions[name] = _Motion(start, target, self._steps, n_steps)
 
     def _act_look_at(self, action: Action, params: dict) -> None:
-        self._check_params(params, {"x", "y", "z"})
+        """Turn the head camera to a target; with ``distance`` (m) the robot also moves its
+        head to that distance from the target, and ``azimuth`` (degrees) swings the viewpoint
+        around the vertical through the target (new views of the same thing)."""
+        self._check_params(params, {"x", "y", "z", "distance", "azimuth"})
         if action.object_id:
             obj = self._object(action.object_id)
             target = (
@@ -561,9 +564,19 @@ class SimWorld:
             target = np.array([params["x"], params["y"], params["z"]], dtype=float)
         else:
             raise _Refused("look_at needs an object_id or params x, y, z")
-        eye = self.camera_pose("head_cam").position
-        if np.linalg.norm(target - np.asarray(eye)) < 1e-3:
+        eye = np.asarray(self.camera_pose("head_cam").position, dtype=float)
+        if np.linalg.norm(target - eye) < 1e-3:
             raise _Refused("look_at: target is at the camera position")
+        if "distance" in params or "azimuth" in params:
+            offset = eye - target
+            a = np.radians(float(params.get("azimuth", 0.0)))
+            c, s_ = np.cos(a), np.sin(a)
+            offset = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
+            dist = float(params.get("distance", np.linalg.norm(offset)))
+            if not 0.15 <= dist <= 5.0:
+                raise _Refused(f"look_at: distance must be in [0.15, 5] m, got {dist}")
+            eye = target + offset / np.linalg.norm(offset) * dist
+            self._check_reachable(Pose(tuple(eye)), "look_at (head)")
         self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
 
