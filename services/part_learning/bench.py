@@ -1,0 +1,135 @@
+"""`hang bench parts --out parts.json`: how well the learned part is seen, against the truth.
+
+On held-out frames of new random scenes (seeds never used for training), rendered in
+lock-step, the newest model that knows the concept runs through the perception core; its part
+regions are scored against the simulation's ground-truth handle pixels (evaluation only):
+
+* precision: share of predicted part pixels that lie on the true handle;
+* detection rate: frames with a visible handle (>= 10 px) where a part is predicted on it;
+* IoU with the handle; each for mugs hanging on hooks and mugs elsewhere;
+* old-class IoU (whole-object classes) of the parent model and of the new one, same frames;
+* exemplars stored, and seconds from concept to live model (from the model's manifest).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from hanging.files import write_json_atomic
+from hanging.schema import Action, QuerySet, Query
+
+
+def _score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
+    acc["pred"] += int(pred.sum())
+    acc["hit"] += int((pred & truth).sum())
+    acc["true"] += int(truth.sum())
+    if truth.sum() >= 10:
+        acc["frames"] += 1
+        acc["detected"] += int((pred & truth).any())
+
+
+def _summary(acc: dict) -> dict:
+    union = acc["pred"] + acc["true"] - acc["hit"]
+    return {"precision": acc["hit"] / acc["pred"] if acc["pred"] else None,
+            "detection_rate": acc["detected"] / acc["frames"] if acc["frames"] else None,
+            "iou": acc["hit"] / union if union else None,
+            "frames_with_visible_handle": acc["frames"]}
+
+
+def _class_iou(model, frames_gt, classes) -> dict:
+    from services.perception.dataset import class_labels
+    inter = {c: 0 for c in classes}
+    union = {c: 0 for c in classes}
+    for frame, gt in frames_gt:
+        pred = model.predict(frame.rgb, frame.depth)
+        # a learned part counts as its whole (a handle is part of the mug)
+        for part, whole in dict(getattr(model, "part_of", ())).items():
+            pred = np.where(pred == model.classes.index(part), model.classes.index(whole), pred)
+        truth = class_labels(gt, tuple(model.classes))
+        for c in classes:
+            i = model.classes.index(c)
+            p, t = pred == i, truth == i
+            inter[c] += int((p & t).sum())
+            union[c] += int((p | t).sum())
+    return {c: round(inter[c] / union[c], 4) for c in classes if union[c]}
+
+
+def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppByHook",
+        scenes: int = 4, views: int = 6, first_seed: int = 700_000, exemplar_dir: str = "") -> dict:
+    from services.perception.config import PerceptionConfig
+    from services.perception.core import Perception
+    from services.perception.model_store import load_model, version_dir, versions
+    from services.sim.core import SimWorld
+    from services.sim.scene import random_scene
+
+    root = Path(model_root)
+    found = None
+    for v in reversed(versions(root)):
+        model, manifest = load_model(version_dir(root, v))
+        if concept in model.classes:
+            found = (model, manifest)
+            break
+    if found is None:
+        raise SystemExit(f"no model under {root} knows {concept}; run the demo (or part learning) first")
+    model, manifest = found
+    parent = load_model(version_dir(root, manifest.parent_version))[0] if manifest.parent_version else None
+    rng = np.random.default_rng(first_seed)
+    acc = {k: {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0} for k in ("on_hook", "off_hook")}
+    frames_gt = []
+    for seed in range(first_seed, first_seed + scenes):
+        scene = random_scene(seed)
+        world = SimWorld(scene, render=True)
+        world.settle(0.5)
+        mugs = [i for i in world.object_ids if world.object_class(i) == "Mug"]
+        hooks = [i for i in world.object_ids if world.object_class(i) == "Hook"]
+        perception = Perception(model, PerceptionConfig())
+        perception.set_queries(QuerySet(1, (Query("objects", ""),)))
+        for k in range(views):
+            target = mugs[int(rng.integers(len(mugs)))]
+            world.apply(Action(f"v{k}", "look_at", target, params=(
+                ("distance", float(rng.uniform(0.45, 0.8))), ("azimuth", float(rng.uniform(-40, 40))))))
+            world.step(5)
+            frame, gt = world.render()
+            frames_gt.append((frame, gt))
+            _batch, masks = perception.process(frame)
+            parts = {m.object_id: m.mask for m in masks.objects if m.class_name == concept}
+            for idx, sim_id in enumerate(gt.object_ids, start=1):
+                if world.object_class(sim_id) != "Mug":
+                    continue
+                true_handle = (gt.instance == idx) & (gt.part > 0)
+                obj_px = gt.instance == idx
+                pred = np.zeros_like(true_handle)
+                for m in parts.values():  # parts whose pixels fall on this mug
+                    if (m & obj_px).sum() * 2 >= m.sum():
+                        pred |= m
+                hooked = any(world.is_hooked(sim_id, h) for h in hooks)
+                _score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
+    old = [c for c in model.classes[1:] if c != concept and "SuppBy" not in c]
+    store_count = None
+    if exemplar_dir:
+        from .store import ExemplarStore
+        store_count = ExemplarStore(exemplar_dir).count(concept)
+    result = {
+        "benchmark": "parts",
+        "concept": concept,
+        "model_version": manifest.version,
+        "parent_version": manifest.parent_version,
+        "held_out_frames": len(frames_gt),
+        "scene_seeds": [first_seed, first_seed + scenes - 1],
+        "on_hook": _summary(acc["on_hook"]),
+        "off_hook": _summary(acc["off_hook"]),
+        "old_class_iou_before": _class_iou(parent, frames_gt, old) if parent else None,
+        "old_class_iou_after": _class_iou(model, frames_gt, old),
+        "exemplars": store_count if store_count is not None else manifest.metrics.get("exemplars"),
+        "train_seconds": manifest.metrics.get("train_seconds"),
+        "seconds_from_trigger_to_saved": manifest.metrics.get("seconds_from_trigger"),
+        "validation_on_own_labels": manifest.metrics.get("val_part"),
+        "aims": {"precision_min": 0.85, "detection_rate_min": 0.9, "old_class_iou_drop_max": 0.02,
+                 "concept_to_live_s_max": 300},
+        "cpu_count": os.cpu_count(),
+    }
+    write_json_atomic(out_path, result)
+    return result
