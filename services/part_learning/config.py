@@ -11,7 +11,7 @@ class PartLearningConfig:
     min_exemplars: int = 12  # train when a concept has this many
     retrain_growth: float = 2.0  # retrain again when the count has grown by this factor
     max_exemplars_per_concept: int = 200
-    part_radius_m: float = 0.035  # geodesic growth of the contact mask (labels.py)
+    part_radius_m: float = 0.025  # geodesic growth of the contact mask (labels.py)
     part_max_step_m: float = 0.008
     min_part_px: int = 8  # smaller grown parts are not worth storing
     finetune_steps: int = 250
