@@ -30,7 +30,7 @@ class PerceptionConfig:
     # identity
     track_min_iou: float = 0.2
     track_max_centroid_m: float = 0.08
-    track_max_missed: int = 30
+    track_max_missed: int = 4500  # frames (5 min at 15 Hz): objects out of view keep their ids
 
     def __post_init__(self) -> None:
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):

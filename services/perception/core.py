@@ -284,11 +284,18 @@ class _Answer:
             self._motion_cache[object_id] = m
         return self._motion_cache[object_id]
 
+    def _why(self, object_id: str) -> str:
+        prev = self.p._prev
+        if prev is None:
+            return "no previous frame"
+        if object_id not in prev.objects:
+            return f"{object_id} not in the previous frame"
+        return f"too few tracked features for {object_id}"
+
     def _movement(self, s: TrackedObject, oid: str, q: Query) -> None:
         ms = self._motion(s.object_id)
         if ms is None:
-            why = "no previous frame" if self.p._prev is None else "too few tracked features"
-            self.notes.append(f"relative_movement {s.object_id} {oid}: {why} for {s.object_id}")
+            self.notes.append(f"relative_movement {s.object_id} {oid}: {self._why(s.object_id)}")
             return
         self._show(s)
         if oid == FLOOR:
@@ -297,7 +304,7 @@ class _Answer:
             return
         mo = self._motion(oid)
         if mo is None:
-            self.notes.append(f"relative_movement {s.object_id} {oid}: too few tracked features for {oid}")
+            self.notes.append(f"relative_movement {s.object_id} {oid}: {self._why(oid)}")
             return
         label, _ = classify_relative(ms, mo, self.p._flow_params)
         self.triples.append(Triple(label, s.object_id, oid))

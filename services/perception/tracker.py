@@ -69,13 +69,17 @@ class Tracker:
         return f"{base}_{n}"
 
     def _cost(self, t: Track, s: Segment, c: np.ndarray | None) -> float:
+        """Identity is where a thing is in the world, not where it is in the picture: the
+        camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
+        the whole criterion only when depth gives no position."""
         iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
-        if iou >= self.params.min_iou:
-            return 1.0 - iou
         if t.centroid is not None and c is not None:
             d = float(np.linalg.norm(t.centroid - c))
             if d <= self.params.max_centroid_m:
-                return 1.0 + d / self.params.max_centroid_m
+                return d / self.params.max_centroid_m - 0.5 * iou
+            return _INFEASIBLE
+        if iou >= self.params.min_iou:
+            return 1.0 - iou
         return _INFEASIBLE
 
     def update(
