@@ -127,7 +127,7 @@ class GoalMachine:
             return
         run.waiting_for = ""
         if not reply.ok or not reply.candidates:
-            why = reply.failing_constraint or reply.reason or "no candidates"
+            why = ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
             self._finish(run, FAILED, f"pose solver found no pose: {why}")
             return
         run.candidates = list(reply.candidates)
