@@ -43,6 +43,7 @@ class Observer:
     triples: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> TripleBatch
     gt: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> GroundTruthFrame
     statuses: dict[str, ServiceStatus] = field(default_factory=dict)
+    classes: dict[str, str] = field(default_factory=dict)  # every perceived object -> class
     on_change: object = None  # callable(BeliefChange) for live display
     cond: threading.Condition = field(default_factory=threading.Condition)
 
@@ -56,7 +57,7 @@ class Observer:
                     self._on(lambda m: self.progress.__setitem__(m.task, m)))
         r.subscribe(keys.frames(rob), Frame, self._on(lambda m: self._keep(self.frames, m.frame_id, m)),
                     max_queue=8)
-        r.subscribe(keys.masks(rob), MaskSet, self._on(lambda m: self._keep(self.masks, m.frame_id, m)))
+        r.subscribe(keys.masks(rob), MaskSet, self._on(self._on_masks))
         r.subscribe(keys.triples(rob), TripleBatch, self._on(self._on_triples))
         r.subscribe(keys.ground_truth(rob), GroundTruthFrame,
                     self._on(lambda m: self._keep(self.gt, m.frame_id, m)), max_queue=8)
@@ -74,6 +75,11 @@ class Observer:
         store[key] = value
         while len(store) > self.keep_frames:
             store.popitem(last=False)
+
+    def _on_masks(self, ms: MaskSet) -> None:
+        self._keep(self.masks, ms.frame_id, ms)
+        for m in ms.objects:
+            self.classes[m.object_id] = m.class_name
 
     def _on_triples(self, batch: TripleBatch) -> None:
         self.batches += 1
@@ -128,11 +134,8 @@ class Observer:
         return sorted(out)
 
     def latest_objects(self) -> dict[str, str]:
-        """Object id -> class, from the newest MaskSet perception published."""
-        for ms in reversed(self.masks.values()):
-            if ms.objects:
-                return {m.object_id: m.class_name for m in ms.objects}
-        return {}
+        """Object id -> class, of every object perception has reported so far."""
+        return dict(self.classes)
 
     def loop_hz(self, window_s: float = 10.0) -> float:
         now = time.monotonic()

@@ -142,9 +142,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
     if grown and Path(grown[-1]).is_file():
         shutil.copy(grown[-1], out / Path(grown[-1]).name)
     pictures = {}
-    for name, fid in sc.snapshots.items():
-        if fid in obs.frames and fid in obs.masks:
-            pictures[name] = png_b64(figure(obs.frames[fid], obs.masks[fid], concept))
+    for name, (frame, masks) in sc.snapshots.items():
+        pictures[name] = png_b64(figure(frame, masks, concept))
     write_atomic(out / "report.html", render_html(report, pictures).encode())
     record_rerun(out / "recording.rrd", obs, concept)
     summary_table(report, console)

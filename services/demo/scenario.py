@@ -59,7 +59,7 @@ class Scenario:
         self.rt, self.obs, self.cfg, self.say = rt, observer, cfg, say
         self.timings: dict[str, float] = {}
         self.trials: list[TrialResult] = []
-        self.snapshots: dict[str, int] = {}  # picture name -> frame id
+        self.snapshots: dict[str, tuple] = {}  # picture name -> (Frame, MaskSet)
         self.notes: list[str] = []
         self._goal_n = 0
 
@@ -115,8 +115,12 @@ class Scenario:
         self.timings[name] = round(time.monotonic() - t0, 2)
 
     def snapshot(self, name: str) -> None:
-        if self.obs.masks:
-            self.snapshots[name] = next(reversed(self.obs.masks))
+        """Keep the newest frame that perception answered, with its masks, for the report."""
+        with self.obs.cond:
+            for fid in reversed(list(self.obs.masks)):
+                if fid in self.obs.frames:
+                    self.snapshots[name] = (self.obs.frames[fid], self.obs.masks[fid])
+                    return
 
     # --- phases ---------------------------------------------------------------------------
     def observe(self) -> bool:

@@ -27,6 +27,8 @@ class PerceptionConfig:
     flow_win_size: int = 15
     flow_max_level: int = 2
     max_frame_gap_s: float = 1.0  # older previous frame -> no movement answer this frame
+    max_camera_jump_m: float = 0.05  # camera moved more between frames -> no flow this frame
+    max_camera_turn_deg: float = 8.0
     # identity
     track_min_iou: float = 0.2
     track_max_centroid_m: float = 0.08

@@ -154,7 +154,15 @@ class Perception:
         return answer.result(self.queries.iteration)
 
     def _recent(self, a: Frame, b: Frame) -> bool:
-        return 0 < b.stamp - a.stamp <= self.config.max_frame_gap_s
+        """Whether ``a`` can serve as the previous frame for optical flow into ``b``: close in
+        time, and the camera did not jump (features cannot be tracked across a jump, and a
+        guess would read as everything moving)."""
+        if not 0 < b.stamp - a.stamp <= self.config.max_frame_gap_s:
+            return False
+        moved = np.linalg.norm(np.subtract(a.camera_pose.position, b.camera_pose.position))
+        turned = 2 * np.degrees(np.arccos(min(1.0, abs(float(np.dot(a.camera_pose.orientation,
+                                                                       b.camera_pose.orientation))))))
+        return moved <= self.config.max_camera_jump_m and turned <= self.config.max_camera_turn_deg
 
     def _see(self, frame: Frame) -> _Seen:
         t0 = time.perf_counter()

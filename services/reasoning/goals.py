@@ -18,8 +18,8 @@ object's true pose), so carry actions say ``relative=1``: the simulation applies
 object's pose at the moment it was picked.
 
 "learn_support" with no arguments explores: every movable object in view is asked about
-(contact with anything, movement relative to the floor) until a functional-part concept is
-created.
+(contact with anything, movement relative to the floor) for as long as the goal stands; its
+status says which functional-part concepts have been learned.
 """
 
 from __future__ import annotations
@@ -153,8 +153,9 @@ class GoalMachine:
             if g.kind == "learn_support" and not g.args:
                 for o in sorted(view.movable):
                     queries += [Query("contact", o, ""), Query("relative_movement", o, "floor")]
+                # Curiosity does not end: keep looking; say what has been learned so far.
                 if view.concepts:
-                    self._finish(run, SUCCEEDED, "learned " + ", ".join(sorted(set(view.concepts.values()))))
+                    run.detail = "learned " + ", ".join(sorted(set(view.concepts.values())))
                 continue
             e, r = g.args
             queries += [Query("contact", e, r), Query("relative_movement", e, "floor")]

@@ -269,7 +269,7 @@ def test_learn_support_without_arguments_explores_movable_objects(reasoner):
     assert ("contact", "mug_1", "") in qs and ("relative_movement", "mug_1", "floor") in qs
     assert not any(q[1] in ("hook_1", "table_1") for q in qs if q[0] == "contact")
     out = reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.1)
-    assert out.goals[0].state == "succeeded" and "MugSuppByHook" in out.goals[0].detail
+    assert out.goals[0].state == "active" and "MugSuppByHook" in out.goals[0].detail
 
 
 def test_hang_uses_the_functional_part_once_learned(reasoner):
