@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     models.mkdir(parents=True, exist_ok=True)
     if not (models / base.name).exists():
         shutil.copytree(base, models / base.name)
-    min_ex = 8 if args.quick else 16
+    min_ex = 10 if args.quick else 24
     env = {
         "HANGING_SIM_SCENE": str(Path(args.scene).resolve()),
         "HANGING_PERCEPTION_MODEL_ROOT": str(models),
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(min_ex),
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
-        "HANGING_PART_LEARNING_FINETUNE_STEPS": "120" if args.quick else "250",
+        "HANGING_PART_LEARNING_FINETUNE_STEPS": "200" if args.quick else "400",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
     }
     port = args.port or free_port()

@@ -97,7 +97,7 @@ class GoalMachine:
         self.check_iterations = check_iterations
         self.max_attempts = max_attempts
         self.carry_s = carry_s
-        self.look_m = 0.7
+        self.look_m = 0.6
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -118,7 +118,8 @@ class GoalMachine:
         if run.phase == "carry":
             run.phase = "carrying"  # the motion runs on; step() waits until ``until``
             return
-        run.phase = {"look": "solve", "pick": "carry", "release": "verify"}.get(run.phase, run.phase)
+        run.phase = {"look": "look2", "look2": "solve", "pick": "carry",
+                     "release": "verify"}.get(run.phase, run.phase)
         run.detail = f"{run.phase}"
 
     def on_solve_reply(self, reply: SolveReply) -> None:
@@ -190,9 +191,13 @@ class GoalMachine:
         if run.waiting_for:
             return []
         if run.phase in ("start", "look"):
+            # close views, first of the object (its functional part), then of the supporter:
+            # the solver merges what both views saw
             run.phase = "look"
             run.waiting_for = f"{g.goal_id}/look{run.attempt}"
-            # a close view of the supporter (and the object, if near) for the solver
+            return [Action(run.waiting_for, "look_at", e, params=(("distance", self.look_m),))]
+        if run.phase == "look2":
+            run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             return [Action(run.waiting_for, "look_at", r, params=(("distance", self.look_m),))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"

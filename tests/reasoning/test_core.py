@@ -231,9 +231,12 @@ def test_hang_goal_state_machine(reasoner):
     r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
     out = r.step(batch("contacts mug_1 gripper_1", "-moves_down mug_1"), 0.0)
     (look,) = out.decisions
-    assert (look.kind, look.object_id) == ("look_at", "hook_1")
+    assert (look.kind, look.object_id) == ("look_at", "mug_1")  # the object first
     assert r.step(batch(), 0.1).decisions == ()  # waits for the action result
     r.on_action_result(ActionResult(look.action_id, True))
+    (look2,) = r.step(batch(), 0.15).decisions
+    assert (look2.kind, look2.object_id) == ("look_at", "hook_1")  # then the supporter
+    r.on_action_result(ActionResult(look2.action_id, True))
     (solve,) = r.step(batch(), 0.2).decisions
     assert isinstance(solve, SolveRequest)
     assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \
@@ -247,9 +250,10 @@ def test_hang_goal_state_machine(reasoner):
     # the mug falls: the expectation fails, the agent looks again and re-solves
     out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), t + 0.1)
     assert out.goals[0].state == "active" and "looking again" in out.goals[0].detail
-    (look2,) = r.step(batch(), t + 0.2).decisions
-    assert look2.kind == "look_at"
-    r.on_action_result(ActionResult(look2.action_id, True))
+    for k in range(2):  # object, then supporter
+        (again,) = r.step(batch(), t + 0.2 + k / 100).decisions
+        assert again.kind == "look_at"
+        r.on_action_result(ActionResult(again.action_id, True))
     (solve2,) = r.step(batch(), t + 0.3).decisions
     assert isinstance(solve2, SolveRequest) and solve2.request_id != solve.request_id
     r.on_solve_reply(SolveReply(solve2.request_id, True, (PoseCandidate(target, 0.9),)))
@@ -275,8 +279,9 @@ def test_learn_support_without_arguments_explores_movable_objects(reasoner):
 def test_hang_uses_the_functional_part_once_learned(reasoner):
     reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
     reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
-    (look,) = reasoner.step(batch(), 0.1).decisions
-    reasoner.on_action_result(ActionResult(look.action_id, True))
+    for k in range(2):
+        (look,) = reasoner.step(batch(), 0.1 + k / 100).decisions
+        reasoner.on_action_result(ActionResult(look.action_id, True))
     (solve,) = reasoner.step(batch(), 0.2).decisions
     assert solve.mode == "part"
     reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="overlap"))
@@ -287,8 +292,9 @@ def test_hang_uses_the_functional_part_once_learned(reasoner):
 def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     reasoner.register_objects({"table_1": "table"})
     reasoner.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
-    (look,) = reasoner.step(batch(), 0.0).decisions
-    reasoner.on_action_result(ActionResult(look.action_id, True))
+    for k in range(2):
+        (look,) = reasoner.step(batch(), k / 100).decisions
+        reasoner.on_action_result(ActionResult(look.action_id, True))
     (solve,) = reasoner.step(batch(), 0.1).decisions
     assert (solve.goal, solve.supporter_id) == ("set_down", "table_1")
     reasoner.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
