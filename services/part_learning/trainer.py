@@ -78,22 +78,6 @@ def split_situations(store: ExemplarStore, concept: str, val_share: float,
     return set(sits[n_val:]), set(sits[:n_val])
 
 
-def start_from_whole(model: SegModel, concept: str, whole_class: str, margin: float = 1.0) -> None:
-    """Start the new part's output as a copy of its whole's, ``margin`` logits below it.
-
-    ``extend_classes`` leaves the new output silent (bias far below the others), which keeps
-    the old predictions exactly but takes hundreds of steps just to climb out of. A part is a
-    region of its whole, so the whole's features are the right starting point; the margin
-    keeps every pixel labelled as before until fine-tuning separates part from whole.
-    """
-    import torch
-    head = model.net.head
-    p, w = model.classes.index(concept), model.classes.index(whole_class)
-    with torch.no_grad():
-        head.weight[p] = head.weight[w]
-        head.bias[p] = head.bias[w] - margin
-
-
 def part_scores(model: SegModel, ds: Dataset, part_idx: int) -> dict[str, float]:
     """Part IoU / precision / recall against the exemplar labels of ``ds``."""
     inter = pred_n = true_n = 0
@@ -122,11 +106,10 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     train_sits, val_sits = split_situations(store, concept, cfg.val_share, cfg.seed)
     train = build_dataset(store, concept, whole_class, base, train_sits)
     val = build_dataset(store, concept, whole_class, base, val_sits) if val_sits else train
-    if concept in base.classes:
-        model = base
-    else:
-        model = extend_classes(base, (concept,))
-        start_from_whole(model, concept, whole_class)
+    # The new output starts silent (extend_classes): measured here, a copy of the whole's
+    # output as the start separated part from whole far worse in a few hundred steps
+    # (validation part IoU 0.006 vs 0.41).
+    model = base if concept in base.classes else extend_classes(base, (concept,))
     tc = TrainConfig(steps=cfg.steps, batch=cfg.batch, crop=min(cfg.crop, train.rgb.shape[1]),
                      lr=cfg.lr, seed=cfg.seed, threads=cfg.threads)
     losses = fit(model, train, tc, on_step)

@@ -121,18 +121,3 @@ def test_writer_killed_mid_write_leaves_no_visible_half_exemplar(tmp_path):
         assert store.load(item)["rgb"].shape == (240, 320, 3)
     leftovers = [p for p in (tmp_path / "store" / "exemplars").rglob("*") if p.name.endswith(".tmp")]
     assert not leftovers
-
-
-def test_new_part_output_starts_from_its_whole():
-    import torch
-    from services.part_learning.trainer import start_from_whole
-    from services.perception.segmentation import SegModel, UNet, extend_classes
-    base = SegModel(UNet(3, 8), ("background", "Mug", "Hook"), (32, 24))
-    model = extend_classes(base, ("MugSuppByHook",))
-    start_from_whole(model, "MugSuppByHook", "Mug", margin=1.0)
-    head = model.net.head
-    assert torch.equal(head.weight[3], head.weight[1])
-    assert abs(float(head.bias[3]) - (float(head.bias[1]) - 1.0)) < 1e-6
-    rgb = np.random.default_rng(0).integers(0, 255, (24, 32, 3), dtype=np.uint8)
-    depth = np.ones((24, 32), np.float32)
-    assert (model.predict(rgb, depth) == base.predict(rgb, depth)).all()  # nothing changes yet
