@@ -102,6 +102,7 @@ class Reasoner:
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
         self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations)
         self.iteration = 0
+        self.rejected: list[str] = []  # triples of the last batch refused (unknown things)
         self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration
         self.last_facts = ""  # the facts of the last step, for explanations
         self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
@@ -115,6 +116,12 @@ class Reasoner:
             self._check_id(object_id)
             checked[object_id] = self._ontology_class(class_name)
         self.objects.update(checked)
+
+    def restore_concepts(self, concepts: Mapping[tuple[str, str], str]) -> None:
+        """Concepts learned before a restart (read back from the grown ontology)."""
+        for pair, name in concepts.items():
+            self.concepts[pair] = name
+            self.class_parent[name] = V.OBJECT
 
     def add_goal(self, goal: Goal) -> None:
         validate_goal(goal)
@@ -150,15 +157,21 @@ class Reasoner:
         # Perception's object reports (is_a, has_part) are class knowledge, not observations
         # for the rules: they register objects and their perceived parts.
         obs = []
+        self.rejected = []
         for t in batch.triples:
-            if t.predicate == "is_a" and not t.negated:
-                self.register_objects({t.subject: t.object})
-            elif t.predicate == "has_part" and not t.negated:
-                self._ensure_object(t.subject)
-                self._ensure_object(t.object)
-                obs.append(f"has_part({t.subject},{t.object}).")
-            else:
-                obs.append(self._obs_fact(t))  # registers objects it meets
+            try:
+                if t.predicate == "is_a" and not t.negated:
+                    self.register_objects({t.subject: t.object})
+                elif t.predicate == "has_part" and not t.negated:
+                    self._ensure_object(t.subject)
+                    self._ensure_object(t.object)
+                    obs.append(f"has_part({t.subject},{t.object}).")
+                else:
+                    obs.append(self._obs_fact(t))  # registers objects it meets
+            except (UnknownObjectError, UnknownClassError) as exc:
+                # One triple about something unknown is refused (and reported); the rest of
+                # the frame is still evidence.
+                self.rejected.append(f"{t.text()}: {exc}")
         self._apart = {pair for t in batch.triples if t.predicate == "contacts" and t.negated
                        for pair in ((t.subject, t.object), (t.object, t.subject))}
         lines = [f'entity({o}).cls({o},"{c}").' for o, c in self.objects.items()]

@@ -10,6 +10,7 @@ back into the core between iterations.
 from __future__ import annotations
 
 import queue
+import re
 import threading
 import time
 from dataclasses import replace
@@ -24,6 +25,7 @@ from .core import Reasoner
 from .ontology_store import OntologyStore
 
 IDLE_TICK_S = 0.2
+_CONCEPT = re.compile(r"^([A-Z][a-z0-9]*)SuppBy([A-Z][A-Za-z0-9]*)$")
 IDLE_AFTER_S = 0.5
 
 
@@ -32,6 +34,11 @@ class ReasoningNode:
         self.rt, self.cfg = rt, cfg
         self.core = Reasoner(cfg)
         self.ontology = OntologyStore(cfg.grown_ontology_dir, cfg.ontology_path or None)
+        learned = learned_concepts(self.ontology)
+        if learned:  # a restart keeps what was learned: it is in the grown ontology
+            self.core.restore_concepts(learned)
+            rt.log.info("restored concepts %s from %s", ", ".join(learned.values()),
+                        self.ontology.latest())
         self.last_batch_at = 0.0
         self.positions: dict[str, tuple[float, float, float]] = {}  # where objects were seen
         self.last_belief = BeliefState(0, 0.0)
@@ -53,7 +60,12 @@ class ReasoningNode:
 
     # --- inputs ---------------------------------------------------------------------------
     def on_masks(self, masks: MaskSet, _env) -> None:
-        self.core.register_objects({m.object_id: m.class_name for m in masks.objects})
+        for m in masks.objects:
+            try:
+                self.core.register_objects({m.object_id: m.class_name})
+            except ValueError as exc:  # an unknown class: counted, the others still register
+                self.rt.counters.extra["rejected"] = self.rt.counters.extra.get("rejected", 0) + 1
+                self.rt.counters.last_error = str(exc)[:300]
         for m in masks.objects:
             if m.position is not None:
                 self.positions[m.object_id] = m.position
@@ -89,6 +101,10 @@ class ReasoningNode:
     def iterate(self, batch: TripleBatch) -> None:
         t0 = time.perf_counter()
         out = self.core.step(batch, time.time())
+        if self.core.rejected:
+            self.rt.counters.extra["rejected"] = (self.rt.counters.extra.get("rejected", 0)
+                                                  + len(self.core.rejected))
+            self.rt.counters.last_error = self.core.rejected[-1][:300]
         self.rt.counters.extra["iteration"] = out.belief.iteration
         self.queries.put(out.queries)
         self.last_belief = out.belief
@@ -138,3 +154,16 @@ class ReasoningNode:
                     reply = SolveReply(decision.request_id, False, reason=str(exc))
                 with self.rt.lock:
                     self.core.on_solve_reply(reply)
+
+
+def learned_concepts(ontology: OntologyStore) -> dict[tuple[str, str], str]:
+    """(supportee class, supporter class) -> concept, for every <C>SuppBy<H> class grown."""
+    if ontology.latest() == ontology.shipped:
+        return {}
+    _world, onto = ontology.load()
+    out = {}
+    for cls in onto.classes():
+        m = _CONCEPT.match(cls.name)
+        if m:
+            out[(m.group(1), m.group(2))] = cls.name
+    return out

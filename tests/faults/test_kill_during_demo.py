@@ -10,6 +10,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -54,25 +55,26 @@ def test_services_killed_during_the_quick_demo(tmp_path):
                             stderr=subprocess.STDOUT, text=True)
     rng = random.Random(int(os.environ.get("HANGING_FAULT_SEED", "1")))
     killed, seen_rows = [], {}
-    output = []
+    output: list[str] = []
+    reader = threading.Thread(target=lambda: output.extend(demo.stdout), daemon=True)
+    reader.start()
     try:
         start = time.monotonic()
         victims = list(VICTIMS)
-        next_kill = start + 60 + rng.uniform(0, 15)  # after the services are up
+        next_kill = start + 25 + rng.uniform(0, 10)  # once the services are up
         while demo.poll() is None:
-            line = demo.stdout.readline()
-            if line:
-                output.append(line)
+            time.sleep(0.5)
             if victims and time.monotonic() >= next_kill:
-                target = victims.pop(0)
+                target = victims[0]
                 for pid in _children(demo.pid):
                     if target in _cmdline(pid):
                         seen_rows.update(_store_rows(run_dir))
                         os.kill(pid, signal.SIGKILL)
-                        killed.append((target, time.monotonic() - start))
+                        killed.append((target, round(time.monotonic() - start, 1)))
+                        victims.pop(0)
                         break
-                next_kill = time.monotonic() + rng.uniform(15, 30)
-        output.append(demo.stdout.read())
+                next_kill = time.monotonic() + rng.uniform(8, 20)
+        reader.join(timeout=10)
     finally:
         if demo.poll() is None:
             demo.kill()

@@ -177,8 +177,8 @@ def test_unknown_class_and_ids_are_named(reasoner):
         reasoner.register_objects({"teapot_1": "teapot"})
     with pytest.raises(UnknownObjectError, match="'Mug-1'"):
         reasoner.register_objects({"Mug-1": "mug"})
-    with pytest.raises(UnknownObjectError, match="'kettle'"):
-        reasoner.step(batch("contacts kettle_2 hook_1"), 0.0)
+    reasoner.step(batch("contacts kettle_2 hook_1"), 0.0)  # refused, named, not fatal
+    assert len(reasoner.rejected) == 1 and "'kettle'" in reasoner.rejected[0]
     assert issubclass(UnknownPredicateError, ValueError)
 
 
@@ -351,3 +351,18 @@ def test_object_reports_register_classes_and_parts(reasoner):
                                  Triple("moves_down", "mug_7", "floor", negated=True)))
     reasoner.step(tb, 0.0)
     assert reasoner.objects["mug_7"] == "Mug" and reasoner.objects["hook_3"] == "Hook"
+
+
+def test_unknown_things_in_a_batch_are_refused_one_by_one(reasoner):
+    from hanging.schema import Triple, TripleBatch
+    tb = TripleBatch(1, 0.1, 1, (Triple("is_a", "blob_1", "Blob"),
+                                 Triple("contacts", "mug_1", "hook_1")))
+    out = reasoner.step(tb, 0.0)
+    assert len(reasoner.rejected) == 1 and "Blob" in reasoner.rejected[0]
+    assert any(s.schema == "Contact" for s in out.belief.situations)
+
+
+def test_restored_concepts_make_part_classes_known(reasoner):
+    reasoner.restore_concepts({("Mug", "Hook"): "MugSuppByHook"})
+    reasoner.register_objects({"mug_1_mugsuppbyhook": "MugSuppByHook"})
+    assert reasoner.objects["mug_1_mugsuppbyhook"] == "MugSuppByHook"
