@@ -10,9 +10,7 @@ need variables shared across branches (e.g. axiom 16) live in ontology/rules/*.l
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import owlready2 as owl
@@ -21,6 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from services.reasoning import vocab as V  # noqa: E402
+from services.reasoning.ontology_store import save_atomic  # noqa: E402
 
 
 def build(world: owl.World) -> owl.Ontology:
@@ -136,18 +135,6 @@ def build(world: owl.World) -> owl.Ontology:
         "Hanging around: image schemas (Description & Situation, aligned by name to DOLCE+DnS "
         "Ultralite) and a naive theory of support. Built by tools/build_ontology.py.", "en")]
     return onto
-
-
-def save_atomic(onto: owl.Ontology, out: Path) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".owl.tmp")
-    os.close(fd)
-    try:
-        onto.save(file=tmp, format="rdfxml")
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -71,13 +71,14 @@ class OntologyStore:
             number = (self.versions()[-1][0] + 1) if self.versions() else 1
             onto.metadata.versionInfo = [f"{V.ONTOLOGY_VERSION}+grown.{number}"]
             out = self.grown_dir / f"hanging-grown-v{number:04d}.owl"
-            _save_atomic(onto, out)
+            save_atomic(onto, out)
             return out
         finally:
             world.close()
 
 
-def _save_atomic(onto: owl.Ontology, out: Path) -> None:
+def save_atomic(onto: owl.Ontology, out: Path) -> None:
+    """Save as RDF/XML so that ``out`` is either absent, the old file, or complete."""
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".tmp-", suffix=".owl")
     os.close(fd)
