@@ -7,7 +7,9 @@ Labels come from the agent's own observations, never from simulation ground trut
 * every other pixel -> what the current model already predicts there (self-distillation, so
   old classes are not forgotten);
 * pixels the current model calls the whole-object class *outside* the exemplar's object are
-  ignored: other mugs in the frame have handles too, but nobody has shown us where.
+  ignored: other mugs in the frame have handles too, but nobody has shown us where;
+* frames the whole-object network was trained on are replayed (their whole-class pixels
+  ignored), so fine-tuning on a few exemplars does not wash out the old classes.
 
 The network is extended by one output (``extend_classes``: old weights kept, the new output
 starts silent) and fine-tuned. Exemplars are split by situation into train and validation, so
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -38,8 +41,10 @@ class FinetuneConfig:
     steps: int = 250
     batch: int = 8
     crop: int = 128
-    lr: float = 2e-3
+    lr: float = 1e-3
     val_share: float = 0.2
+    replay_dir: str = "var/datasets"  # the whole-object training frames, replayed to keep old classes
+    replay_frames: int = 48
     threads: int = 2
     seed: int = 0
 
@@ -67,6 +72,34 @@ def build_dataset(store: ExemplarStore, concept: str, whole_class: str, base: Se
                        np.zeros((0, 1, 1), np.uint8), classes, ())
     return Dataset(np.stack(rgbs), np.stack(depths), np.stack(labels), classes,
                    tuple(i.id for i in items))
+
+
+def replay_frames(replay_dir: str, classes: tuple[str, ...], whole_class: str, n: int,
+                  seed: int) -> Dataset | None:
+    """Frames the whole-object network was trained on, replayed so old classes are kept.
+
+    Their labels know nothing of the new part, so the whole class (whose pixels include the
+    part there) is ignored in them; exemplars teach it.
+    """
+    from services.perception.dataset import load_dataset
+
+    files = sorted(Path(replay_dir).glob("train-*.npz"), key=lambda p: p.stat().st_mtime)
+    if not files or n <= 0:
+        return None
+    ds = load_dataset(files[-1])
+    if tuple(ds.classes) != tuple(classes[: len(ds.classes)]):
+        return None  # another class list: not comparable
+    pick = np.random.default_rng(seed).permutation(len(ds))[:n]
+    labels = ds.labels[pick].copy()
+    labels[labels == classes.index(whole_class)] = IGNORE
+    return Dataset(ds.rgb[pick], ds.depth[pick], labels, classes, tuple(int(i) for i in pick))
+
+
+def _concat(a: Dataset, b: Dataset | None) -> Dataset:
+    if b is None or len(b) == 0 or b.rgb.shape[1:] != a.rgb.shape[1:]:
+        return a
+    return Dataset(np.concatenate([a.rgb, b.rgb]), np.concatenate([a.depth, b.depth]),
+                   np.concatenate([a.labels, b.labels]), a.classes, a.scene_seeds + b.scene_seeds)
 
 
 def split_situations(store: ExemplarStore, concept: str, val_share: float,
@@ -110,15 +143,18 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     # output as the start separated part from whole far worse in a few hundred steps
     # (validation part IoU 0.006 vs 0.41).
     model = base if concept in base.classes else extend_classes(base, (concept,))
+    replay = replay_frames(cfg.replay_dir, model.classes, whole_class, cfg.replay_frames, cfg.seed)
+    mixed = _concat(train, replay)
     tc = TrainConfig(steps=cfg.steps, batch=cfg.batch, crop=min(cfg.crop, train.rgb.shape[1]),
                      lr=cfg.lr, seed=cfg.seed, threads=cfg.threads)
-    losses = fit(model, train, tc, on_step)
+    losses = fit(model, mixed, tc, on_step)
     part_idx = model.classes.index(concept)
     metrics = {
         "concept": concept,
         "part_of": {concept: whole_class},
         "exemplars": n,
         "train_frames": len(train),
+        "replay_frames": len(mixed) - len(train),
         "val_frames": len(val),
         "val_on": "held-out situations" if val_sits else "training frames (too few situations)",
         "val_part": {k: round(v, 4) for k, v in part_scores(model, val, part_idx).items()},

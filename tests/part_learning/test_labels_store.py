@@ -121,3 +121,21 @@ def test_writer_killed_mid_write_leaves_no_visible_half_exemplar(tmp_path):
         assert store.load(item)["rgb"].shape == (240, 320, 3)
     leftovers = [p for p in (tmp_path / "store" / "exemplars").rglob("*") if p.name.endswith(".tmp")]
     assert not leftovers
+
+
+def test_replay_frames_keep_old_classes_and_ignore_the_whole(tmp_path):
+    from services.perception.dataset import Dataset, save_dataset
+    from services.perception.train import IGNORE
+    from services.part_learning.trainer import replay_frames
+    classes = ("background", "Floor", "Mug")
+    labels = np.zeros((4, 6, 8), np.uint8)
+    labels[:, :3] = 1
+    labels[:, 4:, 4:] = 2
+    ds = Dataset(np.zeros((4, 6, 8, 3), np.uint8), np.ones((4, 6, 8), np.float32), labels,
+                 classes, (1, 2, 3, 4))
+    save_dataset(tmp_path / "train-x.npz", ds)
+    replay = replay_frames(str(tmp_path), classes + ("MugSuppByHook",), "Mug", 3, seed=0)
+    assert len(replay) == 3 and replay.classes[-1] == "MugSuppByHook"
+    assert (replay.labels[:, :3] == 1).all()  # old classes kept
+    assert (replay.labels[:, 4:, 4:] == IGNORE).all()  # the whole is taught by exemplars only
+    assert replay_frames(str(tmp_path / "none"), classes, "Mug", 3, 0) is None
