@@ -41,10 +41,10 @@ class FinetuneConfig:
     steps: int = 250
     batch: int = 8
     crop: int = 128
-    lr: float = 1e-3
+    lr: float = 2e-3
     val_share: float = 0.2
     replay_dir: str = "var/datasets"  # the whole-object training frames, replayed to keep old classes
-    replay_frames: int = 48
+    replay_frames: int = 12
     threads: int = 2
     seed: int = 0
 
