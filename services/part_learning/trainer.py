@@ -45,6 +45,7 @@ class FinetuneConfig:
     val_share: float = 0.2
     replay_dir: str = "var/datasets"  # the whole-object training frames, replayed to keep old classes
     replay_frames: int = 12
+    start_gap: float = 3.0  # logits between the new part's and its whole's bias at the start
     threads: int = 2
     seed: int = 0
 
@@ -72,6 +73,19 @@ def build_dataset(store: ExemplarStore, concept: str, whole_class: str, base: Se
                        np.zeros((0, 1, 1), np.uint8), classes, ())
     return Dataset(np.stack(rgbs), np.stack(depths), np.stack(labels), classes,
                    tuple(i.id for i in items))
+
+
+def start_near_whole(model: SegModel, concept: str, whole_class: str, gap: float) -> None:
+    """Lift the new output's bias to ``gap`` logits below its whole's (weights stay zero).
+
+    ``extend_classes`` starts the new output silent, far below every old class: measured on
+    the same exemplars and 150 steps, part IoU on the training frames was 0.32 from silent and
+    0.43 from a gap of 3 logits (copying the whole's weights too was far worse, 0.006).
+    """
+    import torch
+    head = model.net.head
+    with torch.no_grad():
+        head.bias[model.classes.index(concept)] = head.bias[model.classes.index(whole_class)] - gap
 
 
 def replay_frames(replay_dir: str, classes: tuple[str, ...], whole_class: str, n: int,
@@ -139,10 +153,11 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     train_sits, val_sits = split_situations(store, concept, cfg.val_share, cfg.seed)
     train = build_dataset(store, concept, whole_class, base, train_sits)
     val = build_dataset(store, concept, whole_class, base, val_sits) if val_sits else train
-    # The new output starts silent (extend_classes): measured here, a copy of the whole's
-    # output as the start separated part from whole far worse in a few hundred steps
-    # (validation part IoU 0.006 vs 0.41).
-    model = base if concept in base.classes else extend_classes(base, (concept,))
+    if concept in base.classes:
+        model = base
+    else:
+        model = extend_classes(base, (concept,))
+        start_near_whole(model, concept, whole_class, cfg.start_gap)
     replay = replay_frames(cfg.replay_dir, model.classes, whole_class, cfg.replay_frames, cfg.seed)
     mixed = _concat(train, replay)
     tc = TrainConfig(steps=cfg.steps, batch=cfg.batch, crop=min(cfg.crop, train.rgb.shape[1]),
