@@ -15,6 +15,7 @@ import numpy as np
 
 from hanging.files import write_atomic, write_json_atomic
 from hanging.ids import whole_of
+from services.part_learning.bench import add_part_score, new_part_score, part_summary
 
 from .observer import Observer
 from .scenario import Scenario
@@ -47,7 +48,7 @@ def png_b64(img_rgb: np.ndarray) -> str:
 
 def part_scores(obs: Observer, concept: str, hanging: set[str]) -> dict:
     """Predicted part pixels vs the simulation's true handle pixels (evaluation only)."""
-    res = {k: {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0} for k in ("on_hook", "off_hook")}
+    res = {k: new_part_score() for k in ("on_hook", "off_hook")}
     for fid, ms in obs.masks.items():
         gt = obs.gt.get(fid)
         if gt is None:
@@ -64,22 +65,9 @@ def part_scores(obs: Observer, concept: str, hanging: set[str]) -> dict:
                 continue
             true_handle = (gt.instance == sim_index) & (gt.part > 0)
             key = "on_hook" if mug_id in hanging else "off_hook"
-            r = res[key]
             pred = parts[mug_id].mask if mug_id in parts else np.zeros_like(true_handle)
-            r["pred"] += int(pred.sum())
-            r["hit"] += int((pred & true_handle).sum())
-            r["true"] += int(true_handle.sum())
-            if true_handle.sum() >= 10:
-                r["frames"] += 1
-                r["detected"] += int((pred & true_handle).any())
-    out = {}
-    for k, r in res.items():
-        union = r["pred"] + r["true"] - r["hit"]
-        out[k] = {"precision": r["hit"] / r["pred"] if r["pred"] else None,
-                  "detection_rate": r["detected"] / r["frames"] if r["frames"] else None,
-                  "iou": r["hit"] / union if union else None,
-                  "frames_with_visible_handle": r["frames"]}
-    return out
+            add_part_score(res[key], pred, true_handle)
+    return {k: part_summary(r) for k, r in res.items()}
 
 
 def hanging_summary(sc: Scenario) -> dict:

@@ -22,16 +22,21 @@ from hanging.files import write_json_atomic
 from hanging.schema import Action, QuerySet, Query
 
 
-def _score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
+def new_part_score() -> dict:
+    return {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0}
+
+
+def add_part_score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
+    """Accumulate one mug's predicted part pixels against its true handle pixels."""
     acc["pred"] += int(pred.sum())
     acc["hit"] += int((pred & truth).sum())
     acc["true"] += int(truth.sum())
-    if truth.sum() >= 10:
+    if truth.sum() >= 10:  # a visible handle
         acc["frames"] += 1
         acc["detected"] += int((pred & truth).any())
 
 
-def _summary(acc: dict) -> dict:
+def part_summary(acc: dict) -> dict:
     union = acc["pred"] + acc["true"] - acc["hit"]
     return {"precision": acc["hit"] / acc["pred"] if acc["pred"] else None,
             "detection_rate": acc["detected"] / acc["frames"] if acc["frames"] else None,
@@ -77,7 +82,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
     model, manifest = found
     parent = load_model(version_dir(root, manifest.parent_version))[0] if manifest.parent_version else None
     rng = np.random.default_rng(first_seed)
-    acc = {k: {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0} for k in ("on_hook", "off_hook")}
+    acc = {k: new_part_score() for k in ("on_hook", "off_hook")}
     frames_gt = []
     for seed in range(first_seed, first_seed + scenes):
         scene = random_scene(seed)
@@ -106,7 +111,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
                     if (m & obj_px).sum() * 2 >= m.sum():
                         pred |= m
                 hooked = any(world.is_hooked(sim_id, h) for h in hooks)
-                _score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
+                add_part_score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
     old = [c for c in model.classes[1:] if c != concept and "SuppBy" not in c]
     store_count = None
     if exemplar_dir:
@@ -119,8 +124,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "parent_version": manifest.parent_version,
         "held_out_frames": len(frames_gt),
         "scene_seeds": [first_seed, first_seed + scenes - 1],
-        "on_hook": _summary(acc["on_hook"]),
-        "off_hook": _summary(acc["off_hook"]),
+        "on_hook": part_summary(acc["on_hook"]),
+        "off_hook": part_summary(acc["off_hook"]),
         "old_class_iou_before": _class_iou(parent, frames_gt, old) if parent else None,
         "old_class_iou_after": _class_iou(model, frames_gt, old),
         "exemplars": store_count if store_count is not None else manifest.metrics.get("exemplars"),

@@ -139,3 +139,18 @@ def test_replay_frames_keep_old_classes_and_ignore_the_whole(tmp_path):
     assert (replay.labels[:, :3] == 1).all()  # old classes kept
     assert (replay.labels[:, 4:, 4:] == IGNORE).all()  # the whole is taught by exemplars only
     assert replay_frames(str(tmp_path / "none"), classes, "Mug", 3, 0) is None
+
+
+def test_part_scores_against_the_true_handle():
+    from services.part_learning.bench import add_part_score, new_part_score, part_summary
+    acc = new_part_score()
+    truth = np.zeros((10, 10), bool)
+    truth[2:6, 2:6] = True  # 16 px handle
+    pred = np.zeros_like(truth)
+    pred[2:6, 2:4] = True  # 8 px, all on the handle
+    pred[8, 8] = True  # 1 px off it
+    add_part_score(acc, pred, truth)
+    s = part_summary(acc)
+    assert abs(s["precision"] - 8 / 9) < 1e-9 and s["detection_rate"] == 1.0
+    assert abs(s["iou"] - 8 / 17) < 1e-9
+    assert part_summary(new_part_score())["precision"] is None
