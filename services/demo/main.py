@@ -34,6 +34,9 @@ def parse(argv):
     p.add_argument("--out", default="")
     p.add_argument("--quick", action="store_true", help="small and fast (CI): every phase still runs")
     p.add_argument("--port", type=int, default=0, help="router port (default: a free one)")
+    p.add_argument("--graph", default=str(ROOT / "deploy" / "graph.yml"), help="service graph")
+    p.add_argument("--host", default="", help="run only this host's services of the graph "
+                   "(its 'hosts:' entry); the others run elsewhere (`hang up --host ...`)")
     return p.parse_args(argv)
 
 
@@ -84,11 +87,16 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "200" if args.quick else "400",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
     }
-    port = args.port or free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
     from services.supervisor.core import load_graph
     from services.supervisor.runner import run as run_supervisor
-    graph = replace(load_graph(ROOT / "deploy" / "graph.yml"), router_listen=endpoint)
+    from services.supervisor.runner import wait_alive
+    full_graph = load_graph(args.graph)
+    if args.host:  # this host's part of the graph, on the router address the graph gives it
+        graph = full_graph.for_host(args.host)
+        endpoint = graph.router_listen
+    else:
+        endpoint = f"tcp/127.0.0.1:{args.port or free_port()}"
+        graph = replace(full_graph, router_listen=endpoint)
     stop, ready = threading.Event(), threading.Event()
     sup = threading.Thread(target=run_supervisor, args=(graph, stop),
                            kwargs=dict(extra_env=env, log_dir=out / "logs",
@@ -100,8 +108,15 @@ def main(argv: list[str] | None = None) -> int:
         if not ready.wait(180):
             console.print("[red]services did not all come alive; see the logs[/]")
             return 1
-        timings["services_up"] = round(time.monotonic() - t_start, 1)
-        with open_session(BusConfig(connect=(endpoint,), robot=graph.robot)) as session:
+        bus = BusConfig(connect=(endpoint,), robot=graph.robot)
+        if args.host:
+            bus = replace(bus, mode="client", listen=())
+        with open_session(bus) as session:
+            missing = wait_alive(session, graph.robot, full_graph.children(), 180)
+            if missing:  # on other hosts: only this host's services are ours to wait for
+                console.print(f"[red]services not alive: {', '.join(missing)}[/]")
+                return 1
+            timings["services_up"] = round(time.monotonic() - t_start, 1)
             rt = Runtime(session, graph.robot, "demo")
             obs = Observer(rt)
             obs.on_change = lambda c: console.print(

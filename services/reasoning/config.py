@@ -13,7 +13,11 @@ class ReasoningConfig:
     verify_iterations: int = 20  # iterations a goal waits for Support to be seen
     check_iterations: int = 30  # iterations a check/learn goal waits for an answer
     always_query_objects: bool = True  # ask perception for object detections every iteration
+    # forget an object not reported for this many iterations (track ids are never reused)
+    forget_after_iterations: int = 300
 
     def __post_init__(self) -> None:
         if self.verify_iterations < 1 or self.check_iterations < 1:
             raise ValueError("verify_iterations and check_iterations must be >= 1")
+        if self.forget_after_iterations < 1:
+            raise ValueError("forget_after_iterations must be >= 1")

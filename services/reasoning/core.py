@@ -99,6 +99,7 @@ class Reasoner:
         # Class -> parent class, for the isa closure in the rules; concepts get added.
         self.class_parent: dict[str, str] = {**V.UPPER_CLASSES, **V.OBJECT_CLASSES}
         self.objects: dict[str, str] = {V.THE_FLOOR: V.FLOOR}
+        self._reported_at: dict[str, int] = {}  # object id -> iteration it was last reported
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
         self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations)
         self.iteration = 0
@@ -116,6 +117,7 @@ class Reasoner:
             self._check_id(object_id)
             checked[object_id] = self._ontology_class(class_name)
         self.objects.update(checked)
+        self._reported_at.update(dict.fromkeys(checked, self.iteration))
 
     def restore_concepts(self, concepts: Mapping[tuple[str, str], str]) -> None:
         """Concepts learned before a restart (read back from the grown ontology)."""
@@ -142,7 +144,28 @@ class Reasoner:
         facts = self._facts(batch)
         self.last_facts = facts
         atoms = self.program.solve(facts)
-        return self._emit(atoms, now)
+        out = self._emit(atoms, now)
+        self._forget_unreported()
+        return out
+
+    def _forget_unreported(self) -> None:
+        """Forget objects perception has not reported for ``forget_after_iterations``.
+
+        Perception never reuses a track id, so without this every id ever seen stays an
+        entity fact (and a query of an open learn_support goal) for good, and each iteration
+        grows with the length of the run. An object that is part of a believed situation or of
+        an active goal is kept; one that is reported again is registered again.
+        """
+        limit = self.config.forget_after_iterations
+        stale = [o for o, it in self._reported_at.items() if self.iteration - it > limit]
+        if not stale:
+            return
+        keep = {a for term in self._prev for a in split_atom(term)[1]}
+        keep |= self.goals.active_objects()
+        for oid in stale:
+            if oid not in keep:
+                del self._reported_at[oid]
+                self.objects.pop(oid, None)
 
     def explain(self, text: str, depth: int = 6) -> str:
         """``hang why "<triple>"``: the rules and facts the belief came from, last iteration."""
@@ -158,7 +181,9 @@ class Reasoner:
         # for the rules: they register objects and their perceived parts.
         obs = []
         self.rejected = []
-        for t in batch.triples:
+        # is_a first: a batch may mention an object (a part, say) before the is_a naming it
+        triples = sorted(batch.triples, key=lambda t: not (t.predicate == "is_a" and not t.negated))
+        for t in triples:
             try:
                 if t.predicate == "is_a" and not t.negated:
                     self.register_objects({t.subject: t.object})
@@ -202,11 +227,14 @@ class Reasoner:
     def _ensure_object(self, object_id: str) -> None:
         """Objects seen before being registered get their class from the id (<class>_<n>)."""
         if object_id in self.objects:
+            if object_id in self._reported_at:
+                self._reported_at[object_id] = self.iteration
             return
         self._check_id(object_id)
         prefix = object_id.rsplit("_", 1)[0] if "_" in object_id else object_id
         try:
             self.objects[object_id] = self._ontology_class(prefix)
+            self._reported_at[object_id] = self.iteration
         except UnknownClassError:
             raise UnknownObjectError(
                 f"object {object_id!r} is not registered and its id prefix {prefix!r} "

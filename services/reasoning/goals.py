@@ -166,6 +166,11 @@ class GoalMachine:
                 decisions += self._step_place(run, view, e, r)
         return queries, decisions
 
+    def active_objects(self) -> set[str]:
+        """The objects active goals are about (a look goal's later arguments are numbers)."""
+        return {a for run in self.runs.values() if run.state == ACTIVE
+                for a in (run.goal.args[:1] if run.goal.kind == "look" else run.goal.args)}
+
     def statuses(self) -> tuple[GoalStatus, ...]:
         return tuple(run.status() for run in self.runs.values())
 

@@ -106,6 +106,9 @@ class ReasoningNode:
                                                   + len(self.core.rejected))
             self.rt.counters.last_error = self.core.rejected[-1][:300]
         self.rt.counters.extra["iteration"] = out.belief.iteration
+        self.rt.counters.extra["objects"] = len(self.core.objects)
+        if len(self.positions) > len(self.core.objects):  # forgotten objects: where seen too
+            self.positions = {o: p for o, p in self.positions.items() if o in self.core.objects}
         self.queries.put(out.queries)
         self.last_belief = out.belief
         self.beliefs.put(out.belief)

@@ -8,7 +8,7 @@ up for ``reset_after_s``. Nothing here starts processes; ``runner.py`` does.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import yaml
@@ -28,11 +28,39 @@ class ServiceSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class HostSpec:
+    """One machine of a multi-host deployment: its services and its router's links."""
+
+    name: str
+    services: tuple[str, ...]
+    listen: tuple[str, ...]  # the host's router endpoints; its services use the first
+    connect: tuple[str, ...] = ()  # other hosts' routers this one links to
+
+
+@dataclass(frozen=True, slots=True)
 class Graph:
     robot: str
-    router_listen: str
+    router_listen: str  # the endpoint the services (and the supervisor) connect to
     services: tuple[ServiceSpec, ...]
     path: str = ""
+    hosts: tuple[HostSpec, ...] = ()
+    router_also_listen: tuple[str, ...] = ()  # more endpoints of the router (other hosts)
+    router_connect: tuple[str, ...] = ()  # other routers to link with
+    service_mode: str = ""  # "" = the services' default (peer); "client" on a host subset
+
+    def for_host(self, name: str) -> Graph:
+        """The part of the graph that runs on host ``name``: its services, its router's links.
+
+        Services of a host connect to their own router as clients: every sample between
+        hosts goes router to router, never peer to peer across machines.
+        """
+        host = next((h for h in self.hosts if h.name == name), None)
+        if host is None:
+            known = ", ".join(h.name for h in self.hosts) or "none"
+            raise GraphError(f"{self.path}: no host {name!r} (hosts: {known})")
+        return replace(self, services=tuple(s for s in self.services if s.name in host.services),
+                       router_listen=host.listen[0], router_also_listen=host.listen[1:],
+                       router_connect=host.connect, service_mode="client")
 
     def children(self) -> list[tuple[str, str]]:
         """(service, instance) of every process to run."""
@@ -85,7 +113,48 @@ def load_graph(path: str | Path) -> Graph:
         services.append(ServiceSpec(name=name, argv=argv, instances=instances,
                                     config=str(raw.get("config", "")),
                                     env=tuple((str(k), str(v)) for k, v in env.items())))
-    return Graph(robot=robot, router_listen=router, services=tuple(services), path=str(p))
+    hosts = _load_hosts(data.get("hosts"), {s.name for s in services}, p)
+    return Graph(robot=robot, router_listen=router, services=tuple(services), path=str(p),
+                 hosts=hosts)
+
+
+def _endpoints(raw, where: str) -> tuple[str, ...]:
+    if not isinstance(raw, list) or not all(isinstance(e, str) and "/" in e for e in raw):
+        raise GraphError(f"{where}: expected a list of endpoints like tcp/10.0.0.1:7447")
+    return tuple(raw)
+
+
+def _load_hosts(raw, service_names: set[str], p: Path) -> tuple[HostSpec, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, dict) or not raw:
+        raise GraphError(f"{p}: hosts: expected a mapping of host name -> spec")
+    hosts, placed = [], {}
+    for name, spec in raw.items():
+        where = f"{p}: hosts.{name}"
+        if not isinstance(spec, dict):
+            raise GraphError(f"{where}: expected a mapping")
+        unknown = set(spec) - {"services", "listen", "connect"}
+        if unknown:
+            raise GraphError(f"{where}: unknown keys {sorted(unknown)}")
+        services = spec.get("services")
+        if not isinstance(services, list) or not services:
+            raise GraphError(f"{where}.services: expected a non-empty list of service names")
+        for s in services:
+            if s not in service_names:
+                raise GraphError(f"{where}.services: {s!r} is not a service of the graph")
+            if s in placed:
+                raise GraphError(f"{where}.services: {s!r} already runs on {placed[s]}")
+            placed[s] = name
+        listen = _endpoints(spec.get("listen"), f"{where}.listen")
+        if not listen:
+            raise GraphError(f"{where}.listen: needs at least one endpoint")
+        connect = _endpoints(spec.get("connect", []), f"{where}.connect")
+        hosts.append(HostSpec(str(name), tuple(services), listen, connect))
+    missing = service_names - set(placed)
+    if missing:
+        raise GraphError(f"{p}: hosts: {sorted(missing)} run on no host")
+    return tuple(hosts)
 
 
 @dataclass(frozen=True, slots=True)

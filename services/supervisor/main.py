@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 from pathlib import Path
 
 from hanging.bus import install_stop_handlers
 from hanging.cli_args import setup_logging
 
-from .core import load_graph
+from .core import GraphError, load_graph
 from .runner import run
 
 DEFAULT_GRAPH = "deploy/graph.yml"
@@ -18,13 +19,21 @@ DEFAULT_GRAPH = "deploy/graph.yml"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--graph", default=DEFAULT_GRAPH, help="service graph file")
     parser.add_argument("--scene", default="", help="scene file for the simulation")
+    parser.add_argument("--host", default="",
+                        help="run only this host's services and router links (graph 'hosts:')")
     parser.add_argument("--log-dir", default="", help="write each child's output to a file here")
     parser.add_argument("--log-level", default="INFO")
 
 
 def up(args: argparse.Namespace) -> int:
     setup_logging(args.log_level)
-    graph = load_graph(args.graph)
+    try:
+        graph = load_graph(args.graph)
+        if args.host:
+            graph = graph.for_host(args.host)
+    except GraphError as exc:
+        print(f"hang up: {exc}", file=sys.stderr)
+        return 2
     env = {"HANGING_SIM_SCENE": str(Path(args.scene).resolve())} if args.scene else {}
     stop = threading.Event()
     install_stop_handlers(stop)

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hanging import keys
@@ -61,10 +61,16 @@ class Supervisor:
     restarts: int = 0
 
     def __post_init__(self) -> None:
-        ep = self.graph.router_listen
-        bus_flags = ["--connect", ep, "--robot", self.graph.robot]
-        self._add("router", "router", "main",
-                  [sys.executable, "-m", "hanging.router", "--listen", ep], {})
+        g = self.graph
+        bus_flags = ["--connect", g.router_listen, "--robot", g.robot]
+        if g.service_mode:
+            bus_flags += ["--mode", g.service_mode]
+        router = [sys.executable, "-m", "hanging.router"]
+        for ep in (g.router_listen, *g.router_also_listen):
+            router += ["--listen", ep]
+        for ep in g.router_connect:
+            router += ["--connect", ep]
+        self._add("router", "router", "main", router, {})
         for service, instance in self.graph.children():
             spec = self.graph.spec(service)
             argv = list(spec.argv) + bus_flags + ["--instance", instance]
@@ -144,7 +150,10 @@ def run(graph: Graph, stop: threading.Event, extra_env: dict[str, str] | None = 
         on_ready=None) -> int:
     sup = Supervisor(graph, extra_env=extra_env or {}, log_dir=log_dir)
     sup.start_child(sup.children["router"], time.monotonic())
-    bus = BusConfig(mode="peer", connect=(graph.router_listen,), robot=graph.robot)
+    bus = BusConfig(mode=graph.service_mode or "peer", connect=(graph.router_listen,),
+                    robot=graph.robot)
+    if graph.service_mode == "client":
+        bus = replace(bus, listen=())
     t0 = time.monotonic()
     announced = False
     try:
@@ -178,3 +187,18 @@ def run(graph: Graph, stop: threading.Event, extra_env: dict[str, str] | None = 
         sup.stop_all()
         log.info("all services stopped")
     return 0
+
+
+def wait_alive(session, robot: str, children: list[tuple[str, str]], timeout_s: float) -> list[str]:
+    """Wait until every (service, instance) has its liveliness token, wherever it runs (other
+    hosts included); return the names still missing after ``timeout_s`` (empty: all alive)."""
+    want = {keys.alive_key(robot, s, i): f"{s}/{i}" for s, i in children}
+    deadline = time.monotonic() + timeout_s
+    while True:
+        seen = {str(r.ok.key_expr) for r in session.liveliness().get(keys.alive_pattern(robot),
+                                                                      timeout=2.0)
+                if r.ok is not None}
+        missing = sorted(name for key, name in want.items() if key not in seen)
+        if not missing or time.monotonic() >= deadline:
+            return missing
+        time.sleep(0.5)

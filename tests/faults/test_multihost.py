@@ -7,7 +7,6 @@ solving. The addresses exist only inside the namespaces this test creates.
 """
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -17,6 +16,9 @@ import pytest
 
 from hanging.testing import wait_until
 
+from .netns import sh, why_no_netns
+from .netns import two_hosts as make_two_hosts
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -24,43 +26,13 @@ NS1, NS2 = "hang_h1", "hang_h2"
 IP1, IP2 = "10.231.7.1", "10.231.7.2"
 
 
-def sh(*cmd, check=True):
-    return subprocess.run(cmd, check=check, capture_output=True, text=True)
-
-
-def _can_netns() -> str:
-    if os.geteuid() != 0:
-        return "needs root for ip netns"
-    if shutil.which("ip") is None:
-        return "needs iproute2"
-    r = sh("ip", "netns", "add", "hang_probe", check=False)
-    if r.returncode != 0:
-        return f"ip netns unavailable: {r.stderr.strip()}"
-    sh("ip", "netns", "del", "hang_probe", check=False)
-    return ""
-
-
 @pytest.fixture
 def two_hosts():
-    why = _can_netns()
+    why = why_no_netns()
     if why:
         pytest.skip(why)
-    for ns in (NS1, NS2):
-        sh("ip", "netns", "del", ns, check=False)
-        sh("ip", "netns", "add", ns)
-        sh("ip", "-n", ns, "link", "set", "lo", "up")
-    sh("ip", "link", "add", "hang_v1", "netns", NS1, "type", "veth", "peer", "name", "hang_v2",
-       "netns", NS2)
-    sh("ip", "-n", NS1, "addr", "add", f"{IP1}/24", "dev", "hang_v1")
-    sh("ip", "-n", NS2, "addr", "add", f"{IP2}/24", "dev", "hang_v2")
-    sh("ip", "-n", NS1, "link", "set", "hang_v1", "up")
-    sh("ip", "-n", NS2, "link", "set", "hang_v2", "up")
-    yield
-    for ns in (NS1, NS2):
-        sh("ip", "netns", "pids", ns, check=False)
-        for pid in sh("ip", "netns", "pids", ns, check=False).stdout.split():
-            subprocess.run(["kill", "-9", pid], check=False)
-        sh("ip", "netns", "del", ns, check=False)
+    with make_two_hosts(NS1, NS2, IP1, IP2, "hang_v1", "hang_v2") as hosts:
+        yield hosts
 
 
 def _spawn(ns, args, env, log):
