@@ -58,16 +58,45 @@ class _Scores:
         self.classes = classes
         self.inter = np.zeros(len(classes))
         self.union = np.zeros(len(classes))
+        self.inter_by_kind = defaultdict(lambda: np.zeros(len(classes)))
+        self.union_by_kind = defaultdict(lambda: np.zeros(len(classes)))
+        # truth class -> predicted class pixel counts (where the masks go wrong)
+        self.confusion = np.zeros((len(classes), len(classes)), np.int64)
         self.contact = Counter()
+        self.contact_by_pair = defaultdict(Counter)  # "Mug-Hook" -> tp/fp/fn/tn
         self.movement = Counter()
         self.movement_by_kind = defaultdict(Counter)
         self.stages = defaultdict(list)
 
-    def iou(self, pred: np.ndarray, truth: np.ndarray) -> None:
-        for c in range(1, len(self.classes)):
+    def iou(self, pred: np.ndarray, truth: np.ndarray, kind: str) -> None:
+        k = len(self.classes)
+        for c in range(1, k):
             p, t = pred == c, truth == c
-            self.inter[c] += np.count_nonzero(p & t)
-            self.union[c] += np.count_nonzero(p | t)
+            i, u = np.count_nonzero(p & t), np.count_nonzero(p | t)
+            self.inter[c] += i
+            self.union[c] += u
+            self.inter_by_kind[kind][c] += i
+            self.union_by_kind[kind][c] += u
+        self.confusion += np.bincount(truth.astype(np.int64).ravel() * k + pred.ravel(),
+                                      minlength=k * k).reshape(k, k)
+
+    def _ious(self, inter, union) -> dict:
+        return {self.classes[i]: round(float(inter[i] / union[i]), 4)
+                for i in range(1, len(self.classes)) if union[i] > 0}
+
+    def confusions(self, focus=("Mug", "Hook", "Gripper")) -> dict:
+        """For each focus class, the share of its true pixels predicted as each other class."""
+        out = {}
+        for name in focus:
+            if name not in self.classes:
+                continue
+            c = self.classes.index(name)
+            row = self.confusion[c]
+            if row.sum() == 0:
+                continue
+            out[name] = {self.classes[j]: round(float(row[j] / row.sum()), 4)
+                         for j in range(len(self.classes)) if j != c and row[j] / row.sum() >= 0.005}
+        return out
 
     def times(self, stage_s: dict) -> None:
         for k in ("network", "flow", "contact", "total"):
@@ -79,11 +108,14 @@ class _Scores:
         lat = {k: {"p50_ms": round(float(np.percentile(v, 50)), 2),
                    "p99_ms": round(float(np.percentile(v, 99)), 2)} for k, v in self.stages.items() if v}
         return {
-            "mask_iou": {self.classes[i]: round(float(self.inter[i] / self.union[i]), 4)
-                         for i in range(1, len(self.classes)) if self.union[i] > 0},
+            "mask_iou": self._ious(self.inter, self.union),
+            "mask_iou_by_kind": {k: self._ious(self.inter_by_kind[k], self.union_by_kind[k])
+                                 for k in self.inter_by_kind},
+            "mask_truth_predicted_as": self.confusions(),
             "contact": {"precision": round(tp / (tp + fp), 4) if tp + fp else None,
                         "recall": round(tp / (tp + fn), 4) if tp + fn else None,
-                        "tp": tp, "fp": fp, "fn": fn, "tn": c["tn"], "unmatched": c["unmatched"]},
+                        "tp": tp, "fp": fp, "fn": fn, "tn": c["tn"], "unmatched": c["unmatched"],
+                        "by_pair": {k: dict(v) for k, v in sorted(self.contact_by_pair.items())}},
             "movement": {"accuracy": round(m["right"] / (m["right"] + m["wrong"]), 4)
                          if m["right"] + m["wrong"] else None,
                          "right": m["right"], "wrong": m["wrong"], "unanswered": m["unanswered"],
@@ -123,7 +155,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
     out = p.process(frame)
     truth_labels = class_labels(gt, classes)
     pred = p.model.predict(frame.rgb, frame.depth)  # same net, scored separately from timing
-    scores.iou(pred, truth_labels)
+    scores.iou(pred, truth_labels, kind)
     if out is None:
         return None, gt
     batch, masks = out
@@ -138,7 +170,10 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
                 continue
             truth = frozenset((gs, go)) in true_contacts
             said = not t.negated
-            scores.contact[("tp" if truth else "fp") if said else ("fn" if truth else "tn")] += 1
+            outcome = ("tp" if truth else "fp") if said else ("fn" if truth else "tn")
+            scores.contact[outcome] += 1
+            cls = dict(zip(gt.object_ids, gt.object_classes))
+            scores.contact_by_pair["-".join(sorted((cls.get(gs, gs), cls.get(go, go))))][outcome] += 1
         elif t.predicate in ("approaches", "departs", "stillness", "moves_down"):
             gs = ids.get(t.subject)
             go = "floor" if t.object == "floor" else ids.get(t.object)

@@ -17,6 +17,7 @@ class PerceptionConfig:
     # contact (metres)
     contact_distance_m: float = 0.005  # physical gap; pixel allowance is added
     contact_min_points: int = 4
+    contact_thin_min_points: int = 2  # for objects thinner than contact_min_points px (hooks)
     contact_erode_px: int = 1
     contact_max_points: int = 3000
     contact_max_footprint_px: float = 3.0
@@ -40,11 +41,15 @@ class PerceptionConfig:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.contact_min_points < 1:
             raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
+        if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
+            raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
+                             " [1, contact_min_points]")
 
     def contact_params(self) -> ContactParams:
         return ContactParams(
-            self.contact_distance_m, self.contact_min_points, self.contact_erode_px,
-            self.contact_max_points, self.contact_max_footprint_px,
+            distance_m=self.contact_distance_m, min_points=self.contact_min_points,
+            thin_min_points=self.contact_thin_min_points, erode_px=self.contact_erode_px,
+            max_points=self.contact_max_points, max_footprint_px=self.contact_max_footprint_px,
         )
 
     def flow_params(self) -> FlowParams:

@@ -1,7 +1,9 @@
 """Contact between two masked objects from back-projected 3D points.
 
 Two objects are in contact when at least ``min_points`` points of each lie close, in 3D, to
-a point of the other. The contact mask of each object is the set of its pixels that do.
+a point of the other (fewer, down to ``thin_min_points``, for an object whose eroded mask is
+narrower than ``min_points`` pixels: a thin hook touches along a seam only as long as it is
+wide). The contact mask of each object is the set of its pixels that do.
 Masks are eroded first (``erode_px``) so that a one-pixel bleed of one mask onto the
 neighbouring object's surface cannot fake a contact.
 
@@ -36,6 +38,9 @@ from .geometry import backproject, mask_points
 class ContactParams:
     distance_m: float = 0.005  # physical 3D gap tolerated between touching surfaces
     min_points: int = 4  # points of EACH object that must be that close
+    # ... but a thin object (a hook 3-4 px wide, 1-2 px after erosion) can only touch along a
+    # seam as long as it is wide: it needs min(min_points, its eroded width in px), >= this
+    thin_min_points: int = 2
     erode_px: int = 1  # erosion of each mask before back-projection
     max_points: int = 3000  # cap per object after the bounding-box prefilter (subsampled)
     max_footprint_px: float = 3.0  # cap of a pixel's 3D footprint, in head-on pixel sizes
@@ -87,6 +92,23 @@ def footprints(
     return np.where(np.isfinite(fp), np.minimum(fp, cap_px * head_on), head_on)
 
 
+def eroded_width_px(mask: np.ndarray) -> float:
+    """Width in pixels of the thickest part of a (eroded) mask: twice its largest distance
+    to the background, computed on the mask's bounding box."""
+    vs, us = np.nonzero(mask)
+    if len(vs) == 0:
+        return 0.0
+    crop = np.pad(mask[vs.min() : vs.max() + 1, us.min() : us.max() + 1], 1).astype(np.uint8)
+    return 2.0 * float(cv2.distanceTransform(crop, cv2.DIST_L2, 3).max())
+
+
+def _needed(eroded: np.ndarray, have: int, params: ContactParams) -> int:
+    """Points of this object that must be near the other one."""
+    if have >= params.min_points or have < params.thin_min_points:
+        return params.min_points  # decided either way without measuring the width
+    return max(params.thin_min_points, min(params.min_points, round(eroded_width_px(eroded))))
+
+
 def _near_box(points: np.ndarray, other: np.ndarray, margin: float) -> np.ndarray:
     """Boolean selector of ``points`` inside ``other``'s bounding box grown by ``margin``."""
     lo = other.min(axis=0) - margin
@@ -115,8 +137,9 @@ def contact(
         )
     shape = depth.shape
     empty = np.zeros(shape, bool)
-    pa, flat_a = mask_points(erode(mask_a, params.erode_px), depth, intrinsics)
-    pb, flat_b = mask_points(erode(mask_b, params.erode_px), depth, intrinsics)
+    eroded_a, eroded_b = erode(mask_a, params.erode_px), erode(mask_b, params.erode_px)
+    pa, flat_a = mask_points(eroded_a, depth, intrinsics)
+    pb, flat_b = mask_points(eroded_b, depth, intrinsics)
     if len(pa) == 0 or len(pb) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
 
@@ -154,5 +177,6 @@ def contact(
     out_b = empty.copy()
     out_a.ravel()[flat_a[near_a]] = True
     out_b.ravel()[flat_b[near_b]] = True
-    touching = len(near_a) >= params.min_points and len(near_b) >= params.min_points
+    touching = (len(near_a) >= _needed(eroded_a, len(near_a), params)
+                and len(near_b) >= _needed(eroded_b, len(near_b), params))
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))

@@ -2,9 +2,12 @@
 
 Ground truth is used here for training labels and for evaluation only; the running agent never
 sees it. Each randomised scene (``services.sim.scene.random_scene``) is settled for a moment and
-photographed from random camera poses: half look at a random object (mugs and hooks are
-preferred, so the small classes are well represented), half at the scene's default target.
+photographed from random camera poses: most look at a random object (mugs and hooks are
+preferred, so the small classes are well represented), some at the scene's default target.
+"Lift" scenes (``lift=True``) show what the agent's own manipulation makes: halfway through the
+views the gripper picks a mug and lifts it into the air, and later views show it held.
 """
+
 
 from __future__ import annotations
 
@@ -51,18 +54,22 @@ def class_labels(gt: GroundTruthFrame, classes: tuple[str, ...]) -> np.ndarray:
     return lut[gt.instance]
 
 
-def random_view(rng: np.random.Generator, world, scene, default_pose):
-    """A camera pose looking at a random object, or a jittered version of the default view."""
+def random_view(rng: np.random.Generator, world, scene, default_pose, focus_point=None):
+    """A camera pose looking at a random object (or at ``focus_point``, a world point), or a
+    jittered version of the default view."""
     from services.sim import poses
 
-    if rng.random() < 0.3:
+    if focus_point is None and rng.random() < 0.3:
         p = np.asarray(default_pose.position) + rng.normal(0, [0.1, 0.15, 0.1])
         m = poses.to_matrix(default_pose)
         target = p + m[:3, 2] * 1.2 + rng.normal(0, 0.08, 3)
         return poses.look_at(p, target)
-    focus = [o for o in scene.objects if o.cls in FOCUS_CLASSES] or list(scene.objects)
-    obj = focus[int(rng.integers(len(focus)))]
-    target = np.asarray(obj.pose.position) + rng.normal(0, 0.05, 3)
+    if focus_point is not None:
+        target = np.asarray(focus_point, float) + rng.normal(0, 0.05, 3)
+    else:
+        focus = [o for o in scene.objects if o.cls in FOCUS_CLASSES] or list(scene.objects)
+        obj = focus[int(rng.integers(len(focus)))]
+        target = np.asarray(obj.pose.position) + rng.normal(0, 0.05, 3)
     dist = rng.uniform(0.6, 1.6)
     # from the robot's side of the room (-x), above, any azimuth in a 140 deg fan
     az = np.deg2rad(rng.uniform(-70, 70))
@@ -72,9 +79,35 @@ def random_view(rng: np.random.Generator, world, scene, default_pose):
     return poses.look_at(eye, target)
 
 
+def _lift_a_mug(world, scene, rng: np.random.Generator, tag: str) -> np.ndarray | None:
+    """Pick a random movable mug and carry it to a random point in the air; its position, or
+    None when no mug can be picked (the robot's reach). The agent's own manipulation makes
+    frames no static scene has: a mug in the gripper, seen from near, in mid-air."""
+    from hanging.schema import Pose
+
+    mugs = [o.id for o in scene.objects if o.cls == "Mug"]
+    for i in rng.permutation(len(mugs)):
+        if world.apply(Action(f"{tag}-pick", "pick", object_id=mugs[i])).ok:
+            break
+    else:
+        return None
+    held = world.held_object
+    start = np.asarray(world.object_pose(held).position)
+    goal = start + np.array([*rng.uniform(-0.25, 0.25, 2), rng.uniform(0.15, 0.45)])
+    carry = Action(f"{tag}-carry", "carry", pose=Pose(tuple(goal), world.object_pose(held).orientation),
+                   params=(("duration", 0.1),))
+    if world.apply(carry).ok:
+        while world.busy:
+            world.step(10)
+    return np.asarray(world.object_pose(held).position)
+
+
 def render_scene_views(
-    seed: int, views: int, rng: np.random.Generator, resolution=(320, 240), settle_steps: int = 60
+    seed: int, views: int, rng: np.random.Generator, resolution=(320, 240), settle_steps: int = 60,
+    lift: bool = False,
 ) -> list[tuple[Frame, GroundTruthFrame]]:
+    """``views`` frames of one random scene. With ``lift`` the second half of the views is
+    taken after the gripper lifted a mug, every other one looking at that mug."""
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
@@ -83,9 +116,17 @@ def render_scene_views(
     try:
         world.step(settle_steps)
         default_pose = scene.robot.cameras[0].pose
+        lift_at = (views + 1) // 2 if lift and views >= 2 else views
+        held_at = None
         out = []
         for k in range(views):
-            pose = default_pose if k == 0 else random_view(rng, world, scene, default_pose)
+            if k == lift_at:
+                held_at = _lift_a_mug(world, scene, rng, f"view-{seed}")
+            if k == 0 or (held_at is not None and k == lift_at):
+                pose = default_pose
+            else:
+                focus = held_at if held_at is not None and k % 2 == 0 else None
+                pose = random_view(rng, world, scene, default_pose, focus)
             world.apply(Action(f"view-{seed}-{k}", "move_camera", pose=pose))
             out.append(world.render(scene.robot.cameras[0].name))
         return out
@@ -103,6 +144,7 @@ def render_dataset(
     resolution=(320, 240),
     view_seed: int = 0,
     on_scene=None,
+    lift: bool = False,
 ) -> Dataset:
     """Render ``views_per_scene`` frames of each seeded random scene. ``on_scene(i, n)`` reports
     progress."""
@@ -110,7 +152,7 @@ def render_dataset(
     rgb, depth, labels = [], [], []
     seeds = list(seeds)
     for i, seed in enumerate(seeds):
-        for frame, gt in render_scene_views(seed, views_per_scene, rng, resolution):
+        for frame, gt in render_scene_views(seed, views_per_scene, rng, resolution, lift=lift):
             rgb.append(frame.rgb)
             depth.append(frame.depth.astype(np.float32))
             labels.append(class_labels(gt, classes))

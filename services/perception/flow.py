@@ -73,13 +73,45 @@ def world_points(pts: np.ndarray, depth: np.ndarray, view: FlowView) -> np.ndarr
     return camera_to_world(cam, view.camera_pose)
 
 
+CENTROID_MAX_PIXELS = 2000  # evenly spaced sample of larger masks (a wall has ~50k pixels)
+
+
 def centroid(mask: np.ndarray, view: FlowView) -> np.ndarray | None:
-    """Median world point of the mask's pixels with depth (robust to a few stray pixels)."""
+    """Median world point of the mask's pixels with depth (robust to a few stray pixels).
+
+    Masks larger than ``CENTROID_MAX_PIXELS`` are sampled evenly in raster order: the median
+    moves by well under the tracker's 8 cm gate, and back-projecting a whole wall or floor
+    twice per frame cost more than the flow."""
     vs, us = np.nonzero(mask & (view.depth > 0))
     if len(us) == 0:
         return None
+    if len(us) > CENTROID_MAX_PIXELS:
+        pick = np.linspace(0, len(us) - 1, CENTROID_MAX_PIXELS).astype(np.int64)
+        vs, us = vs[pick], us[pick]
     pts = np.stack([us, vs], axis=1).astype(np.float64)
     return np.median(world_points(pts, view.depth[vs, us].astype(np.float64), view), axis=0)
+
+
+def _corners(gray: np.ndarray, seed: np.ndarray, params: FlowParams) -> np.ndarray | None:
+    """Shi-Tomasi corners inside ``seed``, computed on the mask's bounding box (padded so the
+    corner response there is what the whole image would give): a small object costs a small
+    window, not a full-frame pass."""
+    vs, us = np.nonzero(seed)
+    pad = params.block_size + 4  # the Sobel aperture and the block around each pixel
+    h, w = gray.shape
+    y0, y1 = max(0, vs.min() - pad), min(h, vs.max() + 1 + pad)
+    x0, x1 = max(0, us.min() - pad), min(w, us.max() + 1 + pad)
+    p = cv2.goodFeaturesToTrack(
+        np.ascontiguousarray(gray[y0:y1, x0:x1]),
+        maxCorners=params.max_corners,
+        qualityLevel=params.quality_level,
+        minDistance=params.min_distance,
+        blockSize=params.block_size,
+        mask=np.ascontiguousarray(seed[y0:y1, x0:x1]).astype(np.uint8),
+    )
+    if p is None:
+        return None
+    return p + np.array([x0, y0], np.float32)
 
 
 def object_motion(
@@ -100,14 +132,7 @@ def object_motion(
     seed = erode(prev_mask, 1) & (prev.depth > 0)
     if not seed.any():
         return None
-    p0 = cv2.goodFeaturesToTrack(
-        prev.gray,
-        maxCorners=params.max_corners,
-        qualityLevel=params.quality_level,
-        minDistance=params.min_distance,
-        blockSize=params.block_size,
-        mask=seed.astype(np.uint8),
-    )
+    p0 = _corners(prev.gray, seed, params)
     if p0 is None or len(p0) < params.min_tracked:
         return None
     lk = dict(

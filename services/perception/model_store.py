@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from .segmentation import SegModel, UNet
+from .segmentation import ARCHITECTURES, SegModel, build_net
 
 FORMAT = "hanging-seg/1"
 _VERSION_DIR = re.compile(r"^seg-v(\d{4,})$")
@@ -44,6 +44,7 @@ class Manifest:
     weights_bytes: int
     parent_version: int = 0  # the version this one was fine-tuned from (0 = from scratch)
     created_unix: float = 0.0
+    arch: str = "unet3"  # network architecture (segmentation.ARCHITECTURES); old models: unet3
 
     def to_json(self) -> dict:
         return {
@@ -51,7 +52,7 @@ class Manifest:
             "version": self.version,
             "classes": list(self.classes),
             "input_size": list(self.input_size),
-            "arch": {"name": "unet3", "base_channels": self.base_channels,
+            "arch": {"name": self.arch, "base_channels": self.base_channels,
                      "in_channels": self.in_channels},
             "train_data_hash": self.train_data_hash,
             "metrics": self.metrics,
@@ -78,6 +79,7 @@ class Manifest:
                 weights_bytes=int(d["weights"]["bytes"]),
                 parent_version=int(d.get("parent_version", 0)),
                 created_unix=float(d.get("created_unix", 0.0)),
+                arch=str(d["arch"].get("name", "unet3")),
             )
         except (KeyError, TypeError, ValueError, IndexError) as e:
             raise ModelStoreError(f"{where}: manifest field missing or malformed: {e!r}") from e
@@ -138,14 +140,15 @@ def save_model(
             version=version,
             classes=tuple(model.classes),
             input_size=tuple(model.input_size),
-            base_channels=model.net.enc1[0].out_channels,
-            in_channels=model.net.enc1[0].in_channels,
+            base_channels=model.net.base,
+            in_channels=model.net.in_channels,
             train_data_hash=train_data_hash,
             metrics=metrics,
             weights_sha256=_sha256(weights),
             weights_bytes=weights.stat().st_size,
             parent_version=parent_version,
             created_unix=created_unix,
+            arch=model.net.arch,
         )
         (tmp / MANIFEST).write_text(json.dumps(manifest.to_json(), indent=2))
         _fsync_file(tmp / MANIFEST)
@@ -184,7 +187,13 @@ def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
         )
     if _sha256(wpath) != manifest.weights_sha256:
         raise ModelStoreError(f"{wpath}: SHA-256 does not match the manifest (corrupt)")
-    net = UNet(len(manifest.classes), manifest.base_channels, manifest.in_channels)
+    if manifest.arch not in ARCHITECTURES:
+        raise ModelStoreError(
+            f"{path}: architecture {manifest.arch!r} is not known to this version of perception"
+            f" (known: {sorted(ARCHITECTURES)}); update the code or train a new model"
+        )
+    net = build_net(manifest.arch, len(manifest.classes), manifest.base_channels,
+                    manifest.in_channels)
     try:
         state = torch.load(wpath, map_location="cpu", weights_only=True)
         net.load_state_dict(state)

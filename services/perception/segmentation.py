@@ -1,7 +1,7 @@
 """Object segmentation: a small U-Net (semantic classes) plus connected components -> instances.
 
 The network takes RGB and depth (4 channels) and is fully convolutional, so it is trained on
-random crops and run on whole frames at their native size (a multiple of 8). Instances are
+random crops and run on whole frames at their native size (a multiple of 16, 8 for the old ``unet3``). Instances are
 the connected components of each class's mask; "stuff" classes (floor, wall) are one region
 each. Two touching mugs therefore merge into one instance: the tracker and the reasoner see
 one object until they separate (documented in README.md).
@@ -34,11 +34,16 @@ def _block(cin: int, cout: int) -> nn.Sequential:
 
 
 class UNet(nn.Module):
-    """Three down-sampling levels; ``base`` channels at full resolution, doubling per level."""
+    """Architecture ``unet3`` (models seg-v0001/2): three down-sampling levels from full
+    resolution; ``base`` channels at full resolution, doubling per level."""
+
+    arch = "unet3"
+    multiple = 8  # input sides must be multiples of this
 
     def __init__(self, num_classes: int, base: int = 16, in_channels: int = 4):
         super().__init__()
         b = base
+        self.base, self.in_channels = base, in_channels
         self.enc1 = _block(in_channels, b)
         self.enc2 = _block(b, 2 * b)
         self.enc3 = _block(2 * b, 4 * b)
@@ -60,6 +65,75 @@ class UNet(nn.Module):
         d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
         d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
         return self.head(d1)
+
+
+def _conv_bn_relu(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+class HalfResUNet(nn.Module):
+    """Architecture ``unet3-half`` (default since seg-v0003): the U-Net of ``unet3`` run from
+    half resolution, with a thin full-resolution path around it.
+
+    Full resolution is where ``unet3`` spent most of its time (a 16-channel double conv on
+    each side at 320x240). Here a 3x3 stem (``full`` channels) sees full resolution, a
+    stride-2 conv enters the U-Net (``base`` channels at half resolution, three more levels
+    down to 1/16), and its half-resolution output is upsampled bilinearly and refined with the
+    stem's features by one 3x3 conv, so edges of thin hooks follow the full-resolution image.
+    About a third of ``unet3``'s multiply-adds at the same input size.
+    """
+
+    arch = "unet3-half"
+    multiple = 16  # other input sizes are padded up to a multiple of this
+
+    def __init__(self, num_classes: int, base: int = 16, in_channels: int = 4, full: int = 8):
+        super().__init__()
+        b, f = base, full
+        self.base, self.in_channels, self.full = base, in_channels, full
+        self.stem = _conv_bn_relu(in_channels, f)
+        self.enc1 = nn.Sequential(*_conv_bn_relu(f, b, stride=2), *_conv_bn_relu(b, b))
+        self.enc2 = _block(b, 2 * b)
+        self.enc3 = _block(2 * b, 4 * b)
+        self.mid = _block(4 * b, 8 * b)
+        self.up3 = nn.ConvTranspose2d(8 * b, 4 * b, 2, stride=2)
+        self.dec3 = _block(8 * b, 4 * b)
+        self.up2 = nn.ConvTranspose2d(4 * b, 2 * b, 2, stride=2)
+        self.dec2 = _block(4 * b, 2 * b)
+        self.up1 = nn.ConvTranspose2d(2 * b, b, 2, stride=2)
+        self.dec1 = _block(2 * b, b)
+        self.refine = _conv_bn_relu(b + f, f)
+        self.head = nn.Conv2d(f, num_classes, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        ph, pw = -h % self.multiple, -w % self.multiple
+        if ph or pw:  # e.g. 160x120: pad to the next multiple of 16, crop the logits back
+            x = F.pad(x, (0, pw, 0, ph), mode="replicate")
+        s = self.stem(x)
+        e1 = self.enc1(s)
+        e2 = self.enc2(F.max_pool2d(e1, 2))
+        e3 = self.enc3(F.max_pool2d(e2, 2))
+        m = self.mid(F.max_pool2d(e3, 2))
+        d3 = self.dec3(torch.cat([self.up3(m), e3], 1))
+        d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
+        d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
+        up = F.interpolate(d1, scale_factor=2, mode="bilinear", align_corners=False)
+        return self.head(self.refine(torch.cat([up, s], 1)))[..., :h, :w]
+
+
+ARCHITECTURES: dict[str, type[nn.Module]] = {UNet.arch: UNet, HalfResUNet.arch: HalfResUNet}
+DEFAULT_ARCH = HalfResUNet.arch
+
+
+def build_net(arch: str, num_classes: int, base: int = 16, in_channels: int = 4) -> nn.Module:
+    """A fresh network of the named architecture; unknown names raise ``ValueError``."""
+    if arch not in ARCHITECTURES:
+        raise ValueError(f"unknown segmentation architecture {arch!r}; known: {sorted(ARCHITECTURES)}")
+    return ARCHITECTURES[arch](num_classes, base, in_channels)
 
 
 def extend_classes(model: "SegModel", new_classes: tuple[str, ...] | list[str]) -> "SegModel":
@@ -95,11 +169,33 @@ def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(x)[None]
 
 
+def decode_labels(logits: torch.Tensor, classes: tuple[str, ...],
+                  part_of: tuple[tuple[str, str], ...] = ()) -> torch.Tensor:
+    """(N, K, H, W) logits -> (N, H, W) class indices; a learned part is decided inside its whole.
+
+    First the whole-object class from the old outputs alone (a part's channel leaves the race);
+    then, among a whole's pixels only, those whose part logit beats the whole's are the part -
+    the way part learning trains it (part_learning/trainer.py). A part logit that is high on a
+    table's edge therefore never turns the edge into a mug's handle, and the old classes are
+    decided exactly as the outputs that learnt them say.
+    """
+    if not part_of:
+        return logits.argmax(1)
+    merged = logits.clone()
+    pairs = [(classes.index(p), classes.index(w)) for p, w in part_of if p in classes and w in classes]
+    for p, _w in pairs:
+        merged[:, p] = float("-inf")
+    labels = merged.argmax(1)
+    for p, w in pairs:
+        labels[(labels == w) & (logits[:, p] > logits[:, w])] = p
+    return labels
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class SegModel:
     """A loaded segmentation model: the network and what its outputs mean."""
 
-    net: UNet
+    net: nn.Module  # UNet or HalfResUNet; ``net.head`` is the final 1x1 conv (one logit per class)
     classes: tuple[str, ...]  # index = output channel; classes[0] is "background"
     input_size: tuple[int, int]  # (width, height) the network was trained for
     version: int = 0
@@ -115,8 +211,14 @@ class SegModel:
         else:
             rgb_in, depth_in = rgb, depth
         self.net.eval()
+        # channels_last: oneDNN's CPU convolutions run about twice as fast on NHWC tensors
+        # (measured at 320x240, 2 threads). Converted once (``to`` walks every parameter: ~0.7
+        # ms); a net trained or replaced since is converted again.
+        if not self.net.enc1[0].weight.is_contiguous(memory_format=torch.channels_last):
+            self.net.to(memory_format=torch.channels_last)
+        x = to_input(rgb_in, depth_in).contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
-            labels = self.net(to_input(rgb_in, depth_in)).argmax(1)[0].numpy()
+            labels = decode_labels(self.net(x), self.classes, self.part_of)[0].numpy()
         if labels.shape != (h, w):
             labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
         return labels.astype(np.int64)

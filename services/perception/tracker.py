@@ -72,12 +72,13 @@ class Tracker:
         """Identity is where a thing is in the world, not where it is in the picture: the
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
-        iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
         if t.centroid is not None and c is not None:
             d = float(np.linalg.norm(t.centroid - c))
-            if d <= self.params.max_centroid_m:
-                return d / self.params.max_centroid_m - 0.5 * iou
-            return _INFEASIBLE
+            if d > self.params.max_centroid_m:
+                return _INFEASIBLE  # decided without the (full-frame) mask overlap
+            iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
+            return d / self.params.max_centroid_m - 0.5 * iou
+        iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
         if iou >= self.params.min_iou:
             return 1.0 - iou
         return _INFEASIBLE

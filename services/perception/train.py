@@ -20,7 +20,7 @@ from torch.nn import functional as F
 
 from .dataset import CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
 from .model_store import Manifest, save_model
-from .segmentation import SegModel, UNet, to_input
+from .segmentation import ARCHITECTURES, DEFAULT_ARCH, SegModel, build_net, to_input
 
 
 IGNORE = 255  # label value for pixels whose class is unknown: no loss there
@@ -31,20 +31,30 @@ class TrainConfig:
     model_root: str = "var/models"
     cache_dir: str = "var/datasets"  # rendered datasets are cached here by their parameters
     train_scenes: int = 32
+    lift_scenes: int = 12  # more training scenes in which the gripper lifts a mug (dataset.py)
     val_scenes: int = 6
     views_per_scene: int = 8
-    first_train_seed: int = 1000  # train seeds 1000.., val seeds 900000.. never overlap
+    first_train_seed: int = 1000  # train seeds 1000.., lift seeds 500000.., val seeds 900000..
+    first_lift_seed: int = 500_000  # never overlap (the benchmark uses 950000..)
     first_val_seed: int = 900_000
     resolution: tuple[int, int] = (320, 240)
     crop: int = 128
     batch: int = 12
-    steps: int = 1000
+    steps: int = 1600  # val Hook IoU 0.896 at 1000 steps, 0.930 at 1600 (seg-v0003/4)
     lr: float = 3e-3
     base_channels: int = 16
+    arch: str = DEFAULT_ARCH  # segmentation.ARCHITECTURES
     seed: int = 0
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
     dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"TrainConfig.arch {self.arch!r} unknown; known: {sorted(ARCHITECTURES)}")
+        w, h = self.resolution
+        if self.crop > min(w, h):
+            raise ValueError(f"crop {self.crop} is larger than the {w}x{h} frames")
 
 
 def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: list[int]):
@@ -145,16 +155,24 @@ def evaluate(model: SegModel, ds: Dataset) -> dict[str, float]:
     return {model.classes[c]: round(float(inter[c] / union[c]), 4) for c in range(1, k) if union[c] > 0}
 
 
-def cached_dataset(cfg: TrainConfig, seeds: range, tag: str, on_scene=None) -> Dataset:
+def cached_dataset(cfg: TrainConfig, seeds: range, tag: str, on_scene=None,
+                   lift: bool = False) -> Dataset:
+    """Rendered frames of ``seeds``, from ``cfg.cache_dir`` when rendered before. The file
+    name holds every parameter of the rendering (``tag`` "lift" for lift scenes)."""
     name = f"{tag}-s{seeds.start}-n{len(seeds)}-v{cfg.views_per_scene}-{cfg.resolution[0]}x{cfg.resolution[1]}.npz"
     path = Path(cfg.cache_dir) / name
     if path.is_file():
         return load_dataset(path)
     ds = render_dataset(seeds, cfg.views_per_scene, resolution=cfg.resolution,
-                        view_seed=seeds.start, on_scene=on_scene)
+                        view_seed=seeds.start, on_scene=on_scene, lift=lift)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_dataset(path, ds)
     return ds
+
+
+def concat(a: Dataset, b: Dataset) -> Dataset:
+    return Dataset(np.concatenate([a.rgb, b.rgb]), np.concatenate([a.depth, b.depth]),
+                   np.concatenate([a.labels, b.labels]), a.classes, a.scene_seeds + b.scene_seeds)
 
 
 def run_training(cfg: TrainConfig = TrainConfig(), console=None) -> Manifest:
@@ -172,13 +190,20 @@ def run_training(cfg: TrainConfig = TrainConfig(), console=None) -> Manifest:
         train = cached_dataset(cfg, range(cfg.first_train_seed, cfg.first_train_seed + cfg.train_scenes),
                                "train", lambda i, n: bar.update(t_render, completed=i))
         bar.update(t_render, completed=cfg.train_scenes)
+        if cfg.lift_scenes > 0:
+            t_lift = bar.add_task("render lift scenes", total=cfg.lift_scenes, info="")
+            lift = cached_dataset(cfg, range(cfg.first_lift_seed, cfg.first_lift_seed + cfg.lift_scenes),
+                                  "lift", lambda i, n: bar.update(t_lift, completed=i), lift=True)
+            bar.update(t_lift, completed=cfg.lift_scenes)
+            train = concat(train, lift)
         t_val = bar.add_task("render val scenes", total=cfg.val_scenes, info="")
         val = cached_dataset(cfg, range(cfg.first_val_seed, cfg.first_val_seed + cfg.val_scenes),
                              "val", lambda i, n: bar.update(t_val, completed=i))
         bar.update(t_val, completed=cfg.val_scenes)
         t_train = bar.add_task("train", total=cfg.steps, info="loss -")
         torch.manual_seed(cfg.seed)
-        model = SegModel(UNet(len(train.classes), cfg.base_channels), train.classes, cfg.resolution)
+        model = SegModel(build_net(cfg.arch, len(train.classes), cfg.base_channels),
+                         train.classes, cfg.resolution)
         recent: list[float] = []
 
         def on_step(step, loss):

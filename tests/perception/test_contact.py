@@ -68,3 +68,28 @@ def test_box_resting_on_oblique_floor_vs_lifted(caster):
             rows = np.nonzero(r.mask_a)[0]
             box_rows = np.nonzero(labels == 2)[0]
             assert rows.min() > np.percentile(box_rows, 70)  # the box's contact pixels are at its bottom
+
+
+def test_a_thin_bar_touching_a_box_is_in_contact_but_a_stray_pixel_is_not():
+    """A hook 3 px wide touches along a seam 3 px long: after erosion only 1-2 of its pixels
+    are near the box, fewer than min_points (4), so thin objects need fewer (>= 2)."""
+    depth = np.full((60, 80), 2.0, np.float32)
+    box = np.zeros((60, 80), bool)
+    box[20:40, 20:40] = True
+    bar = np.zeros((60, 80), bool)
+    bar[29:32, 40:60] = True  # 3 px high, touching the box's right side
+    depth[box | bar] = 1.0
+    r = contact(box, bar, depth, K)
+    assert r.in_contact and r.points_b < ContactParams().min_points
+    assert not contact(box, bar, depth, K, ContactParams(thin_min_points=4)).in_contact
+    # a wide object with as few near points as the bar still does not count
+    wide = np.zeros((60, 80), bool)
+    wide[20:40, 41:60] = True
+    depth2 = np.full((60, 80), 2.0, np.float32)
+    depth2[box] = 1.0
+    depth2[wide] = 1.0
+    depth2[20:40, 41:60] = 1.0
+    depth2[20:29, 41:60] = 1.3  # only a 2-px band of the wide object is at the box's depth
+    depth2[31:40, 41:60] = 1.3
+    r2 = contact(box, wide, depth2, K)
+    assert 0 < r2.points_b < ContactParams().min_points and not r2.in_contact

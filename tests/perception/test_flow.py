@@ -83,3 +83,41 @@ def test_no_texture_or_no_time_gives_no_velocity(caster):
     flat = FlowView(np.full_like(f0.rgb[..., 0], 128), f0.depth, f0.intrinsics, f0.camera_pose, 1.0)
     flat2 = FlowView(flat.gray, f0.depth, f0.intrinsics, f0.camera_pose, 1.1)
     assert object_motion(flat, flat2, l0 == 2, l0 == 2) is None
+
+
+@pytest.mark.parametrize("box", [(50, 90, 100, 140), (0, 30, 0, 40), (200, 240, 280, 320)])
+def test_corners_on_the_mask_window_are_the_full_frame_corners(box):
+    """Corners are searched on the mask's bounding box only (speed); at image borders too they
+    must be exactly what a full-frame search inside the mask finds."""
+    import cv2
+
+    from services.perception.contact import erode
+    from services.perception.flow import FlowParams, _corners
+
+    rng = np.random.default_rng(0)
+    gray = cv2.GaussianBlur(rng.integers(0, 255, (240, 320)).astype(np.uint8), (5, 5), 0)
+    y0, y1, x0, x1 = box
+    mask = np.zeros(gray.shape, bool)
+    mask[y0:y1, x0:x1] = True
+    seed = erode(mask, 1)
+    p = FlowParams()
+    full = cv2.goodFeaturesToTrack(gray, maxCorners=p.max_corners, qualityLevel=p.quality_level,
+                                   minDistance=p.min_distance, blockSize=p.block_size,
+                                   mask=seed.astype(np.uint8))
+    roi = _corners(gray, seed, p)
+    assert len(full) >= 10 and roi.shape == full.shape
+    np.testing.assert_allclose(np.sort(roi.reshape(-1, 2), 0), np.sort(full.reshape(-1, 2), 0))
+
+
+def test_centroid_of_a_large_mask_is_sampled_but_stays_the_median(caster, monkeypatch):
+    from services.perception import flow
+
+    pose = caster.look_at([-1.2, 0.2, 0.9], [0.3, 0.0, 0.0])
+    frame, labels = caster.render(pose, [box_at(caster, 0.0)])
+    floor = labels == 1
+    assert floor.sum() > 4 * flow.CENTROID_MAX_PIXELS  # the sampled case
+    sampled = flow.centroid(floor, view(frame))
+    monkeypatch.setattr(flow, "CENTROID_MAX_PIXELS", 10**9)
+    exact = flow.centroid(floor, view(frame))
+    assert abs(exact[2]) < 1e-3  # the floor is z = 0
+    assert np.linalg.norm(sampled - exact) < 0.01

@@ -54,10 +54,12 @@ def test_tiny_training_run_saves_a_loadable_model_that_perception_uses(sim, tmp_
     from services.sim.scene import random_scene
 
     cfg = TrainConfig(model_root=str(tmp_path / "models"), cache_dir=str(tmp_path / "data"),
-                      train_scenes=1, val_scenes=1, views_per_scene=2, resolution=(160, 120),
+                      train_scenes=1, lift_scenes=1, val_scenes=1, views_per_scene=2,
+                      resolution=(160, 120),
                       crop=64, batch=2, steps=3, base_channels=4)
     manifest = run_training(cfg)
-    assert manifest.version == 1
+    assert manifest.version == 1 and manifest.arch == "unet3-half"
+    assert manifest.metrics["train_frames"] == 4  # 2 views of a static and 2 of a lift scene
     saved = json.loads((tmp_path / "models" / "seg-v0001" / "manifest.json").read_text())
     assert saved["classes"][:2] == ["background", "Floor"] and saved["input_size"] == [160, 120]
     assert len(saved["train_data_hash"]) == 64 and "Wall" in saved["metrics"]["val_iou"]
@@ -72,3 +74,16 @@ def test_tiny_training_run_saves_a_loadable_model_that_perception_uses(sim, tmp_
     batch, masks = p.process(frame)
     assert batch.frame_id == frame.frame_id and batch.iteration == 1
     assert {t.subject for t in batch.triples} == {m.object_id for m in masks.objects}
+
+
+def test_lift_scenes_hold_a_mug_in_the_air(sim):
+    from services.perception.dataset import _lift_a_mug
+    from services.sim.scene import random_scene
+
+    scene = random_scene(500_000, resolution=(160, 120))
+    w = sim(scene, render=False)
+    w.step(60)
+    before = {o.id: np.asarray(w.object_pose(o.id).position) for o in scene.objects if o.cls == "Mug"}
+    at = _lift_a_mug(w, scene, np.random.default_rng(0), "t")
+    assert at is not None and w.held_object in before
+    assert at[2] > before[w.held_object][2] + 0.1  # lifted at least 15 cm, less a little sag

@@ -1,0 +1,118 @@
+"""The segmentation networks: shapes at any frame size, architecture names in the manifest,
+old (unet3) models still loading, unknown architectures refused clearly."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from services.perception.model_store import ModelStoreError, load_model, save_model, version_dir
+from services.perception.segmentation import (
+    DEFAULT_ARCH,
+    HalfResUNet,
+    SegModel,
+    UNet,
+    build_net,
+    extend_classes,
+)
+from services.perception.train import TrainConfig
+
+CLASSES = ("background", "Floor", "Mug", "Hook")
+
+
+def frame(w, h, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.integers(0, 255, (h, w, 3), dtype=np.uint8),
+            rng.uniform(0.5, 2, (h, w)).astype(np.float32))
+
+
+@pytest.mark.parametrize("w,h", [(320, 240), (160, 120), (40, 24)])
+def test_half_res_net_gives_one_logit_per_class_and_pixel_at_any_size(w, h):
+    net = HalfResUNet(len(CLASSES), base=4).eval()
+    with torch.no_grad():
+        out = net(torch.rand(2, 4, h, w))
+    assert out.shape == (2, len(CLASSES), h, w)
+    assert isinstance(net.head, torch.nn.Conv2d) and net.head.kernel_size == (1, 1)
+    labels = SegModel(net, CLASSES, (w, h)).predict(*frame(w, h))
+    assert labels.shape == (h, w) and labels.dtype == np.int64 and labels.max() < len(CLASSES)
+
+
+def test_half_res_net_needs_fewer_multiply_adds_than_unet3():
+    """The point of the architecture: measured as convolution MACs at 320x240, not time."""
+    def macs(net):
+        total = 0
+
+        def hook(m, _inp, out):
+            nonlocal total
+            total += out.numel() * m.in_channels // m.groups * int(np.prod(m.kernel_size))
+
+        hs = [m.register_forward_hook(hook) for m in net.modules()
+              if isinstance(m, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))]
+        with torch.no_grad():
+            net.eval()(torch.rand(1, 4, 240, 320))
+        for h in hs:
+            h.remove()
+        return total
+
+    assert macs(HalfResUNet(8)) < 0.45 * macs(UNet(8))
+
+
+def test_architecture_is_in_the_manifest_and_round_trips(tmp_path):
+    torch.manual_seed(0)
+    model = SegModel(build_net(DEFAULT_ARCH, len(CLASSES), 4), CLASSES, (48, 32))
+    save_model(tmp_path, model, train_data_hash="h", metrics={})
+    manifest = json.loads((version_dir(tmp_path, 1) / "manifest.json").read_text())
+    assert manifest["arch"]["name"] == "unet3-half" == DEFAULT_ARCH
+    loaded, man = load_model(version_dir(tmp_path, 1))
+    assert isinstance(loaded.net, HalfResUNet) and man.arch == "unet3-half"
+    rgb, depth = frame(48, 32)
+    np.testing.assert_array_equal(model.predict(rgb, depth), loaded.predict(rgb, depth))
+
+
+def test_old_unet3_models_still_load_and_unknown_architectures_are_refused(tmp_path):
+    torch.manual_seed(1)
+    save_model(tmp_path, SegModel(UNet(len(CLASSES), 4), CLASSES, (32, 24)),
+               train_data_hash="h", metrics={})
+    mpath = version_dir(tmp_path, 1) / "manifest.json"
+    manifest = json.loads(mpath.read_text())
+    assert manifest["arch"]["name"] == "unet3"
+    loaded, _ = load_model(version_dir(tmp_path, 1))
+    assert isinstance(loaded.net, UNet)
+    manifest["arch"]["name"] = "unet9"  # written by some future version
+    mpath.write_text(json.dumps(manifest))
+    with pytest.raises(ModelStoreError, match="architecture 'unet9' is not known"):
+        load_model(version_dir(tmp_path, 1))
+
+
+def test_extend_classes_on_the_half_res_net_keeps_predictions():
+    torch.manual_seed(2)
+    model = SegModel(HalfResUNet(len(CLASSES), 4), CLASSES, (48, 32))
+    ext = extend_classes(model, ("MugSuppByHook",))
+    assert ext.net.head.out_channels == len(CLASSES) + 1 and isinstance(ext.net, HalfResUNet)
+    rgb, depth = frame(48, 32, 3)
+    np.testing.assert_array_equal(ext.predict(rgb, depth), model.predict(rgb, depth))
+
+
+def test_bad_training_configs_are_refused():
+    with pytest.raises(ValueError, match="unknown"):
+        TrainConfig(arch="resnet")
+    with pytest.raises(ValueError, match="larger than"):
+        TrainConfig(resolution=(160, 120), crop=128)
+
+
+def test_openmp_waits_passively_unless_told_otherwise():
+    """Set before torch loads (see services/perception/__init__.py); an explicit value wins."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import services.perception.segmentation, os, sys; "
+            "sys.stdout.write(os.environ['OMP_WAIT_POLICY'])")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, cwd=os.getcwd())
+    assert out.stdout == "PASSIVE"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
+                         capture_output=True, text=True, check=True, cwd=os.getcwd())
+    assert out.stdout == "ACTIVE"
