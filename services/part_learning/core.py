@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet
 
 from .config import PartLearningConfig
-from .labels import geodesic_part
+from .labels import geodesic_part, load_bearing
 from .store import Exemplar, ExemplarStore
 
 
@@ -44,6 +44,7 @@ class PartLearner:
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
         self.skipped_duplicates = 0
+        self.no_load_bearing = 0  # contacts seen with no supporter below them
         for name, c, h, definition, path in store.known_concepts():  # resume after a restart
             self.concepts[(c, h)] = ConceptEvent(name, c, h, definition, store.count(name), path)
 
@@ -83,7 +84,13 @@ class PartLearner:
                     contact = c.object_mask
             if contact is None or not contact.any():
                 continue
-            part = geodesic_part(frame.depth, frame.intrinsics, e.mask, contact,
+            # axiom (17): the part is where the supporter is *below* the supportee
+            bearing = load_bearing(frame.depth, frame.intrinsics, frame.camera_pose, contact, r.mask,
+                                   self.cfg.bearing_radius_m, self.cfg.bearing_cone_deg)
+            if not bearing.any():
+                self.no_load_bearing += 1
+                continue
+            part = geodesic_part(frame.depth, frame.intrinsics, e.mask, bearing,
                                  self.cfg.part_radius_m, self.cfg.part_max_step_m)
             if part.sum() < self.cfg.min_part_px:
                 continue

@@ -123,9 +123,8 @@ def test_writer_killed_mid_write_leaves_no_visible_half_exemplar(tmp_path):
     assert not leftovers
 
 
-def test_replay_frames_keep_old_classes_and_ignore_the_whole(tmp_path):
+def test_replay_frames_keep_their_labels(tmp_path):
     from services.perception.dataset import Dataset, save_dataset
-    from services.perception.train import IGNORE
     from services.part_learning.trainer import replay_frames
     classes = ("background", "Floor", "Mug")
     labels = np.zeros((4, 6, 8), np.uint8)
@@ -134,11 +133,12 @@ def test_replay_frames_keep_old_classes_and_ignore_the_whole(tmp_path):
     ds = Dataset(np.zeros((4, 6, 8, 3), np.uint8), np.ones((4, 6, 8), np.float32), labels,
                  classes, (1, 2, 3, 4))
     save_dataset(tmp_path / "train-x.npz", ds)
-    replay = replay_frames(str(tmp_path), classes + ("MugSuppByHook",), "Mug", 3, seed=0)
+    replay = replay_frames(str(tmp_path), classes + ("MugSuppByHook",), 3, seed=0)
     assert len(replay) == 3 and replay.classes[-1] == "MugSuppByHook"
-    assert (replay.labels[:, :3] == 1).all()  # old classes kept
-    assert (replay.labels[:, 4:, 4:] == IGNORE).all()  # the whole is taught by exemplars only
-    assert replay_frames(str(tmp_path / "none"), classes, "Mug", 3, 0) is None
+    # whole labels stay: the loss merges the part into its whole (trainer.part_loss)
+    assert (replay.labels[:, :3] == 1).all() and (replay.labels[:, 4:, 4:] == 2).all()
+    assert replay_frames(str(tmp_path / "none"), classes, 3, 0) is None
+    assert replay_frames(str(tmp_path), ("background", "Wall"), 3, 0) is None  # other classes
 
 
 def test_part_scores_against_the_true_handle():
@@ -154,3 +154,26 @@ def test_part_scores_against_the_true_handle():
     assert abs(s["precision"] - 8 / 9) < 1e-9 and s["detection_rate"] == 1.0
     assert abs(s["iou"] - 8 / 17) < 1e-9
     assert part_summary(new_part_score())["precision"] is None
+
+
+def _level_camera():
+    """A camera at the origin looking along world +x, world z up (image rows go down in z)."""
+    from scipy.spatial.transform import Rotation
+    from hanging.schema import Pose
+    r = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # columns: camera axes
+    x, y, z, w = Rotation.from_matrix(r).as_quat()
+    return Pose((0.0, 0.0, 0.0), (w, x, y, z))
+
+
+def test_only_contacts_with_the_supporter_below_bear_the_load():
+    from services.part_learning.labels import load_bearing
+    depth = np.full((60, 80), 1.0, np.float32)  # 1 px = 1 cm at 1 m
+    hook = np.zeros((60, 80), bool)
+    hook[30:32, 10:70] = True  # a horizontal bar
+    mug = np.zeros((60, 80), bool)
+    mug[29, 20:30] = True  # resting on top of the bar: the bar is below
+    mug[32, 50:60] = True  # touching it from underneath: the bar is above
+    bearing = load_bearing(depth, K, _level_camera(), mug, hook, radius_m=0.015)
+    assert bearing[29, 20:30].all()
+    assert not bearing[32, 50:60].any()
+    assert not load_bearing(depth, K, _level_camera(), mug, np.zeros_like(hook)).any()

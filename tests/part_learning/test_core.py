@@ -1,0 +1,69 @@
+"""The part learner's core on synthetic observations, with a real exemplar store on disk."""
+
+import numpy as np
+
+from hanging.schema import (BeliefState, CameraIntrinsics, ConceptEvent, ContactMask, Frame,
+                            MaskSet, ObjectMask, Situation)
+from services.part_learning.config import PartLearningConfig
+from services.part_learning.core import PartLearner
+from services.part_learning.store import ExemplarStore
+
+from .test_labels_store import _level_camera
+
+K = CameraIntrinsics(80, 60, 100.0, 100.0, 40.0, 30.0)
+
+
+def _observation(frame_id: int, contact_row: int, shift: int = 0):
+    """A bar (hook) across rows 30-31 and a mug around it; the contact pixels are one row."""
+    rng = np.random.default_rng(frame_id)
+    rgb = rng.integers(0, 255, (60, 80, 3), dtype=np.uint8)  # distinct views: no dedup
+    depth = np.full((60, 80), 1.0, np.float32)
+    hook = np.zeros((60, 80), bool)
+    hook[30:32, 10:70] = True
+    mug = np.zeros((60, 80), bool)
+    mug[20:30, 20 + shift:40 + shift] = True
+    mug[32:45, 20 + shift:40 + shift] = True
+    contact = np.zeros_like(mug)
+    contact[contact_row, 25 + shift:35 + shift] = True
+    frame = Frame(frame_id, float(frame_id), "head_cam", rgb, depth, K, _level_camera())
+    masks = MaskSet(frame_id, float(frame_id), (ObjectMask("mug_1", "Mug", mug), ObjectMask("hook_1", "Hook", hook)),
+                    (ContactMask("mug_1", "hook_1", contact, hook & np.roll(contact, 2, axis=0)),))
+    return frame, masks
+
+
+def _learner(tmp_path):
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), PartLearningConfig(min_part_px=4))
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
+                                                       (("Supportee", "mug_1"), ("Supporter", "hook_1"))),)))
+    return learner
+
+
+def test_an_exemplar_is_stored_where_the_hook_holds_the_mug_up(tmp_path):
+    learner = _learner(tmp_path)
+    frame, masks = _observation(1, contact_row=29)  # the mug's pixels resting on the bar
+    learner.on_frame(frame)
+    stored = learner.on_masks(masks)
+    assert len(stored) == 1
+    item = learner.store.list("MugSuppByHook")[0]
+    d = learner.store.load(item)
+    ys, _ = np.nonzero(d["part_mask"])
+    assert d["part_mask"][29, 25:35].all() and ys.max() < 30  # grown over the mug above the bar
+    assert learner.due_for_training() == []  # 1 < min_exemplars
+
+
+def test_a_contact_from_below_the_hook_is_not_the_part(tmp_path):
+    learner = _learner(tmp_path)
+    frame, masks = _observation(2, contact_row=32)  # the mug touches the bar from underneath
+    learner.on_frame(frame)
+    assert learner.on_masks(masks) == []
+    assert learner.no_load_bearing == 1 and learner.store.count("MugSuppByHook") == 0
+
+
+def test_masks_without_their_frame_or_beliefs_store_nothing(tmp_path):
+    learner = _learner(tmp_path)
+    frame, masks = _observation(3, contact_row=29)
+    assert learner.on_masks(masks) == []  # the frame never arrived
+    learner.on_frame(frame)
+    learner.on_beliefs(BeliefState(2, 2.0))  # the support ended
+    assert learner.on_masks(masks) == []
