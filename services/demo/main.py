@@ -51,9 +51,10 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
         pass
     from services.perception.train import TrainConfig, run_training
     console.rule("phase 0: training the whole-object segmentation network (once)")
-    cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), steps=600)
+    # 600 steps and half the lift scenes keep the first run's base training within ~4 minutes
+    cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), steps=600, lift_scenes=6)
     if quick:
-        cfg = replace(cfg, train_scenes=12, val_scenes=3, views_per_scene=6, steps=250)
+        cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=250)
     manifest = run_training(cfg, console)
     return BASE_MODELS / f"seg-v{manifest.version:04d}"
 

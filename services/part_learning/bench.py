@@ -80,7 +80,14 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
     if found is None:
         raise SystemExit(f"no model under {root} knows {concept}; run the demo (or part learning) first")
     model, manifest = found
-    parent = load_model(version_dir(root, manifest.parent_version))[0] if manifest.parent_version else None
+    # "before" is the whole-object model the concept was first learnt on (a retrain's parent
+    # already knows the part)
+    parent, v = None, manifest.parent_version
+    while v:
+        parent, parent_manifest = load_model(version_dir(root, v))
+        if concept not in parent.classes:
+            break
+        v = parent_manifest.parent_version
     rng = np.random.default_rng(first_seed)
     acc = {k: new_part_score() for k in ("on_hook", "off_hook")}
     frames_gt = []
@@ -122,6 +129,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "concept": concept,
         "model_version": manifest.version,
         "parent_version": manifest.parent_version,
+        "before_version": parent.version if parent is not None else None,
         "held_out_frames": len(frames_gt),
         "scene_seeds": [first_seed, first_seed + scenes - 1],
         "on_hook": part_summary(acc["on_hook"]),

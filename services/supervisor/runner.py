@@ -83,7 +83,9 @@ class Supervisor:
 
     # --- process control ------------------------------------------------------------------
     def start_child(self, child: Child, now: float) -> None:
-        env = {**os.environ, **self.extra_env, **child.env}
+        # torch's OpenMP threads wait passively: spinning on 2 shared cores starves the others
+        # (services/perception/__init__.py has the measurements); the environment may override
+        env = {"OMP_WAIT_POLICY": "PASSIVE", **os.environ, **self.extra_env, **child.env}
         out = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
