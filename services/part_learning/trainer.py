@@ -226,7 +226,7 @@ def part_loss(logits, whole_labels, part_labels, part_idx: int, whole_idx: int, 
 def fit_part(model: SegModel, batches: _Batches, part_idx: int, whole_idx: int,
              cfg: FinetuneConfig, on_step=None) -> list[float]:
     import torch
-    from services.perception.train import class_weights
+    from services.perception.train import class_weights, optimise
     torch.manual_seed(cfg.seed)
     weights = None
     if batches.replay is not None and len(batches.replay):
@@ -246,21 +246,13 @@ def fit_part(model: SegModel, batches: _Batches, part_idx: int, whole_idx: int,
         p.requires_grad_(False)
     for p in params:
         p.requires_grad_(True)
-    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(cfg.steps, 1),
-                                                pct_start=0.15)
-    losses = []
-    for step in range(cfg.steps):
+
+    def step_loss():
         x, whole, part = batches.next()
-        loss = part_loss(net(x), whole, part, part_idx, whole_idx, cfg.part_weight, weights,
+        return part_loss(net(x), whole, part, part_idx, whole_idx, cfg.part_weight, weights,
                          cfg.balance_part)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        sched.step()
-        losses.append(loss.item())
-        if on_step is not None:
-            on_step(step + 1, losses[-1])
+
+    losses = optimise(params, cfg.steps, cfg.lr, step_loss, on_step)
     for p in net.parameters():
         p.requires_grad_(True)
     net.eval()

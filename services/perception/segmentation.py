@@ -33,6 +33,30 @@ def _block(cin: int, cout: int) -> nn.Sequential:
     )
 
 
+def _add_levels(net: nn.Module, b: int) -> None:
+    """The U-Net below its first level, shared by both architectures (the attribute names are
+    the state-dict keys of saved models: keep them)."""
+    net.enc2 = _block(b, 2 * b)
+    net.enc3 = _block(2 * b, 4 * b)
+    net.mid = _block(4 * b, 8 * b)
+    net.up3 = nn.ConvTranspose2d(8 * b, 4 * b, 2, stride=2)
+    net.dec3 = _block(8 * b, 4 * b)
+    net.up2 = nn.ConvTranspose2d(4 * b, 2 * b, 2, stride=2)
+    net.dec2 = _block(4 * b, 2 * b)
+    net.up1 = nn.ConvTranspose2d(2 * b, b, 2, stride=2)
+    net.dec1 = _block(2 * b, b)
+
+
+def _levels(net: nn.Module, e1: torch.Tensor) -> torch.Tensor:
+    """Down three levels from the first level's features ``e1`` and back up, with skips."""
+    e2 = net.enc2(F.max_pool2d(e1, 2))
+    e3 = net.enc3(F.max_pool2d(e2, 2))
+    m = net.mid(F.max_pool2d(e3, 2))
+    d3 = net.dec3(torch.cat([net.up3(m), e3], 1))
+    d2 = net.dec2(torch.cat([net.up2(d3), e2], 1))
+    return net.dec1(torch.cat([net.up1(d2), e1], 1))
+
+
 class UNet(nn.Module):
     """Architecture ``unet3`` (models seg-v0001/2): three down-sampling levels from full
     resolution; ``base`` channels at full resolution, doubling per level."""
@@ -45,25 +69,12 @@ class UNet(nn.Module):
         b = base
         self.base, self.in_channels = base, in_channels
         self.enc1 = _block(in_channels, b)
-        self.enc2 = _block(b, 2 * b)
-        self.enc3 = _block(2 * b, 4 * b)
-        self.mid = _block(4 * b, 8 * b)
-        self.up3 = nn.ConvTranspose2d(8 * b, 4 * b, 2, stride=2)
-        self.dec3 = _block(8 * b, 4 * b)
-        self.up2 = nn.ConvTranspose2d(4 * b, 2 * b, 2, stride=2)
-        self.dec2 = _block(4 * b, 2 * b)
-        self.up1 = nn.ConvTranspose2d(2 * b, b, 2, stride=2)
-        self.dec1 = _block(2 * b, b)
+        _add_levels(self, b)
         self.head = nn.Conv2d(b, num_classes, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         e1 = self.enc1(x)
-        e2 = self.enc2(F.max_pool2d(e1, 2))
-        e3 = self.enc3(F.max_pool2d(e2, 2))
-        m = self.mid(F.max_pool2d(e3, 2))
-        d3 = self.dec3(torch.cat([self.up3(m), e3], 1))
-        d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
-        d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
+        d1 = _levels(self, e1)
         return self.head(d1)
 
 
@@ -96,15 +107,7 @@ class HalfResUNet(nn.Module):
         self.base, self.in_channels, self.full = base, in_channels, full
         self.stem = _conv_bn_relu(in_channels, f)
         self.enc1 = nn.Sequential(*_conv_bn_relu(f, b, stride=2), *_conv_bn_relu(b, b))
-        self.enc2 = _block(b, 2 * b)
-        self.enc3 = _block(2 * b, 4 * b)
-        self.mid = _block(4 * b, 8 * b)
-        self.up3 = nn.ConvTranspose2d(8 * b, 4 * b, 2, stride=2)
-        self.dec3 = _block(8 * b, 4 * b)
-        self.up2 = nn.ConvTranspose2d(4 * b, 2 * b, 2, stride=2)
-        self.dec2 = _block(4 * b, 2 * b)
-        self.up1 = nn.ConvTranspose2d(2 * b, b, 2, stride=2)
-        self.dec1 = _block(2 * b, b)
+        _add_levels(self, b)
         self.refine = _conv_bn_relu(b + f, f)
         self.head = nn.Conv2d(f, num_classes, 1)
 
@@ -115,12 +118,7 @@ class HalfResUNet(nn.Module):
             x = F.pad(x, (0, pw, 0, ph), mode="replicate")
         s = self.stem(x)
         e1 = self.enc1(s)
-        e2 = self.enc2(F.max_pool2d(e1, 2))
-        e3 = self.enc3(F.max_pool2d(e2, 2))
-        m = self.mid(F.max_pool2d(e3, 2))
-        d3 = self.dec3(torch.cat([self.up3(m), e3], 1))
-        d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
-        d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
+        d1 = _levels(self, e1)
         up = F.interpolate(d1, scale_factor=2, mode="bilinear", align_corners=False)
         return self.head(self.refine(torch.cat([up, s], 1)))[..., :h, :w]
 

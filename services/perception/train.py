@@ -111,6 +111,25 @@ def soft_dice_loss(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return 1.0 - dice[present].mean()
 
 
+def optimise(params, steps: int, lr: float, step_loss, on_step=None) -> list[float]:
+    """AdamW with a one-cycle schedule over ``steps``; ``step_loss()`` gives each step's loss
+    (it draws its own batch). ``on_step(step, loss)`` after each step. Returns the losses."""
+    opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(steps, 1),
+                                                pct_start=0.15)
+    losses = []
+    for step in range(steps):
+        loss = step_loss()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(loss.item())
+        if on_step is not None:
+            on_step(step + 1, losses[-1])
+    return losses
+
+
 def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[float]:
     """Train ``model.net`` in place; ``on_step(step, loss)`` after each step. Returns losses."""
     torch.manual_seed(cfg.seed)
@@ -119,22 +138,14 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     weights = class_weights(ds)
     net = model.net
     net.train()
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(cfg.steps, 1),
-                                                pct_start=0.15)
-    losses = []
-    for step in range(cfg.steps):
+
+    def step_loss():
         x, y = _batch(ds, rng, cfg, focus_idx)
         logits = net(x)
         loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
-        loss = loss + cfg.dice_weight * soft_dice_loss(logits, y)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        sched.step()
-        losses.append(loss.item())
-        if on_step is not None:
-            on_step(step + 1, losses[-1])
+        return loss + cfg.dice_weight * soft_dice_loss(logits, y)
+
+    losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step)
     net.eval()
     return losses
 

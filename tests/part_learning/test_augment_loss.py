@@ -91,3 +91,31 @@ def test_part_loss_decides_the_part_inside_its_whole():
     assert other_mug_part.item() == pytest.approx(right.item(), abs=1e-3)  # not an error: unknown
     assert hook_as_part.item() > 1.0  # a hook is never the mug (nor its part)
     assert missed_part.item() > 1.0
+
+
+def test_finetune_extends_the_model_and_keeps_the_frozen_layers(tmp_path):
+    from services.part_learning.store import Exemplar, ExemplarStore
+    from services.part_learning.trainer import FinetuneConfig, TooFewExemplars, finetune
+    from services.perception.segmentation import SegModel, build_net, DEFAULT_ARCH
+
+    torch.manual_seed(0)
+    classes = ("background", "Wall", "Mug", "Hook")
+    base = SegModel(build_net(DEFAULT_ARCH, len(classes), 4), classes, (64, 64), version=1)
+    store = ExemplarStore(tmp_path / "store")
+    for i in range(4):
+        s, obj = _exemplar(64, 64)
+        rgb = np.random.default_rng(i).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+        store.add(Exemplar("MugSuppByHook", f"mug_{i}", "hook_1", f"support(mug_{i},hook_1)", i, float(i),
+                           rgb, s.depth, obj, s.part == 1, s.part == 1))
+    cfg = FinetuneConfig(min_exemplars=3, steps=4, batch=2, crop=32, replay_dir=str(tmp_path / "none"))
+    with pytest.raises(TooFewExemplars):
+        finetune(store, "MugSuppByHook", "Mug", base, FinetuneConfig(min_exemplars=10))
+    frozen_before = base.net.enc1[0].weight.detach().clone()
+    model, metrics = finetune(store, "MugSuppByHook", "Mug", base, cfg)
+    assert model.classes == classes + ("MugSuppByHook",)
+    assert model.net.head.out_channels == 5
+    assert torch.equal(model.net.enc1[0].weight, frozen_before)  # the encoder is not trained
+    assert torch.equal(base.net.enc1[0].weight, frozen_before)  # the running model is untouched
+    assert metrics["part_of"] == {"MugSuppByHook": "Mug"} and metrics["exemplars"] == 4
+    assert set(metrics["val_part"]) == {"iou", "precision", "recall"}
+    assert all(p.requires_grad for p in model.net.parameters())  # handed back trainable
