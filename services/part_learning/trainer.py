@@ -23,7 +23,7 @@ never sit on both sides.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -259,6 +259,49 @@ def fit_part(model: SegModel, batches: _Batches, part_idx: int, whole_idx: int,
     return losses
 
 
+def calibrate_margin(model: SegModel, samples: list[Sample], part_idx: int, whole_idx: int,
+                     candidates=tuple(np.arange(-3.0, 8.01, 0.5))) -> tuple[float, float]:
+    """The decision margin (part logit over whole logit) with the best IoU against the
+    samples' own part labels, and that IoU. Scored on the exemplar object's pixels only: on
+    other mugs nobody has shown where the part is. Measured without it: on held-out situations
+    the part marked nearly whole mugs (recall 1.0, precision 0.02)."""
+    import torch
+    diffs, truths = [], []
+    model.net.eval()
+    for s in samples:
+        with torch.inference_mode():
+            lg = model.net(to_input(np.ascontiguousarray(s.rgb), np.ascontiguousarray(s.depth)))[0]
+        old = lg.clone()
+        old[part_idx] = float("-inf")
+        on = ((old.argmax(0) == whole_idx).numpy()) & (s.part != IGNORE)
+        diffs.append((lg[part_idx] - lg[whole_idx]).numpy()[on])
+        truths.append((s.part == 1)[on])
+    if not diffs:
+        return 0.0, 0.0
+    d, y = np.concatenate(diffs), np.concatenate(truths)
+    best = (0.0, -1.0)
+    for m in candidates:
+        pred = d > m
+        union = int((pred | y).sum())
+        iou = int((pred & y).sum()) / union if union else 0.0
+        if iou > best[1]:
+            best = (float(m), iou)
+    return best
+
+
+def calibration_samples(val: Exemplars, replay: Dataset | None, whole_idx: int,
+                        cfg: FinetuneConfig, pasted: int = 48) -> list[Sample]:
+    """The validation exemplars as seen, and pasted alone into replayed scenes: the part must
+    be found away from any supporter too, where its evidence is weaker (a margin fitted on
+    hanging mugs only found no part on standing ones)."""
+    out = list(val.samples)
+    if replay is not None and len(replay) and val.samples:
+        b = _Batches(val, replay, whole_idx, replace(cfg, paste_share=1.0, replay_share=0.0,
+                                                     seed=cfg.seed + 1))
+        out += [b.one() for _ in range(pasted)]
+    return out
+
+
 def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegModel,
              cfg: FinetuneConfig = FinetuneConfig(), on_step=None) -> tuple[SegModel, dict]:
     """Return the extended, fine-tuned model and its metrics; raise TooFewExemplars."""
@@ -280,9 +323,15 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     val = load_exemplars(store, concept, whole_idx, base, val_sits) if val_sits else train
     replay = replay_frames(cfg.replay_dir, model.classes, cfg.replay_frames, cfg.seed)
     losses = fit_part(model, _Batches(train, replay, whole_idx, cfg), part_idx, whole_idx, cfg, on_step)
+    margin, margin_iou = calibrate_margin(model, calibration_samples(val, replay, whole_idx, cfg),
+                                          part_idx, whole_idx)
+    model = replace(model, part_of=tuple(sorted({**dict(model.part_of), concept: whole_class}.items())),
+                    part_margin=tuple(sorted({**dict(model.part_margin), concept: margin}.items())))
     metrics = {
         "concept": concept,
         "part_of": {concept: whole_class},
+        "part_margin": {concept: margin},
+        "margin_iou_on_own_labels": round(margin_iou, 4),
         "exemplars": n,
         "train_frames": len(train.samples),
         "replay_frames": 0 if replay is None else len(replay),

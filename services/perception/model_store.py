@@ -201,7 +201,8 @@ def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
         raise ModelStoreError(f"{wpath}: weights do not load into the manifest's network: {e}") from e
     net.eval()
     part_of = tuple(sorted((manifest.metrics.get("part_of") or {}).items()))
-    return SegModel(net, manifest.classes, manifest.input_size, manifest.version, part_of), manifest
+    margin = tuple(sorted((k, float(v)) for k, v in (manifest.metrics.get("part_margin") or {}).items()))
+    return SegModel(net, manifest.classes, manifest.input_size, manifest.version, part_of, margin), manifest
 
 
 def load_latest(root: Path | str) -> tuple[SegModel, Manifest, list[str]]:

@@ -156,7 +156,8 @@ def extend_classes(model: "SegModel", new_classes: tuple[str, ...] | list[str]) 
         head.bias.fill_(float(old.bias.min()) - 10.0)
         head.bias[: old.out_channels] = old.bias
     net.head = head
-    return SegModel(net, model.classes + new_classes, model.input_size, model.version, model.part_of)
+    return SegModel(net, model.classes + new_classes, model.input_size, model.version, model.part_of,
+                    model.part_margin)
 
 
 def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
@@ -168,14 +169,16 @@ def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
 
 
 def decode_labels(logits: torch.Tensor, classes: tuple[str, ...],
-                  part_of: tuple[tuple[str, str], ...] = ()) -> torch.Tensor:
+                  part_of: tuple[tuple[str, str], ...] = (),
+                  part_margin: tuple[tuple[str, float], ...] = ()) -> torch.Tensor:
     """(N, K, H, W) logits -> (N, H, W) class indices; a learned part is decided inside its whole.
 
     First the whole-object class from the old outputs alone (a part's channel leaves the race);
     then, among a whole's pixels only, those whose part logit beats the whole's are the part -
     the way part learning trains it (part_learning/trainer.py). A part logit that is high on a
     table's edge therefore never turns the edge into a mug's handle, and the old classes are
-    decided exactly as the outputs that learnt them say.
+    decided exactly as the outputs that learnt them say. ``part_margin`` (per part, logits,
+    default 0) is how far the part must beat its whole; part learning calibrates it.
     """
     if not part_of:
         return logits.argmax(1)
@@ -184,8 +187,9 @@ def decode_labels(logits: torch.Tensor, classes: tuple[str, ...],
     for p, _w in pairs:
         merged[:, p] = float("-inf")
     labels = merged.argmax(1)
+    margins = dict(part_margin)
     for p, w in pairs:
-        labels[(labels == w) & (logits[:, p] > logits[:, w])] = p
+        labels[(labels == w) & (logits[:, p] > logits[:, w] + margins.get(classes[p], 0.0))] = p
     return labels
 
 
@@ -198,9 +202,20 @@ class SegModel:
     input_size: tuple[int, int]  # (width, height) the network was trained for
     version: int = 0
     part_of: tuple[tuple[str, str], ...] = ()  # learned part class -> its whole's class
+    part_margin: tuple[tuple[str, float], ...] = ()  # learned part -> decision margin (decode_labels)
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution."""
+        h, w = depth.shape
+        with torch.inference_mode():
+            labels = decode_labels(self.logits(rgb, depth), self.classes, self.part_of,
+                                   self.part_margin)[0].numpy()
+        if labels.shape != (h, w):
+            labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+        return labels.astype(np.int64)
+
+    def logits(self, rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
+        """(1, K, h, w) raw outputs at the network's input size (no gradients)."""
         h, w = depth.shape
         iw, ih = self.input_size
         if (w, h) != (iw, ih):
@@ -216,10 +231,7 @@ class SegModel:
             self.net.to(memory_format=torch.channels_last)
         x = to_input(rgb_in, depth_in).contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
-            labels = decode_labels(self.net(x), self.classes, self.part_of)[0].numpy()
-        if labels.shape != (h, w):
-            labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-        return labels.astype(np.int64)
+            return self.net(x)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -77,6 +77,10 @@ def test_decoding_agrees_with_the_loss():
     loud = _logits(np.array([[HOOK]]))
     loud[0, PART] = 99.0  # a part logit high on a hook: still a hook
     assert decode_labels(loud, classes, (("MugSuppByHook", "Mug"),))[0, 0, 0] == HOOK
+    near = _logits(np.array([[PART]]))  # part 16, whole 8: beats it by 8
+    pair = (("MugSuppByHook", "Mug"),)
+    assert decode_labels(near, classes, pair, (("MugSuppByHook", 7.5),))[0, 0, 0] == PART
+    assert decode_labels(near, classes, pair, (("MugSuppByHook", 8.5),))[0, 0, 0] == MUG  # margin
 
 
 def test_part_loss_decides_the_part_inside_its_whole():
