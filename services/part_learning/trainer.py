@@ -256,6 +256,7 @@ def fit_part(model: SegModel, batches: _Batches, part_idx: int, whole_idx: int,
     for p in net.parameters():
         p.requires_grad_(True)
     net.eval()
+    model.forget_inference_net()  # the folded copy holds the old weights
     return losses
 
 

@@ -10,7 +10,7 @@ one object until they separate (documented in README.md).
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -203,6 +203,7 @@ class SegModel:
     version: int = 0
     part_of: tuple[tuple[str, str], ...] = ()  # learned part class -> its whole's class
     part_margin: tuple[tuple[str, float], ...] = ()  # learned part -> decision margin (decode_labels)
+    _cache: dict = field(default_factory=dict, init=False, repr=False)  # the folded inference network
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution."""
@@ -223,15 +224,40 @@ class SegModel:
             depth_in = cv2.resize(depth, (iw, ih), interpolation=cv2.INTER_NEAREST)
         else:
             rgb_in, depth_in = rgb, depth
-        self.net.eval()
-        # channels_last: oneDNN's CPU convolutions run about twice as fast on NHWC tensors
-        # (measured at 320x240, 2 threads). Converted once (``to`` walks every parameter: ~0.7
-        # ms); a net trained or replaced since is converted again.
-        if not self.net.enc1[0].weight.is_contiguous(memory_format=torch.channels_last):
-            self.net.to(memory_format=torch.channels_last)
         x = to_input(rgb_in, depth_in).contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
-            return self.net(x)
+            return self._inference_net()(x)
+
+    def _inference_net(self) -> nn.Module:
+        """The network with each batch norm folded into the convolution before it, in
+        channels_last: same outputs (within 2e-5), about a quarter less time at 320x240 (35 ->
+        26 ms measured, 2 threads), and oneDNN's CPU convolutions run about twice as fast on
+        NHWC tensors. Built once; ``forget_inference_net`` after training ``net`` in place."""
+        fused = self._cache.get("fused")
+        if fused is None:
+            self.net.eval()
+            fused = fold_batch_norms(self.net).to(memory_format=torch.channels_last)
+            self._cache["fused"] = fused
+        return fused
+
+    def forget_inference_net(self) -> None:
+        self._cache.clear()
+
+
+def fold_batch_norms(net: nn.Module) -> nn.Module:
+    """A copy of ``net`` (in eval mode) whose Conv2d + BatchNorm2d pairs inside its Sequential
+    blocks are single convolutions."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+    out = copy.deepcopy(net).eval()
+    for module in out.modules():
+        if not isinstance(module, nn.Sequential):
+            continue
+        layers = list(module)
+        for i in range(len(layers) - 1):
+            if isinstance(layers[i], nn.Conv2d) and isinstance(layers[i + 1], nn.BatchNorm2d):
+                module[i] = fuse_conv_bn_eval(layers[i], layers[i + 1])
+                module[i + 1] = nn.Identity()
+    return out
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -147,6 +147,7 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
 
     losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step)
     net.eval()
+    model.forget_inference_net()  # the folded copy holds the old weights
     return losses
 
 

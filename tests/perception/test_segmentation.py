@@ -116,3 +116,25 @@ def test_openmp_waits_passively_unless_told_otherwise():
     out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
                          capture_output=True, text=True, check=True, cwd=os.getcwd())
     assert out.stdout == "ACTIVE"
+
+
+def test_folded_inference_matches_the_network_and_follows_training():
+    import numpy as np
+    import torch
+    from services.perception.segmentation import SegModel, build_net, DEFAULT_ARCH, to_input
+    torch.manual_seed(0)
+    model = SegModel(build_net(DEFAULT_ARCH, 3, 4), ("background", "Mug", "Hook"), (32, 32))
+    for m in model.net.modules():  # non-trivial batch-norm statistics
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5)
+            m.running_var.uniform_(0.5, 2.0)
+    rgb = np.random.default_rng(0).integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    depth = np.ones((32, 32), np.float32)
+    model.net.eval()
+    with torch.inference_mode():
+        plain = model.net(to_input(rgb, depth))
+    assert torch.allclose(model.logits(rgb, depth), plain, atol=1e-4)
+    with torch.no_grad():
+        model.net.head.bias += 5.0  # trained in place ...
+    model.forget_inference_net()  # ... as fit() does
+    assert torch.allclose(model.logits(rgb, depth), plain + 5.0, atol=1e-4)
