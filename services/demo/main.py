@@ -54,7 +54,7 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
     # 600 steps and half the lift scenes keep the first run's base training within ~4 minutes
     cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), steps=600, lift_scenes=6)
     if quick:
-        cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=250)
+        cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=400)
     manifest = run_training(cfg, console)
     return BASE_MODELS / f"seg-v{manifest.version:04d}"
 
@@ -77,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     models.mkdir(parents=True, exist_ok=True)
     if not (models / base.name).exists():
         shutil.copytree(base, models / base.name)
-    min_ex = 10 if args.quick else 24
+    # only load-bearing contacts make exemplars (part_learning/labels.py): with the quick base
+    # model a fresh clone collected 7 in ten minutes, so the quick run trains from 6
+    min_ex = 6 if args.quick else 24
     env = {
         "HANGING_SIM_SCENE": str(Path(args.scene).resolve()),
         "HANGING_PERCEPTION_MODEL_ROOT": str(models),
