@@ -77,15 +77,17 @@ def main(argv: list[str] | None = None) -> int:
     models.mkdir(parents=True, exist_ok=True)
     if not (models / base.name).exists():
         shutil.copytree(base, models / base.name)
-    # only load-bearing contacts make exemplars (part_learning/labels.py): with the quick base
-    # model a fresh clone collected 7 in ten minutes, so the quick run trains from 6
+    # The scenario collects up to min_ex exemplars; part learning trains from a few and again
+    # each time the count doubles. Only load-bearing contacts make exemplars (part_learning/
+    # labels.py): with the quick base model a fresh clone collected 4 in six minutes.
     min_ex = 6 if args.quick else 24
+    train_from = 3 if args.quick else 8
     env = {
         "HANGING_SIM_SCENE": str(Path(args.scene).resolve()),
         "HANGING_PERCEPTION_MODEL_ROOT": str(models),
         "HANGING_PART_LEARNING_MODEL_ROOT": str(models),
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
-        "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(min_ex),
+        "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "200" if args.quick else "400",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
