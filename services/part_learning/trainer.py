@@ -3,10 +3,10 @@
 Labels come from the agent's own observations, never from simulation ground truth:
 
 * in an exemplar frame, the exemplar's part mask (grown from perception's contact mask, see
-  labels.py) is the part, the rest of that object's mask is known *not* to be the part, and
-  every other pixel keeps what the current model predicts there (self-distillation);
+  labels.py) is the part and the rest of that object's mask is known *not* to be the part;
+  nothing else in the frame is labelled (see ``_object_only`` for why);
 * frames the whole-object network was trained on are replayed with their own labels, so a few
-  exemplars do not wash out the old classes; the exemplar object is pasted into half of them
+  exemplars do not wash out the old classes; the exemplar object is pasted into some of them
   (augment.py), so the part is also seen far from any supporter.
 
 A part is part *of* its whole, and the loss says so. The network gets one more output (the
@@ -71,24 +71,22 @@ class Exemplars:
     ids: tuple[int, ...]
 
 
-def load_exemplars(store: ExemplarStore, concept: str, whole_idx: int, base: SegModel,
+def load_exemplars(store: ExemplarStore, concept: str, whole_idx: int,
                    situations: set[str] | None = None) -> Exemplars:
-    """Exemplar frames with their label planes (see augment.py)."""
+    """Exemplar frames with their label planes (see augment.py): the object is its whole,
+    its part mask the part; every other pixel is IGNORE (old classes learn from replay)."""
     items = [i for i in store.list(concept) if situations is None or i.situation_id in situations]
-    part_idx = base.classes.index(concept) if concept in base.classes else None
     samples, masks = [], []
     for item in items:
         d = store.load(item)
-        whole = base.predict(d["rgb"], d["depth"]).astype(np.uint8)
-        if part_idx is not None:  # a retrain: the old model's part pixels are its whole's
-            whole[whole == part_idx] = whole_idx
-        whole[d["object_mask"]] = whole_idx
-        part = np.full(whole.shape, IGNORE, np.uint8)
-        part[d["object_mask"]] = 0
+        obj = d["object_mask"] | d["part_mask"]
+        whole = np.full(obj.shape, IGNORE, np.uint8)
+        whole[obj] = whole_idx
+        part = np.full(obj.shape, IGNORE, np.uint8)
+        part[obj] = 0
         part[d["part_mask"]] = 1
-        whole[d["part_mask"]] = whole_idx
         samples.append(Sample(d["rgb"], d["depth"], whole, part))
-        masks.append(d["object_mask"] | d["part_mask"])
+        masks.append(obj)
     return Exemplars(samples, masks, tuple(i.id for i in items))
 
 
@@ -177,7 +175,7 @@ class _Batches:
                                               float(rng.uniform(0, 360)), float(rng.uniform(0.8, 1.25))))
         else:
             turned = rng.random() < cfg.rotate_share
-            s = _object_only(rotated_crop(src, rng, size, float(rng.uniform(0, 360)) if turned else 0.0))
+            s = rotated_crop(src, rng, size, float(rng.uniform(0, 360)) if turned else 0.0)
         rgb = photometric(s.rgb, rng)
         if rng.random() < 0.5:
             return Sample(rgb[:, ::-1], s.depth[:, ::-1], s.whole[:, ::-1], s.part[:, ::-1])
@@ -320,8 +318,8 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         start_near_whole(model, concept, whole_class, cfg.start_gap)
     part_idx, whole_idx = model.classes.index(concept), model.classes.index(whole_class)
     train_sits, val_sits = split_situations(store, concept, cfg.val_share, cfg.seed)
-    train = load_exemplars(store, concept, whole_idx, base, train_sits)
-    val = load_exemplars(store, concept, whole_idx, base, val_sits) if val_sits else train
+    train = load_exemplars(store, concept, whole_idx, train_sits)
+    val = load_exemplars(store, concept, whole_idx, val_sits) if val_sits else train
     replay = replay_frames(cfg.replay_dir, model.classes, cfg.replay_frames, cfg.seed)
     losses = fit_part(model, _Batches(train, replay, whole_idx, cfg), part_idx, whole_idx, cfg, on_step)
     margin, margin_iou = calibrate_margin(model, calibration_samples(val, replay, whole_idx, cfg),
