@@ -166,7 +166,8 @@ def run(out_path: str, minutes: float = 8.0, warmup_s: float = 120.0, window_s: 
            "HANGING_PART_LEARNING_FINETUNE_STEPS": "200",
            # training is part of the loop; with train=False a concept no one learns is named
            "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook" if train else "NoneSoak",
-           "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(tmp / "var" / "ontology")}
+           "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(tmp / "var" / "ontology"),
+           "HANGING_REASONING_GOAL_JOURNAL": str(tmp / "var" / "goals" / "active.json")}
     stop, ready = threading.Event(), threading.Event()
     sup = threading.Thread(target=run_supervisor, args=(graph, stop), daemon=True,
                            kwargs=dict(extra_env=env, log_dir=tmp / "logs",

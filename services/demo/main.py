@@ -91,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "200" if args.quick else "400",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
+        "HANGING_REASONING_GOAL_JOURNAL": str(var / "goals" / "active.json"),
     }
     from services.supervisor.core import load_graph
     from services.supervisor.runner import run as run_supervisor

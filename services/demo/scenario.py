@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 
 from hanging import keys
-from hanging.bus import RequestError, Runtime
+from hanging.bus import NoReply, RequestError, Runtime
 from hanging.ids import whole_of
 from hanging.schema import (Action, ActionResult, Goal, GoalStatus, GroundTruthQuery,
                             GroundTruthReport)
@@ -28,6 +28,7 @@ class ScenarioConfig:
     collect_timeout_s: float = 240.0
     train_timeout_s: float = 420.0
     goal_timeout_s: float = 120.0
+    goal_submit_s: float = 60.0  # keep offering a goal this long while the reasoner restarts
     min_exemplars: int = 12
     min_views: int = 4  # camera moves while collecting
     close_m: float = 0.55  # how close the head goes to look at something
@@ -67,8 +68,17 @@ class Scenario:
     def goal(self, kind: str, *args: str) -> str:
         self._goal_n += 1
         gid = f"g{self._goal_n}_{kind}"
-        reply = self.rt.request(keys.goals(self.rt.robot), Goal(gid, kind, tuple(args)), GoalStatus,
-                                timeout_s=10.0)
+        goal = Goal(gid, kind, tuple(args))
+        deadline = time.monotonic() + self.cfg.goal_submit_s
+        while True:  # a restarting reasoner does not answer; a goal id sent twice is one goal
+            try:
+                reply = self.rt.request(keys.goals(self.rt.robot), goal, GoalStatus, timeout_s=10.0)
+                break
+            except NoReply:
+                if time.monotonic() > deadline:
+                    raise
+                self.say(f"goal {gid}: the reasoner does not answer; sending it again")
+                time.sleep(1.0)
         self.say(f"goal {gid}: {kind} {' '.join(args)} -> {reply.state}")
         return gid
 

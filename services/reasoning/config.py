@@ -10,6 +10,9 @@ class ReasoningConfig:
     rules_dir: str = ""  # "" = the shipped ontology/rules/
     ontology_path: str = ""  # "" = the shipped ontology/hanging.owl
     grown_ontology_dir: str = "var/ontology"  # where grown ontology versions are saved
+    # accepted goals not yet finished (JSON, written atomically): a restarted reasoner takes
+    # them up again from their start, so an acknowledged goal survives a crash; "" = keep none
+    goal_journal: str = "var/goals/active.json"
     verify_iterations: int = 20  # iterations a goal waits for Support to be seen
     check_iterations: int = 30  # iterations a check/learn goal waits for an answer
     always_query_objects: bool = True  # ask perception for object detections every iteration

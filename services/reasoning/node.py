@@ -22,6 +22,7 @@ from hanging.schema import (Action, ActionResult, BeliefState, Goal, GoalStatus,
 
 from .config import ReasoningConfig
 from .core import Reasoner
+from .goal_journal import GoalJournal
 from .ontology_store import OntologyStore
 
 IDLE_TICK_S = 0.2
@@ -39,6 +40,13 @@ class ReasoningNode:
             self.core.restore_concepts(learned)
             rt.log.info("restored concepts %s from %s", ", ".join(learned.values()),
                         self.ontology.latest())
+        self.journal = GoalJournal(cfg.goal_journal or None)
+        for goal in self.journal.load():  # accepted before a restart and not finished
+            try:
+                self.core.add_goal(goal)
+                rt.log.info("goal %s taken up again after a restart", goal.goal_id)
+            except ValueError as exc:
+                rt.log.warning("journalled goal %s dropped: %s", goal.goal_id, exc)
         self.last_batch_at = 0.0
         self.positions: dict[str, tuple[float, float, float]] = {}  # where objects were seen
         self.last_belief = BeliefState(0, 0.0)
@@ -86,6 +94,7 @@ class ReasoningNode:
 
     def on_goal(self, goal: Goal, _env) -> GoalStatus:
         self.core.add_goal(goal)  # a bad goal raises: the requester gets an error reply
+        self._journal_goals()  # on disk before the requester hears "accepted"
         self.rt.log.info("goal %s: %s %s", goal.goal_id, goal.kind, " ".join(goal.args))
         return GoalStatus(goal.goal_id, "active", "accepted")
 
@@ -122,12 +131,17 @@ class ReasoningNode:
                 self.last_goals[status.goal_id] = status
                 self.goal_status.put(status)
                 self.rt.log.info("goal %s %s: %s", status.goal_id, status.state, status.detail)
+        if out.goals:
+            self._journal_goals()
         for decision in out.decisions:
             self.decisions.put(decision)
         if out.conflicts:
             self.rt.counters.extra["conflicts"] = self.rt.counters.extra.get("conflicts", 0) + len(out.conflicts)
         ms = (time.perf_counter() - t0) * 1000
         self.rt.counters.extra["ms_iteration"] = round(ms, 2)
+
+    def _journal_goals(self) -> None:
+        self.journal.save([run.goal for run in self.core.goals.runs.values() if run.state == "active"])
 
     # --- decisions --------------------------------------------------------------------------
     def _carry_out(self) -> None:

@@ -253,7 +253,7 @@ class Runtime:
             if reply.ok is not None:
                 return decode_envelope(reply.ok.payload.to_bytes(), reply_type).body
             raise RequestError(reply.err.payload.to_bytes().decode(errors="replace"))
-        raise RequestError(f"no reply from {key} within {timeout_s} s")
+        raise NoReply(f"no reply from {key} within {timeout_s} s")
 
     # --- periodic work and lifecycle ------------------------------------------------------
     def every(self, period_s: float, fn: Callable[[], None], name: str = "timer") -> None:
@@ -341,6 +341,10 @@ class Runtime:
 
 class RequestError(RuntimeError):
     """A request got an error reply, or no reply in time."""
+
+
+class NoReply(RequestError):
+    """Nobody answered in time (the server may be restarting); safe to retry if idempotent."""
 
 
 def install_stop_handlers(stop_event: threading.Event) -> None:

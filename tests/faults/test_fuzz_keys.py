@@ -64,7 +64,8 @@ def test_every_key_survives_fuzzing(tmp_path):
     env = {**os.environ, "HANGING_PERCEPTION_MODEL_ROOT": str(tmp_path / "models"),
            "HANGING_PART_LEARNING_MODEL_ROOT": str(tmp_path / "models"),
            "HANGING_PART_LEARNING_STORE_DIR": str(tmp_path / "exemplars"),
-           "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(tmp_path / "ontology")}
+           "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(tmp_path / "ontology"),
+           "HANGING_REASONING_GOAL_JOURNAL": str(tmp_path / "goals.json")}
     sup = subprocess.Popen([sys.executable, "-m", "services.supervisor.main", "--graph", str(graph),
                             "--log-dir", str(tmp_path / "logs")], cwd=ROOT, env=env)
     try:

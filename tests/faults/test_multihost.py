@@ -64,6 +64,7 @@ def test_loop_across_two_hosts_survives_a_cut_link(two_hosts, tmp_path):
            "HANGING_PART_LEARNING_MODEL_ROOT": str(tmp_path / "models"),
            "HANGING_PART_LEARNING_STORE_DIR": str(tmp_path / "exemplars"),
            "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(tmp_path / "ontology"),
+           "HANGING_REASONING_GOAL_JOURNAL": str(tmp_path / "goals.json"),
            "HANGING_SIM_RATE_HZ": "5"}
     log = open(tmp_path / "hosts.log", "wb")
     procs = [

@@ -1,0 +1,52 @@
+"""Accepted goals survive a reasoner restart: journalled atomically, taken up again at start."""
+
+import pytest
+
+from hanging import keys
+from hanging.bus import Runtime
+from hanging.schema import Goal, GoalStatus
+from services.reasoning.config import ReasoningConfig
+from services.reasoning.goal_journal import GoalJournal
+
+
+def test_journal_round_trip_and_unchanged_lists_are_not_rewritten(tmp_path):
+    path = tmp_path / "goals" / "active.json"
+    journal = GoalJournal(path)
+    assert journal.load() == []
+    goals = [Goal("g1", "hang", ("mug_1", "hook_2")), Goal("g2", "look", ("mug_1", "0.5", "30"))]
+    journal.save(goals)
+    stamp = path.stat().st_mtime_ns
+    journal.save(goals)
+    assert path.stat().st_mtime_ns == stamp
+    assert GoalJournal(path).load() == goals
+
+
+def test_unreadable_journal_is_ignored(tmp_path):
+    path = tmp_path / "active.json"
+    path.write_text('[{"goal_id": "g1", "kind": ')  # cut short
+    assert GoalJournal(path).load() == []
+    assert GoalJournal(None).load() == []
+
+
+@pytest.mark.bus
+def test_restarted_node_takes_up_accepted_goals_and_drops_finished_ones(tmp_path, peer_factory):
+    from services.reasoning.node import ReasoningNode
+    cfg = ReasoningConfig(grown_ontology_dir=str(tmp_path / "ontology"),
+                          goal_journal=str(tmp_path / "active.json"), check_iterations=2)
+    rt1 = Runtime(peer_factory(), "sim_0", "reasoning")
+    first = ReasoningNode(rt1, cfg)
+    first.on_goal(Goal("g1", "learn_support", ()), None)  # stands until done
+    first.on_goal(Goal("g2", "check_support", ("mug_1", "hook_2")), None)
+    assert {g.goal_id for g in GoalJournal(cfg.goal_journal).load()} == {"g1", "g2"}
+    for _ in range(5):  # nothing perceived: the check goal gives up after check_iterations
+        first.idle_tick()
+    assert first.core.goals.runs["g2"].state != "active"
+    assert [g.goal_id for g in GoalJournal(cfg.goal_journal).load()] == ["g1"]
+    rt1.close()
+    rt2 = Runtime(peer_factory(), "sim_0", "reasoning")
+    try:
+        second = ReasoningNode(rt2, cfg)  # the restart
+        assert list(second.core.goals.runs) == ["g1"]
+        assert second.core.goals.runs["g1"].phase == "start"
+    finally:
+        rt2.close()
