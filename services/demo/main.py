@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
-        "HANGING_PART_LEARNING_FINETUNE_STEPS": "200" if args.quick else "400",
+        "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "600",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
         "HANGING_REASONING_GOAL_JOURNAL": str(var / "goals" / "active.json"),
     }

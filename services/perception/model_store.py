@@ -19,6 +19,8 @@ from pathlib import Path
 
 import torch
 
+from .part_head import ARCH as PART_ARCH
+from .part_head import PartHead, PartNet
 from .segmentation import ARCHITECTURES, SegModel, build_net
 
 FORMAT = "hanging-seg/1"
@@ -45,6 +47,9 @@ class Manifest:
     parent_version: int = 0  # the version this one was fine-tuned from (0 = from scratch)
     created_unix: float = 0.0
     arch: str = "unet3"  # network architecture (segmentation.ARCHITECTURES); old models: unet3
+    # learned parts, each {concept, whole, arch, base_channels, threshold, file, sha256, bytes};
+    # their classes follow the network's outputs in ``classes``
+    part_heads: tuple[dict, ...] = ()
 
     def to_json(self) -> dict:
         return {
@@ -60,6 +65,7 @@ class Manifest:
                         "bytes": self.weights_bytes},
             "parent_version": self.parent_version,
             "created_unix": self.created_unix,
+            "part_heads": [dict(h) for h in self.part_heads],
         }
 
     @staticmethod
@@ -80,9 +86,18 @@ class Manifest:
                 parent_version=int(d.get("parent_version", 0)),
                 created_unix=float(d.get("created_unix", 0.0)),
                 arch=str(d["arch"].get("name", "unet3")),
+                part_heads=tuple(_part_entry(h) for h in d.get("part_heads", ())),
             )
         except (KeyError, TypeError, ValueError, IndexError) as e:
             raise ModelStoreError(f"{where}: manifest field missing or malformed: {e!r}") from e
+
+
+def _part_entry(h: dict) -> dict:
+    keys = ("concept", "whole", "arch", "base_channels", "threshold", "file", "sha256", "bytes")
+    missing = [k for k in keys if k not in h]
+    if missing:
+        raise KeyError(f"part head without {', '.join(missing)}")
+    return {k: h[k] for k in keys}
 
 
 def version_dir(root: Path | str, version: int) -> Path:
@@ -136,6 +151,14 @@ def save_model(
         weights = tmp / WEIGHTS
         torch.save(model.net.state_dict(), weights)
         _fsync_file(weights)
+        heads = []
+        for head in model.parts:
+            hw = tmp / f"part-{head.concept}.pt"
+            torch.save(head.net.state_dict(), hw)
+            _fsync_file(hw)
+            heads.append({"concept": head.concept, "whole": head.whole, "arch": PART_ARCH,
+                          "base_channels": head.net.base, "threshold": float(head.threshold),
+                          "file": hw.name, "sha256": _sha256(hw), "bytes": hw.stat().st_size})
         manifest = Manifest(
             version=version,
             classes=tuple(model.classes),
@@ -149,6 +172,7 @@ def save_model(
             parent_version=parent_version,
             created_unix=created_unix,
             arch=model.net.arch,
+            part_heads=tuple(heads),
         )
         (tmp / MANIFEST).write_text(json.dumps(manifest.to_json(), indent=2))
         _fsync_file(tmp / MANIFEST)
@@ -176,33 +200,53 @@ def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
     """Load one version directory, verifying the weights against its manifest."""
     path = Path(path)
     manifest = read_manifest(path)
-    wpath = path / WEIGHTS
-    if not wpath.is_file():
-        raise ModelStoreError(f"{path}: {WEIGHTS} missing")
-    size = wpath.stat().st_size
-    if size != manifest.weights_bytes:
-        raise ModelStoreError(
-            f"{wpath}: {size} bytes, manifest says {manifest.weights_bytes} (truncated or"
-            " half-written)"
-        )
-    if _sha256(wpath) != manifest.weights_sha256:
-        raise ModelStoreError(f"{wpath}: SHA-256 does not match the manifest (corrupt)")
+    _check_file(path / WEIGHTS, manifest.weights_bytes, manifest.weights_sha256)
     if manifest.arch not in ARCHITECTURES:
         raise ModelStoreError(
             f"{path}: architecture {manifest.arch!r} is not known to this version of perception"
             f" (known: {sorted(ARCHITECTURES)}); update the code or train a new model"
         )
-    net = build_net(manifest.arch, len(manifest.classes), manifest.base_channels,
-                    manifest.in_channels)
+    if manifest.metrics.get("part_of") and not manifest.part_heads:
+        raise ModelStoreError(f"{path}: a part learnt into the network's head by an older part "
+                              "learner; this version finds parts with part heads: learn it again")
+    n_out = len(manifest.classes) - len(manifest.part_heads)
+    net = build_net(manifest.arch, n_out, manifest.base_channels, manifest.in_channels)
+    _load_state(net, path / WEIGHTS)
+    model = SegModel(net, manifest.classes[:n_out], manifest.input_size, manifest.version)
+    for h in manifest.part_heads:
+        if h["arch"] != PART_ARCH:
+            raise ModelStoreError(f"{path}: part head {h['concept']}: architecture {h['arch']!r} "
+                                  f"unknown (known: {PART_ARCH})")
+        _check_file(path / h["file"], int(h["bytes"]), str(h["sha256"]))
+        head_net = PartNet(int(h["base_channels"]))
+        _load_state(head_net, path / h["file"])
+        try:
+            model = model.with_part(PartHead(h["concept"], h["whole"], head_net, float(h["threshold"])))
+        except ValueError as e:
+            raise ModelStoreError(f"{path}: {e}") from e
+    if model.classes != manifest.classes:
+        raise ModelStoreError(f"{path}: classes {manifest.classes} do not end with the part heads' "
+                              f"concepts in order")
+    return model, manifest
+
+
+def _check_file(wpath: Path, size_expected: int, sha256: str) -> None:
+    if not wpath.is_file():
+        raise ModelStoreError(f"{wpath.parent}: {wpath.name} missing")
+    size = wpath.stat().st_size
+    if size != size_expected:
+        raise ModelStoreError(f"{wpath}: {size} bytes, manifest says {size_expected} (truncated or"
+                              " half-written)")
+    if _sha256(wpath) != sha256:
+        raise ModelStoreError(f"{wpath}: SHA-256 does not match the manifest (corrupt)")
+
+
+def _load_state(net: torch.nn.Module, wpath: Path) -> None:
     try:
-        state = torch.load(wpath, map_location="cpu", weights_only=True)
-        net.load_state_dict(state)
+        net.load_state_dict(torch.load(wpath, map_location="cpu", weights_only=True))
     except Exception as e:  # torch raises many types for bad pickles and shape mismatches
         raise ModelStoreError(f"{wpath}: weights do not load into the manifest's network: {e}") from e
     net.eval()
-    part_of = tuple(sorted((manifest.metrics.get("part_of") or {}).items()))
-    margin = tuple(sorted((k, float(v)) for k, v in (manifest.metrics.get("part_margin") or {}).items()))
-    return SegModel(net, manifest.classes, manifest.input_size, manifest.version, part_of, margin), manifest
 
 
 def load_latest(root: Path | str) -> tuple[SegModel, Manifest, list[str]]:

@@ -18,6 +18,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from .part_head import PartHead
+
 DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
 STUFF_CLASSES = frozenset({"Floor", "Wall"})
 
@@ -134,32 +136,6 @@ def build_net(arch: str, num_classes: int, base: int = 16, in_channels: int = 4)
     return ARCHITECTURES[arch](num_classes, base, in_channels)
 
 
-def extend_classes(model: "SegModel", new_classes: tuple[str, ...] | list[str]) -> "SegModel":
-    """A copy of ``model`` whose 1x1 head has extra outputs for ``new_classes``.
-
-    Every old weight is kept (the running model is not touched). New rows start at zero
-    weight and a bias well below the old classes, so the extended net predicts exactly what
-    it did before until it is fine-tuned on the new classes.
-    """
-    new_classes = tuple(new_classes)
-    if not new_classes:
-        raise ValueError("extend_classes needs at least one new class")
-    clash = set(new_classes) & set(model.classes)
-    if clash or len(set(new_classes)) != len(new_classes):
-        raise ValueError(f"new classes {new_classes} repeat existing or each other: {clash}")
-    net = copy.deepcopy(model.net)
-    old = net.head
-    head = nn.Conv2d(old.in_channels, old.out_channels + len(new_classes), 1)
-    with torch.no_grad():
-        head.weight.zero_()
-        head.weight[: old.out_channels] = old.weight
-        head.bias.fill_(float(old.bias.min()) - 10.0)
-        head.bias[: old.out_channels] = old.bias
-    net.head = head
-    return SegModel(net, model.classes + new_classes, model.input_size, model.version, model.part_of,
-                    model.part_margin)
-
-
 def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
     """(H, W, 3) uint8 + (H, W) metres -> (1, 4, H, W) float tensor."""
     x = np.empty((4, *depth.shape), np.float32)
@@ -168,52 +144,54 @@ def to_input(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(x)[None]
 
 
-def decode_labels(logits: torch.Tensor, classes: tuple[str, ...],
-                  part_of: tuple[tuple[str, str], ...] = (),
-                  part_margin: tuple[tuple[str, float], ...] = ()) -> torch.Tensor:
-    """(N, K, H, W) logits -> (N, H, W) class indices; a learned part is decided inside its whole.
-
-    First the whole-object class from the old outputs alone (a part's channel leaves the race);
-    then, among a whole's pixels only, those whose part logit beats the whole's are the part -
-    the way part learning trains it (part_learning/trainer.py). A part logit that is high on a
-    table's edge therefore never turns the edge into a mug's handle, and the old classes are
-    decided exactly as the outputs that learnt them say. ``part_margin`` (per part, logits,
-    default 0) is how far the part must beat its whole; part learning calibrates it.
-    """
-    if not part_of:
-        return logits.argmax(1)
-    merged = logits.clone()
-    pairs = [(classes.index(p), classes.index(w)) for p, w in part_of if p in classes and w in classes]
-    for p, _w in pairs:
-        merged[:, p] = float("-inf")
-    labels = merged.argmax(1)
-    margins = dict(part_margin)
-    for p, w in pairs:
-        labels[(labels == w) & (logits[:, p] > logits[:, w] + margins.get(classes[p], 0.0))] = p
-    return labels
-
-
 @dataclass(frozen=True, slots=True, eq=False)
 class SegModel:
-    """A loaded segmentation model: the network and what its outputs mean."""
+    """A loaded segmentation model: the network, what its outputs mean, and learned parts."""
 
     net: nn.Module  # UNet or HalfResUNet; ``net.head`` is the final 1x1 conv (one logit per class)
-    classes: tuple[str, ...]  # index = output channel; classes[0] is "background"
+    classes: tuple[str, ...]  # network outputs first (classes[0] is "background"), then parts
     input_size: tuple[int, int]  # (width, height) the network was trained for
     version: int = 0
-    part_of: tuple[tuple[str, str], ...] = ()  # learned part class -> its whole's class
-    part_margin: tuple[tuple[str, float], ...] = ()  # learned part -> decision margin (decode_labels)
+    parts: tuple[PartHead, ...] = ()  # learned functional parts, each found inside its whole
     _cache: dict = field(default_factory=dict, init=False, repr=False)  # the folded inference network
 
+    @property
+    def part_of(self) -> tuple[tuple[str, str], ...]:
+        """(part class, whole class) for each learned part."""
+        return tuple((h.concept, h.whole) for h in self.parts)
+
+    @property
+    def net_classes(self) -> tuple[str, ...]:
+        """The classes the whole-object network outputs (parts come from their heads)."""
+        return self.classes[: len(self.classes) - len(self.parts)]
+
+    def with_part(self, head: PartHead) -> "SegModel":
+        """A copy that also finds ``head``'s part (a head for the same concept is replaced)."""
+        if head.whole not in self.net_classes:
+            raise ValueError(f"part {head.concept!r}: its whole {head.whole!r} is not a class of "
+                             f"this network ({', '.join(self.net_classes)})")
+        if head.concept in self.net_classes:
+            raise ValueError(f"part {head.concept!r} is already a whole-object class")
+        parts = tuple(h for h in self.parts if h.concept != head.concept) + (head,)
+        return SegModel(self.net, self.net_classes + tuple(h.concept for h in parts),
+                        self.input_size, self.version, parts)
+
     def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        """Per-pixel class indices (H, W) int64 at the frame's own resolution."""
+        """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
+        pixels carry the part's index (its whole's mask is the union of both)."""
         h, w = depth.shape
         with torch.inference_mode():
-            labels = decode_labels(self.logits(rgb, depth), self.classes, self.part_of,
-                                   self.part_margin)[0].numpy()
+            labels = self.logits(rgb, depth).argmax(1)[0].numpy()
         if labels.shape != (h, w):
             labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-        return labels.astype(np.int64)
+        labels = labels.astype(np.int64)
+        for head in self.parts:
+            whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
+            is_whole = (labels == whole_idx).astype(np.uint8)  # 1 = the whole's class
+            objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
+            for found in head.find(depth, objects):
+                labels[found] = part_idx
+        return labels
 
     def logits(self, rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
         """(1, K, h, w) raw outputs at the network's input size (no gradients)."""

@@ -123,24 +123,6 @@ def test_writer_killed_mid_write_leaves_no_visible_half_exemplar(tmp_path):
     assert not leftovers
 
 
-def test_replay_frames_keep_their_labels(tmp_path):
-    from services.perception.dataset import Dataset, save_dataset
-    from services.part_learning.trainer import replay_frames
-    classes = ("background", "Floor", "Mug")
-    labels = np.zeros((4, 6, 8), np.uint8)
-    labels[:, :3] = 1
-    labels[:, 4:, 4:] = 2
-    ds = Dataset(np.zeros((4, 6, 8, 3), np.uint8), np.ones((4, 6, 8), np.float32), labels,
-                 classes, (1, 2, 3, 4))
-    save_dataset(tmp_path / "train-x.npz", ds)
-    replay = replay_frames(str(tmp_path), classes + ("MugSuppByHook",), 3, seed=0)
-    assert len(replay) == 3 and replay.classes[-1] == "MugSuppByHook"
-    # whole labels stay: the loss merges the part into its whole (trainer.part_loss)
-    assert (replay.labels[:, :3] == 1).all() and (replay.labels[:, 4:, 4:] == 2).all()
-    assert replay_frames(str(tmp_path / "none"), classes, 3, 0) is None
-    assert replay_frames(str(tmp_path), ("background", "Wall"), 3, 0) is None  # other classes
-
-
 def test_part_scores_against_the_true_handle():
     from services.part_learning.bench import add_part_score, new_part_score, part_summary
     acc = new_part_score()

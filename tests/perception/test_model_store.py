@@ -12,7 +12,7 @@ from services.perception.model_store import (
     version_dir,
     versions,
 )
-from services.perception.segmentation import SegModel, UNet, extend_classes
+from services.perception.segmentation import SegModel, UNet
 
 CLASSES = ("background", "Floor", "Mug", "Hook")
 
@@ -71,24 +71,6 @@ def test_corrupt_bytes_and_missing_manifest_are_refused(tmp_path):
 def test_empty_store_gives_a_clear_error(tmp_path):
     with pytest.raises(ModelStoreError, match="no loadable model"):
         load_latest(tmp_path / "nothing")
-
-
-def test_extend_classes_keeps_old_weights_and_predictions(tmp_path):
-    m = small_model(3)
-    ext = extend_classes(m, ("MugSuppByHook",))
-    assert ext.classes == CLASSES + ("MugSuppByHook",)
-    assert ext.net.head.out_channels == len(CLASSES) + 1
-    assert m.net.head.out_channels == len(CLASSES)  # the running model is untouched
-    torch.testing.assert_close(ext.net.head.weight[: len(CLASSES)], m.net.head.weight)
-    torch.testing.assert_close(ext.net.enc1[0].weight, m.net.enc1[0].weight)
-    rgb, depth = frame(1)
-    np.testing.assert_array_equal(ext.predict(rgb, depth), m.predict(rgb, depth))
-    # and it saves/loads with its new class list
-    save_model(tmp_path, ext, train_data_hash="x", metrics={}, parent_version=1)
-    loaded, man = load_model(version_dir(tmp_path, 1))
-    assert man.classes[-1] == "MugSuppByHook" and man.parent_version == 1
-    with pytest.raises(ValueError):
-        extend_classes(m, ("Mug",))
 
 
 def test_live_reload_skips_a_half_written_newer_version(tmp_path):

@@ -14,7 +14,6 @@ from services.perception.segmentation import (
     SegModel,
     UNet,
     build_net,
-    extend_classes,
 )
 from services.perception.train import TrainConfig
 
@@ -83,15 +82,6 @@ def test_old_unet3_models_still_load_and_unknown_architectures_are_refused(tmp_p
     mpath.write_text(json.dumps(manifest))
     with pytest.raises(ModelStoreError, match="architecture 'unet9' is not known"):
         load_model(version_dir(tmp_path, 1))
-
-
-def test_extend_classes_on_the_half_res_net_keeps_predictions():
-    torch.manual_seed(2)
-    model = SegModel(HalfResUNet(len(CLASSES), 4), CLASSES, (48, 32))
-    ext = extend_classes(model, ("MugSuppByHook",))
-    assert ext.net.head.out_channels == len(CLASSES) + 1 and isinstance(ext.net, HalfResUNet)
-    rgb, depth = frame(48, 32, 3)
-    np.testing.assert_array_equal(ext.predict(rgb, depth), model.predict(rgb, depth))
 
 
 def test_bad_training_configs_are_refused():

@@ -1,0 +1,133 @@
+"""Learned functional parts: a small network that looks at one object at a time.
+
+A part (MugSuppByHook: the part of a mug that a hook holds) is found *inside* an object the
+whole-object network has already segmented. The part head sees a square crop around that
+object, scaled to ``CROP`` pixels whatever the object's distance, and marks the part's pixels
+within the object's mask. Three choices, each measured (part_learning/README.md):
+
+* **Crops, not frames.** A handle is 100-300 pixels of a 320x240 frame; in a crop around its
+  mug it is a tenth of the picture. Fine-tuning the frame network's last layers instead found
+  the part on 8-27 % of held-out mugs with 5 % of its pixels right; this head finds it on
+  most of them.
+* **Shape, not colour.** The input is the object's mask and its depth relative to the
+  object's median depth: what sticks out of a mug, and where. With RGB as well the head
+  learnt the bright side of the mugs it was shown and marked whole sides of other mugs
+  (held-out off-hook precision 0.12 with RGB, 0.30 without, at the same detection rate).
+* **Its own weights.** The whole-object network is not touched, so the old classes are
+  exactly as good as before (the issue's budget is a 0.02 IoU drop; this spends none), and
+  a second concept adds a second head instead of retraining the first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+CROP = 64  # side of the square the object is scaled into
+PAD = 1.35  # crop side over the object's larger bounding-box side (training jitters it)
+DEPTH_RANGE_M = 0.1  # relative depth is fed in units of this, clipped to +-2
+ARCH = "partnet-dm-64"  # inputs: relative depth, mask; 64-pixel crops
+
+
+def _block(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True),
+        nn.Conv2d(cout, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class PartNet(nn.Module):
+    """A three-level U-Net on (N, 2, CROP, CROP) crops; one logit per pixel (part or not)."""
+
+    def __init__(self, base: int = 16, in_channels: int = 2):
+        super().__init__()
+        c = base
+        self.base, self.in_channels = base, in_channels
+        self.enc1, self.enc2, self.enc3 = _block(in_channels, c), _block(c, 2 * c), _block(2 * c, 4 * c)
+        self.mid = _block(4 * c, 4 * c)
+        self.up3, self.dec3 = nn.ConvTranspose2d(4 * c, 4 * c, 2, stride=2), _block(8 * c, 2 * c)
+        self.up2, self.dec2 = nn.ConvTranspose2d(2 * c, 2 * c, 2, stride=2), _block(4 * c, c)
+        self.up1, self.dec1 = nn.ConvTranspose2d(c, c, 2, stride=2), _block(2 * c, c)
+        self.head = nn.Conv2d(c, 1, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e1 = self.enc1(x)
+        e2 = self.enc2(F.max_pool2d(e1, 2))
+        e3 = self.enc3(F.max_pool2d(e2, 2))
+        m = self.mid(F.max_pool2d(e3, 2))
+        d3 = self.dec3(torch.cat([self.up3(m), e3], 1))
+        d2 = self.dec2(torch.cat([self.up2(d3), e2], 1))
+        d1 = self.dec1(torch.cat([self.up1(d2), e1], 1))
+        return self.head(d1)[:, 0]
+
+
+def crop_transform(mask: np.ndarray, pad: float = PAD, shift: tuple[float, float] = (0.0, 0.0),
+                   angle_deg: float = 0.0) -> np.ndarray:
+    """The 2x3 affine map from frame pixels to a CROP x CROP crop around ``mask``'s bounding
+    box (turned by ``angle_deg``, its centre moved by ``shift`` box sides)."""
+    ys, xs = np.nonzero(mask)
+    cy, cx = (ys.min() + ys.max()) / 2.0, (xs.min() + xs.max()) / 2.0
+    side = float(max(ys.max() - ys.min(), xs.max() - xs.min()) + 1)
+    cx, cy = cx + shift[0] * side, cy + shift[1] * side
+    m = cv2.getRotationMatrix2D((cx, cy), angle_deg, CROP / (side * pad))
+    m[0, 2] += CROP / 2.0 - cx
+    m[1, 2] += CROP / 2.0 - cy
+    return m
+
+
+def warp_crop(m: np.ndarray, depth: np.ndarray, planes: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Depth (nearest, edges repeated) and uint8/bool planes (nearest, zero outside) in the crop."""
+    d = cv2.warpAffine(depth, m, (CROP, CROP), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    out = [cv2.warpAffine(p.astype(np.uint8), m, (CROP, CROP), flags=cv2.INTER_NEAREST, borderValue=0)
+           for p in planes]
+    return d, out
+
+
+def crop_input(depth_crop: np.ndarray, mask_crop: np.ndarray, ref_depth: float) -> np.ndarray:
+    """(2, CROP, CROP) float32: depth relative to the object's median depth, and its mask."""
+    x = np.empty((2, CROP, CROP), np.float32)
+    x[0] = np.clip((depth_crop - ref_depth) / DEPTH_RANGE_M, -2.0, 2.0)
+    x[1] = mask_crop > 0
+    return x
+
+
+def object_depth(depth: np.ndarray, mask: np.ndarray) -> float:
+    vals = depth[mask]
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    return float(np.median(vals)) if vals.size else 1.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PartHead:
+    """One learned part of one whole-object class, and the probability that makes a pixel it."""
+
+    concept: str  # the part's class (e.g. MugSuppByHook)
+    whole: str  # the class it is part of (e.g. Mug)
+    net: PartNet
+    threshold: float = 0.5
+
+    def find(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
+        """For each object mask (bool, frame-sized), the part's pixels on it (bool)."""
+        return [(p > self.threshold) & mask for p, mask in zip(self.probabilities(depth, masks), masks)]
+
+    def probabilities(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
+        """For each object mask, the frame-sized map of part probability (all objects in one
+        batch: a few milliseconds for the mugs of a frame)."""
+        if not masks:
+            return []
+        maps, xs = [], []
+        for mask in masks:
+            m = crop_transform(mask)
+            d, (mc,) = warp_crop(m, depth, [mask])
+            xs.append(crop_input(d, mc, object_depth(depth, mask)))
+            maps.append(m)
+        self.net.eval()
+        with torch.inference_mode():
+            probs = torch.sigmoid(self.net(torch.from_numpy(np.stack(xs)))).numpy()
+        h, w = depth.shape
+        return [cv2.warpAffine(p, cv2.invertAffineTransform(m), (w, h), flags=cv2.INTER_LINEAR,
+                               borderValue=0.0) for m, p in zip(maps, probs)]

@@ -1,0 +1,66 @@
+"""Part-head training on the agent's own labels: it learns a part's shape (here a synthetic
+handle that sticks out of a body, at any orientation and scale) and finds it on new views."""
+
+import numpy as np
+import pytest
+import torch
+
+from services.part_learning.store import Exemplar, ExemplarStore
+from services.part_learning.trainer import (FinetuneConfig, PartExample, TooFewExemplars,
+                                            finetune, scores_at)
+from services.perception.part_head import PartHead
+from services.perception.segmentation import SegModel, UNet
+
+CLASSES = ("background", "Floor", "Mug", "Hook")
+
+
+def synthetic_mug(rng, h=120, w=160):
+    """A body (a disc of depth bulging towards the camera) and a handle ring beside it, a bit
+    nearer; returns depth, object mask, handle mask. Angle and size vary."""
+    yy, xx = np.mgrid[:h, :w]
+    cy, cx = rng.uniform(45, 75), rng.uniform(60, 100)
+    r = rng.uniform(14, 24)
+    angle = rng.uniform(0, 2 * np.pi)
+    body = (yy - cy) ** 2 + (xx - cx) ** 2 <= r ** 2
+    hy, hx = cy + 1.25 * r * np.sin(angle), cx + 1.25 * r * np.cos(angle)
+    dist = np.sqrt((yy - hy) ** 2 + (xx - hx) ** 2)
+    handle = (dist <= 0.5 * r) & (dist >= 0.3 * r) & ~body
+    depth = np.full((h, w), 1.5, np.float32)
+    depth[body] = 0.8 - 0.03 * np.sqrt(np.clip(1 - ((yy - cy) ** 2 + (xx - cx) ** 2) / r ** 2, 0, 1))[body]
+    depth[handle] = 0.79
+    return depth, body | handle, handle
+
+
+def make_store(tmp_path, n, seed=0):
+    rng = np.random.default_rng(seed)
+    store = ExemplarStore(tmp_path / "exemplars")
+    for i in range(n):
+        depth, obj, handle = synthetic_mug(rng)
+        rgb = rng.integers(0, 255, (*depth.shape, 3), dtype=np.uint8)  # not used by the head
+        store.add(Exemplar("MugSuppByHook", f"mug_{i}", "hook_1", f"sit-{i}", i, float(i), rgb,
+                           depth, obj & ~handle, handle, handle))
+    return store
+
+
+def test_head_learns_the_handle_and_finds_it_on_new_views(tmp_path):
+    store = make_store(tmp_path, 10)
+    torch.manual_seed(0)
+    base = SegModel(UNet(len(CLASSES), base=4), CLASSES, (160, 120), version=3)
+    model, metrics = finetune(store, "MugSuppByHook", "Mug", base,
+                              FinetuneConfig(min_exemplars=5, steps=150, base_channels=8))
+    assert model.classes == CLASSES + ("MugSuppByHook",) and model.net is base.net
+    assert metrics["parent_version"] == 3 and metrics["val_on"] == "held-out situations"
+    rng = np.random.default_rng(99)  # views never trained on
+    views = [PartExample(*synthetic_mug(rng)) for _ in range(8)]
+    head = model.parts[0]
+    learnt = scores_at(head, views)
+    untrained = scores_at(PartHead("MugSuppByHook", "Mug", type(head.net)(8), head.threshold), views)
+    assert learnt["iou"] > 0.5, learnt
+    assert learnt["iou"] > untrained["iou"] + 0.3
+
+
+def test_too_few_exemplars_is_a_clear_refusal(tmp_path):
+    store = make_store(tmp_path, 2)
+    base = SegModel(UNet(len(CLASSES), base=4), CLASSES, (160, 120))
+    with pytest.raises(TooFewExemplars, match="2 exemplars, need at least 5"):
+        finetune(store, "MugSuppByHook", "Mug", base, FinetuneConfig(min_exemplars=5))

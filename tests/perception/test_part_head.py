@@ -1,0 +1,87 @@
+"""Part heads: found only inside their whole, saved and loaded with the model (checksummed),
+old classes untouched, a second concept adds a second head."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from services.perception.model_store import ModelStoreError, load_model, save_model, version_dir
+from services.perception.part_head import CROP, PartHead, PartNet, crop_transform, warp_crop
+from services.perception.segmentation import SegModel, UNet
+
+CLASSES = ("background", "Floor", "Mug", "Hook")
+
+
+class ConstantNet(torch.nn.Module):
+    """Whole-object net stub for a pure test: Mug in a box, Floor elsewhere."""
+
+    base, in_channels, arch = 4, 4, "unet3"
+
+    def forward(self, x):
+        n, _, h, w = x.shape
+        out = torch.zeros(n, len(CLASSES), h, w)
+        out[:, 1] = 1.0
+        out[:, 2, 10:30, 20:44] = 5.0
+        return out
+
+
+def frame(w=64, h=48):
+    rng = np.random.default_rng(0)
+    return rng.integers(0, 255, (h, w, 3), dtype=np.uint8), rng.uniform(0.5, 2, (h, w)).astype(np.float32)
+
+
+def test_crop_maps_the_object_box_into_the_crop():
+    mask = np.zeros((48, 64), bool)
+    mask[10:30, 20:44] = True
+    m = crop_transform(mask)
+    _, (crop,) = warp_crop(m, np.ones((48, 64), np.float32), [mask])
+    ys, xs = np.nonzero(crop)
+    assert abs((xs.min() + xs.max()) / 2 - CROP / 2) <= 1.5 and abs((ys.min() + ys.max()) / 2 - CROP / 2) <= 1.5
+    assert CROP * 0.6 < xs.max() - xs.min() + 1 < CROP * 0.85  # the long side fills 1/PAD of it
+
+
+def test_part_pixels_only_inside_the_whole_and_other_classes_untouched():
+    torch.manual_seed(0)
+    head = PartHead("MugSuppByHook", "Mug", PartNet(4), threshold=0.0)  # every pixel "is" the part
+    base = SegModel(ConstantNet(), CLASSES, (64, 48))
+    model = base.with_part(head)
+    rgb, depth = frame()
+    before, after = base.predict(rgb, depth), model.predict(rgb, depth)
+    part = model.classes.index("MugSuppByHook")
+    assert model.classes == CLASSES + ("MugSuppByHook",) and model.part_of == (("MugSuppByHook", "Mug"),)
+    assert ((after == part) == (before == CLASSES.index("Mug"))).all()  # exactly the mug's pixels
+    assert (after[after != part] == before[after != part]).all()
+    assert base.parts == ()  # the running model is not touched
+
+
+def test_heads_save_load_and_a_second_concept_adds_a_head(tmp_path):
+    torch.manual_seed(1)
+    base = SegModel(UNet(len(CLASSES), base=4), CLASSES, (32, 24))
+    model = base.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), 0.6))
+    model = model.with_part(PartHead("HookSuppByFloor", "Hook", PartNet(4), 0.7))
+    model = model.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), 0.4))  # retrained: replaced
+    assert model.classes == CLASSES + ("HookSuppByFloor", "MugSuppByHook")
+    save_model(tmp_path, model, train_data_hash="x", metrics={"part_of": {"MugSuppByHook": "Mug"}})
+    loaded, manifest = load_model(version_dir(tmp_path, 1))
+    assert loaded.classes == model.classes and [h.threshold for h in loaded.parts] == [0.7, 0.4]
+    rgb, depth = frame(32, 24)
+    np.testing.assert_array_equal(loaded.predict(rgb, depth), model.predict(rgb, depth))
+    with pytest.raises(ValueError, match="not a class"):
+        base.with_part(PartHead("PanSuppByHook", "Pan", PartNet(4)))
+    # a corrupt head file is refused like corrupt weights
+    head_file = version_dir(tmp_path, 1) / manifest.part_heads[0]["file"]
+    head_file.write_bytes(head_file.read_bytes()[:-10])
+    with pytest.raises(ModelStoreError, match="truncated"):
+        load_model(version_dir(tmp_path, 1))
+
+
+def test_a_part_in_the_network_head_from_an_older_learner_is_refused(tmp_path):
+    torch.manual_seed(1)
+    old = SegModel(UNet(len(CLASSES) + 1, base=4), CLASSES + ("MugSuppByHook",), (32, 24))
+    save_model(tmp_path, old, train_data_hash="x", metrics={"part_of": {"MugSuppByHook": "Mug"}})
+    with pytest.raises(ModelStoreError, match="learn it again"):
+        load_model(version_dir(tmp_path, 1))
+    mpath = version_dir(tmp_path, 1) / "manifest.json"
+    assert json.loads(mpath.read_text())["part_heads"] == []
