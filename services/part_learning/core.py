@@ -8,7 +8,7 @@ perception reported the contact between its supportee and supporter in that fram
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
 from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet
@@ -43,8 +43,10 @@ class PartLearner:
         self.supports: list[Support] = []
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
-        self.skipped_duplicates = 0
-        self.no_load_bearing = 0  # contacts seen with no supporter below them
+        # why supports seen in a frame gave no exemplar (a user sees it in status and the log):
+        # not_in_view, no_concept, store_full, no_contact_mask, no_load_bearing (contact with no
+        # supporter below it), part_too_small, duplicate (near-identical view already stored)
+        self.skipped: Counter[str] = Counter()
         for name, c, h, definition, path in store.known_concepts():  # resume after a restart
             self.concepts[(c, h)] = ConceptEvent(name, c, h, definition, store.count(name), path)
 
@@ -72,9 +74,14 @@ class PartLearner:
         for sup in self.supports:
             e, r = objects.get(sup.supportee), objects.get(sup.supporter)
             if e is None or r is None:
+                self.skipped["not_in_view"] += 1
                 continue
             concept = self.concepts.get((e.class_name, r.class_name))
-            if concept is None or self.store.count(concept.concept) >= self.cfg.max_exemplars_per_concept:
+            if concept is None:
+                self.skipped["no_concept"] += 1
+                continue
+            if self.store.count(concept.concept) >= self.cfg.max_exemplars_per_concept:
+                self.skipped["store_full"] += 1
                 continue
             contact = None
             for c in masks.contacts:
@@ -83,22 +90,24 @@ class PartLearner:
                 elif (c.object, c.subject) == (sup.supportee, sup.supporter):
                     contact = c.object_mask
             if contact is None or not contact.any():
+                self.skipped["no_contact_mask"] += 1
                 continue
             # axiom (17): the part is where the supporter is *below* the supportee
             bearing = load_bearing(frame.depth, frame.intrinsics, frame.camera_pose, contact, r.mask,
                                    self.cfg.bearing_radius_m, self.cfg.bearing_cone_deg)
             if not bearing.any():
-                self.no_load_bearing += 1
+                self.skipped["no_load_bearing"] += 1
                 continue
             part = geodesic_part(frame.depth, frame.intrinsics, e.mask, bearing,
                                  self.cfg.part_radius_m, self.cfg.part_max_step_m)
             if part.sum() < self.cfg.min_part_px:
+                self.skipped["part_too_small"] += 1
                 continue
             ex = Exemplar(concept.concept, sup.supportee, sup.supporter, sup.situation_id,
                           frame.frame_id, frame.stamp, frame.rgb, frame.depth, e.mask, contact, part)
             new_id = self.store.add(ex)
             if new_id is None:
-                self.skipped_duplicates += 1
+                self.skipped["duplicate"] += 1
             else:
                 stored.append(new_id)
         return stored

@@ -37,6 +37,8 @@ class PartLearningNode:
                      lambda f, _e: self.core.on_frame(f), max_queue=cfg.frame_memory)
         rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
         rt.every(1.0, self.maybe_train, name="train-trigger")
+        self._logged: tuple = ()
+        rt.every(10.0, self._log_collection, name="collection-log")
         self._count()
 
     def _resume_trained(self) -> None:
@@ -50,9 +52,18 @@ class PartLearningNode:
                 self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)))
 
     def _count(self) -> None:
-        self.rt.counters.extra.update(exemplars=self.store.count(),
-                                      duplicates_skipped=self.core.skipped_duplicates,
-                                      concepts=len(self.core.concepts))
+        self.rt.counters.extra.update(exemplars=self.store.count(), concepts=len(self.core.concepts),
+                                      **{f"skipped_{k}": v for k, v in self.core.skipped.items()})
+
+    def _log_collection(self) -> None:
+        """Every 10 s, if anything changed: what was stored and why other views were not."""
+        now = (self.store.count(), tuple(sorted(self.core.skipped.items())))
+        if now != self._logged and self.core.concepts:
+            self._logged = now
+            why = ", ".join(f"{k} {v}" for k, v in now[1]) or "none"
+            self.rt.log.info("exemplars %s; views not stored: %s",
+                             ", ".join(f"{c} {n}" for c, n in self.store.concepts().items()) or "none", why)
+        self._count()
 
     def on_masks(self, masks: MaskSet, _env) -> None:
         new = self.core.on_masks(masks)

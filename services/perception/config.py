@@ -14,6 +14,13 @@ class PerceptionConfig:
     model_root: str = "var/models"  # where seg-vNNNN directories live
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
+    # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
+    # across is 50-90 px; the part head marks a piece of it)
+    min_part_px: int = 8
+    # pieces of these classes closer than this in 3D are one object (fragments.py): a hook
+    # cut in two by the handle hanging on it, a table cut by the mugs in front of it
+    merge_classes: tuple[str, ...] = ("Hook", "Table")
+    merge_gap_m: float = 0.02
     # contact (metres)
     contact_distance_m: float = 0.005  # physical gap; pixel allowance is added
     contact_min_points: int = 4

@@ -40,6 +40,7 @@ from .config import PerceptionConfig
 from .contact import contact
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
 from .flow import to_gray
+from .fragments import merge_fragments
 from .parts import attach_parts, related, split_parts
 from .segmentation import instances
 from .tracker import TrackedObject, Tracker
@@ -175,10 +176,12 @@ class Perception:
         part_of = dict(getattr(self.model, "part_of", ()))
         labels, part_masks = split_parts(labels, classes, part_of)
         segs = instances(labels, classes, self.config.min_segment_px)
+        segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
+                               self.config.merge_gap_m)
         cents = [centroid(s.mask, view) for s in segs]
         tracked = self.tracker.update(segs, cents)
         objects = {o.object_id: o for o in tracked}
-        for part in attach_parts(objects, part_masks, part_of, self.config.min_segment_px):
+        for part in attach_parts(objects, part_masks, part_of, self.config.min_part_px):
             objects[part.object_id] = part
         return _Seen(frame.frame_id, view, objects)
 

@@ -31,6 +31,8 @@ from hanging.schema import Action, ActionResult, Goal, GoalStatus, PoseCandidate
 
 GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
 ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
+# Head swings around an object whose part was not seen (relative to where the head is then).
+LOOK_AROUND_DEG = (90.0, -90.0, 180.0)
 
 
 class UnknownGoalError(ValueError):
@@ -66,6 +68,7 @@ class GoalRun:
     phase_since: int = 0
     waypoints: list = field(default_factory=list)  # poses still to carry through
     until: float = 0.0  # a carry motion is under way until this time
+    sides_tried: int = 0  # views from other sides taken because the part was not seen
 
     def status(self) -> GoalStatus:
         return GoalStatus(self.goal.goal_id, self.state, self.detail)
@@ -113,6 +116,8 @@ class GoalMachine:
         if not result.ok:
             if run.phase in ("carry", "release") and self._retry(run, f"{run.phase}: {result.reason}"):
                 return
+            if run.phase == "look" and run.sides_tried and self._look_from_another_side(run):
+                return  # that side cannot be reached: try the next one
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
         if run.phase == "carry":
@@ -128,6 +133,8 @@ class GoalMachine:
             return
         run.waiting_for = ""
         if not reply.ok or not reply.candidates:
+            if reply.failing_constraint == "part_not_found" and self._look_from_another_side(run):
+                return  # the handle may be on the far side: look again from elsewhere
             why = ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
             self._finish(run, FAILED, f"pose solver found no pose: {why}")
             return
@@ -199,8 +206,11 @@ class GoalMachine:
             # close views, first of the object (its functional part), then of the supporter:
             # the solver merges what both views saw
             run.phase = "look"
-            run.waiting_for = f"{g.goal_id}/look{run.attempt}"
-            return [Action(run.waiting_for, "look_at", e, params=(("distance", self.look_m),))]
+            run.waiting_for = f"{g.goal_id}/look{run.attempt}_{run.sides_tried}"
+            params = (("distance", self.look_m),)
+            if run.sides_tried:  # swing the head around the object (degrees, from where it is)
+                params += (("azimuth", LOOK_AROUND_DEG[run.sides_tried - 1]),)
+            return [Action(run.waiting_for, "look_at", e, params=params)]
         if run.phase == "look2":
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             return [Action(run.waiting_for, "look_at", r, params=(("distance", self.look_m),))]
@@ -246,6 +256,17 @@ class GoalMachine:
         run.attempt += 1
         run.phase, run.waypoints = "look", []
         run.detail = f"attempt {run.attempt} failed ({why}); looking again"
+        return True
+
+    @staticmethod
+    def _look_from_another_side(run: GoalRun) -> bool:
+        """The object's functional part was not in any view: a mug's handle can face away.
+        Look at the object again from the next side, then at the supporter, and re-solve."""
+        if run.sides_tried >= len(LOOK_AROUND_DEG):
+            return False
+        run.sides_tried += 1
+        run.phase, run.waypoints = "look", []
+        run.detail = f"part not seen; looking from another side ({run.sides_tried}/{len(LOOK_AROUND_DEG)})"
         return True
 
     def _waiting(self, reply_id: str) -> GoalRun | None:

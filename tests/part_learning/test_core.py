@@ -57,7 +57,7 @@ def test_a_contact_from_below_the_hook_is_not_the_part(tmp_path):
     frame, masks = _observation(2, contact_row=32)  # the mug touches the bar from underneath
     learner.on_frame(frame)
     assert learner.on_masks(masks) == []
-    assert learner.no_load_bearing == 1 and learner.store.count("MugSuppByHook") == 0
+    assert learner.skipped["no_load_bearing"] == 1 and learner.store.count("MugSuppByHook") == 0
 
 
 def test_masks_without_their_frame_or_beliefs_store_nothing(tmp_path):

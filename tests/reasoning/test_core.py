@@ -289,6 +289,29 @@ def test_hang_uses_the_functional_part_once_learned(reasoner):
     assert out.goals[0].state == "failed" and "overlap" in out.goals[0].detail
 
 
+def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
+    from services.reasoning.goals import LOOK_AROUND_DEG
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    t = 0.1
+    for side in range(len(LOOK_AROUND_DEG) + 1):
+        (look,) = reasoner.step(batch(), t).decisions
+        azimuth = dict(look.params).get("azimuth")
+        assert look.object_id == "mug_1" and azimuth == (LOOK_AROUND_DEG[side - 1] if side else None)
+        if side == 2:  # that side is out of the robot's reach: the next one is tried
+            reasoner.on_action_result(ActionResult(look.action_id, False, reason="unreachable"))
+            continue
+        reasoner.on_action_result(ActionResult(look.action_id, True))
+        (look2,) = reasoner.step(batch(), t + 0.01).decisions
+        assert look2.object_id == "hook_1"
+        reasoner.on_action_result(ActionResult(look2.action_id, True))
+        (solve,) = reasoner.step(batch(), t + 0.02).decisions
+        reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="part_not_found"))
+        t += 0.1
+    out = reasoner.step(batch(), t)
+    assert out.goals[0].state == "failed" and "part_not_found" in out.goals[0].detail
+
+
 def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     reasoner.register_objects({"table_1": "table"})
     reasoner.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
