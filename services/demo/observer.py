@@ -44,6 +44,7 @@ class Observer:
     gt: OrderedDict = field(default_factory=OrderedDict)  # frame_id -> GroundTruthFrame
     statuses: dict[str, ServiceStatus] = field(default_factory=dict)
     classes: dict[str, str] = field(default_factory=dict)  # every perceived object -> class
+    last_seen: dict[str, tuple[float, int]] = field(default_factory=dict)  # id -> (when, pixels)
     on_change: object = None  # callable(BeliefChange) for live display
     cond: threading.Condition = field(default_factory=threading.Condition)
 
@@ -78,8 +79,10 @@ class Observer:
 
     def _on_masks(self, ms: MaskSet) -> None:
         self._keep(self.masks, ms.frame_id, ms)
+        now = time.monotonic()
         for m in ms.objects:
             self.classes[m.object_id] = m.class_name
+            self.last_seen[m.object_id] = (now, int(m.mask.sum()))
 
     def _on_triples(self, batch: TripleBatch) -> None:
         self.batches += 1
@@ -136,6 +139,14 @@ class Observer:
     def latest_objects(self) -> dict[str, str]:
         """Object id -> class, of every object perception has reported so far."""
         return dict(self.classes)
+
+    def seen_lately(self, class_name: str, window_s: float = 10.0) -> list[str]:
+        """Objects of a class reported within ``window_s``, the largest in view first (a track
+        id the agent saw once, long ago, is no object to act on)."""
+        now = time.monotonic()
+        fresh = [(px, o) for o, (t, px) in self.last_seen.items()
+                 if now - t <= window_s and self.classes.get(o) == class_name]
+        return [o for _px, o in sorted(fresh, key=lambda x: (-x[0], x[1]))]
 
     def loop_hz(self, window_s: float = 10.0) -> float:
         now = time.monotonic()

@@ -223,7 +223,9 @@ class Scenario:
         busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
-        hooks = [o for o, c in sorted(objects.items()) if c == "Hook" and o not in busy_hooks]
+        hooks = [o for o in self.obs.seen_lately("Hook") if o not in busy_hooks]
+        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
+        mugs = [m for m in mugs if m in seen]
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
             return None
@@ -241,9 +243,8 @@ class Scenario:
         return res
 
     def unhook_trial(self) -> TrialResult | None:
-        objects = self.obs.latest_objects()
         hanging = self._believed("Hook")
-        tables = sorted(o for o, c in objects.items() if c == "Table")
+        tables = self.obs.seen_lately("Table", window_s=30.0)
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None

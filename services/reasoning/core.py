@@ -304,7 +304,7 @@ class Reasoner:
                             if self.class_parent.get(c) == V.OBJECT and c not in self.concepts.values())
         view = BeliefView(self.iteration, supports, failed, no_contact, frozenset(moving_down),
                           concept_of_pair, dict(self.objects), frozenset(self.concepts),
-                          movable=movable, now=now)
+                          movable=movable, now=now, reported_at=dict(self._reported_at))
         goal_queries, decisions = self.goals.step(view)
         queries += self._persistence_queries(situations, queries)
         queries += goal_queries

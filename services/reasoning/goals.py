@@ -31,6 +31,11 @@ from hanging.schema import Action, ActionResult, Goal, GoalStatus, PoseCandidate
 
 GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
 ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
+# Solver input problems that another look can cure (pose_solver/geometry.py names them).
+NOT_SEEN_PROBLEMS = ("not_in_view", "unknown_object", "unknown_supporter", "supporter_out_of_view",
+                     "empty_mask")
+# After a look, wait until the object was seen this many iterations later (at most the timeout).
+SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # Head swings around an object whose part was not seen (relative to where the head is then).
 LOOK_AROUND_DEG = (90.0, -90.0, 180.0)
 
@@ -52,6 +57,7 @@ class BeliefView:
     classes: dict[str, str]  # object id -> class
     concept_pairs: frozenset[tuple[str, str]] = frozenset()  # (supportee, supporter) classes
     movable: frozenset[str] = frozenset()  # objects of classes that forces can move
+    reported_at: dict[str, int] = field(default_factory=dict)  # object id -> last iteration seen
     now: float = 0.0  # seconds (the clock the node passes to Reasoner.step)
 
 
@@ -69,6 +75,8 @@ class GoalRun:
     waypoints: list = field(default_factory=list)  # poses still to carry through
     until: float = 0.0  # a carry motion is under way until this time
     sides_tried: int = 0  # views from other sides taken because the part was not seen
+    await_sight: str = ""  # after a look: the object that must be seen again before going on
+    await_since: int = -1  # the iteration the wait began
 
     def status(self) -> GoalStatus:
         return GoalStatus(self.goal.goal_id, self.state, self.detail)
@@ -120,6 +128,9 @@ class GoalMachine:
                 return  # that side cannot be reached: try the next one
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
+        if run.phase in ("look", "look2") and len(run.goal.args) >= 2:
+            run.await_sight = run.goal.args[0 if run.phase == "look" else 1]
+            run.await_since = -1
         if run.phase == "carry":
             run.phase = "carrying"  # the motion runs on; step() waits until ``until``
             return
@@ -133,9 +144,13 @@ class GoalMachine:
             return
         run.waiting_for = ""
         if not reply.ok or not reply.candidates:
-            if reply.failing_constraint == "part_not_found" and self._look_from_another_side(run):
+            # input problems come as failing_constraint "input", reason "<problem>: <detail>"
+            problem = reply.reason.split(":", 1)[0] if reply.failing_constraint == "input" else ""
+            if problem == "part_not_found" and self._look_from_another_side(run):
                 return  # the handle may be on the far side: look again from elsewhere
             why = ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
+            if problem in NOT_SEEN_PROBLEMS and self._retry(run, why):
+                return  # not in the views the solver had: look at both again
             self._finish(run, FAILED, f"pose solver found no pose: {why}")
             return
         run.candidates = list(reply.candidates)
@@ -202,6 +217,16 @@ class GoalMachine:
         g = run.goal
         if run.waiting_for:
             return []
+        if run.await_sight:
+            # The head has moved; the solver works from what perception saw since. Go on once
+            # the object was reported in frames after the move (or give up waiting).
+            if run.await_since < 0:
+                run.await_since = view.iteration
+            seen = view.reported_at.get(run.await_sight, -1)
+            if seen < run.await_since + SIGHT_ITERATIONS and \
+                    view.iteration - run.await_since < SIGHT_TIMEOUT_ITERATIONS:
+                return []
+            run.await_sight = ""
         if run.phase in ("start", "look"):
             # close views, first of the object (its functional part), then of the supporter:
             # the solver merges what both views saw

@@ -23,6 +23,19 @@ def batch(*texts: str, iteration: int = 0) -> TripleBatch:
                        triples=tuple(T(t) for t in texts))
 
 
+def looked(r, look, t):
+    """Answer a look as the robot does, then report the looked-at object in the next frames,
+    as perception does; the decisions the reasoner makes once it goes on."""
+    from services.reasoning.goals import SIGHT_ITERATIONS
+    r.on_action_result(ActionResult(look.action_id, True))
+    for k in range(SIGHT_ITERATIONS + 2):
+        r.register_objects({look.object_id: r.objects[look.object_id]})
+        out = r.step(batch(), t + k / 1000)
+        if out.decisions:
+            return out.decisions
+    return ()
+
+
 @pytest.fixture
 def reasoner():
     r = Reasoner()
@@ -233,11 +246,9 @@ def test_hang_goal_state_machine(reasoner):
     (look,) = out.decisions
     assert (look.kind, look.object_id) == ("look_at", "mug_1")  # the object first
     assert r.step(batch(), 0.1).decisions == ()  # waits for the action result
-    r.on_action_result(ActionResult(look.action_id, True))
-    (look2,) = r.step(batch(), 0.15).decisions
+    (look2,) = looked(r, look, 0.15)
     assert (look2.kind, look2.object_id) == ("look_at", "hook_1")  # then the supporter
-    r.on_action_result(ActionResult(look2.action_id, True))
-    (solve,) = r.step(batch(), 0.2).decisions
+    (solve,) = looked(r, look2, 0.2)
     assert isinstance(solve, SolveRequest)
     assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \
         ("hang", "mug_1", "hook_1", "whole")  # no MugSuppByHook concept yet
@@ -250,11 +261,11 @@ def test_hang_goal_state_machine(reasoner):
     # the mug falls: the expectation fails, the agent looks again and re-solves
     out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), t + 0.1)
     assert out.goals[0].state == "active" and "looking again" in out.goals[0].detail
-    for k in range(2):  # object, then supporter
-        (again,) = r.step(batch(), t + 0.2 + k / 100).decisions
-        assert again.kind == "look_at"
-        r.on_action_result(ActionResult(again.action_id, True))
-    (solve2,) = r.step(batch(), t + 0.3).decisions
+    (again,) = r.step(batch(), t + 0.2).decisions
+    (again2,) = looked(r, again, t + 0.21)
+    assert (again.kind, again.object_id, again2.kind, again2.object_id) == \
+        ("look_at", "mug_1", "look_at", "hook_1")  # object, then supporter
+    (solve2,) = looked(r, again2, t + 0.3)
     assert isinstance(solve2, SolveRequest) and solve2.request_id != solve.request_id
     r.on_solve_reply(SolveReply(solve2.request_id, True, (PoseCandidate(target, 0.9),)))
     (pick2,) = r.step(batch(), t + 0.4).decisions
@@ -279,10 +290,9 @@ def test_learn_support_without_arguments_explores_movable_objects(reasoner):
 def test_hang_uses_the_functional_part_once_learned(reasoner):
     reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
     reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
-    for k in range(2):
-        (look,) = reasoner.step(batch(), 0.1 + k / 100).decisions
-        reasoner.on_action_result(ActionResult(look.action_id, True))
-    (solve,) = reasoner.step(batch(), 0.2).decisions
+    (look,) = reasoner.step(batch(), 0.1).decisions
+    (look2,) = looked(reasoner, look, 0.11)
+    (solve,) = looked(reasoner, look2, 0.2)
     assert solve.mode == "part"
     reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="overlap"))
     out = reasoner.step(batch(), 0.3)
@@ -301,12 +311,11 @@ def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
         if side == 2:  # that side is out of the robot's reach: the next one is tried
             reasoner.on_action_result(ActionResult(look.action_id, False, reason="unreachable"))
             continue
-        reasoner.on_action_result(ActionResult(look.action_id, True))
-        (look2,) = reasoner.step(batch(), t + 0.01).decisions
+        (look2,) = looked(reasoner, look, t + 0.01)
         assert look2.object_id == "hook_1"
-        reasoner.on_action_result(ActionResult(look2.action_id, True))
-        (solve,) = reasoner.step(batch(), t + 0.02).decisions
-        reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="part_not_found"))
+        (solve,) = looked(reasoner, look2, t + 0.02)
+        reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="input",
+                                           reason="part_not_found: no region of mug_1"))
         t += 0.1
     out = reasoner.step(batch(), t)
     assert out.goals[0].state == "failed" and "part_not_found" in out.goals[0].detail
@@ -315,10 +324,9 @@ def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
 def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     reasoner.register_objects({"table_1": "table"})
     reasoner.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
-    for k in range(2):
-        (look,) = reasoner.step(batch(), k / 100).decisions
-        reasoner.on_action_result(ActionResult(look.action_id, True))
-    (solve,) = reasoner.step(batch(), 0.1).decisions
+    (look,) = reasoner.step(batch(), 0.0).decisions
+    (look2,) = looked(reasoner, look, 0.01)
+    (solve,) = looked(reasoner, look2, 0.1)
     assert (solve.goal, solve.supporter_id) == ("set_down", "table_1")
     reasoner.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
     (pick,) = reasoner.step(batch(), 0.2).decisions
@@ -389,3 +397,15 @@ def test_restored_concepts_make_part_classes_known(reasoner):
     reasoner.restore_concepts({("Mug", "Hook"): "MugSuppByHook"})
     reasoner.register_objects({"mug_1_mugsuppbyhook": "MugSuppByHook"})
     assert reasoner.objects["mug_1_mugsuppbyhook"] == "MugSuppByHook"
+
+
+def test_after_a_look_the_agent_waits_to_see_the_object_before_solving(reasoner):
+    from services.reasoning.goals import SIGHT_TIMEOUT_ITERATIONS
+    reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = reasoner.step(batch(), 0.0).decisions
+    reasoner.on_action_result(ActionResult(look.action_id, True))
+    waited = 0
+    while not reasoner.step(batch(), 0.1 + waited / 100).decisions:  # mug_1 never reported
+        waited += 1
+        assert waited <= SIGHT_TIMEOUT_ITERATIONS + 1
+    assert waited >= SIGHT_TIMEOUT_ITERATIONS - 1  # it gave up waiting, then went on
