@@ -224,7 +224,7 @@ class Scenario:
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
         hooks = [o for o in self.obs.seen_lately("Hook") if o not in busy_hooks]
-        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
+        seen = set(self.obs.seen_lately("Mug", window_s=10.0))
         mugs = [m for m in mugs if m in seen]
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
@@ -234,8 +234,9 @@ class Scenario:
         gid = self.goal("hang", mug, hook)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
         self.obs.wait(lambda: False, 2.0)
+        acted_on = st.object_id or mug  # a mug carried out of view comes back under a new id
         res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,
-                          round(time.monotonic() - t0, 2), self.truth(mug, hook))
+                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook))
         self.trials.append(res)
         self.snapshot(f"hang_{len(self.trials)}")
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
@@ -243,8 +244,9 @@ class Scenario:
         return res
 
     def unhook_trial(self) -> TrialResult | None:
-        hanging = self._believed("Hook")
-        tables = self.obs.seen_lately("Table", window_s=30.0)
+        seen = set(self.obs.seen_lately("Mug", window_s=10.0))
+        hanging = [(m, h) for m, h in self._believed("Hook") if m in seen]
+        tables = self.obs.seen_lately("Table", window_s=10.0)
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None
@@ -253,8 +255,9 @@ class Scenario:
         gid = self.goal("unhook", mug, table)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
         self.obs.wait(lambda: False, 2.0)
-        truth = self.truth(mug, table)
-        truth["hooked_before_still"] = self.truth(mug, hook).get("hooked", False)
+        acted_on = st.object_id or mug
+        truth = self.truth(acted_on, table)
+        truth["hooked_before_still"] = self.truth(acted_on, hook).get("hooked", False)
         res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
                           round(time.monotonic() - t0, 2), truth)
         self.trials.append(res)

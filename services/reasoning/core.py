@@ -300,11 +300,14 @@ class Reasoner:
         supports = frozenset(tuple(split_atom(sid)[1]) for sid in new_prev
                              if sid.startswith("support("))
         no_contact = frozenset(self._apart)
+        contacts = frozenset(frozenset(split_atom(sid)[1]) for sid in new_prev
+                             if sid.startswith("contact("))
         movable = frozenset(o for o, c in self.objects.items()
                             if self.class_parent.get(c) == V.OBJECT and c not in self.concepts.values())
         view = BeliefView(self.iteration, supports, failed, no_contact, frozenset(moving_down),
                           concept_of_pair, dict(self.objects), frozenset(self.concepts),
-                          movable=movable, now=now, reported_at=dict(self._reported_at))
+                          movable=movable, now=now, reported_at=dict(self._reported_at),
+                          contacts=contacts)
         goal_queries, decisions = self.goals.step(view)
         queries += self._persistence_queries(situations, queries)
         queries += goal_queries

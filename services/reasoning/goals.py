@@ -34,6 +34,8 @@ ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
 # Solver input problems that another look can cure (pose_solver/geometry.py names them).
 NOT_SEEN_PROBLEMS = ("not_in_view", "unknown_object", "unknown_supporter", "supporter_out_of_view",
                      "empty_mask")
+# The picked object unseen this many iterations: look for it under a new id (``_rebind``).
+REBIND_AFTER_ITERATIONS = 3
 # After a look, wait until the object was seen this many iterations later (at most the timeout).
 SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # Head swings around an object whose part was not seen (relative to where the head is then).
@@ -58,6 +60,7 @@ class BeliefView:
     concept_pairs: frozenset[tuple[str, str]] = frozenset()  # (supportee, supporter) classes
     movable: frozenset[str] = frozenset()  # objects of classes that forces can move
     reported_at: dict[str, int] = field(default_factory=dict)  # object id -> last iteration seen
+    contacts: frozenset[frozenset[str]] = frozenset()  # pairs believed in contact
     now: float = 0.0  # seconds (the clock the node passes to Reasoner.step)
 
 
@@ -77,9 +80,12 @@ class GoalRun:
     sides_tried: int = 0  # views from other sides taken because the part was not seen
     await_sight: str = ""  # after a look: the object that must be seen again before going on
     await_since: int = -1  # the iteration the wait began
+    seen_as: str = ""  # the id perception gives the object since it was carried out of view
+    known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
 
     def status(self) -> GoalStatus:
-        return GoalStatus(self.goal.goal_id, self.state, self.detail)
+        acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
+        return GoalStatus(self.goal.goal_id, self.state, self.detail, acted_on)
 
 
 def validate_goal(goal: Goal) -> None:
@@ -181,6 +187,9 @@ class GoalMachine:
                     run.detail = "learned " + ", ".join(sorted(set(view.concepts.values())))
                 continue
             e, r = g.args
+            if g.kind in ("hang", "unhook"):
+                self._rebind(run, view, r)
+                e = run.seen_as or e
             queries += [Query("contact", e, r), Query("relative_movement", e, "floor")]
             if g.kind in ("check_support", "learn_support"):
                 self._step_check(run, view, e, r)
@@ -247,6 +256,7 @@ class GoalMachine:
             goal_word = "hang" if g.kind == "hang" else "set_down"
             return [SolveRequest(run.waiting_for, goal_word, e, r, mode=mode)]
         if run.phase == "pick":
+            run.known_at_pick = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/pick{run.attempt}"
             return [Action(run.waiting_for, "pick", e)]
         if run.phase == "carrying":
@@ -282,6 +292,29 @@ class GoalMachine:
         run.phase, run.waypoints = "look", []
         run.detail = f"attempt {run.attempt} failed ({why}); looking again"
         return True
+
+    @staticmethod
+    def _rebind(run: GoalRun, view: BeliefView, supporter: str) -> None:
+        """The object the robot holds is the one it picked, whatever perception now calls it.
+
+        Carried out of view (the head looks at the hook while the mug comes from the table),
+        the object comes back under a new track id. Once the picked id has not been reported
+        for a few iterations, the one new object of its class, first seen after the pick and
+        in contact with the gripper or the supporter, is taken to be it."""
+        if run.phase not in ("carry", "carrying", "release", "verify") or not run.known_at_pick:
+            return
+        current = run.seen_as or run.goal.args[0]
+        if view.reported_at.get(current, -1) >= view.iteration - REBIND_AFTER_ITERATIONS:
+            return
+        cls = view.classes.get(run.goal.args[0])
+        holders = {o for o, c in view.classes.items() if c.lower() == "gripper"} | {supporter}
+        new = [x for x, c in view.classes.items()
+               if c == cls and x not in run.known_at_pick and x != current
+               and view.reported_at.get(x, -1) >= view.iteration - REBIND_AFTER_ITERATIONS
+               and any(frozenset((x, h)) in view.contacts for h in holders)]
+        if len(new) == 1:
+            run.seen_as = new[0]
+            run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
 
     @staticmethod
     def _look_from_another_side(run: GoalRun) -> bool:

@@ -170,6 +170,7 @@ class GoalStatus:
     goal_id: str
     state: str  # "active" | "succeeded" | "failed"
     detail: str = ""
+    object_id: str = ""  # what the goal acts on, as perception names it now (may change)
 
 
 @dataclass(frozen=True, slots=True)

@@ -409,3 +409,25 @@ def test_after_a_look_the_agent_waits_to_see_the_object_before_solving(reasoner)
         waited += 1
         assert waited <= SIGHT_TIMEOUT_ITERATIONS + 1
     assert waited >= SIGHT_TIMEOUT_ITERATIONS - 1  # it gave up waiting, then went on
+
+
+def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(reasoner):
+    r = reasoner
+    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = r.step(batch(), 0.0).decisions
+    (look2,) = looked(r, look, 0.01)
+    (solve,) = looked(r, look2, 0.1)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    kinds, t = _carry_out(r, pick, 0.2)
+    assert kinds == ["pick", "carry", "release"]
+    # mug_1 went out of view while carried; perception now reports mug_9 (never seen before
+    # the pick) hanging on the hook, and mug_5 on the table (not touching gripper or hook)
+    r.register_objects({"mug_9": "mug", "mug_5": "mug"})
+    for k in range(6):
+        out = r.step(batch("contacts mug_9 hook_1", "stillness mug_9 floor", "contacts mug_5 table_1",
+                           "stillness mug_5 floor"), t + 0.1 * (k + 1))
+        if out.goals[0].state != "active":
+            break
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert out.goals[0].detail == "Support(mug_9, hook_1) holds" and out.goals[0].object_id == "mug_9"
