@@ -96,8 +96,12 @@ class Scenario:
                 continue
             for m in self.obs.masks[fid].objects:
                 if m.object_id == perceived and m.mask.any():
-                    counts = np.bincount(gt.instance[m.mask].ravel())
+                    counts = np.bincount(gt.instance[m.mask].ravel(), minlength=len(gt.object_ids) + 1)
                     counts[0] = 0
+                    # a mug in the gripper's hand is behind the gripper: count its own class
+                    same = np.array([0] + [c == m.class_name for c in gt.object_classes], bool)
+                    if (counts * same).any():
+                        counts = counts * same
                     if counts.any():
                         return gt.object_ids[int(counts.argmax()) - 1]
         return ""

@@ -80,6 +80,7 @@ class GoalRun:
     sides_tried: int = 0  # views from other sides taken because the part was not seen
     await_sight: str = ""  # after a look: the object that must be seen again before going on
     await_since: int = -1  # the iteration the wait began
+    holding: bool = False  # the gripper holds the object (picked, not yet released)
     seen_as: str = ""  # the id perception gives the object since it was carried out of view
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
 
@@ -128,12 +129,22 @@ class GoalMachine:
             return
         run.waiting_for = ""
         if not result.ok:
-            if run.phase in ("carry", "release") and self._retry(run, f"{run.phase}: {result.reason}"):
+            if run.phase == "carry" and run.holding and len(run.candidates) > 1:
+                # e.g. out of the arm's reach: the next candidate, from the same grasp (its
+                # poses are relative to where the object was picked, so they still apply)
+                run.candidates.pop(0)
+                run.waypoints = list(run.candidates[0].approach) + [run.candidates[0].pose]
+                run.detail = f"carry refused ({result.reason}); next candidate"
+                return
+            if run.phase in ("carry", "release") and not run.holding and \
+                    self._retry(run, f"{run.phase}: {result.reason}"):
                 return
             if run.phase == "look" and run.sides_tried and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
+        if run.phase in ("pick", "release"):
+            run.holding = run.phase == "pick"
         if run.phase in ("look", "look2") and len(run.goal.args) >= 2:
             run.await_sight = run.goal.args[0 if run.phase == "look" else 1]
             run.await_since = -1

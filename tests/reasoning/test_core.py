@@ -431,3 +431,23 @@ def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(re
             break
     assert out.goals[0].state == "succeeded", out.goals[0].detail
     assert out.goals[0].detail == "Support(mug_9, hook_1) holds" and out.goals[0].object_id == "mug_9"
+
+
+def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reasoner):
+    r = reasoner
+    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = r.step(batch(), 0.0).decisions
+    (look2,) = looked(r, look, 0.01)
+    (solve,) = looked(r, look2, 0.1)
+    far, near = Pose((3.0, 0, 0.7)), Pose((0.1, 0, 0.7))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(far, 0.9), PoseCandidate(near, 0.8))))
+    (pick,) = r.step(batch(), 0.2).decisions
+    r.on_action_result(ActionResult(pick.action_id, True))
+    (carry,) = r.step(batch(), 0.3).decisions
+    assert carry.pose == far
+    r.on_action_result(ActionResult(carry.action_id, False, reason="beyond its reach"))
+    (carry2,) = r.step(batch(), 0.4).decisions
+    assert (carry2.kind, carry2.pose) == ("carry", near)  # no new pick: still in hand
+    r.on_action_result(ActionResult(carry2.action_id, False, reason="beyond its reach"))
+    out = r.step(batch(), 0.5)
+    assert out.goals[0].state == "failed" and "reach" in out.goals[0].detail
