@@ -106,9 +106,10 @@ class Scenario:
                         return gt.object_ids[int(counts.argmax()) - 1]
         return ""
 
-    def truth(self, obj: str, supporter: str) -> dict:
-        """Simulation ground truth about a perceived object (scoring only, never the agent)."""
-        sim_obj, sim_sup = self.sim_id(obj), self.sim_id(supporter)
+    def truth(self, obj: str, supporter: str, fallback: tuple[str, str] = ("", "")) -> dict:
+        """Simulation ground truth about a perceived object (scoring only, never the agent).
+        ``fallback``: the simulation objects they were matched to before (out of view now)."""
+        sim_obj, sim_sup = self.sim_id(obj) or fallback[0], self.sim_id(supporter) or fallback[1]
         if not sim_obj or not sim_sup:
             return {"error": f"cannot match {obj}/{supporter} to simulation objects"}
         try:
@@ -234,13 +235,14 @@ class Scenario:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
             return None
         mug, hook = mugs[0], hooks[0]
+        before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
         t0 = time.monotonic()
         gid = self.goal("hang", mug, hook)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
         self.obs.wait(lambda: False, 2.0)
         acted_on = st.object_id or mug  # a mug carried out of view comes back under a new id
         res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,
-                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook))
+                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook, before))
         self.trials.append(res)
         self.snapshot(f"hang_{len(self.trials)}")
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
@@ -255,13 +257,14 @@ class Scenario:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None
         (mug, hook), table = hanging[0], tables[0]
+        before = (self.sim_id(mug), self.sim_id(table), self.sim_id(hook))
         t0 = time.monotonic()
         gid = self.goal("unhook", mug, table)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
         self.obs.wait(lambda: False, 2.0)
         acted_on = st.object_id or mug
-        truth = self.truth(acted_on, table)
-        truth["hooked_before_still"] = self.truth(acted_on, hook).get("hooked", False)
+        truth = self.truth(acted_on, table, before[:2])
+        truth["hooked_before_still"] = self.truth(acted_on, hook, (before[0], before[2])).get("hooked", False)
         res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
                           round(time.monotonic() - t0, 2), truth)
         self.trials.append(res)

@@ -2,9 +2,8 @@
 
 import pytest
 
-from hanging import keys
 from hanging.bus import Runtime
-from hanging.schema import Goal, GoalStatus
+from hanging.schema import Goal, TripleBatch
 from services.reasoning.config import ReasoningConfig
 from services.reasoning.goal_journal import GoalJournal
 
@@ -35,11 +34,13 @@ def test_restarted_node_takes_up_accepted_goals_and_drops_finished_ones(tmp_path
                           goal_journal=str(tmp_path / "active.json"), check_iterations=2)
     rt1 = Runtime(peer_factory(), "sim_0", "reasoning")
     first = ReasoningNode(rt1, cfg)
-    first.on_goal(Goal("g1", "learn_support", ()), None)  # stands until done
-    first.on_goal(Goal("g2", "check_support", ("mug_1", "hook_2")), None)
+    with rt1.lock:  # as the bus calls it: handlers and timers run under the node lock
+        first.on_goal(Goal("g1", "learn_support", ()), None)  # stands until done
+        first.on_goal(Goal("g2", "check_support", ("mug_1", "hook_2")), None)
     assert {g.goal_id for g in GoalJournal(cfg.goal_journal).load()} == {"g1", "g2"}
     for _ in range(5):  # nothing perceived: the check goal gives up after check_iterations
-        first.idle_tick()
+        with rt1.lock:
+            first.iterate(TripleBatch(frame_id=0, stamp=0.0, iteration=0))
     assert first.core.goals.runs["g2"].state != "active"
     assert [g.goal_id for g in GoalJournal(cfg.goal_journal).load()] == ["g1"]
     rt1.close()
