@@ -133,7 +133,10 @@ class PoseSolver:
                 voxel_m=cfg.voxel_m, part_class=cfg.part_class,
                 workspace_margin_m=cfg.workspace_margin_m if request.goal == "hang" else 0.6,
                 min_points=cfg.min_points, revolve_unseen=cfg.revolve_unseen,
-                need_part=request.mode == "part" or request.goal == "set_down")
+                need_part=request.mode == "part" or request.goal == "set_down",
+                # hanging puts the part on the hook: only what sticks out of the body counts
+                # (the set-down lift path uses the part as perceived)
+                trim_part=cfg.trim_part_on_body and request.goal == "hang")
         except GeometryError as exc:
             return error_reply(request.request_id, exc.problem, exc.detail, self.clock() - start)
         pose = request.object_pose

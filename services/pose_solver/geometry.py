@@ -120,6 +120,7 @@ def clouds_from_views(
     min_points: int = 20,
     revolve_unseen: bool = True,
     need_part: bool = True,
+    trim_part: bool = False,
 ) -> SceneClouds:
     """Merge every view into world clouds of object, part, supporter and obstacles.
 
@@ -175,6 +176,8 @@ def clouds_from_views(
             "part_not_found",
             f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
         )
+    if trim_part and revolve_unseen and len(part_pts):
+        part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m, keep_at_least=min_points // 2)
     if revolve_unseen:
         is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
         obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
@@ -243,6 +246,46 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
         if score < best[2]:
             best = (c + centre[0] * e1 + centre[1] * e2, axis, score)
     return best
+
+
+def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float,
+                            keep_at_least: int = 10) -> np.ndarray:
+    """The perceived part without the points that lie on the object's body of revolution.
+
+    A part that holds a mug on a hook is what sticks out of the mug - a handle - not its wall;
+    perception marks some wall pixels too (part_learning/README.md: precision 0.35-0.64), and
+    wall points in the part make the part look as wide as the mug, so no hook sticks out past
+    it (``through_opening``). Per height slice along the fitted axis, part points no further
+    out than the body's outer wall (90th percentile radius of the non-part points) plus one
+    voxel are dropped. Unchanged if no axis fits or fewer than ``keep_at_least`` would remain.
+    """
+    if len(part_pts) == 0 or len(obj_pts) < 30:
+        return part_pts
+    on_part = cKDTree(part_pts).query(obj_pts)[0] < voxel_m
+    body = obj_pts[~on_part]
+    if len(body) < 30:
+        return part_pts
+    origin, axis, residual = symmetry_axis(body, voxel_m)
+    if not np.isfinite(residual) or residual > 2 * voxel_m:
+        return part_pts
+
+    def height_radius(pts):
+        rel = pts - origin
+        h = rel @ axis
+        return h, np.linalg.norm(rel - np.outer(h, axis), axis=1)
+
+    hb, rb = height_radius(body)
+    hp, rp = height_radius(part_pts)
+    step = 3 * voxel_m
+    keep = np.ones(len(part_pts), bool)
+    for lo in np.arange(hb.min(), hb.max() + step, step):
+        in_body = (hb >= lo) & (hb < lo + step)
+        if in_body.sum() < 4:
+            continue
+        outer = float(np.percentile(rb[in_body], 90))
+        sel = (hp >= lo) & (hp < lo + step)
+        keep[sel & (rp <= outer + voxel_m)] = False
+    return part_pts[keep] if keep.sum() >= keep_at_least else part_pts
 
 
 def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0,

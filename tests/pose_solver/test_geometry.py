@@ -85,3 +85,27 @@ def test_errors_name_the_problem(hook_scene):
     with pytest.raises(GeometryError) as e:
         clouds_from_views(frames[:1], bad, "mug_1", "hook_1")
     assert e.value.problem == "bad_mask"
+
+
+def test_part_points_on_the_body_wall_are_trimmed_and_the_handle_kept():
+    from services.pose_solver.geometry import trim_part_to_protrusion
+    rng = np.random.default_rng(0)
+    vox = 0.004
+    # a mug body: cylinder r = 4 cm, 9 cm tall, seen from one side (x > -1 cm)
+    a = rng.uniform(-np.pi / 2 - 0.3, np.pi / 2 + 0.3, 3000)
+    z = rng.uniform(0, 0.09, 3000)
+    body = np.column_stack([0.04 * np.cos(a), 0.04 * np.sin(a), z])
+    # a handle: a half ring sticking out 2-4 cm beyond the wall at +y
+    t = rng.uniform(0, np.pi, 400)
+    handle = np.column_stack([0.004 * rng.standard_normal(400), 0.04 + 0.025 * np.sin(t),
+                              0.045 + 0.03 * np.cos(t)])
+    wall = body[(body[:, 1] > 0.02) & (body[:, 2] > 0.02)][:150]  # perceived as part too
+    part = np.concatenate([handle, wall])
+    obj = np.concatenate([body, handle])
+    kept = trim_part_to_protrusion(obj, part, vox)
+    on_handle = cKDTree(handle).query(kept)[0] < 1e-9
+    assert on_handle.mean() > 0.95  # the wall points are gone
+    assert len(kept) > 0.7 * len(handle)  # most of the handle stays
+    # no axis to trust (a flat cloud): the part is left as it was
+    flat = np.column_stack([rng.uniform(0, 0.1, 500), rng.uniform(0, 0.1, 500), np.zeros(500)])
+    assert len(trim_part_to_protrusion(flat, part, vox)) == len(part)
