@@ -91,7 +91,8 @@ def training_crop(ex: PartExample, rng: np.random.Generator, cfg: FinetuneConfig
     seen = cv2.erode(obj, kernel) if u < 0.25 else cv2.dilate(obj, kernel) if u < 0.5 else obj
     if rng.random() < 0.5:
         depth, seen, obj, part = depth[:, ::-1], seen[:, ::-1], obj[:, ::-1], part[:, ::-1]
-    x = crop_input(np.ascontiguousarray(depth), np.ascontiguousarray(seen), object_depth(ex.depth, ex.object_mask))
+    x = crop_input(np.ascontiguousarray(depth), np.ascontiguousarray(seen),
+                   object_depth(ex.depth, ex.object_mask))
     labelled = (obj > 0) & (seen > 0)
     return x, (part > 0) & labelled, labelled
 

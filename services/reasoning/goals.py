@@ -146,7 +146,8 @@ class GoalMachine:
         if run.phase in ("pick", "release"):
             run.holding = run.phase == "pick"
         if run.phase in ("look", "look2") and len(run.goal.args) >= 2:
-            run.await_sight = run.goal.args[0 if run.phase == "look" else 1]
+            looked_at = run.seen_as or run.goal.args[0] if run.phase == "look" else run.goal.args[1]
+            run.await_sight = looked_at
             run.await_since = -1
         if run.phase == "carry":
             run.phase = "carrying"  # the motion runs on; step() waits until ``until``
