@@ -22,7 +22,7 @@ class PerceptionConfig:
     merge_classes: tuple[str, ...] = ("Hook", "Table")
     merge_gap_m: float = 0.02
     # contact (metres)
-    contact_distance_m: float = 0.005  # physical gap; pixel allowance is added
+    contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4
     contact_thin_min_points: int = 2  # for objects thinner than contact_min_points px (hooks)
     contact_erode_px: int = 1
