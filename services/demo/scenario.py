@@ -228,8 +228,8 @@ class Scenario:
         busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
-        hooks = [o for o in self.obs.seen_lately("Hook") if o not in busy_hooks]
-        seen = set(self.obs.seen_lately("Mug", window_s=10.0))
+        hooks = [o for o in self.obs.seen_lately("Hook", window_s=60.0) if o not in busy_hooks]
+        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
         mugs = [m for m in mugs if m in seen]
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
@@ -250,9 +250,9 @@ class Scenario:
         return res
 
     def unhook_trial(self) -> TrialResult | None:
-        seen = set(self.obs.seen_lately("Mug", window_s=10.0))
+        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
         hanging = [(m, h) for m, h in self._believed("Hook") if m in seen]
-        tables = self.obs.seen_lately("Table", window_s=10.0)
+        tables = self.obs.seen_lately("Table", window_s=60.0)
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None
