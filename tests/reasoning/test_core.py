@@ -36,6 +36,15 @@ def looked(r, look, t):
     return ()
 
 
+def looked_and_solving(r, goal):
+    """Add a place goal, answer its two looks; the SolveRequest it then sends."""
+    r.add_goal(goal)
+    (look,) = r.step(batch(), 0.0).decisions
+    (look2,) = looked(r, look, 0.01)
+    (solve,) = looked(r, look2, 0.1)
+    return solve
+
+
 @pytest.fixture
 def reasoner():
     r = Reasoner()
@@ -323,10 +332,7 @@ def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
 
 def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     reasoner.register_objects({"table_1": "table"})
-    reasoner.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
-    (look,) = reasoner.step(batch(), 0.0).decisions
-    (look2,) = looked(reasoner, look, 0.01)
-    (solve,) = looked(reasoner, look2, 0.1)
+    solve = looked_and_solving(reasoner, Goal("u", "unhook", ("mug_1", "table_1")))
     assert (solve.goal, solve.supporter_id) == ("set_down", "table_1")
     reasoner.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
     (pick,) = reasoner.step(batch(), 0.2).decisions
@@ -413,10 +419,7 @@ def test_after_a_look_the_agent_waits_to_see_the_object_before_solving(reasoner)
 
 def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(reasoner):
     r = reasoner
-    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
-    (look,) = r.step(batch(), 0.0).decisions
-    (look2,) = looked(r, look, 0.01)
-    (solve,) = looked(r, look2, 0.1)
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
     r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
     (pick,) = r.step(batch(), 0.2).decisions
     kinds, t = _carry_out(r, pick, 0.2)
@@ -435,10 +438,7 @@ def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(re
 
 def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reasoner):
     r = reasoner
-    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
-    (look,) = r.step(batch(), 0.0).decisions
-    (look2,) = looked(r, look, 0.01)
-    (solve,) = looked(r, look2, 0.1)
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
     far, near = Pose((3.0, 0, 0.7)), Pose((0.1, 0, 0.7))
     r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(far, 0.9), PoseCandidate(near, 0.8))))
     (pick,) = r.step(batch(), 0.2).decisions
