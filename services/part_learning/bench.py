@@ -97,7 +97,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         world.settle(0.5)
         mugs = [i for i in world.object_ids if world.object_class(i) == "Mug"]
         hooks = [i for i in world.object_ids if world.object_class(i) == "Hook"]
-        perception = Perception(model, PerceptionConfig())
+        # one frame per view: scored per frame, so no multi-frame confirmation of new objects
+        perception = Perception(model, PerceptionConfig(track_min_hits=1))
         perception.set_queries(QuerySet(1, (Query("objects", ""),)))
         for k in range(views):
             target = mugs[int(rng.integers(len(mugs)))]

@@ -11,6 +11,11 @@ Every frame is rendered in lock-step with the simulation and answered by the rea
   dropped, everything static while the camera moves): perception's triple vs the label the
   sim's own object velocities give with the same thresholds (truth speeds within 50 % of a
   threshold are counted as ambiguous and not scored);
+* object identity over a tour (the head looks at each mug and hook in turn, twice, in a
+  random order, with one Perception throughout): perception ids per sim object (ideal 1),
+  share of objects that kept their id from the first round to the second, ids that were
+  matched to more than one sim object (swaps), and ids never matched to a sim mug or hook
+  (spurious: mislabelled blobs);
 * per-frame latency by stage (network, flow, contact, total) p50 / p99.
 """
 
@@ -37,6 +42,7 @@ SETTLE_S = 1.5  # physics before the first frame, so hanging mugs have stopped s
 # truth speeds within this fraction of a threshold are not scored: the sim's truth uses object
 # origins, perception the visible surface, so their projections differ slightly
 AMBIGUOUS = 0.5
+TOUR_FRAMES_PER_STOP = 10  # frames the head dwells on each object of the identity tour (1 s)
 
 
 def _match_ids(masks, gt) -> dict[str, str]:
@@ -67,6 +73,7 @@ class _Scores:
         self.movement = Counter()
         self.movement_by_kind = defaultdict(Counter)
         self.stages = defaultdict(list)
+        self.identity = Counter()
 
     def iou(self, pred: np.ndarray, truth: np.ndarray, kind: str) -> None:
         k = len(self.classes)
@@ -121,8 +128,22 @@ class _Scores:
                          "right": m["right"], "wrong": m["wrong"], "unanswered": m["unanswered"],
                          "ambiguous_not_scored": m["ambiguous"],
                          "by_kind": {k: dict(v) for k, v in self.movement_by_kind.items()}},
+            "identity": self._identity(),
             "latency": lat,
         }
+
+    def _identity(self, prefix: str = "") -> dict:
+        i = {k[len(prefix):]: v for k, v in self.identity.items() if k.startswith(prefix)}
+        out = {"objects": i["objects"], "ids": i["ids"],
+               "ids_per_object": round(i["ids"] / i["objects"], 3) if i["objects"] else None,
+               "kept_id_share": round(i["kept"] / i["revisited"], 3) if i["revisited"] else None,
+               "revisited": i["revisited"]}
+        if not prefix:
+            out["swapped_ids"] = i["swaps"]
+            out["spurious_ids"] = i["spurious"]
+            out["by_class"] = {c: self._identity(c + "_") for c in ("Mug", "Hook")
+                               if self.identity[c + "_objects"]}
+        return out
 
 
 def _true_motion_label(w, s, o, prev_pos, dt: float, cfg: PerceptionConfig) -> str | None:
@@ -192,8 +213,15 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
     return batch, gt
 
 
+def _learn_ids(p: Perception, frame) -> None:
+    """Show ``frame`` until new objects are confirmed (``track_min_hits``) and have ids."""
+    for _ in range(p.config.track_min_hits):
+        p.process(frame)
+
+
 def _mug_ids(p: Perception) -> list[str]:
-    return [t.object_id for t in p.tracker.tracks if t.class_name == "Mug" and t.missed == 0]
+    return [t.object_id for t in p.tracker.tracks
+            if t.class_name == "Mug" and t.object_id and t.unseen == 0]
 
 
 def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int, rng) -> None:
@@ -220,7 +248,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
         p = Perception(model, cfg)
         p.set_queries(QuerySet(0, (Query("objects", ""),)))
         f0, _ = w.render("head_cam")
-        p.process(f0)  # learn the ids first
+        _learn_ids(p, f0)
         _frame(w, p, scores, classes,
                lambda p: [Query("contact", m) for m in _mug_ids(p)], "static", positions())
 
@@ -228,7 +256,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
     p = Perception(model, cfg)
     w.apply(Action("v", "move_camera", pose=default_pose))
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
-    p.process(w.render("head_cam")[0])
+    _learn_ids(p, w.render("head_cam")[0])
     eye0 = np.asarray(default_pose.position)
     target = eye0 + poses.to_matrix(default_pose)[:3, 2] * 1.2
     for k in range(1, 6):
@@ -256,7 +284,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
     w.apply(Action("v", "look_at", object_id=mug))
     p = Perception(model, cfg)
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
-    p.process(w.render("head_cam")[0])
+    _learn_ids(p, w.render("head_cam")[0])
     for direction, kind in ((np.array([0.25, 0.0, 0.0]), "carry_x+"), (np.array([-0.25, 0.0, 0.0]), "carry_x-")):
         here = np.asarray(w.object_pose(mug).position)
         goal = Pose(tuple(here + direction), w.object_pose(mug).orientation)
@@ -278,8 +306,47 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
                "drop", prev, drop_steps * w.timestep)
 
 
+def _identity_tour(w, model, cfg: PerceptionConfig, scores: _Scores, rng) -> None:
+    """Look at every mug and hook in turn, twice; score the ids perception gave them."""
+    targets = [i for i in w.object_ids if w.object_class(i) in ("Mug", "Hook")]
+    p = Perception(model, cfg)
+    p.set_queries(QuerySet(0, (Query("objects", ""),)))
+    seen: list[dict[str, set[str]]] = [defaultdict(set), defaultdict(set)]  # sim id -> ids
+    owners: dict[str, set[str]] = defaultdict(set)  # perception id -> sim ids
+    reported: set[str] = set()  # every Mug / Hook id perception reported
+    for rnd in range(2):
+        for t in rng.permutation(targets):
+            dist = float(rng.uniform(0.5, 0.9))
+            if not w.apply(Action("v", "look_at", str(t), params=(("distance", dist),))).ok:
+                continue
+            for _ in range(TOUR_FRAMES_PER_STOP):
+                w.step(round(FRAME_DT / w.timestep))
+                frame, gt = w.render("head_cam")
+                out = p.process(frame)
+                if out is None:
+                    continue
+                objs = [m for m in out[1].objects if m.class_name in ("Mug", "Hook")]
+                reported.update(m.object_id for m in objs)
+                cls = {m.object_id: m.class_name for m in objs}
+                for pid, sid in _match_ids(objs, gt).items():
+                    if w.object_class(sid) == cls[pid]:
+                        seen[rnd][sid].add(pid)
+                        owners[pid].add(sid)
+    all_ids = {sid: seen[0][sid] | seen[1][sid] for sid in set(seen[0]) | set(seen[1])}
+    for sid, pids in all_ids.items():
+        for key in ("", w.object_class(sid) + "_"):
+            scores.identity[key + "objects"] += 1
+            scores.identity[key + "ids"] += len(pids)
+            if sid in seen[0] and sid in seen[1]:
+                scores.identity[key + "revisited"] += 1
+                scores.identity[key + "kept"] += bool(seen[0][sid] & seen[1][sid])
+    scores.identity["swaps"] += sum(len(v) > 1 for v in owners.values())
+    scores.identity["spurious"] += len(reported - set(owners))  # never on a sim mug / hook
+
+
 def run(out_path: str, *, scenes: int = 3, views: int = 6, model_root: str = "var/models",
-        first_seed: int = HELD_OUT_FIRST_SEED, threads: int = 2, **config) -> dict:
+        first_seed: int = HELD_OUT_FIRST_SEED, threads: int = 2, identity: bool = True,
+        **config) -> dict:
     import torch
 
     torch.set_num_threads(threads)
@@ -290,6 +357,14 @@ def run(out_path: str, *, scenes: int = 3, views: int = 6, model_root: str = "va
     t0 = time.time()
     for i in range(scenes):
         _scene(first_seed + i, model, cfg, scores, views, rng)
+    if identity:
+        from services.sim.core import SimWorld
+        from services.sim.scene import random_scene
+
+        for i in range(scenes):
+            w = SimWorld(random_scene(first_seed + i), render=True)
+            w.settle(SETTLE_S)
+            _identity_tour(w, model, cfg, scores, rng)
     result = {
         "bench": "perception",
         "model_version": manifest.version,

@@ -14,6 +14,9 @@ class PerceptionConfig:
     model_root: str = "var/models"  # where seg-vNNNN directories live
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
+    # objects smaller than this once pieces are joined are not reported: on the identity
+    # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
+    min_object_px: int = 40
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
     # across is 50-90 px; the part head marks a piece of it)
     min_part_px: int = 8
@@ -21,6 +24,7 @@ class PerceptionConfig:
     # cut in two by the handle hanging on it, a table cut by the mugs in front of it
     merge_classes: tuple[str, ...] = ("Hook", "Table")
     merge_gap_m: float = 0.02
+    merge_bridge_m: float = 0.15  # ... or this far apart with only something nearer between
     # contact (metres)
     contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4
@@ -28,6 +32,7 @@ class PerceptionConfig:
     contact_erode_px: int = 1
     contact_max_points: int = 3000
     contact_max_footprint_px: float = 3.0
+    contact_occluded_gap_m: float = 0.04  # hidden contact behind a silhouette (contact.py)
     # movement (metres per second, from frame stamps)
     approach_mps: float = 0.03
     moves_down_mps: float = 0.03
@@ -40,7 +45,10 @@ class PerceptionConfig:
     # identity
     track_min_iou: float = 0.2
     track_max_centroid_m: float = 0.08
-    track_max_missed: int = 4500  # frames (5 min at 15 Hz): objects out of view keep their ids
+    # frames a track survives where it should have been seen / out of view (tracker.py)
+    track_max_missed: int = 30
+    track_max_unseen: int = 9000
+    track_min_hits: int = 3  # frames running before a new object gets an id (tracker.py)
 
     def __post_init__(self) -> None:
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
@@ -57,6 +65,7 @@ class PerceptionConfig:
             distance_m=self.contact_distance_m, min_points=self.contact_min_points,
             thin_min_points=self.contact_thin_min_points, erode_px=self.contact_erode_px,
             max_points=self.contact_max_points, max_footprint_px=self.contact_max_footprint_px,
+            occluded_gap_m=self.contact_occluded_gap_m,
         )
 
     def flow_params(self) -> FlowParams:
@@ -67,4 +76,5 @@ class PerceptionConfig:
         )
 
     def tracker_params(self) -> TrackerParams:
-        return TrackerParams(self.track_min_iou, self.track_max_centroid_m, self.track_max_missed)
+        return TrackerParams(self.track_min_iou, self.track_max_centroid_m, self.track_max_missed,
+                             self.track_max_unseen, min_hits=self.track_min_hits)

@@ -19,6 +19,16 @@ head-on size) so a depth discontinuity at a mask edge does not inflate the allow
 
 Distances are camera-frame 3D distances: a depth difference alone would call a mug in
 front of a wall "in contact" with it whenever their depths happen to match.
+
+Hidden contact (``occluded_gap_m``): a hook through a mug's handle touches the inside of the
+handle, which no camera sees; the visible surfaces are 2-5 cm apart (measured on the
+perception benchmark's views: 28 of 30 true hook-mug contacts at 1.8-4.6 cm, pairs not in
+contact at 28 cm and more but one at 2.2 cm). What the camera does see is one object
+vanishing behind the other: pixels of B right next to A's silhouette, *behind* A by less than
+``occluded_gap_m``. B then continues behind A within reach of A's back, and they are taken to
+touch there; the contact masks are those pixels along the silhouette. An object standing in
+front of another with a real gap shows a larger step at its silhouette (a mug 1 cm in front
+of a wall: its radius plus 1 cm), so it stays apart.
 """
 
 from __future__ import annotations
@@ -44,6 +54,7 @@ class ContactParams:
     erode_px: int = 1  # erosion of each mask before back-projection
     max_points: int = 3000  # cap per object after the bounding-box prefilter (subsampled)
     max_footprint_px: float = 3.0  # cap of a pixel's 3D footprint, in head-on pixel sizes
+    occluded_gap_m: float = 0.0  # largest depth step behind an occluder read as contact (0: off)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -135,6 +146,14 @@ def contact(
         raise ValueError(
             f"mask shapes {mask_a.shape}, {mask_b.shape} do not match depth {depth.shape}"
         )
+    seen = _visible_contact(mask_a, mask_b, depth, intrinsics, params)
+    if seen.in_contact or params.occluded_gap_m <= 0:
+        return seen
+    hidden = _occluded_contact(mask_a, mask_b, depth, params)
+    return hidden if hidden.in_contact else seen
+
+
+def _visible_contact(mask_a, mask_b, depth, intrinsics, params) -> ContactResult:
     shape = depth.shape
     empty = np.zeros(shape, bool)
     eroded_a, eroded_b = erode(mask_a, params.erode_px), erode(mask_b, params.erode_px)
@@ -180,3 +199,41 @@ def contact(
     touching = (len(near_a) >= _needed(eroded_a, len(near_a), params)
                 and len(near_b) >= _needed(eroded_b, len(near_b), params))
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
+
+
+def _behind_silhouette(front: np.ndarray, back: np.ndarray, depth: np.ndarray,
+                       params: ContactParams) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of ``back`` next to ``front``'s silhouette and at most ``occluded_gap_m``
+    behind it, and the pixels of ``front`` they border (both masks eroded first)."""
+    reach = 2 * (params.erode_px + 1)  # the eroded seam, on both sides
+    kernel = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    z_front = np.where(front & (depth > 0), depth, np.inf).astype(np.float32)
+    nearest_front = cv2.erode(z_front, kernel)  # nearest front depth around each pixel
+    step = depth - nearest_front
+    hit_back = back & (depth > 0) & (step > 0) & (step <= params.occluded_gap_m)
+    hit_front = front & cv2.dilate(hit_back.astype(np.uint8), kernel).astype(bool)
+    return hit_back, hit_front
+
+
+def _occluded_contact(mask_a, mask_b, depth, params) -> ContactResult:
+    a, b = erode(mask_a, params.erode_px), erode(mask_b, params.erode_px)
+    if not a.any() or not b.any():
+        empty = np.zeros(depth.shape, bool)
+        return ContactResult(False, empty, empty.copy(), 0, 0)
+    # work on the box around both masks: a small pair costs a small window
+    vs, us = np.nonzero(a | b)
+    pad = 2 * (params.erode_px + 1) + 1
+    v0, v1 = max(0, vs.min() - pad), min(depth.shape[0], vs.max() + pad + 1)
+    u0, u1 = max(0, us.min() - pad), min(depth.shape[1], us.max() + pad + 1)
+    box = (slice(v0, v1), slice(u0, u1))
+    ca, cb, cd = a[box], b[box], depth[box]
+    b_behind, a_front = _behind_silhouette(ca, cb, cd, params)
+    a_behind, b_front = _behind_silhouette(cb, ca, cd, params)
+    out_a = np.zeros(depth.shape, bool)
+    out_b = np.zeros(depth.shape, bool)
+    out_a[box] = a_behind | a_front
+    out_b[box] = b_behind | b_front
+    na, nb = int(out_a.sum()), int(out_b.sum())
+    touching = (b_behind.any() or a_behind.any()) and na >= _needed(a, na, params) \
+        and nb >= _needed(b, nb, params)
+    return ContactResult(touching, out_a, out_b, na, nb)

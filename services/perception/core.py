@@ -39,14 +39,16 @@ from hanging.schema import (
 from .config import PerceptionConfig
 from .contact import contact
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
-from .flow import to_gray
+from .flow import to_gray, world_sample
 from .fragments import merge_fragments
+from .geometry import in_view
 from .parts import attach_parts, related, split_parts
-from .segmentation import instances
+from .segmentation import STUFF_CLASSES, instances
 from .tracker import TrackedObject, Tracker
 
 FLOOR = "floor"
 PREDICATES = ("contact", "relative_movement", "objects")
+TRACK_SAMPLE = 150  # world points per segment for the tracker
 
 
 class Segmenter(Protocol):
@@ -177,9 +179,15 @@ class Perception:
         labels, part_masks = split_parts(labels, classes, part_of)
         segs = instances(labels, classes, self.config.min_segment_px)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
-                               self.config.merge_gap_m)
-        cents = [centroid(s.mask, view) for s in segs]
-        tracked = self.tracker.update(segs, cents)
+                               self.config.merge_gap_m, self.config.merge_bridge_m)
+        segs = [s for s in segs if s.area >= self.config.min_object_px]
+        # world samples of things (not of floor and walls, which are single tracks anyway)
+        pts = [None if s.class_name in STUFF_CLASSES else world_sample(s.mask, view, TRACK_SAMPLE)
+               for s in segs]
+        cents = [centroid(s.mask, view) if p is None else np.median(p, axis=0)
+                 for s, p in zip(segs, pts)]
+        tracked = self.tracker.update(segs, cents, visible=lambda x: in_view(
+            x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
         for part in attach_parts(objects, part_masks, part_of, self.config.min_part_px):
             objects[part.object_id] = part

@@ -76,20 +76,27 @@ def world_points(pts: np.ndarray, depth: np.ndarray, view: FlowView) -> np.ndarr
 CENTROID_MAX_PIXELS = 2000  # evenly spaced sample of larger masks (a wall has ~50k pixels)
 
 
+def world_sample(mask: np.ndarray, view: FlowView, most: int = CENTROID_MAX_PIXELS) -> np.ndarray | None:
+    """World points of the mask's pixels with depth, ``most`` at most, sampled evenly in
+    raster order (so the sample spans the whole mask); None if no pixel has depth."""
+    vs, us = np.nonzero(mask & (view.depth > 0))
+    if len(us) == 0:
+        return None
+    if len(us) > most:
+        pick = np.linspace(0, len(us) - 1, most).astype(np.int64)
+        vs, us = vs[pick], us[pick]
+    pts = np.stack([us, vs], axis=1).astype(np.float64)
+    return world_points(pts, view.depth[vs, us].astype(np.float64), view)
+
+
 def centroid(mask: np.ndarray, view: FlowView) -> np.ndarray | None:
     """Median world point of the mask's pixels with depth (robust to a few stray pixels).
 
     Masks larger than ``CENTROID_MAX_PIXELS`` are sampled evenly in raster order: the median
     moves by well under the tracker's 8 cm gate, and back-projecting a whole wall or floor
     twice per frame cost more than the flow."""
-    vs, us = np.nonzero(mask & (view.depth > 0))
-    if len(us) == 0:
-        return None
-    if len(us) > CENTROID_MAX_PIXELS:
-        pick = np.linspace(0, len(us) - 1, CENTROID_MAX_PIXELS).astype(np.int64)
-        vs, us = vs[pick], us[pick]
-    pts = np.stack([us, vs], axis=1).astype(np.float64)
-    return np.median(world_points(pts, view.depth[vs, us].astype(np.float64), view), axis=0)
+    pts = world_sample(mask, view)
+    return None if pts is None else np.median(pts, axis=0)
 
 
 def _corners(gray: np.ndarray, seed: np.ndarray, params: FlowParams) -> np.ndarray | None:

@@ -59,3 +59,26 @@ def mask_points(
     flat = np.flatnonzero(mask.ravel() & (depth.ravel() > 0))
     vs, us = np.divmod(flat, mask.shape[1])
     return backproject(us, vs, depth.ravel()[flat], intr), flat
+
+
+def world_to_pixel(point: np.ndarray, camera_pose: Pose, intr: CameraIntrinsics) -> tuple[float, float, float]:
+    """A world point -> (u, v, z) in the camera (z <= 0: behind it)."""
+    m = pose_to_matrix(camera_pose)
+    cam = m[:3, :3].T @ (np.asarray(point, np.float64) - m[:3, 3])
+    z = float(cam[2])
+    if z <= 1e-6:
+        return 0.0, 0.0, z
+    return intr.fx * cam[0] / z + intr.cx, intr.fy * cam[1] / z + intr.cy, z
+
+
+def in_view(point: np.ndarray, camera_pose: Pose, intr: CameraIntrinsics, depth: np.ndarray,
+            margin_px: int = 4, occluder_m: float = 0.05) -> bool:
+    """Whether a world point should be seen in this frame: in front of the camera, inside the
+    image (by ``margin_px``), and not behind a surface nearer by more than ``occluder_m``.
+    A pixel with no depth return counts as not seen (nothing can be said there)."""
+    u, v, z = world_to_pixel(point, camera_pose, intr)
+    h, w = depth.shape
+    if z <= 0.05 or not (margin_px <= u < w - margin_px and margin_px <= v < h - margin_px):
+        return False
+    d = float(depth[int(v), int(u)])
+    return d > 0 and d >= z - occluder_m

@@ -2,17 +2,34 @@
 
 Segments of the same class are matched to existing tracks by an assignment (Hungarian) on a
 cost that prefers mask overlap (IoU) and falls back on the distance of 3D world centroids, so
-an id survives camera motion (masks shift in the image, centroids do not) and short
-occlusions (a track is kept for ``max_missed`` frames). Ids are never reused.
+an id survives camera motion (masks shift in the image, centroids do not).
+
+A part view has its own centroid: the tip of a hook seen alone is 10 cm from where the whole
+hook's centroid is. So each track also keeps a sample of the object's world points, grown
+over the views in which it did not move, and the distance of a segment to a track is the
+smaller of the centroid distance and the median distance of the segment's points to the
+track's (a piece of something seen before lies on it).
+
+Object permanence: a track only counts as missed in frames where it *should* have been seen
+(its centroid projects into the image and nothing nearer hides it; the caller says so with
+``visible``). A hook the head turned away from keeps its id for ``max_unseen`` frames and is
+recognised where it was when the head turns back; a mug the robot took away is dropped after
+``max_missed`` frames of looking at its empty place. Ids are never reused.
+
+Confirmation: a new segment becomes an object (gets an id, is reported) only once it has
+been matched in ``min_hits`` frames running; a blob the network mislabels for a frame or two
+(a patch of wall read as "mug") never does. Tracks once confirmed are reported at once.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from .segmentation import STUFF_CLASSES, Segment
 
@@ -28,7 +45,14 @@ def snake(class_name: str) -> str:
 class TrackerParams:
     min_iou: float = 0.2  # overlap that alone justifies a match
     max_centroid_m: float = 0.08  # centroid distance that justifies a match without overlap
-    max_missed: int = 30  # frames a track survives unseen
+    max_missed: int = 30  # frames a track survives unseen where it should have been seen
+    max_unseen: int = 9000  # frames it survives out of view (10 min at 15 Hz)
+    # Centroid gate factor for masks cut by the image border: their visible part's centroid
+    # is off the object's, by up to half its size.
+    border_gate: float = 1.5
+    min_hits: int = 1  # frames running a new track must be matched before it gets an id
+    max_points: int = 300  # world points a track keeps of its object
+    static_m: float = 0.015  # a view this close to the kept points: the object did not move
 
 
 @dataclass(slots=True, eq=False)
@@ -37,7 +61,18 @@ class Track:
     class_name: str
     mask: np.ndarray
     centroid: np.ndarray | None  # world metres
-    missed: int = 0
+    missed: int = 0  # frames unseen where it should have been seen
+    unseen: int = 0  # frames unseen, in view or not
+    at_border: bool = False  # its last mask touched the image border
+    points: np.ndarray | None = None  # (N, 3) world sample of the object, views while still
+    hits: int = 1  # frames matched, up to confirmation ("" object_id until then)
+    _tree: cKDTree | None = None
+
+    def distance_to(self, pts: np.ndarray, q: float = 50.0) -> float:
+        """The ``q``-th percentile of the distances of ``pts`` to the kept points."""
+        if self._tree is None:
+            self._tree = cKDTree(self.points)
+        return float(np.percentile(self._tree.query(pts, k=1)[0], q))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -54,6 +89,10 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return inter / np.count_nonzero(a | b)
 
 
+def touches_border(mask: np.ndarray) -> bool:
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
 @dataclass(slots=True)
 class Tracker:
     params: TrackerParams = TrackerParams()
@@ -68,25 +107,37 @@ class Tracker:
         self._counters[base] = n
         return f"{base}_{n}"
 
-    def _cost(self, t: Track, s: Segment, c: np.ndarray | None) -> float:
+    def _cost(self, t: Track, s: Segment, c: np.ndarray | None, pts: np.ndarray | None) -> float:
         """Identity is where a thing is in the world, not where it is in the picture: the
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
         if t.centroid is not None and c is not None:
+            gate = self.params.max_centroid_m
+            if t.at_border or touches_border(s.mask):
+                gate *= self.params.border_gate
             d = float(np.linalg.norm(t.centroid - c))
-            if d > self.params.max_centroid_m:
+            if d > gate and t.points is not None and pts is not None:
+                d = min(d, t.distance_to(pts))
+            if d > gate:
                 return _INFEASIBLE  # decided without the (full-frame) mask overlap
-            iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
-            return d / self.params.max_centroid_m - 0.5 * iou
-        iou = _iou(t.mask, s.mask) if t.missed == 0 else 0.0
+            iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
+            return d / gate - 0.5 * iou
+        iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
         if iou >= self.params.min_iou:
             return 1.0 - iou
         return _INFEASIBLE
 
     def update(
-        self, segments: list[Segment], centroids: list[np.ndarray | None]
+        self, segments: list[Segment], centroids: list[np.ndarray | None],
+        visible: Callable[[np.ndarray], bool] | None = None,
+        points: list[np.ndarray | None] | None = None,
     ) -> list[TrackedObject]:
-        """Assign ids to this frame's segments (``centroids[i]`` belongs to ``segments[i]``)."""
+        """Assign ids to this frame's segments (``centroids[i]`` belongs to ``segments[i]``).
+
+        ``visible(world_point)`` says whether a point would be seen in this frame; without
+        it (or without a centroid) every unmatched track counts as missed. ``points[i]`` is
+        an (N, 3) world sample of segment i (optional)."""
+        pts = points if points is not None else [None] * len(segments)
         out: list[TrackedObject | None] = [None] * len(segments)
         matched: set[int] = set()
         for cls in {s.class_name for s in segments} | {t.class_name for t in self.tracks}:
@@ -107,7 +158,7 @@ class Tracker:
             pairs: list[tuple[int, int]] = []
             if seg_idx and trk_idx:
                 cost = np.array(
-                    [[self._cost(self.tracks[j], segments[i], centroids[i]) for j in trk_idx]
+                    [[self._cost(self.tracks[j], segments[i], centroids[i], pts[i]) for j in trk_idx]
                      for i in seg_idx]
                 )
                 rows, cols = linear_sum_assignment(cost)
@@ -118,28 +169,53 @@ class Tracker:
                 ]
             paired = {i for i, _ in pairs}
             for i, j in pairs:
-                self._refresh(j, segments[i], centroids[i])
+                self._refresh(j, segments[i], centroids[i], pts[i])
                 matched.add(j)
-                out[i] = TrackedObject(self.tracks[j].object_id, cls, segments[i].mask)
+                t = self.tracks[j]
+                if not t.object_id:
+                    t.hits += 1
+                    if t.hits >= self.params.min_hits:
+                        t.object_id = self._new_id(cls)
+                if t.object_id:
+                    out[i] = TrackedObject(t.object_id, cls, segments[i].mask)
             for i in seg_idx:
                 if i in paired:
                     continue
-                t = Track(self._new_id(cls), cls, segments[i].mask, centroids[i])
+                confirmed = self.params.min_hits <= 1
+                t = Track(self._new_id(cls) if confirmed else "", cls, segments[i].mask,
+                          centroids[i], points=pts[i])
                 self.tracks.append(t)
                 matched.add(len(self.tracks) - 1)
-                out[i] = TrackedObject(t.object_id, cls, segments[i].mask)
+                if confirmed:
+                    out[i] = TrackedObject(t.object_id, cls, segments[i].mask)
         for j, t in enumerate(self.tracks):
             if j not in matched:
-                t.missed += 1
-        self.tracks = [t for t in self.tracks if t.missed <= self.params.max_missed]
+                t.unseen += 1
+                if visible is None or t.centroid is None or visible(t.centroid):
+                    t.missed += 1
+        p = self.params
+        self.tracks = [t for t in self.tracks if t.missed <= p.max_missed and t.unseen <= p.max_unseen
+                       and (t.object_id or t.unseen == 0)]  # tentative: matched every frame
         return [o for o in out if o is not None]
 
-    def _refresh(self, j: int, s: Segment, c: np.ndarray | None) -> None:
+    def _refresh(self, j: int, s: Segment, c: np.ndarray | None,
+                 pts: np.ndarray | None = None) -> None:
         t = self.tracks[j]
         t.mask = s.mask
         if c is not None:
             t.centroid = c
-        t.missed = 0
+        if pts is not None:
+            if t.points is not None and t.distance_to(pts, 25.0) <= self.params.static_m:
+                # a quarter of this view lies on what was seen: the same thing, still (or
+                # seen from elsewhere); remember all of it that any view showed
+                both = np.concatenate([t.points, pts])
+                keep = np.linspace(0, len(both) - 1, min(len(both), self.params.max_points))
+                t.points = both[keep.astype(np.int64)]
+            else:
+                t.points = pts  # new, or it moved: what is seen now
+            t._tree = None
+        t.missed = t.unseen = 0
+        t.at_border = touches_border(s.mask)
 
     def known_ids(self) -> set[str]:
-        return {t.object_id for t in self.tracks}
+        return {t.object_id for t in self.tracks if t.object_id}

@@ -13,7 +13,8 @@ class ReasoningConfig:
     # accepted goals not yet finished (JSON, written atomically): a restarted reasoner takes
     # them up again from their start, so an acknowledged goal survives a crash; "" = keep none
     goal_journal: str = "var/goals/active.json"
-    verify_iterations: int = 20  # iterations a goal waits for Support to be seen
+    verify_iterations: int = 30  # iterations a goal waits for Support to be seen, per view
+    settle_iterations: int = 8  # iterations after a release that are not judged (it swings)
     check_iterations: int = 30  # iterations a check/learn goal waits for an answer
     always_query_objects: bool = True  # ask perception for object detections every iteration
     # forget an object not reported for this many iterations (track ids are never reused)

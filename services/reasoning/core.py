@@ -101,7 +101,8 @@ class Reasoner:
         self.objects: dict[str, str] = {V.THE_FLOOR: V.FLOOR}
         self._reported_at: dict[str, int] = {}  # object id -> iteration it was last reported
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
-        self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations)
+        self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations,
+                                 settle_iterations=self.config.settle_iterations)
         self.iteration = 0
         self.rejected: list[str] = []  # triples of the last batch refused (unknown things)
         self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration

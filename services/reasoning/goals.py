@@ -10,8 +10,12 @@ Phases of "hang" and "unhook" (both put an object onto a supporter):
     waypoint, then the target; the robot moves the object, so perception sees it move with
     the gripper: Transportation) --> release --ok--> verify
     verify --Support(e, r) believed--> succeeded
-    verify --expectation failed / timeout--> look again and re-solve from what is seen now
-    (the object has moved, so old candidates no longer apply), up to ``max_attempts``.
+    verify: the first ``settle_iterations`` are not judged (a released mug drops onto the hook
+    and swings); then an expectation failure seen ``BAD_STREAK`` iterations running, or no
+    Support within ``verify_iterations``, sends the head to look from another side (a contact
+    inside a handle can be hidden from one view: ``VERIFY_LOOK_DEG``) and verify again; after
+    the last side, look again and re-solve from what is seen now (the object has moved, so old
+    candidates no longer apply), up to ``max_attempts``.
 
 Poses from the solver are rigid transforms of what was seen (the agent does not know an
 object's true pose), so carry actions say ``relative=1``: the simulation applies them to the
@@ -40,6 +44,10 @@ REBIND_AFTER_ITERATIONS = 3
 SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # Head swings around an object whose part was not seen (relative to where the head is then).
 LOOK_AROUND_DEG = (90.0, -90.0, 180.0)
+# Head swings around a placed object whose Support was not seen (the contact may be hidden).
+VERIFY_LOOK_DEG = (60.0, -120.0)
+# Iterations running that must show an expectation failure before verification believes it.
+BAD_STREAK = 3
 
 
 class UnknownGoalError(ValueError):
@@ -83,6 +91,8 @@ class GoalRun:
     holding: bool = False  # the gripper holds the object (picked, not yet released)
     seen_as: str = ""  # the id perception gives the object since it was carried out of view
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
+    verify_looks: int = 0  # views from other sides taken while verifying
+    bad_streak: int = 0  # iterations running with an expectation failure while verifying
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -110,8 +120,9 @@ class GoalMachine:
     """Runs every goal one step per reasoning iteration."""
 
     def __init__(self, verify_iterations: int, check_iterations: int, max_attempts: int = 3,
-                 carry_s: float = 1.5) -> None:
+                 carry_s: float = 1.5, settle_iterations: int = 8) -> None:
         self.verify_iterations = verify_iterations
+        self.settle_iterations = settle_iterations
         self.check_iterations = check_iterations
         self.max_attempts = max_attempts
         self.carry_s = carry_s
@@ -141,14 +152,20 @@ class GoalMachine:
                 return
             if run.phase == "look" and run.sides_tried and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
+            if run.phase == "verify_look":
+                run.phase, run.phase_since = "verify", -1  # that side cannot be reached
+                return
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
         if run.phase in ("pick", "release"):
             run.holding = run.phase == "pick"
-        if run.phase in ("look", "look2") and len(run.goal.args) >= 2:
-            looked_at = run.seen_as or run.goal.args[0] if run.phase == "look" else run.goal.args[1]
+        if run.phase in ("look", "look2", "verify_look") and len(run.goal.args) >= 2:
+            looked_at = run.goal.args[1] if run.phase == "look2" else run.seen_as or run.goal.args[0]
             run.await_sight = looked_at
             run.await_since = -1
+        if run.phase == "verify_look":
+            run.phase, run.phase_since = "verify", -1  # judged afresh from the new view
+            return
         if run.phase == "carry":
             run.phase = "carrying"  # the motion runs on; step() waits until ``until``
             return
@@ -286,14 +303,36 @@ class GoalMachine:
             run.phase_since = view.iteration
             return [Action(run.waiting_for, "release", e)]
         if run.phase == "verify":
-            if (e, r) in view.supports:
-                self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
-            elif (e, r) in view.failed_supports or e in view.moving_down or (
-                    view.iteration - run.phase_since >= self.verify_iterations):
-                why = view.failed_supports.get((e, r)) or (
-                    "moves down" if e in view.moving_down else "support not seen")
-                if not self._retry(run, why):
-                    self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
+            return self._step_verify(run, view, e, r)
+        return []
+
+    def _step_verify(self, run: GoalRun, view: BeliefView, e: str, r: str) -> list:
+        if run.phase_since < 0:
+            run.phase_since, run.bad_streak = view.iteration, 0
+        if (e, r) in view.supports:
+            self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
+            return []
+        waited = view.iteration - run.phase_since
+        if waited < self.settle_iterations:
+            return []
+        bad = (e, r) in view.failed_supports or e in view.moving_down
+        run.bad_streak = run.bad_streak + 1 if bad else 0
+        if run.bad_streak < BAD_STREAK and waited < self.verify_iterations:
+            return []
+        why = view.failed_supports.get((e, r)) or (
+            "moves down" if e in view.moving_down else "support not seen")
+        if run.bad_streak < BAD_STREAK and run.verify_looks < len(VERIFY_LOOK_DEG):
+            # nothing contradicts Support, it is just not seen: the contact may be hidden
+            angle = VERIFY_LOOK_DEG[run.verify_looks]
+            run.verify_looks += 1
+            run.phase = "verify_look"
+            run.detail = f"verify: support not seen; looking from another side " \
+                         f"({run.verify_looks}/{len(VERIFY_LOOK_DEG)})"
+            run.waiting_for = f"{run.goal.goal_id}/verify_look{run.attempt}_{run.verify_looks}"
+            return [Action(run.waiting_for, "look_at", e,
+                           params=(("distance", self.look_m), ("azimuth", angle)))]
+        if not self._retry(run, why):
+            self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
         return []
 
     def _retry(self, run: GoalRun, why: str) -> bool:
@@ -301,7 +340,7 @@ class GoalMachine:
         if run.attempt + 1 >= self.max_attempts:
             return False
         run.attempt += 1
-        run.phase, run.waypoints = "look", []
+        run.phase, run.waypoints, run.verify_looks = "look", [], 0
         run.detail = f"attempt {run.attempt} failed ({why}); looking again"
         return True
 
@@ -313,7 +352,8 @@ class GoalMachine:
         the object comes back under a new track id. Once the picked id has not been reported
         for a few iterations, the one new object of its class, first seen after the pick and
         in contact with the gripper or the supporter, is taken to be it."""
-        if run.phase not in ("carry", "carrying", "release", "verify") or not run.known_at_pick:
+        if run.phase not in ("carry", "carrying", "release", "verify", "verify_look") or \
+                not run.known_at_pick:
             return
         current = run.seen_as or run.goal.args[0]
         if view.reported_at.get(current, -1) >= view.iteration - REBIND_AFTER_ITERATIONS:

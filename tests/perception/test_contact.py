@@ -93,3 +93,29 @@ def test_a_thin_bar_touching_a_box_is_in_contact_but_a_stray_pixel_is_not():
     depth2[31:40, 41:60] = 1.3
     r2 = contact(box, wide, depth2, K)
     assert 0 < r2.points_b < ContactParams().min_points and not r2.in_contact
+
+
+def test_a_bar_vanishing_behind_a_handle_close_behind_it_is_a_hidden_contact():
+    """A hook through a handle: the bar disappears behind the handle 2.5 cm behind its front
+    surface (beyond the visible-surface tolerance); 8 cm behind, it merely passes behind."""
+    hidden = ContactParams(distance_m=0.005, occluded_gap_m=0.04)
+    for step, expected in ((0.025, True), (0.08, False)):
+        depth = np.full((60, 80), 2.0, np.float32)
+        handle = np.zeros((60, 80), bool)
+        bar = np.zeros((60, 80), bool)
+        handle[20:40, 30:40] = True  # the handle, 1 m away
+        bar[28:31, 10:30] = True  # the bar comes in from the left, 3 px thick...
+        depth[handle] = 1.0
+        depth[bar] = 1.0 + step  # ...and is behind the handle where they meet
+        assert not contact(bar, handle, depth, K, ContactParams(distance_m=0.005)).in_contact
+        r = contact(bar, handle, depth, K, hidden)
+        assert r.in_contact == expected, step
+        if expected:  # the masks lie along the silhouette where the bar vanishes
+            assert np.nonzero(r.mask_a)[1].min() >= 24 and np.nonzero(r.mask_b)[1].max() <= 35
+            assert not (r.mask_a & ~bar).any() and not (r.mask_b & ~handle).any()
+
+
+def test_an_object_in_front_of_a_wall_is_not_a_hidden_contact():
+    hidden = ContactParams(occluded_gap_m=0.04)
+    a, b, depth = two_patches(slice(40, 60), b_depth=1.08)  # a mug 8 cm from the wall behind
+    assert not contact(a, b, depth, K, hidden).in_contact

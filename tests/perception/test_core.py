@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from hanging.schema import Query, QuerySet
+from services.perception.config import PerceptionConfig
 from services.perception.core import FrameError, Perception
 
 CLASSES = ("background", "Floor", "Mug")
@@ -43,7 +44,7 @@ def boxes(caster, z_left=0.0, x_right=0.15, z_right=0.0):
 def rig(caster):
     caster.width, caster.height, caster.f = 320, 240, 277.0
     seg = RayCastLabels()
-    perception = Perception(seg)
+    perception = Perception(seg, PerceptionConfig(track_min_hits=1))  # one frame per view
     pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
     n = [0]
 

@@ -32,3 +32,18 @@ def test_a_depth_jump_keeps_pieces_apart_and_other_classes_are_left_alone():
     assert len(merge_fragments(hooks, depth, K, ("Hook",), 0.02)) == 2
     depth[:] = 1.0
     assert len(merge_fragments(mugs, depth, K, ("Hook",), 0.02)) == 2
+
+
+def test_pieces_hidden_apart_by_a_mug_in_front_are_joined_but_not_across_the_wall():
+    depth = np.full((60, 80), 1.0, np.float32)  # the bar 1 m away; 1 px = 1 cm
+    base, tip = piece((10, 30)), piece((38, 50))  # 8 cm of bar hidden between them
+    depth[20:40, 30:38] = 0.9  # by a mug body 10 cm nearer the camera
+    out = merge_fragments([base, tip], depth, K, ("Hook",), gap_m=0.02, bridge_m=0.15)
+    assert len(out) == 1 and out[0].area == base.area + tip.area
+    assert len(merge_fragments([base, tip], depth, K, ("Hook",), 0.02)) == 2  # no bridging asked
+    depth[20:40, 30:38] = 1.2  # what lies between is farther (the wall): two hooks
+    assert len(merge_fragments([base, tip], depth, K, ("Hook",), 0.02, 0.15)) == 2
+    depth[20:40, 30:38] = 0.9
+    far_tip = piece((60, 75))  # 30 cm away: too far even with a nearer thing between
+    depth[20:40, 30:60] = 0.9
+    assert len(merge_fragments([base, far_tip], depth, K, ("Hook",), 0.02, 0.15)) == 2

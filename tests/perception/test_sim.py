@@ -48,6 +48,7 @@ def test_contact_on_rendered_depth_matches_the_sims_contacts(sim):
 
 
 def test_tiny_training_run_saves_a_loadable_model_that_perception_uses(sim, tmp_path):
+    from services.perception.config import PerceptionConfig
     from services.perception.core import Perception
     from services.perception.model_store import load_latest
     from services.perception.train import TrainConfig, run_training
@@ -69,7 +70,7 @@ def test_tiny_training_run_saves_a_loadable_model_that_perception_uses(sim, tmp_
     # the loaded model drives the real core on a real frame (whatever it predicts after 3 steps)
     w = sim(random_scene(7, resolution=(160, 120)), render=True)
     frame, _ = w.render("head_cam")
-    p = Perception(model)
+    p = Perception(model, PerceptionConfig(track_min_hits=1))  # one frame per view
     p.set_queries(QuerySet(1, (Query("objects", ""),)))
     batch, masks = p.process(frame)
     assert batch.frame_id == frame.frame_id and batch.iteration == 1

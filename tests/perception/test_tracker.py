@@ -66,3 +66,46 @@ def test_instances_split_components_but_not_stuff():
     labels[50, 0] = 2
     segs = instances(labels, ("background", "Floor", "Mug"), min_area=20)
     assert sorted(s.class_name for s in segs) == ["Floor", "Mug", "Mug", "Mug"]
+
+
+def test_a_piece_of_an_object_seen_before_gets_its_id():
+    """The tip of a hook seen alone: its centroid is far from the hook's, its points lie on it."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.16, 60), np.zeros(60), np.full(60, 1.0)], axis=1)
+    t.update([seg(square(10, 10), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    tip = bar[-10:]  # 6-8 cm from the whole bar's centroid... (0.16 - 0.08)
+    tip = tip + [0.03, 0.0, 0.0]  # ...and a little beyond what was seen: 11 cm from it
+    out = t.update([seg(square(10, 40), "Hook")], [np.median(tip, axis=0)], points=[tip])
+    assert [o.object_id for o in out] == ["hook_1"]
+    far = tip + [0.2, 0.0, 0.0]  # a piece of nothing seen before: a new object
+    out = t.update([seg(square(10, 40), "Hook")], [np.median(far, axis=0)], points=[far])
+    assert [o.object_id for o in out] == ["hook_2"]
+
+
+def test_a_track_out_of_view_is_kept_and_one_in_view_but_unseen_expires():
+    t = Tracker()
+    c = np.array([0.0, 0.0, 1.0])
+    t.update([seg(square(10, 10))], [c])
+    for _ in range(t.params.max_missed + 5):  # the head looks elsewhere
+        t.update([], [], visible=lambda x: False)
+    assert t.known_ids() == {"mug_1"}
+    assert [o.object_id for o in t.update([seg(square(30, 30))], [c], lambda x: True)] == ["mug_1"]
+    for _ in range(t.params.max_missed + 1):  # looking at its place, it is not there
+        t.update([], [], visible=lambda x: True)
+    assert t.known_ids() == set()
+
+
+def test_a_new_object_gets_an_id_only_once_seen_in_frames_running():
+    from services.perception.tracker import TrackerParams
+    t = Tracker(TrackerParams(min_hits=3))
+    c = np.array([0.0, 0.0, 1.0])
+    assert t.update([seg(square(10, 10))], [c]) == []
+    assert t.update([seg(square(10, 10))], [c]) == []
+    assert [o.object_id for o in t.update([seg(square(10, 10))], [c])] == ["mug_1"]
+    # a blob seen for one frame, then gone: never an object, and it burns no id
+    assert t.update([seg(square(10, 10)), seg(square(40, 60))], [c, c + 0.5])[0].object_id == "mug_1"
+    t.update([seg(square(10, 10))], [c])
+    assert t.known_ids() == {"mug_1"}
+    for _ in range(3):
+        out = t.update([seg(square(10, 10)), seg(square(40, 60))], [c, c + 0.5])
+    assert [o.object_id for o in out] == ["mug_1", "mug_2"]

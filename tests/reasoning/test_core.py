@@ -248,6 +248,53 @@ def _carry_out(r, first_decision, t):
     return kinds, t
 
 
+def until(r, done, b, t, most=60):
+    """Step with batch ``b`` until ``done(out)``; the last output."""
+    for k in range(most):
+        out = r.step(b, t + k / 1000)
+        if done(out):
+            return out
+    raise AssertionError(f"not reached in {most} iterations: {out.goals[0].detail}")
+
+
+def released(r, goal):
+    """A place goal carried out up to the release; the time then."""
+    solve = looked_and_solving(r, goal)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    kinds, t = _carry_out(r, pick, 0.2)
+    assert kinds[-1] == "release"
+    return t
+
+
+def test_a_mug_that_settles_after_release_is_verified(reasoner):
+    r = reasoner
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    # it drops onto the hook and swings for a few frames, then hangs still
+    for k in range(4):
+        out = r.step(batch("contacts mug_1 hook_1", "moves_down mug_1"), t + k / 100)
+        assert out.goals[0].state == "active" and out.goals[0].detail == "verify"
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+
+
+def test_support_not_seen_makes_the_agent_verify_from_another_side(reasoner):
+    from services.reasoning.goals import VERIFY_LOOK_DEG
+    r = reasoner
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    # still, but the hook inside the handle is hidden: no contact either way
+    out = until(r, lambda o: o.decisions, batch("stillness mug_1 floor"), t)
+    (look,) = out.decisions
+    assert (look.kind, look.object_id) == ("look_at", "mug_1")
+    assert dict(look.params)["azimuth"] == VERIFY_LOOK_DEG[0]
+    assert out.goals[0].state == "active" and "another side" in out.goals[0].detail
+    r.on_action_result(ActionResult(look.action_id, True))
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+
+
 def test_hang_goal_state_machine(reasoner):
     r = reasoner
     r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
@@ -268,8 +315,11 @@ def test_hang_goal_state_machine(reasoner):
     kinds, t = _carry_out(r, pick, 0.3)
     assert kinds == ["pick", "carry", "carry", "release"]  # through the approach, then the target
     # the mug falls: the expectation fails, the agent looks again and re-solves
-    out = r.step(batch("-contacts mug_1 gripper_1", "moves_down mug_1"), t + 0.1)
-    assert out.goals[0].state == "active" and "looking again" in out.goals[0].detail
+    falling = batch("-contacts mug_1 gripper_1", "moves_down mug_1")
+    out = r.step(falling, t + 0.1)
+    assert out.goals[0].detail == "verify"  # one frame just after letting go is not a fall
+    out = until(r, lambda o: "looking again" in o.goals[0].detail, falling, t + 0.1)
+    assert out.goals[0].state == "active"
     (again,) = r.step(batch(), t + 0.2).decisions
     (again2,) = looked(r, again, t + 0.21)
     assert (again.kind, again.object_id, again2.kind, again2.object_id) == \
