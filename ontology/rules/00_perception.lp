@@ -49,3 +49,5 @@ conflict(below,A,B) :- obs(below,A,B), obs(nbelow,A,B).
 below_conflict(A,B) :- conflict(below,A,B).
 below_conflict(B,A) :- conflict(below,A,B).
 ev(below,A,B) :- obs(below,A,B), not below_conflict(A,B).
+% "-below a b": a touches b at its side (a vertical surface there: a wall, a mug beside).
+ev(nbelow,A,B) :- obs(nbelow,A,B), not below_conflict(A,B).

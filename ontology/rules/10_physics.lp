@@ -38,11 +38,15 @@ dir(react(O,D2),D2) :- force(react(O,D2)).
 % (1) a force that affects something is exerted by something. For an upward reaction the
 % exerter is abduced: by (4) and (6) it must touch the object. Candidates are the things the
 % object touches that are not seen above it; the floor, anything seen below it, or a sole
-% candidate is taken to exert it.
+% candidate is taken to exert it. A candidate seen touching at its side (a wall beside a
+% hanging mug) yields to the one candidate that is not (the hook): a vertical surface cannot
+% push up, though a side grip can (a gripper alone still supports what it holds).
 up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R).
+up_from_top(R,O) :- up_candidate(R,O), not ev(nbelow,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
+exerts(R,react(O,up)) :- up_from_top(R,O), #count{ R2 : up_from_top(R2,O) } = 1.
 exerted(react(O,D)) :- exerts(X,react(O,D)).
 unexplained(react(O,up)) :- force(react(O,up)), not exerted(react(O,up)).
 

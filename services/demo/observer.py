@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
 from hanging import keys
@@ -45,6 +45,7 @@ class Observer:
     statuses: dict[str, ServiceStatus] = field(default_factory=dict)
     classes: dict[str, str] = field(default_factory=dict)  # every perceived object -> class
     last_seen: dict[str, tuple[float, int]] = field(default_factory=dict)  # id -> (when, pixels)
+    sightings: dict[str, deque] = field(default_factory=dict)  # id -> recent (when, pixels)
     on_change: object = None  # callable(BeliefChange) for live display
     cond: threading.Condition = field(default_factory=threading.Condition)
 
@@ -83,6 +84,7 @@ class Observer:
         for m in ms.objects:
             self.classes[m.object_id] = m.class_name
             self.last_seen[m.object_id] = (now, int(m.mask.sum()))
+            self.sightings.setdefault(m.object_id, deque(maxlen=600)).append(self.last_seen[m.object_id])
 
     def _on_triples(self, batch: TripleBatch) -> None:
         self.batches += 1
@@ -141,12 +143,18 @@ class Observer:
         return dict(self.classes)
 
     def seen_lately(self, class_name: str, window_s: float = 10.0) -> list[str]:
-        """Objects of a class reported within ``window_s``, the largest in view first (a track
-        id the agent saw once, long ago, is no object to act on)."""
+        """Objects of a class reported within ``window_s``, the most clearly seen first: by
+        frames seen times median size in them (a track id the agent saw once, long ago, or a
+        gripper that looked like a hook in a few frames, is no object to act on)."""
         now = time.monotonic()
-        fresh = [(px, o) for o, (t, px) in self.last_seen.items()
-                 if now - t <= window_s and self.classes.get(o) == class_name]
-        return [o for _px, o in sorted(fresh, key=lambda x: (-x[0], x[1]))]
+        ranked = []
+        for o, seen in self.sightings.items():
+            if self.classes.get(o) != class_name:
+                continue
+            px = [p for t, p in seen if now - t <= window_s]
+            if px:
+                ranked.append((-len(px) * sorted(px)[len(px) // 2], o))
+        return [o for _score, o in sorted(ranked)]
 
     def loop_hz(self, window_s: float = 10.0) -> float:
         now = time.monotonic()

@@ -45,6 +45,7 @@ from .geometry import in_view
 from .parts import attach_parts, related, split_parts
 from .segmentation import STUFF_CLASSES, instances
 from .tracker import TrackedObject, Tracker
+from .vertical import vertical_order
 
 FLOOR = "floor"
 PREDICATES = ("contact", "relative_movement", "objects")
@@ -284,6 +285,11 @@ class _Answer:
             self.contacts.setdefault(
                 (s.object_id, o.object_id), ContactMask(s.object_id, o.object_id, mask_s, mask_o)
             )
+            f = self.frame
+            ids = {"s": s.object_id, "o": o.object_id}
+            for lower, upper, negated in vertical_order(s.mask, o.mask, mask_s, mask_o, f.depth,
+                                                        f.intrinsics, f.camera_pose):
+                self.triples.append(Triple("below", ids[lower], ids[upper], negated=negated))
 
     def _motion(self, object_id: str) -> ObjectMotion | None:
         if object_id not in self._motion_cache:

@@ -91,7 +91,8 @@ def test_contact_queries_answer_only_the_queried_pairs(rig, caster):
     assert masks.contacts == ()
     ask(perception, ("contact", "mug_2", "floor"), iteration=3)
     batch, masks = shoot(boxes(caster, z_left=0.05), 0.2)
-    assert texts(batch) == ["contacts mug_2 floor"]
+    # with the contact, its vertical order: the floor is below, the box's side is no support
+    assert texts(batch) == ["-below mug_2 floor", "below floor mug_2", "contacts mug_2 floor"]
     (cm,) = masks.contacts
     assert (cm.subject, cm.object) == ("mug_2", "floor")
     assert cm.subject_mask.any() and cm.object_mask.any()

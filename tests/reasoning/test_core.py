@@ -119,6 +119,25 @@ def test_lift_carry_rehang_sequence(reasoner):
     assert out.belief.iteration == 6 and out.belief.stamp == 0.6
 
 
+def test_a_wall_beside_a_hanging_mug_yields_the_support_to_the_hook(reasoner):
+    reasoner.register_objects({"wall": "Wall"})
+    # touching the hook and the wall: two candidates, no supporter can be diagnosed
+    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 wall",
+                              "stillness mug_1 floor"), now=0.1)
+    assert not any(k.startswith("support(") for k in schemas(out))
+    # the wall is seen to touch it at its side: the hook is the one that can push up
+    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 wall", "-below wall mug_1",
+                              "stillness mug_1 floor"), now=0.2)
+    s = schemas(out)
+    assert "support(mug_1,hook_1)" in s and "support(mug_1,wall)" not in s
+
+
+def test_a_side_grip_alone_still_supports(reasoner):
+    out = reasoner.step(batch("contacts mug_1 gripper_1", "-below gripper_1 mug_1",
+                              "stillness mug_1 floor"), now=0.1)
+    assert "support(mug_1,gripper_1)" in schemas(out)
+
+
 def test_falling_mug_ends_support_by_failed_expectation(reasoner):
     reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
     out = reasoner.step(batch("moves_down mug_1"), 0.1)
