@@ -90,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "600",
+        # One training in the demo: retraining again while the trials run took the loop
+        # from ~9 to 3.8 Hz and swapped the model in mid-trial (service default: each time
+        # the exemplar count doubles, for an agent that keeps learning).
+        "HANGING_PART_LEARNING_RETRAIN_GROWTH": "1000",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
         "HANGING_REASONING_GOAL_JOURNAL": str(var / "goals" / "active.json"),
     }

@@ -133,7 +133,7 @@ class _Scores:
         }
 
     def _identity(self, prefix: str = "") -> dict:
-        i = {k[len(prefix):]: v for k, v in self.identity.items() if k.startswith(prefix)}
+        i = Counter({k[len(prefix):]: v for k, v in self.identity.items() if k.startswith(prefix)})
         out = {"objects": i["objects"], "ids": i["ids"],
                "ids_per_object": round(i["ids"] / i["objects"], 3) if i["objects"] else None,
                "kept_id_share": round(i["kept"] / i["revisited"], 3) if i["revisited"] else None,

@@ -7,8 +7,8 @@ an id survives camera motion (masks shift in the image, centroids do not).
 A part view has its own centroid: the tip of a hook seen alone is 10 cm from where the whole
 hook's centroid is. So each track also keeps a sample of the object's world points, grown
 over the views in which it did not move, and the distance of a segment to a track is the
-smaller of the centroid distance and the distance of the segment's points to the
-track's (a piece of something seen before lies on it: a quarter of its points within 3 cm).
+smaller of the centroid distance and the median distance of the segment's points to the
+track's (a piece of something seen before lies on it).
 
 Object permanence: a track only counts as missed in frames where it *should* have been seen
 (its centroid projects into the image and nothing nearer hides it; the caller says so with
@@ -52,11 +52,6 @@ class TrackerParams:
     border_gate: float = 1.5
     min_hits: int = 1  # frames running a new track must be matched before it gets an id
     max_points: int = 300  # world points a track keeps of its object
-    # ... and a segment a quarter of whose points lie this close to them is a view of it
-    max_point_m: float = 0.03
-    # centroid gate of a long object: this share of its extent (a hook's tip seen alone is
-    # about half its length from its centroid), if more than max_centroid_m
-    extent_gate: float = 0.75
     static_m: float = 0.015  # a view this close to the kept points: the object did not move
 
 
@@ -71,7 +66,6 @@ class Track:
     at_border: bool = False  # its last mask touched the image border
     points: np.ndarray | None = None  # (N, 3) world sample of the object, views while still
     hits: int = 1  # frames matched, up to confirmation ("" object_id until then)
-    extent: float = 0.0  # metres: the largest side of the kept points' bounding box
     _tree: cKDTree | None = None
 
     def distance_to(self, pts: np.ndarray, q: float = 50.0) -> float:
@@ -93,6 +87,13 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     if inter == 0:
         return 0.0
     return inter / np.count_nonzero(a | b)
+
+
+def _box_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between the axis-aligned bounding boxes of two point sets (0 if they meet):
+    a lower bound on the distance of any point of one to the other."""
+    gap = np.maximum(0.0, np.maximum(a.min(axis=0) - b.max(axis=0), b.min(axis=0) - a.max(axis=0)))
+    return float(np.linalg.norm(gap))
 
 
 def touches_border(mask: np.ndarray) -> bool:
@@ -118,16 +119,17 @@ class Tracker:
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
         if t.centroid is not None and c is not None:
-            gate = max(self.params.max_centroid_m, self.params.extent_gate * t.extent)
+            gate = self.params.max_centroid_m
             if t.at_border or touches_border(s.mask):
                 gate *= self.params.border_gate
-            n = float(np.linalg.norm(t.centroid - c)) / gate
-            if n > 1 and t.points is not None and pts is not None:
-                n = min(n, t.distance_to(pts, 25.0) / self.params.max_point_m)
-            if n > 1:
+            d = float(np.linalg.norm(t.centroid - c))
+            if d > gate and t.points is not None and pts is not None and \
+                    _box_gap(t.points, pts) <= gate:  # (else every point is farther: exact)
+                d = min(d, t.distance_to(pts))
+            if d > gate:
                 return _INFEASIBLE  # decided without the (full-frame) mask overlap
             iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
-            return n - 0.5 * iou
+            return d / gate - 0.5 * iou
         iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
         if iou >= self.params.min_iou:
             return 1.0 - iou
@@ -189,8 +191,7 @@ class Tracker:
                     continue
                 confirmed = self.params.min_hits <= 1
                 t = Track(self._new_id(cls) if confirmed else "", cls, segments[i].mask,
-                          centroids[i], points=pts[i],
-                          extent=0.0 if pts[i] is None else float(np.ptp(pts[i], axis=0).max()))
+                          centroids[i], points=pts[i])
                 self.tracks.append(t)
                 matched.add(len(self.tracks) - 1)
                 if confirmed:
@@ -221,7 +222,6 @@ class Tracker:
             else:
                 t.points = pts  # new, or it moved: what is seen now
             t._tree = None
-            t.extent = float(np.ptp(t.points, axis=0).max())
         t.missed = t.unseen = 0
         t.at_border = touches_border(s.mask)
 
