@@ -17,7 +17,9 @@ Stand-ins, stated in the output: ``mask_source="gt"`` takes object and handle ma
 simulation's GroundTruthFrame (until the perceived MugSuppByHook part is wired in), and the
 mug's current pose estimate is the simulator's pose of the mug (``pose_source="sim"``: where
 the agent's gripper last put it). Neither reaches the solver's constraints: it sees only the
-depth clouds cut out by the masks.
+depth clouds cut out by the masks. ``mask_source="gt_seed"`` degrades the handle to what the
+learned part head gives on standing mugs (a patch of a fifth of it plus as many wall pixels:
+``seed_patch``), and the solver trims and grows it as the service does.
 """
 
 from __future__ import annotations
@@ -36,8 +38,28 @@ from services.pose_solver.core import solve
 from services.pose_solver.geometry import GeometryError, clouds_from_views
 
 
-def gt_masks(gt, part_class: str) -> MaskSet:
-    """Object masks (and the handle as the part) from the simulation's ground truth."""
+SEED_SHARE = 0.2  # gt_seed: share of the handle's pixels kept (demo part IoU off hook 0.1-0.65)
+
+
+def seed_patch(handle: np.ndarray, mug: np.ndarray, rng: np.random.Generator,
+               share: float = SEED_SHARE) -> np.ndarray:
+    """A part mask as perception gives it on standing mugs: a patch of ``share`` of the
+    handle's pixels around a random one of them, and as many pixels of the mug's body next
+    to it (precision 0.5, IoU about share / (1 + share))."""
+    hv, hu = np.nonzero(handle)
+    k = int(rng.integers(len(hv)))
+    n = max(1, int(round(share * len(hv))))
+    out = np.zeros_like(handle)
+    for vs, us in ((hv, hu), np.nonzero(mug & ~handle)):
+        if len(vs):
+            near = np.argsort((vs - hv[k]) ** 2 + (us - hu[k]) ** 2)[:n]
+            out[vs[near], us[near]] = True
+    return out
+
+
+def gt_masks(gt, part_class: str, rng: np.random.Generator | None = None) -> MaskSet:
+    """Object masks (and the handle as the part) from the simulation's ground truth; with
+    ``rng``, the part is degraded to a ``seed_patch``."""
     objs = []
     for i, (oid, cls) in enumerate(zip(gt.object_ids, gt.object_classes), start=1):
         m = gt.instance == i
@@ -47,11 +69,12 @@ def gt_masks(gt, part_class: str) -> MaskSet:
         if cls == "Mug":
             part = m & (gt.part > 0)
             if part.any():
-                objs.append(ObjectMask(oid, part_class, part))
+                objs.append(ObjectMask(oid, part_class, part if rng is None else
+                                       seed_patch(part, m, rng)))
     return MaskSet(gt.frame_id, gt.stamp, tuple(objs))
 
 
-def perceive(world, targets_and_eyes, part_class: str):
+def perceive(world, targets_and_eyes, part_class: str, rng: np.random.Generator | None = None):
     from services.sim import poses
 
     frames, masks = [], []
@@ -59,7 +82,7 @@ def perceive(world, targets_and_eyes, part_class: str):
         world.apply(Action("cam", "move_camera", pose=poses.look_at(eye, target)))
         frame, gt = world.render("head_cam")
         frames.append(frame)
-        masks.append(gt_masks(gt, part_class))
+        masks.append(gt_masks(gt, part_class, rng))
     return frames, masks
 
 
@@ -113,7 +136,8 @@ def _pick_scene(seed: int, goal: str):
     return scene, rng
 
 
-def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3) -> dict:
+def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
+               mask_source: str = "gt") -> dict:
     from services.sim.core import SimWorld
 
     scene, rng = _pick_scene(seed, "hang")
@@ -129,22 +153,26 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3) -> d
     hook_kind = scene.object(hook).geometry.params.get("kind", "")
     start = world.object_pose(mug)
     views = _hook_views(np.asarray(world.object_pose(hook).position), np.asarray(start.position))
-    frames, masks = perceive(world, views, cfg.part_class)
+    degrade = np.random.default_rng(seed + 7) if mask_source == "gt_seed" else None
+    # the service trims and grows a perceived part (core.py); exact parts are used as they are
+    shape = dict(trim_part=cfg.trim_part_on_body, grow_part=cfg.grow_part_to_protrusion) \
+        if degrade is not None else {}
+    frames, masks = perceive(world, views, cfg.part_class, degrade)
     out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
            "mug_start": "floor" if start.position[2] < 0.1 else "table"}
     try:
         try:
             clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
-                                       part_class=cfg.part_class, need_part=mode == "part")
+                                       part_class=cfg.part_class, need_part=mode == "part", **shape)
         except GeometryError as exc:
             if exc.problem != "part_not_found":
                 raise
             # the handle faces away: look at the mug from the other side too (active perception)
             m = np.asarray(start.position)
-            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class)
+            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class, degrade)
             frames, masks = frames + more[0], masks + more[1]
             clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
-                                       part_class=cfg.part_class, need_part=mode == "part")
+                                       part_class=cfg.part_class, need_part=mode == "part", **shape)
         out["views"] = len(frames)
     except GeometryError as exc:
         return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
@@ -268,11 +296,14 @@ def _summary(trials: list[dict]) -> dict:
 def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part", "whole"),
         set_down_trials: int | None = None, tries: int = 3, seed0: int = 1000, **config) -> dict:
     """Run the hanging benchmark and write the JSON report to ``out_path`` (atomically)."""
-    if mask_source != "gt":
-        raise ValueError(f"mask_source {mask_source!r}: only 'gt' (ground-truth stand-in) is wired")
+    if mask_source not in ("gt", "gt_seed"):
+        raise ValueError(f"mask_source {mask_source!r}: 'gt' (ground-truth stand-in) or 'gt_seed' "
+                         "(its part degraded to a patch, as perception gives it)")
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
+    if isinstance(modes, str):  # from the command line: "part" or "part,whole"
+        modes = tuple(m.strip() for m in modes.split(",") if m.strip())
     cfg = replace(PoseSolverConfig(), **config)
     started = time.time()
     # Keep one rendering world alive for the whole run: with none alive, SAPIEN rebuilds its
@@ -281,7 +312,7 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
     keeper.render()
     per_mode, all_trials = {}, []
     for mode in modes:
-        rows = [hang_trial(seed0 + i, mode, cfg, tries) for i in range(trials)]
+        rows = [hang_trial(seed0 + i, mode, cfg, tries, mask_source) for i in range(trials)]
         per_mode[mode] = _summary(rows)
         all_trials += rows
     n_down = trials // 5 if set_down_trials is None else set_down_trials

@@ -136,7 +136,8 @@ class PoseSolver:
                 need_part=request.mode == "part" or request.goal == "set_down",
                 # hanging puts the part on the hook: only what sticks out of the body counts
                 # (the set-down lift path uses the part as perceived)
-                trim_part=cfg.trim_part_on_body and request.goal == "hang")
+                trim_part=cfg.trim_part_on_body and request.goal == "hang",
+                grow_part=cfg.grow_part_to_protrusion and request.goal == "hang")
         except GeometryError as exc:
             return error_reply(request.request_id, exc.problem, exc.detail, self.clock() - start)
         pose = request.object_pose

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -121,6 +122,7 @@ def clouds_from_views(
     revolve_unseen: bool = True,
     need_part: bool = True,
     trim_part: bool = False,
+    grow_part: bool = False,
 ) -> SceneClouds:
     """Merge every view into world clouds of object, part, supporter and obstacles.
 
@@ -178,6 +180,8 @@ def clouds_from_views(
         )
     if trim_part and revolve_unseen and len(part_pts):
         part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m, keep_at_least=min_points // 2)
+    if grow_part and len(part_pts):
+        part_pts = grow_part_to_protrusion(obj_pts, part_pts, voxel_m)
     if revolve_unseen:
         is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
         obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
@@ -286,6 +290,41 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
         sel = (hp >= lo) & (hp < lo + step)
         keep[sel & (rp <= outer + voxel_m)] = False
     return part_pts[keep] if keep.sum() >= keep_at_least else part_pts
+
+
+def grow_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:
+    """The perceived part grown to the whole protrusion of the object it lies on.
+
+    Perception may mark only a patch of a handle (on standing mugs the part head's pixels
+    overlap the true handle by an IoU of 0.1-0.65, bench/parts.json and the demo report): too
+    little for the solver to see the handle's opening. The learned part says *which* piece
+    of the object holds it up; where that piece ends is geometry: the object's points
+    further out from its symmetry axis than the body's wall (per height slice, the median
+    radius plus two voxels), connected (1.8 voxels) to a part point, are added. Unchanged if
+    no axis fits or nothing protrudes next to the part.
+    """
+    if len(part_pts) == 0 or len(obj_pts) < 30:
+        return part_pts
+    origin, axis, residual = symmetry_axis(obj_pts, voxel_m)
+    if not np.isfinite(residual) or residual > 2 * voxel_m:
+        return part_pts
+    rel = obj_pts - origin
+    h = rel @ axis
+    r = np.linalg.norm(rel - np.outer(h, axis), axis=1)
+    step = 3 * voxel_m
+    out = np.zeros(len(obj_pts), bool)
+    for lo in np.arange(h.min(), h.max() + step, step):
+        sel = (h >= lo) & (h < lo + step)
+        if sel.sum() >= 4:
+            out[sel] = r[sel] > np.median(r[sel]) + 2 * voxel_m
+    prot = obj_pts[out]
+    if len(prot) == 0:
+        return part_pts
+    graph = cKDTree(prot).sparse_distance_matrix(cKDTree(prot), 1.8 * voxel_m)
+    _n, label = connected_components(graph, directed=False)
+    seeded = np.unique(label[cKDTree(part_pts).query(prot)[0] <= 1.5 * voxel_m])
+    grown = prot[np.isin(label, seeded)]
+    return voxelise(np.concatenate([part_pts, grown]), voxel_m) if len(grown) else part_pts
 
 
 def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0,

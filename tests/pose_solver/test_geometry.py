@@ -109,3 +109,25 @@ def test_part_points_on_the_body_wall_are_trimmed_and_the_handle_kept():
     # no axis to trust (a flat cloud): the part is left as it was
     flat = np.column_stack([rng.uniform(0, 0.1, 500), rng.uniform(0, 0.1, 500), np.zeros(500)])
     assert len(trim_part_to_protrusion(flat, part, vox)) == len(part)
+
+
+def test_a_patch_of_the_handle_grows_to_the_whole_handle_and_not_onto_the_body():
+    from services.pose_solver.geometry import grow_part_to_protrusion
+    rng = np.random.default_rng(1)
+    vox = 0.004
+    a = rng.uniform(-np.pi / 2 - 0.3, np.pi / 2 + 0.3, 3000)
+    z = rng.uniform(0, 0.09, 3000)
+    body = np.column_stack([0.04 * np.cos(a), 0.04 * np.sin(a), z])
+    t = np.linspace(0, np.pi, 400)
+    handle = np.column_stack([0.002 * rng.standard_normal(400), 0.04 + 0.025 * np.sin(t),
+                              0.045 + 0.03 * np.cos(t)])
+    obj = np.concatenate([body, handle])
+    seed = handle[180:220]  # perception found a tenth of it, near the outermost point
+    grown = grow_part_to_protrusion(obj, seed, vox)
+    near_handle = cKDTree(handle).query(grown)[0] < vox
+    covered = cKDTree(grown).query(handle)[0] < 1.5 * vox
+    assert near_handle.mean() > 0.95  # nothing of the body's wall came with it
+    assert covered.mean() > 0.6  # most of what sticks out is now the part
+    # a seed on the body (no protrusion next to it) stays as it was
+    wall = body[(np.abs(body[:, 1]) < 0.01) & (body[:, 0] > 0.035)][:30]
+    assert cKDTree(handle).query(grow_part_to_protrusion(obj, wall, vox))[0].min() > 2 * vox
