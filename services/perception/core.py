@@ -157,6 +157,15 @@ class Perception:
         self.stage_s["total"] = time.perf_counter() - t0
         return answer.result(self.queries.iteration)
 
+    def see_all(self, frame: Frame) -> MaskSet:
+        """Every object (and learned part) segmented in ``frame``, unasked: for benchmarks and
+        offline tools that need the masks the service would give. The service itself
+        publishes only what the reasoner queries (``process``)."""
+        validate_frame(frame)
+        cur = self._see(frame)
+        objs = tuple(ObjectMask(o.object_id, o.class_name, o.mask) for o in cur.objects.values())
+        return MaskSet(frame.frame_id, frame.stamp, objs)
+
     def _recent(self, a: Frame, b: Frame) -> bool:
         """Whether ``a`` can serve as the previous frame for optical flow into ``b``: close in
         time, and the camera did not jump (features cannot be tracked across a jump, and a

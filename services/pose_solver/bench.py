@@ -20,6 +20,10 @@ the agent's gripper last put it). Neither reaches the solver's constraints: it s
 depth clouds cut out by the masks. ``mask_source="gt_seed"`` degrades the handle to what the
 learned part head gives on standing mugs (a patch of a fifth of it plus as many wall pixels:
 ``seed_patch``), and the solver trims and grows it as the service does.
+``mask_source="perceived"`` takes every mask from the perception core (``Perception.see_all``)
+with the newest model under ``model_root`` (it must know the part: run the demo or the part
+learning first); only the choice of which perceived objects are the goal's mug and hook reads
+the ground truth (``perceived_masks``), as the demo's experimenter picks the goal arguments.
 """
 
 from __future__ import annotations
@@ -74,7 +78,37 @@ def gt_masks(gt, part_class: str, rng: np.random.Generator | None = None) -> Mas
     return MaskSet(gt.frame_id, gt.stamp, tuple(objs))
 
 
-def perceive(world, targets_and_eyes, part_class: str, rng: np.random.Generator | None = None):
+def perceived_masks(perception, frame, gt, targets: tuple[str, ...], part_class: str) -> MaskSet:
+    """What the perception service segments in ``frame`` (its network and part head), with
+    the goal's arguments named: each target is the perceived object that covers most of the
+    simulation object (the experimenter's choice of goal arguments, as the demo picks the
+    mug and the hook it sees). The masks themselves are perception's; other objects keep
+    their perceived ids (prefixed ``p_``) and become obstacles."""
+    from hanging.ids import part_id, whole_of
+
+    seen = perception.see_all(frame)
+    wholes = [m for m in seen.objects if m.class_name != part_class]
+    names = {}
+    for sim_id in targets:
+        truth = gt.instance == gt.object_ids.index(sim_id) + 1
+        best = max(wholes, key=lambda m: np.count_nonzero(m.mask & truth), default=None)
+        if best is not None and np.count_nonzero(best.mask & truth) and best.object_id not in names:
+            names[best.object_id] = sim_id
+    objs = []
+    for m in seen.objects:
+        whole = whole_of(m.object_id, part_class) if m.class_name == part_class else None
+        if whole is not None:
+            oid = part_id(names[whole], part_class) if whole in names else f"p_{m.object_id}"
+        else:
+            oid = names.get(m.object_id, f"p_{m.object_id}")
+        objs.append(ObjectMask(oid, m.class_name, m.mask))
+    return MaskSet(seen.frame_id, seen.stamp, tuple(objs))
+
+
+def perceive(world, targets_and_eyes, part_class: str, rng: np.random.Generator | None = None,
+             perception=None, names: tuple[str, ...] = ()):
+    """Render each view; masks from ground truth (degraded by ``rng``) or, with
+    ``perception``, from the perception core (``names``: the goal's simulation objects)."""
     from services.sim import poses
 
     frames, masks = [], []
@@ -82,7 +116,8 @@ def perceive(world, targets_and_eyes, part_class: str, rng: np.random.Generator 
         world.apply(Action("cam", "move_camera", pose=poses.look_at(eye, target)))
         frame, gt = world.render("head_cam")
         frames.append(frame)
-        masks.append(gt_masks(gt, part_class, rng))
+        masks.append(gt_masks(gt, part_class, rng) if perception is None else
+                     perceived_masks(perception, frame, gt, names, part_class))
     return frames, masks
 
 
@@ -137,7 +172,7 @@ def _pick_scene(seed: int, goal: str):
 
 
 def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
-               mask_source: str = "gt") -> dict:
+               mask_source: str = "gt", model=None) -> dict:
     from services.sim.core import SimWorld
 
     scene, rng = _pick_scene(seed, "hang")
@@ -156,8 +191,9 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
     degrade = np.random.default_rng(seed + 7) if mask_source == "gt_seed" else None
     # the service trims and grows a perceived part (core.py); exact parts are used as they are
     shape = dict(trim_part=cfg.trim_part_on_body, grow_part=cfg.grow_part_to_protrusion) \
-        if degrade is not None else {}
-    frames, masks = perceive(world, views, cfg.part_class, degrade)
+        if mask_source != "gt" else {}
+    look = dict(perception=_perception(model), names=(mug, hook)) if model is not None else {}
+    frames, masks = perceive(world, views, cfg.part_class, degrade, **look)
     out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
            "mug_start": "floor" if start.position[2] < 0.1 else "table"}
     try:
@@ -169,7 +205,7 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
                 raise
             # the handle faces away: look at the mug from the other side too (active perception)
             m = np.asarray(start.position)
-            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class, degrade)
+            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class, degrade, **look)
             frames, masks = frames + more[0], masks + more[1]
             clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
                                        part_class=cfg.part_class, need_part=mode == "part", **shape)
@@ -199,6 +235,15 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
                first_supported=bool(results and results[0]["supported"]),
                success=any(r["success"] for r in results))
     return out
+
+
+def _perception(model):
+    """A fresh perception core (no tracks carried between trials); each view is one look, so
+    a track is confirmed at its first sight."""
+    from services.perception.config import PerceptionConfig
+    from services.perception.core import Perception
+
+    return Perception(model, PerceptionConfig(track_min_hits=1))
 
 
 def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
@@ -276,6 +321,19 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
     return out
 
 
+def _model(root: str, part_class: str):
+    import torch
+
+    from services.perception.model_store import load_latest
+
+    torch.set_num_threads(2)
+    model, manifest, _ = load_latest(root)
+    if part_class not in model.classes:
+        raise ValueError(f"mask_source 'perceived': the newest model under {root} (v{manifest.version}) "
+                         f"does not know {part_class!r}; run the part learning first (hang demo)")
+    return model, {"model_root": str(root), "model_version": manifest.version}
+
+
 def _summary(trials: list[dict]) -> dict:
     solve_s = [t["solve_s"] for t in trials if t.get("solve_s")]
     n = len(trials)
@@ -294,11 +352,14 @@ def _summary(trials: list[dict]) -> dict:
 
 
 def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part", "whole"),
-        set_down_trials: int | None = None, tries: int = 3, seed0: int = 1000, **config) -> dict:
+        set_down_trials: int | None = None, tries: int = 3, seed0: int = 1000,
+        model_root: str = "var/models", **config) -> dict:
     """Run the hanging benchmark and write the JSON report to ``out_path`` (atomically)."""
-    if mask_source not in ("gt", "gt_seed"):
-        raise ValueError(f"mask_source {mask_source!r}: 'gt' (ground-truth stand-in) or 'gt_seed' "
-                         "(its part degraded to a patch, as perception gives it)")
+    if mask_source not in ("gt", "gt_seed", "perceived"):
+        raise ValueError(f"mask_source {mask_source!r}: 'gt' (ground-truth stand-in), 'gt_seed' "
+                         "(its part degraded to a patch, as perception gives it) or 'perceived' "
+                         "(the newest model under model_root, which must know the part)")
+    model, model_info = _model(model_root, cfg.part_class) if mask_source == "perceived" else (None, {})
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
@@ -312,7 +373,7 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
     keeper.render()
     per_mode, all_trials = {}, []
     for mode in modes:
-        rows = [hang_trial(seed0 + i, mode, cfg, tries, mask_source) for i in range(trials)]
+        rows = [hang_trial(seed0 + i, mode, cfg, tries, mask_source, model) for i in range(trials)]
         per_mode[mode] = _summary(rows)
         all_trials += rows
     n_down = trials // 5 if set_down_trials is None else set_down_trials
@@ -323,6 +384,7 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
         "bench": "hanging",
         "mask_source": mask_source,
         "pose_source": "sim",
+        **model_info,
         "success": "at rest, off the floor, touching the hook and hooked (sim ground truth)",
         "tries_per_trial": tries,
         "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},

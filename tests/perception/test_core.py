@@ -119,6 +119,16 @@ def test_queries_arriving_late_still_answer_movement_at_the_next_frame(rig, cast
     assert texts(batch) == ["-moves_down mug_2 floor"]
 
 
+def test_see_all_gives_every_object_unasked_for_offline_tools(rig, caster):
+    perception, seg, _ = rig
+    pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
+    frame, labels = caster.render(pose, boxes(caster), stamp=0.0, frame_id=1)
+    masks = perception.see_all(seg.feed(frame, labels))
+    assert sorted((m.object_id, m.class_name) for m in masks.objects) == [
+        ("floor", "Floor"), ("mug_1", "Mug"), ("mug_2", "Mug")]
+    assert all(m.mask.any() for m in masks.objects) and masks.contacts == ()
+
+
 def test_bad_frames_raise_typed_errors(rig, caster):
     perception, seg, shoot = rig
     ask(perception, ("objects", "", ""))
