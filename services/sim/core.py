@@ -26,6 +26,8 @@ FLOOR_ID, GRIPPER_ID = "floor", "gripper"
 DEFAULT_DENSITY = 500.0  # kg/m^3 when an object gives no mass
 CONTACT_SEPARATION = 0.002  # m: contact points closer than this count as touching
 WORKSPACE_Z = (0.0, 2.5)  # m: heights the gripper can reach
+# look_at: extra swings (degrees) tried, nearest first, when the asked viewpoint is out of reach
+LOOK_SWINGS_DEG = (0, 15, -15, 30, -30, 45, -45, 60, -60, 90, -90, 120, -120, 150, -150, 180)
 
 
 class BuildError(RuntimeError):
@@ -486,7 +488,7 @@ class SimWorld:
         dist = float(np.linalg.norm(p - base))
         if dist > self.scene.robot.reach:
             raise _Refused(
-                f"{what}: position {tuple(round(v, 3) for v in p)} is {dist:.2f} m from the base, "
+                f"{what}: position {tuple(round(float(v), 3) for v in p)} is {dist:.2f} m from the base, "
                 f"beyond its reach of {self.scene.robot.reach:.2f} m"
             )
         if not WORKSPACE_Z[0] <= p[2] <= WORKSPACE_Z[1]:
@@ -568,17 +570,32 @@ class SimWorld:
         if np.linalg.norm(target - eye) < 1e-3:
             raise _Refused("look_at: target is at the camera position")
         if "distance" in params or "azimuth" in params:
-            offset = eye - target
-            a = np.radians(float(params.get("azimuth", 0.0)))
-            c, s_ = np.cos(a), np.sin(a)
-            offset = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
-            dist = float(params.get("distance", np.linalg.norm(offset)))
+            dist = float(params.get("distance", np.linalg.norm(eye - target)))
             if not 0.15 <= dist <= 5.0:
                 raise _Refused(f"look_at: distance must be in [0.15, 5] m, got {dist}")
-            eye = target + offset / np.linalg.norm(offset) * dist
-            self._check_reachable(Pose(tuple(eye)), "look_at (head)")
+            eye = self._reachable_eye(target, eye - target, float(params.get("azimuth", 0.0)), dist)
         self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
+
+    def _reachable_eye(self, target: np.ndarray, offset: np.ndarray, azimuth_deg: float,
+                       dist: float) -> np.ndarray:
+        """The head position ``dist`` from ``target``, swung by ``azimuth_deg`` about the
+        vertical. Where that is out of reach, the nearest reachable viewpoint: a little
+        closer, then swung further round (a robot steps aside rather than refusing to look);
+        refused only when none within half a turn is reachable."""
+        why = ""
+        for extra in LOOK_SWINGS_DEG:
+            a = np.radians(azimuth_deg + extra)
+            c, s_ = np.cos(a), np.sin(a)
+            o = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
+            for scale in (1.0, 0.8):
+                eye = target + o / np.linalg.norm(o) * max(0.15, dist * scale)
+                try:
+                    self._check_reachable(Pose(tuple(eye)), "look_at (head)")
+                    return eye
+                except _Refused as exc:
+                    why = why or str(exc)
+        raise _Refused(f"{why}; no viewpoint within half a turn is reachable either")
 
     def _act_pick(self, action: Action, params: dict) -> None:
         """Grasp an object: by id, or (as an agent that only sees does) the movable object
