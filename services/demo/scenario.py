@@ -34,6 +34,7 @@ class ScenarioConfig:
     close_m: float = 0.55  # how close the head goes to look at something
     trials: int = 3
     seed: int = 0
+    survey_s: float = 20.0  # after a reset: how long to look for the new scene's supports
 
 
 @dataclass
@@ -63,6 +64,7 @@ class Scenario:
         self.snapshots: dict[str, tuple] = {}  # picture name -> (Frame, MaskSet)
         self.notes: list[str] = []
         self._goal_n = 0
+        self.reset_at: float | None = None  # when the scene was last reset (monotonic)
 
     # --- helpers --------------------------------------------------------------------------
     def goal(self, kind: str, *args: str) -> str:
@@ -214,6 +216,13 @@ class Scenario:
                     return True
         return False
 
+    def _window(self, window_s: float) -> float:
+        """``window_s``, cut to the time since the last reset: objects seen before it belong
+        to a scene that is gone (their tracks and beliefs linger, out of view)."""
+        if self.reset_at is None:
+            return window_s
+        return max(0.5, min(window_s, time.monotonic() - self.reset_at))
+
     def _class(self, obj: str) -> str:
         return self.obs.latest_objects().get(obj, "")
 
@@ -228,8 +237,9 @@ class Scenario:
         busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
-        hooks = [o for o in self.obs.seen_lately("Hook", window_s=60.0) if o not in busy_hooks]
-        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
+        hooks = [o for o in self.obs.seen_lately("Hook", window_s=self._window(60.0))
+                 if o not in busy_hooks]
+        seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         mugs = [m for m in mugs if m in seen]
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
@@ -250,9 +260,9 @@ class Scenario:
         return res
 
     def unhook_trial(self) -> TrialResult | None:
-        seen = set(self.obs.seen_lately("Mug", window_s=30.0))
+        seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         hanging = [(m, h) for m, h in self._believed("Hook") if m in seen]
-        tables = self.obs.seen_lately("Table", window_s=60.0)
+        tables = self.obs.seen_lately("Table", window_s=self._window(60.0))
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None
@@ -273,6 +283,17 @@ class Scenario:
         return res
 
     def reset(self, seed: int) -> None:
+        """A new scene; then look until the agent believes a mug on a hook and a mug on a
+        table in it (beliefs formed since the reset), or ``survey_s``."""
         self.say(f"reset the scene (seed {seed})")
         self.act("reset", seed=float(seed))
+        self.reset_at = t0 = time.monotonic()
         self.obs.wait(lambda: False, 3.0)
+
+        def surveyed() -> bool:
+            fresh = {c.situation for c in self.obs.changes if c.change == "+" and c.t >= t0}
+            kinds = {self._class(r) for e, r in self.obs.supports()
+                     if f"support({e},{r})" in fresh and self._class(e) == "Mug"}
+            return {"Hook", "Table"} <= kinds
+        if not self.obs.wait(surveyed, self.cfg.survey_s):
+            self.say("  (the new scene's supports are not all believed yet; going on)")

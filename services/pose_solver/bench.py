@@ -359,13 +359,13 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
         raise ValueError(f"mask_source {mask_source!r}: 'gt' (ground-truth stand-in), 'gt_seed' "
                          "(its part degraded to a patch, as perception gives it) or 'perceived' "
                          "(the newest model under model_root, which must know the part)")
-    model, model_info = _model(model_root, cfg.part_class) if mask_source == "perceived" else (None, {})
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
     if isinstance(modes, str):  # from the command line: "part" or "part,whole"
         modes = tuple(m.strip() for m in modes.split(",") if m.strip())
     cfg = replace(PoseSolverConfig(), **config)
+    model, model_info = _model(model_root, cfg.part_class) if mask_source == "perceived" else (None, {})
     started = time.time()
     # Keep one rendering world alive for the whole run: with none alive, SAPIEN rebuilds its
     # render context for each new world and the first picture costs 8-12 s instead of 0.03 s.
