@@ -90,6 +90,8 @@ class GoalRun:
     await_since: int = -1  # the iteration the wait began
     holding: bool = False  # the gripper holds the object (picked, not yet released)
     seen_as: str = ""  # the id perception gives the object since it was carried out of view
+    supporter_as: str = ""  # the id perception gives the supporter since the head moved
+    known_at_look: frozenset[str] = frozenset()  # every object id known when the head moved
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
     verify_looks: int = 0  # views from other sides taken while verifying
     bad_streak: int = 0  # iterations running with an expectation failure while verifying
@@ -160,7 +162,8 @@ class GoalMachine:
         if run.phase in ("pick", "release"):
             run.holding = run.phase == "pick"
         if run.phase in ("look", "look2", "verify_look") and len(run.goal.args) >= 2:
-            looked_at = run.goal.args[1] if run.phase == "look2" else run.seen_as or run.goal.args[0]
+            looked_at = run.supporter_as or run.goal.args[1] if run.phase == "look2" \
+                else run.seen_as or run.goal.args[0]
             run.await_sight = looked_at
             run.await_since = -1
         if run.phase == "verify_look":
@@ -217,6 +220,7 @@ class GoalMachine:
                 continue
             e, r = g.args
             if g.kind in ("hang", "unhook"):
+                r = run.supporter_as or r
                 self._rebind(run, view, r)
                 e = run.seen_as or e
             queries += [Query("contact", e, r), Query("relative_movement", e, "floor")]
@@ -229,7 +233,8 @@ class GoalMachine:
     def active_objects(self) -> set[str]:
         """The objects active goals are about (a look goal's later arguments are numbers)."""
         return {a for run in self.runs.values() if run.state == ACTIVE
-                for a in (run.goal.args[:1] if run.goal.kind == "look" else run.goal.args)}
+                for a in (run.goal.args[:1] if run.goal.kind == "look" else
+                          run.goal.args + tuple(x for x in (run.seen_as, run.supporter_as) if x))}
 
     def statuses(self) -> tuple[GoalStatus, ...]:
         return tuple(run.status() for run in self.runs.values())
@@ -260,6 +265,7 @@ class GoalMachine:
             # the object was reported in frames after the move (or give up waiting).
             if run.await_since < 0:
                 run.await_since = view.iteration
+            self._rebind_after_look(run, view, e, r)
             seen = view.reported_at.get(run.await_sight, -1)
             if seen < run.await_since + SIGHT_ITERATIONS and \
                     view.iteration - run.await_since < SIGHT_TIMEOUT_ITERATIONS:
@@ -269,12 +275,14 @@ class GoalMachine:
             # close views, first of the object (its functional part), then of the supporter:
             # the solver merges what both views saw
             run.phase = "look"
+            run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look{run.attempt}_{run.sides_tried}"
             params = (("distance", self.look_m),)
             if run.sides_tried:  # swing the head around the object (degrees, from where it is)
                 params += (("azimuth", LOOK_AROUND_DEG[run.sides_tried - 1]),)
             return [Action(run.waiting_for, "look_at", e, params=params)]
         if run.phase == "look2":
+            run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             return [Action(run.waiting_for, "look_at", r, params=(("distance", self.look_m),))]
         if run.phase == "solve":
@@ -367,6 +375,29 @@ class GoalMachine:
         if len(new) == 1:
             run.seen_as = new[0]
             run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
+
+    @staticmethod
+    def _rebind_after_look(run: GoalRun, view: BeliefView, e: str, r: str) -> None:
+        """The head moved to look at ``e`` or ``r``, and that id has not been reported since:
+        seen from the new viewpoint, perception may give it a new track id (a table's views
+        from two sides share no point). If exactly one object of its class that was unknown
+        before the move has been reported since, that is it."""
+        target = run.await_sight
+        if target not in (e, r) or view.reported_at.get(target, -1) >= run.await_since or \
+                view.iteration - run.await_since < SIGHT_ITERATIONS:
+            return
+        cls = view.classes.get(target)
+        new = [x for x, c in view.classes.items()
+               if c == cls and x not in run.known_at_look
+               and view.reported_at.get(x, -1) >= run.await_since]
+        if len(new) != 1:
+            return
+        if target == r:
+            run.supporter_as = new[0]
+        else:
+            run.seen_as = new[0]
+        run.await_sight = new[0]
+        run.detail = f"{run.phase} ({target} now seen as {new[0]})"
 
     @staticmethod
     def _look_from_another_side(run: GoalRun) -> bool:

@@ -520,3 +520,29 @@ def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reaso
     r.on_action_result(ActionResult(carry2.action_id, False, reason="beyond its reach"))
     out = r.step(batch(), 0.5)
     assert out.goals[0].state == "failed" and "reach" in out.goals[0].detail
+
+
+def test_a_supporter_seen_under_a_new_id_after_the_look_is_the_one_asked_for(reasoner):
+    r = reasoner
+    r.register_objects({"table_1": "table", "table_2": "table"})
+    r.add_goal(Goal("u", "unhook", ("mug_1", "table_1")))
+    (look,) = r.step(batch(), 0.0).decisions
+    (look2,) = looked(r, look, 0.01)
+    assert look2.object_id == "table_1"
+    r.on_action_result(ActionResult(look2.action_id, True))
+    # from the new viewpoint the table is a new track, table_7; table_2 was known before
+    solve = None
+    for k in range(12):
+        r.register_objects({"table_7": "table", "table_2": "table"})
+        out = r.step(batch(), 0.2 + k / 1000)
+        if out.decisions:
+            (solve,) = out.decisions
+            break
+    assert isinstance(solve, SolveRequest) and solve.supporter_id == "table_7"
+    assert "table_1 now seen as table_7" in out.goals[0].detail
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose(), 1.0),)))
+    (pick,) = r.step(batch(), 0.3).decisions
+    kinds, t = _carry_out(r, pick, 0.3)
+    out = r.step(batch("-contacts mug_1 hook_1", "contacts mug_1 table_7",
+                       "stillness mug_1 floor"), t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
