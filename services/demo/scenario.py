@@ -21,6 +21,12 @@ from hanging.schema import (Action, ActionResult, Goal, GoalStatus, GroundTruthQ
 from .observer import Observer
 
 
+# Collecting exemplars: each round looks at every supporting hook from the next azimuth,
+# then at the next distance (added to close_m).
+COLLECT_AZIMUTHS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
+COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     concept: str = "MugSuppByHook"
@@ -171,9 +177,13 @@ class Scenario:
             # enough exemplars, and from several viewpoints (not one view of a swaying mug)
             if p is not None and p.done >= self.cfg.min_exemplars and i >= self.cfg.min_views:
                 break
-            if targets:  # go close to each supporting hook in turn, from a few angles
-                azimuth = (-30.0, 0.0, 30.0)[(i // len(targets)) % 3]
-                gid = self.goal("look", targets[i % len(targets)], str(self.cfg.close_m), str(azimuth))
+            if targets:  # go close to each supporting hook in turn, from new angles and
+                # distances each round (a view seen before gives only duplicate exemplars)
+                n = len(targets)
+                azimuth = COLLECT_AZIMUTHS_DEG[(i // n) % len(COLLECT_AZIMUTHS_DEG)]
+                dist = self.cfg.close_m + COLLECT_DISTANCES_M[
+                    (i // (n * len(COLLECT_AZIMUTHS_DEG))) % len(COLLECT_DISTANCES_M)]
+                gid = self.goal("look", targets[i % n], f"{dist:.2f}", str(azimuth))
                 self.wait_goal(gid, 15.0)
             i += 1
             self.obs.wait(lambda: False, 3.0)
