@@ -26,8 +26,10 @@ FLOOR_ID, GRIPPER_ID = "floor", "gripper"
 DEFAULT_DENSITY = 500.0  # kg/m^3 when an object gives no mass
 CONTACT_SEPARATION = 0.002  # m: contact points closer than this count as touching
 WORKSPACE_Z = (0.0, 2.5)  # m: heights the gripper can reach
-# look_at: extra swings (degrees) tried, nearest first, when the asked viewpoint is out of reach
-LOOK_SWINGS_DEG = (0, 15, -15, 30, -30, 45, -45, 60, -60, 90, -90, 120, -120, 150, -150, 180)
+# look_at: when the asked viewpoint is out of reach, closer ones (shares of the distance),
+# then ones swung round by a little (degrees; not far: a hook's far side is inside the wall)
+LOOK_SCALES = (1.0, 0.85, 0.7)
+LOOK_SWINGS_DEG = (0, 15, -15, 30, -30, 45, -45)
 
 
 class BuildError(RuntimeError):
@@ -581,21 +583,22 @@ class SimWorld:
                        dist: float) -> np.ndarray:
         """The head position ``dist`` from ``target``, swung by ``azimuth_deg`` about the
         vertical. Where that is out of reach, the nearest reachable viewpoint: a little
-        closer, then swung further round (a robot steps aside rather than refusing to look);
-        refused only when none within half a turn is reachable."""
+        closer, then swung a little round (a robot steps aside rather than refusing to
+        look); refused only when none of those is reachable."""
         why = ""
         for extra in LOOK_SWINGS_DEG:
             a = np.radians(azimuth_deg + extra)
             c, s_ = np.cos(a), np.sin(a)
             o = np.array([c * offset[0] - s_ * offset[1], s_ * offset[0] + c * offset[1], offset[2]])
-            for scale in (1.0, 0.8):
+            for scale in LOOK_SCALES:
                 eye = target + o / np.linalg.norm(o) * max(0.15, dist * scale)
                 try:
                     self._check_reachable(Pose(tuple(eye)), "look_at (head)")
                     return eye
                 except _Refused as exc:
                     why = why or str(exc)
-        raise _Refused(f"{why}; no viewpoint within half a turn is reachable either")
+        raise _Refused(f"{why}; no viewpoint closer or swung up to "
+                       f"{max(LOOK_SWINGS_DEG)} degrees is reachable either")
 
     def _act_pick(self, action: Action, params: dict) -> None:
         """Grasp an object: by id, or (as an agent that only sees does) the movable object

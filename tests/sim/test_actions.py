@@ -148,7 +148,7 @@ def test_relative_carry_applies_a_transform_to_the_picked_pose():
 def test_look_at_out_of_reach_steps_round_to_the_nearest_reachable_viewpoint(world):
     base, reach = np.asarray(world.scene.robot.base), world.scene.robot.reach
     away = np.array([1.0, 0.0, 0.0])
-    target = base + away * (reach - 0.2) + [0, 0, 0.2]
+    target = base + away * (reach - 0.35) + [0, 0, 0.2]
     # the head beyond the target: looking from where it is would put it out of reach
     assert world.apply(Action("m", "move_camera", pose=poses.look_at(target + away * 0.3, target))).ok
     xyz = tuple(zip(("x", "y", "z"), map(float, target)))
@@ -156,8 +156,8 @@ def test_look_at_out_of_reach_steps_round_to_the_nearest_reachable_viewpoint(wor
     assert r.ok, r.reason
     eye = np.asarray(world.camera_pose().position)
     assert np.linalg.norm(eye - base) <= reach
-    assert 0.44 - 1e-6 <= np.linalg.norm(eye - target) <= 0.55 + 1e-6
+    assert 0.7 * 0.55 - 1e-6 <= np.linalg.norm(eye - target) <= 0.55 + 1e-6
     far = base + away * (reach + 1.0)
     xyz = tuple(zip(("x", "y", "z"), map(float, far)))
     r = world.apply(Action("b", "look_at", params=xyz + (("distance", 0.3),)))
-    assert not r.ok and "no viewpoint within half a turn" in r.reason
+    assert not r.ok and "is reachable either" in r.reason
