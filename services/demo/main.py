@@ -80,8 +80,10 @@ def main(argv: list[str] | None = None) -> int:
     # The scenario collects up to min_ex exemplars; part learning trains from a few and again
     # each time the count doubles. Only load-bearing contacts make exemplars (part_learning/
     # labels.py): with the quick base model a fresh clone collected 4 in six minutes.
+    # The full demo trains once, on all it collected (trained from 8, the head learnt 8-10
+    # exemplars of the 24-67 the run went on to collect).
     min_ex = 6 if args.quick else 24
-    train_from = 3 if args.quick else 8
+    train_from = 3 if args.quick else min_ex
     env = {
         "HANGING_SIM_SCENE": str(Path(args.scene).resolve()),
         "HANGING_PERCEPTION_MODEL_ROOT": str(models),
@@ -89,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
-        "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "600",
+        # 0.2 s a step on an idle machine, 0.6-0.9 s beside the running services
+        "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "400",
         # One training in the demo: retraining again while the trials run took the loop
         # from ~9 to 3.8 Hz and swapped the model in mid-trial (service default: each time
         # the exemplar count doubles, for an agent that keeps learning).

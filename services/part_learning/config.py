@@ -16,7 +16,7 @@ class PartLearningConfig:
     bearing_radius_m: float = 0.015  # labels.load_bearing: supporter points this close...
     bearing_cone_deg: float = 50.0  # ...and within this cone below a contact pixel
     min_part_px: int = 8  # smaller grown parts are not worth storing
-    finetune_steps: int = 400  # part-head training steps (batch 16, about 0.1 s each here)
+    finetune_steps: int = 400  # part-head training steps (batch 16: 0.2 s each on an idle 2-core machine)
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one

@@ -91,11 +91,16 @@ class PartLearningNode:
         try:
             base, manifest, _ = load_latest(self.cfg.model_root)
             total = self.cfg.finetune_steps
+            self.rt.log.info("training %s on %d exemplars (%d steps, base model v%d)", ev.concept,
+                             self.store.count(ev.concept), total, manifest.version)
 
             def on_step(step, loss):
                 if step % 10 == 0 or step == total:
                     self.progress.put(Progress(task, step, total, f"loss {loss:.3f}",
                                                (("loss", float(loss)),)))
+                if step % 100 == 0:
+                    self.rt.log.info("training %s: step %d/%d, loss %.3f, %.0f s", ev.concept,
+                                     step, total, loss, time.time() - t0)
 
             model, metrics = finetune(self.store, ev.concept, ev.supportee_class, base,
                                       FinetuneConfig(min_exemplars=self.cfg.min_exemplars,
