@@ -87,11 +87,36 @@ def back_project(frame: Frame, mask: np.ndarray) -> np.ndarray:
     return cam @ m[:3, :3].T + m[:3, 3]
 
 
+MAX_WORKSPACE_M = 3.0  # object, supporter and margin: a larger box is a perception error
+
+
 def voxelise(points: np.ndarray, voxel_m: float) -> np.ndarray:
     if len(points) == 0:
         return np.zeros((0, 3))
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
     return np.asarray(cloud.voxel_down_sample(voxel_m).points)
+
+
+def main_body(points: np.ndarray, voxel_m: float, join_m: float = 0.15,
+              min_share: float = 0.1) -> np.ndarray:
+    """An object's points without stray ones: its largest connected piece (points 2.5 voxels
+    apart touch) and the pieces of at least ``min_share`` of its size within ``join_m`` of it
+    (a hook seen in two pieces either side of a mug in front of it). Mask pixels that took the
+    depth of the wall behind, or a blob mislabelled far away, would stretch the object and its
+    workspace: one perceived mask once asked for a 28 GB grid."""
+    if len(points) < 10:
+        return points
+    graph = cKDTree(points).sparse_distance_matrix(cKDTree(points), 2.5 * voxel_m)
+    _n, label = connected_components(graph, directed=False)
+    counts = np.bincount(label)
+    big = int(counts.argmax())
+    keep = label == big
+    tree = cKDTree(points[keep])
+    for k in np.nonzero(counts >= min_share * counts[big])[0]:
+        piece = label == k
+        if k != big and tree.query(points[piece])[0].min() <= join_m:
+            keep |= piece
+    return points[keep]
 
 
 def _object_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask | None:
@@ -164,8 +189,8 @@ def clouds_from_views(
     if not seen_sup:
         raise GeometryError("unknown_supporter",
                             f"no mask for supporter {supporter_id!r} in any view")
-    obj_pts = voxelise(np.concatenate(obj), voxel_m)
-    sup_pts = voxelise(np.concatenate(sup), voxel_m)
+    obj_pts = main_body(voxelise(np.concatenate(obj), voxel_m), voxel_m)
+    sup_pts = main_body(voxelise(np.concatenate(sup), voxel_m), voxel_m)
     if len(obj_pts) < min_points:
         raise GeometryError("empty_mask", f"object {object_id!r}: {len(obj_pts)} points with depth")
     if len(sup_pts) < min_points:
@@ -173,6 +198,8 @@ def clouds_from_views(
             "supporter_out_of_view", f"supporter {supporter_id!r}: {len(sup_pts)} points with depth"
         )
     part_pts = voxelise(np.concatenate(part), voxel_m) if part else np.zeros((0, 3))
+    if len(part_pts) and len(obj_pts):  # only what lies on the object's main body
+        part_pts = part_pts[cKDTree(obj_pts).query(part_pts)[0] <= 1.5 * voxel_m]
     if need_part and (not seen_part or len(part_pts) < min_points // 2):
         raise GeometryError(
             "part_not_found",
@@ -187,6 +214,11 @@ def clouds_from_views(
         obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
     lo = np.minimum(sup_pts.min(0), obj_pts.min(0)) - workspace_margin_m
     hi = np.maximum(sup_pts.max(0), obj_pts.max(0)) + workspace_margin_m
+    if np.any(hi - lo > MAX_WORKSPACE_M):
+        raise GeometryError(
+            "workspace_too_large",
+            f"{object_id!r} and {supporter_id!r} span {np.round(hi - lo, 2).tolist()} m "
+            f"(at most {MAX_WORKSPACE_M} m a side): are they near each other?")
     obstacles = {}
     for oid, chunks in other.items():
         pts = np.concatenate(chunks)

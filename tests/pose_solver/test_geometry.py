@@ -131,3 +131,24 @@ def test_a_patch_of_the_handle_grows_to_the_whole_handle_and_not_onto_the_body()
     # a seed on the body (no protrusion next to it) stays as it was
     wall = body[(np.abs(body[:, 1]) < 0.01) & (body[:, 0] > 0.035)][:30]
     assert cKDTree(handle).query(grow_part_to_protrusion(obj, wall, vox))[0].min() > 2 * vox
+
+
+def test_main_body_drops_stray_points_and_keeps_a_nearby_piece():
+    import numpy as np
+
+    from services.pose_solver.geometry import main_body
+    v = 0.003
+    g = np.arange(0, 0.06, v)
+    body = np.stack(np.meshgrid(g, g, [0.0]), -1).reshape(-1, 3)      # 400 points
+    piece = body[:60] + [0.1, 0.0, 0.0]                                 # 4 cm away, 15 %
+    stray = np.array([[3.0, 0.0, 0.0], [3.0, 0.003, 0.0]] * 10)        # far: the wall behind
+    out = main_body(np.concatenate([body, piece, stray]), v)
+    assert len(out) == len(body) + len(piece) and out[:, 0].max() < 0.2
+
+
+
+def test_a_workspace_over_three_metres_is_a_typed_error(hook_scene):
+    _, _, _, frames, masks = hook_scene
+    with pytest.raises(GeometryError) as e:  # a margin that wide: as if a mask leaked far away
+        clouds_from_views(frames, masks, "mug_1", "hook_1", voxel_m=0.003, workspace_margin_m=1.6)
+    assert e.value.problem == "workspace_too_large"
