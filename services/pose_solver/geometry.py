@@ -88,6 +88,7 @@ def back_project(frame: Frame, mask: np.ndarray) -> np.ndarray:
 
 
 MAX_WORKSPACE_M = 3.0  # object, supporter and margin: a larger box is a perception error
+OWN_SURFACE_VOXELS = 2.0  # obstacle points this close to the supporter or object are theirs
 
 
 def voxelise(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -209,6 +210,7 @@ def clouds_from_views(
         part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m, keep_at_least=min_points // 2)
     if grow_part and len(part_pts):
         part_pts = grow_part_to_protrusion(obj_pts, part_pts, voxel_m)
+    seen_obj_pts = obj_pts
     if revolve_unseen:
         is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
         obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
@@ -220,10 +222,17 @@ def clouds_from_views(
             f"{object_id!r} and {supporter_id!r} span {np.round(hi - lo, 2).tolist()} m "
             f"(at most {MAX_WORKSPACE_M} m a side): are they near each other?")
     obstacles = {}
+    # Depth points on the supporter's or the object's surface are those things, whatever mask
+    # (or none) a view gave them: the rim a perceived mask leaves unmasked around a hook would
+    # otherwise coat it as an obstacle, and a view that missed its mask would put a second hook
+    # in its place. The object moves, so where it is now is no obstacle either.
+    own = cKDTree(np.concatenate([sup_pts, seen_obj_pts]))
     for oid, chunks in other.items():
         pts = np.concatenate(chunks)
         pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
         pts = voxelise(pts, voxel_m)
+        if len(pts):
+            pts = pts[own.query(pts)[0] > OWN_SURFACE_VOXELS * voxel_m]
         if len(pts):
             obstacles[oid] = pts
     return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames))

@@ -152,3 +152,14 @@ def test_a_workspace_over_three_metres_is_a_typed_error(hook_scene):
     with pytest.raises(GeometryError) as e:  # a margin that wide: as if a mask leaked far away
         clouds_from_views(frames, masks, "mug_1", "hook_1", voxel_m=0.003, workspace_margin_m=1.6)
     assert e.value.problem == "workspace_too_large"
+
+
+def test_a_view_without_the_hooks_mask_does_not_make_the_hook_an_obstacle(hook_scene):
+    _, _, _, frames, masks = hook_scene
+    # the first view lost the hook's mask (perception did not name it there)
+    lost = [MaskSet(m.frame_id, m.stamp, tuple(o for o in m.objects if o.object_id != "hook_1"))
+            if k == 0 else m for k, m in enumerate(masks)]
+    clouds = clouds_from_views(frames, lost, "mug_1", "hook_1", voxel_m=0.003)
+    hook = cKDTree(clouds.supporter_points)
+    for pts in clouds.obstacles.values():
+        assert hook.query(pts)[0].min() > 0.006
