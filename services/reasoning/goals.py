@@ -366,12 +366,10 @@ class GoalMachine:
         current = run.seen_as or run.goal.args[0]
         if view.reported_at.get(current, -1) >= view.iteration - REBIND_AFTER_ITERATIONS:
             return
-        cls = view.classes.get(run.goal.args[0])
         holders = {o for o, c in view.classes.items() if c.lower() == "gripper"} | {supporter}
-        new = [x for x, c in view.classes.items()
-               if c == cls and x not in run.known_at_pick and x != current
-               and view.reported_at.get(x, -1) >= view.iteration - REBIND_AFTER_ITERATIONS
-               and any(frozenset((x, h)) in view.contacts for h in holders)]
+        new = [x for x in _new_of_class(view, view.classes.get(run.goal.args[0]), run.known_at_pick,
+                                        view.iteration - REBIND_AFTER_ITERATIONS)
+               if x != current and any(frozenset((x, h)) in view.contacts for h in holders)]
         if len(new) == 1:
             run.seen_as = new[0]
             run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
@@ -386,10 +384,7 @@ class GoalMachine:
         if target not in (e, r) or view.reported_at.get(target, -1) >= run.await_since or \
                 view.iteration - run.await_since < SIGHT_ITERATIONS:
             return
-        cls = view.classes.get(target)
-        new = [x for x, c in view.classes.items()
-               if c == cls and x not in run.known_at_look
-               and view.reported_at.get(x, -1) >= run.await_since]
+        new = _new_of_class(view, view.classes.get(target), run.known_at_look, run.await_since)
         if len(new) != 1:
             return
         if target == r:
@@ -420,3 +415,8 @@ class GoalMachine:
     def _finish(run: GoalRun, state: str, detail: str) -> None:
         run.state, run.detail, run.waiting_for = state, detail, ""
 
+
+def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], since: int) -> list[str]:
+    """Objects of class ``cls`` not in ``known`` and reported at iteration ``since`` or later."""
+    return [x for x, c in view.classes.items()
+            if c == cls and x not in known and view.reported_at.get(x, -1) >= since]

@@ -109,4 +109,3 @@ def test_a_new_object_gets_an_id_only_once_seen_in_frames_running():
     for _ in range(3):
         out = t.update([seg(square(10, 10)), seg(square(40, 60))], [c, c + 0.5])
     assert [o.object_id for o in out] == ["mug_1", "mug_2"]
-
