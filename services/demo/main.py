@@ -135,8 +135,11 @@ def main(argv: list[str] | None = None) -> int:
             obs.on_change = lambda c: console.print(
                 f"  [cyan]belief[/] {c.change}{c.schema} {c.situation} (iteration {c.iteration})")
             obs.start()
+            # The full demo's 400 training steps ran 0.6-0.9 s each beside the services: give
+            # them 10 minutes. The quick demo's 300 keep the limit that fault tests rely on.
             cfg = ScenarioConfig(min_exemplars=min_ex, trials=args.trials or (3 if args.quick else 5),
-                                 seed=args.seed)
+                                 seed=args.seed, train_timeout_s=420.0 if args.quick else 600.0,
+                                 survey_s=10.0 if args.quick else 20.0)
             sc = Scenario(rt, obs, cfg, say)
             result = run_story(sc, console)
             result["timings"] = {**timings, **sc.timings,

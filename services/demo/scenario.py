@@ -32,7 +32,7 @@ class ScenarioConfig:
     concept: str = "MugSuppByHook"
     observe_timeout_s: float = 90.0
     collect_timeout_s: float = 240.0
-    train_timeout_s: float = 600.0
+    train_timeout_s: float = 420.0
     goal_timeout_s: float = 120.0
     goal_submit_s: float = 60.0  # keep offering a goal this long while the reasoner restarts
     min_exemplars: int = 12
