@@ -17,7 +17,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = [pytest.mark.graph, pytest.mark.slow]
+# Each SIGKILL costs a restart and, for part learning, a training from the start: the quick
+# demo under kills ran 9-11 minutes on this 2-core machine (the global limit is 10).
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(900)]
 
 VICTIMS = ["services.perception.main", "services.reasoning.main", "services.part_learning.main",
            "services.pose_solver.main", "services.sim.main", "hanging.router"]
