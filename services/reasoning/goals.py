@@ -42,8 +42,10 @@ NOT_SEEN_PROBLEMS = ("not_in_view", "unknown_object", "unknown_supporter", "supp
 REBIND_AFTER_ITERATIONS = 3
 # After a look, wait until the object was seen this many iterations later (at most the timeout).
 SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
-# Head swings around an object whose part was not seen (relative to where the head is then).
-LOOK_AROUND_DEG = (90.0, -90.0, 180.0)
+# The sides the head looks at an object from, one after another while its part is not seen
+# (sim ``bearing``: 0 faces the robot's base). Absolute, so that the four looks see four
+# sides: swings relative to the head would be relative to the supporter's view in between.
+LOOK_SIDES_DEG = (0.0, 90.0, -90.0, 180.0)
 # Head swings around a placed object whose Support was not seen (the contact may be hidden).
 VERIFY_LOOK_DEG = (60.0, -120.0)
 # Iterations running that must show an expectation failure before verification believes it.
@@ -128,7 +130,9 @@ class GoalMachine:
         self.check_iterations = check_iterations
         self.max_attempts = max_attempts
         self.carry_s = carry_s
-        self.look_m = 0.6
+        # Close enough that a handle is a few pixels thick at 320x240 (at 0.6 m the part head
+        # found the part on 11 of 17 views with a handle in sight, at 0.4 m on 13 of 19).
+        self.look_m = 0.45
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -277,9 +281,7 @@ class GoalMachine:
             run.phase = "look"
             run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look{run.attempt}_{run.sides_tried}"
-            params = (("distance", self.look_m),)
-            if run.sides_tried:  # swing the head around the object (degrees, from where it is)
-                params += (("azimuth", LOOK_AROUND_DEG[run.sides_tried - 1]),)
+            params = (("distance", self.look_m), ("bearing", LOOK_SIDES_DEG[run.sides_tried]))
             return [Action(run.waiting_for, "look_at", e, params=params)]
         if run.phase == "look2":
             run.known_at_look = frozenset(view.classes)
@@ -398,11 +400,11 @@ class GoalMachine:
     def _look_from_another_side(run: GoalRun) -> bool:
         """The object's functional part was not in any view: a mug's handle can face away.
         Look at the object again from the next side, then at the supporter, and re-solve."""
-        if run.sides_tried >= len(LOOK_AROUND_DEG):
+        if run.sides_tried >= len(LOOK_SIDES_DEG) - 1:
             return False
         run.sides_tried += 1
         run.phase, run.waypoints = "look", []
-        run.detail = f"part not seen; looking from another side ({run.sides_tried}/{len(LOOK_AROUND_DEG)})"
+        run.detail = f"part not seen; looking from another side ({run.sides_tried + 1}/{len(LOOK_SIDES_DEG)})"
         return True
 
     def _waiting(self, reply_id: str) -> GoalRun | None:

@@ -555,8 +555,11 @@ class SimWorld:
     def _act_look_at(self, action: Action, params: dict) -> None:
         """Turn the head camera to a target; with ``distance`` (m) the robot also moves its
         head to that distance from the target, and ``azimuth`` (degrees) swings the viewpoint
-        around the vertical through the target (new views of the same thing)."""
-        self._check_params(params, {"x", "y", "z", "distance", "azimuth"})
+        around the vertical through the target (new views of the same thing). ``bearing``
+        (degrees) picks the side absolutely instead: 0 is the side of the target that faces
+        the robot's base, 90 a quarter turn counter-clockwise seen from above (a body-centred
+        direction the robot knows without seeing anything)."""
+        self._check_params(params, {"x", "y", "z", "distance", "azimuth", "bearing"})
         if action.object_id:
             obj = self._object(action.object_id)
             target = (
@@ -571,13 +574,26 @@ class SimWorld:
         eye = np.asarray(self.camera_pose("head_cam").position, dtype=float)
         if np.linalg.norm(target - eye) < 1e-3:
             raise _Refused("look_at: target is at the camera position")
-        if "distance" in params or "azimuth" in params:
+        if {"distance", "azimuth", "bearing"} & set(params):
             dist = float(params.get("distance", np.linalg.norm(eye - target)))
             if not 0.15 <= dist <= 5.0:
                 raise _Refused(f"look_at: distance must be in [0.15, 5] m, got {dist}")
-            eye = self._reachable_eye(target, eye - target, float(params.get("azimuth", 0.0)), dist)
+            offset = eye - target
+            if "bearing" in params:
+                offset = self._bearing_offset(target, offset, float(params["bearing"]))
+            eye = self._reachable_eye(target, offset, float(params.get("azimuth", 0.0)), dist)
         self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
+
+    def _bearing_offset(self, target: np.ndarray, offset: np.ndarray, bearing_deg: float) -> np.ndarray:
+        """A viewing direction from ``target`` on the side ``bearing_deg`` from the one that
+        faces the base, at the elevation of the current ``offset``."""
+        to_base = np.asarray(self.scene.robot.base, dtype=float)[:2] - target[:2]
+        if np.linalg.norm(to_base) < 1e-6:
+            to_base = offset[:2] if np.linalg.norm(offset[:2]) > 1e-6 else np.array([1.0, 0.0])
+        a = np.arctan2(to_base[1], to_base[0]) + np.radians(bearing_deg)
+        horizontal = max(float(np.linalg.norm(offset[:2])), 1e-3)
+        return np.array([np.cos(a) * horizontal, np.sin(a) * horizontal, offset[2]])
 
     def _reachable_eye(self, target: np.ndarray, offset: np.ndarray, azimuth_deg: float,
                        dist: float) -> np.ndarray:

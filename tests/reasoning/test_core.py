@@ -378,14 +378,13 @@ def test_hang_uses_the_functional_part_once_learned(reasoner):
 
 
 def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
-    from services.reasoning.goals import LOOK_AROUND_DEG
+    from services.reasoning.goals import LOOK_SIDES_DEG
     reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
     reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
     t = 0.1
-    for side in range(len(LOOK_AROUND_DEG) + 1):
+    for side in range(len(LOOK_SIDES_DEG)):
         (look,) = reasoner.step(batch(), t).decisions
-        azimuth = dict(look.params).get("azimuth")
-        assert look.object_id == "mug_1" and azimuth == (LOOK_AROUND_DEG[side - 1] if side else None)
+        assert look.object_id == "mug_1" and dict(look.params)["bearing"] == LOOK_SIDES_DEG[side]
         if side == 2:  # that side is out of the robot's reach: the next one is tried
             reasoner.on_action_result(ActionResult(look.action_id, False, reason="unreachable"))
             continue

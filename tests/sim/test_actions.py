@@ -161,3 +161,24 @@ def test_look_at_out_of_reach_steps_round_to_the_nearest_reachable_viewpoint(wor
     xyz = tuple(zip(("x", "y", "z"), map(float, far)))
     r = world.apply(Action("b", "look_at", params=xyz + (("distance", 0.3),)))
     assert not r.ok and "is reachable either" in r.reason
+
+
+def test_look_at_bearing_picks_a_side_of_the_target_whatever_the_head_did_before(world):
+    """``bearing`` is absolute (0 = the side facing the base): four bearings give four sides,
+    and the same bearing the same side after the head has moved elsewhere."""
+    base = np.asarray(world.scene.robot.base)
+    target = np.asarray(world.object_pose("mug_3").position)
+    xyz = tuple(zip(("x", "y", "z"), map(float, target)))
+    to_base = (base - target)[:2] / np.linalg.norm((base - target)[:2])
+    sides = {}
+    for bearing in (0.0, 90.0, -90.0, 180.0, 0.0):
+        r = world.apply(Action("a", "look_at", params=xyz + (("distance", 0.45), ("bearing", bearing))))
+        assert r.ok, r.reason
+        d = (np.asarray(world.camera_pose().position) - target)[:2]
+        angle = math.degrees(math.atan2(to_base[0] * d[1] - to_base[1] * d[0], to_base @ d))
+        sides.setdefault(bearing, []).append(angle)
+    # each side within the 45-degree swing the sim may take to stay in reach
+    for bearing, angles in sides.items():
+        for a in angles:
+            assert abs((a - bearing + 180) % 360 - 180) <= 45 + 1e-6, (bearing, a)
+    assert abs(sides[0.0][0] - sides[0.0][1]) < 1e-6
