@@ -25,6 +25,11 @@ class PerceptionConfig:
     merge_classes: tuple[str, ...] = ("Hook", "Table")
     merge_gap_m: float = 0.02
     merge_bridge_m: float = 0.15  # ... or this far apart with only something nearer between
+    # one piece of these classes is split where depth jumps by this much (depth_split.py): two
+    # mugs overlapping in the picture; pieces still this close in 3D stay one object
+    split_classes: tuple[str, ...] = ("Mug",)
+    split_jump_m: float = 0.03
+    split_rejoin_m: float = 0.015
     # contact (metres)
     contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4

@@ -40,6 +40,7 @@ from .config import PerceptionConfig
 from .contact import contact
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
 from .flow import to_gray, world_sample
+from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import attach_parts, related, split_parts
@@ -188,6 +189,9 @@ class Perception:
         part_of = dict(getattr(self.model, "part_of", ()))
         labels, part_masks = split_parts(labels, classes, part_of)
         segs = instances(labels, classes, self.config.min_segment_px)
+        segs = split_at_depth_jumps(segs, frame.depth, frame.intrinsics, self.config.split_classes,
+                                    self.config.split_jump_m, self.config.split_rejoin_m,
+                                    self.config.min_segment_px)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
                                self.config.merge_gap_m, self.config.merge_bridge_m)
         segs = [s for s in segs if s.area >= self.config.min_object_px]

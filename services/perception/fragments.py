@@ -40,7 +40,7 @@ def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsi
         if len(pieces) < 2:
             out.extend(pieces)
             continue
-        trees = [_tree(s.mask, depth, intr) for s in pieces]
+        trees = [point_tree(s.mask, depth, intr) for s in pieces]
         parent = list(range(len(pieces)))
 
         def root(i: int) -> int:
@@ -69,7 +69,7 @@ def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsi
     return out
 
 
-def _tree(mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics) -> cKDTree | None:
+def point_tree(mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics) -> cKDTree | None:
     pts, _ = mask_points(mask, depth, intr)
     if len(pts) == 0:
         return None

@@ -20,6 +20,7 @@ import sapien
 from hanging.schema import Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose
 
 from services.sim import assets, poses
+from services.sim.placements import rearranged
 from services.sim.scene import CameraSpec, ObjectSpec, Scene, random_scene
 
 FLOOR_ID, GRIPPER_ID = "floor", "gripper"
@@ -105,6 +106,7 @@ class SimWorld:
         self.timestep = timestep
         self.max_depenetration_velocity = max_depenetration_velocity
         self.solver_position_iterations = solver_position_iterations
+        self._file_scene = scene  # what a reset of a scene file starts from
         self._build(scene)
 
     # ------------------------------------------------------------------ building
@@ -513,8 +515,17 @@ class SimWorld:
             raise _Refused(f"reset: seed must be a non-negative whole number, got {seed}")
         if self.scene.seed is not None:  # a generated scene: the seed picks a new one
             self._build(random_scene(int(seed), **self.scene.options))
+        elif "seed" in params:  # a scene file, its loose objects put down anew (placements.py)
+            self._build(rearranged(self._file_scene, int(seed), self._local_points))
         else:  # a scene file: start it again
-            self._build(self.scene)
+            self._build(self._file_scene)
+
+    def _local_points(self, spec: ObjectSpec) -> np.ndarray:
+        """An object's points in its own frame (its collision pieces, else its mesh)."""
+        geom = self._objects[spec.id].geometry
+        if geom is None:
+            return np.zeros((1, 3))
+        return np.concatenate(geom.pieces) if geom.pieces else geom.triangle_mesh[0]
 
     def _act_move_camera(self, action: Action, params: dict) -> None:
         """Camera ``object_id`` (default head_cam) to ``pose`` (OpenCV camera-to-world) at once,

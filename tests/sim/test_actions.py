@@ -182,3 +182,30 @@ def test_look_at_bearing_picks_a_side_of_the_target_whatever_the_head_did_before
         for a in angles:
             assert abs((a - bearing + 180) % 360 - 180) <= 45 + 1e-6, (bearing, a)
     assert abs(sides[0.0][0] - sides[0.0][1]) < 1e-6
+
+
+def test_a_seeded_reset_of_a_scene_file_puts_the_resting_mugs_down_anew(world):
+    """Hanging mugs stay on their hooks; mugs on the table and the floor get new places and
+    headings (still standing where they were put); the same seed gives the same room and a
+    reset without a seed gives the file's own poses."""
+    file_poses = {i: world.object_pose(i) for i in world.object_ids}
+    hanging, resting = ("mug_1", "mug_2"), ("mug_3", "mug_4", "mug_5")
+
+    def reset(**params):
+        assert world.apply(Action("r", "reset", params=tuple((k, float(v)) for k, v in params.items()))).ok
+        placed = {i: world.object_pose(i) for i in world.object_ids}
+        world.settle(1.0)
+        return placed
+
+    a = reset(seed=7)
+    for m in hanging:
+        assert a[m] == file_poses[m]
+    for m in resting:
+        assert a[m] != file_poses[m]
+        settled = np.asarray(world.object_pose(m).position)
+        assert np.linalg.norm(settled - np.asarray(a[m].position)) < 0.01, m  # it stayed put
+    table = [np.asarray(world.object_pose(m).position) for m in ("mug_3", "mug_4")]
+    assert np.linalg.norm(table[0][:2] - table[1][:2]) > 0.08  # apart, not inside each other
+    assert reset(seed=7) == a
+    assert reset(seed=8) != a
+    assert reset() == file_poses

@@ -1,0 +1,59 @@
+"""One connected piece that is two objects at different depths is split; one object is not."""
+
+import numpy as np
+
+from hanging.schema import CameraIntrinsics
+from services.perception.depth_split import split_at_depth_jumps
+from services.perception.segmentation import Segment
+
+K = CameraIntrinsics(80, 60, 100.0, 100.0, 39.5, 29.5)  # 1 px = 1 cm at 1 m
+
+
+def seg(mask, name="Mug"):
+    return Segment(name, mask, int(mask.sum()))
+
+
+def split(segs, depth):
+    return split_at_depth_jumps(segs, depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015, min_area=20)
+
+
+def test_a_mug_behind_another_is_split_off_and_every_pixel_kept():
+    depth = np.full((60, 80), 2.0, np.float32)
+    front = np.zeros((60, 80), bool)
+    front[20:40, 20:35] = True
+    back = np.zeros((60, 80), bool)
+    back[15:35, 30:50] = True
+    depth[back] = 1.10
+    depth[front] = 1.00  # 10 cm in front, overlapping it in the picture
+    both = front | back
+    out = split([seg(both)], depth)
+    assert len(out) == 2
+    assert np.array_equal(np.logical_or.reduce([s.mask for s in out]), both)
+    near = max(out, key=lambda s: (s.mask & front).sum())
+    assert (near.mask == front).mean() > 0.99  # the far side's edge pixels go to the far mug
+    assert sum(s.area for s in out) == both.sum()
+
+
+def test_one_mug_with_a_handle_in_front_of_its_body_stays_one():
+    depth = np.full((60, 80), 2.0, np.float32)
+    body = np.zeros((60, 80), bool)
+    body[15:45, 25:45] = True
+    depth[body] = 1.05
+    # a handle loop 3 cm in front of the body, joined to it at both ends by a slope
+    loop = np.zeros((60, 80), bool)
+    loop[20:40, 30:33] = loop[20:40, 38:41] = loop[20:23, 30:41] = loop[37:40, 30:41] = True
+    depth[loop] = 1.02
+    for r in (20, 21, 22, 37, 38, 39):  # roots: the handle meets the body without a jump
+        depth[r, 28:30] = 1.035
+    out = split([seg(body)], depth)
+    assert len(out) == 1 and np.array_equal(out[0].mask, body)
+
+
+def test_other_classes_and_touching_objects_are_left_alone():
+    depth = np.full((60, 80), 1.0, np.float32)
+    m = np.zeros((60, 80), bool)
+    m[10:30, 10:50] = True
+    depth[10:30, 30:50] = 1.2  # a jump, but a table is not split
+    assert split([seg(m, "Table")], depth)[0].mask is m
+    depth[10:30, 30:50] = 1.01  # two mugs touching: no jump, one piece
+    assert len(split([seg(m)], depth)) == 1
