@@ -29,7 +29,8 @@ class PerceptionConfig:
     # mugs overlapping in the picture; pieces still this close in 3D stay one object
     split_classes: tuple[str, ...] = ("Mug",)
     split_jump_m: float = 0.03
-    split_rejoin_m: float = 0.015
+    split_rejoin_m: float = 0.025
+    split_object_px: int = 120  # a smaller piece is not an object of its own
     # contact (metres)
     contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4

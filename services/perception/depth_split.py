@@ -6,19 +6,23 @@ mug: one track, one mask over both, and the pose solver's cloud of "the mug" spa
 objects. Depth tells them apart: along the silhouette of the front mug, the pixels of the
 back one lie ``jump_m`` or more farther than their neighbours.
 
-The pixels on the far side of every such jump are taken out, the rest is split into
-connected pieces, pieces that still nearly touch in 3D (within ``rejoin_m``: the two sides
-of one surface cut only by a pixel-wide strip) are joined again, and every pixel of the
-original mask goes back to the piece nearest to it. Only the far side of a jump is taken
-out, so a thin near edge (a mug's rim in front of its own inside, a handle in front of its
-body) stays whole and keeps its object connected.
+Pixels are joined when they are 8-neighbours whose depths differ by at most ``jump_m``: the
+connected components of that graph are the objects. A mug's inside seen over its rim, or a
+handle in front of its body, is joined to the rest where the surfaces meet without a jump
+(rim, handle roots), while nothing joins a mug to the one behind it. Pieces that still
+nearly touch in 3D (within ``rejoin_m``) stay one object. A piece becomes an object of its
+own only with ``object_px`` pixels: the small ones are mostly wall or table the network
+called mug, or a bit of the mug seen past its own edge (measured on held-out scenes: making
+them objects added spurious ids), so they and the pixels without depth go to the nearest
+object, and every pixel of the original mask stays in exactly one of the results.
 """
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from hanging.schema import CameraIntrinsics
 
@@ -28,38 +32,46 @@ from .segmentation import Segment
 
 def split_at_depth_jumps(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsics,
                          classes: tuple[str, ...], jump_m: float, rejoin_m: float,
-                         min_area: int) -> list[Segment]:
+                         min_area: int, object_px: int) -> list[Segment]:
     """``segs`` with each segment of a listed class split into the objects its depth shows."""
     out = []
     for s in segs:
-        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area)
+        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area, object_px)
                    if s.class_name in classes else [s])
     return out
 
 
-def far_side_of_jumps(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> np.ndarray:
-    """Pixels of ``mask`` that lie more than ``jump_m`` behind a 4-neighbour in ``mask``."""
-    d = np.where(mask & (depth > 0), depth, np.nan).astype(np.float32)
-    far = np.zeros(mask.shape, bool)
-    with np.errstate(invalid="ignore"):
-        down = d[1:, :] - d[:-1, :]  # > 0: the lower pixel is farther
-        right = d[:, 1:] - d[:, :-1]
-        far[1:, :] |= down > jump_m
-        far[:-1, :] |= -down > jump_m
-        far[:, 1:] |= right > jump_m
-        far[:, :-1] |= -right > jump_m
-    return far & mask
+def depth_components(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> tuple[int, np.ndarray]:
+    """Connected components of ``mask`` where two 8-neighbours are linked only when their
+    depths differ by at most ``jump_m``: (count, labels with 0 outside the mask, 1.. inside)."""
+    h, w = mask.shape
+    index = np.full((h, w), -1, np.int64)
+    index[mask] = np.arange(int(mask.sum()))
+    d = depth.astype(np.float64)
+    rows, cols = [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = (slice(0, h - dy), slice(max(0, -dx), w - max(0, dx)))
+        b = (slice(dy, h), slice(max(0, -dx) + dx, w - max(0, dx) + dx))  # a moved by (dy, dx)
+        link = mask[a] & mask[b] & (np.abs(d[a] - d[b]) <= jump_m)
+        rows.append(index[a][link])
+        cols.append(index[b][link])
+    n_px = int(mask.sum())
+    graph = coo_matrix((np.ones(sum(len(r) for r in rows), np.int8),
+                        (np.concatenate(rows), np.concatenate(cols))), shape=(n_px, n_px))
+    n, comp = connected_components(graph, directed=False)
+    labels = np.zeros((h, w), np.int32)
+    labels[mask] = comp + 1
+    return n, labels
 
 
 def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: float,
-           rejoin_m: float, min_area: int) -> list[Segment]:
+           rejoin_m: float, min_area: int, object_px: int) -> list[Segment]:
     ys, xs = np.nonzero(seg.mask)
     y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
     mask, d = seg.mask[y0:y1, x0:x1], depth[y0:y1, x0:x1]
-    core = mask & ~far_side_of_jumps(mask, d, jump_m)
-    # 4-connected: jumps are found between 4-neighbours, so a diagonal step must not join
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(core.astype(np.uint8), connectivity=4)
-    big = [c for c in range(1, n) if stats[c, cv2.CC_STAT_AREA] >= min_area]
+    n, comp = depth_components(mask & (d > 0), d, jump_m)
+    areas = np.bincount(comp.ravel(), minlength=n + 1)
+    big = [c for c in range(1, n + 1) if areas[c] >= min_area]
     if len(big) < 2:
         return [seg]
     # join pieces that nearly touch in 3D (union-find over the big pieces)
@@ -74,16 +86,19 @@ def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: floa
             if np.isfinite(dist).any():
                 old, new = group[j], group[i]
                 group = [new if g == old else g for g in group]
-    if len(set(group)) < 2:
+    sizes = {g: sum(int(areas[c]) for c, h in zip(big, group) if h == g) for g in set(group)}
+    keep = {g for g, a in sizes.items() if a >= object_px} | {max(sizes, key=sizes.get)}
+    if len(keep) < 2:
         return [seg]
     labels = np.zeros(mask.shape, np.int32)
     for c, g in zip(big, group):
-        labels[comp == c] = g + 1
-    # every other pixel of the mask (the far sides, small pieces) to the nearest piece
+        if g in keep:
+            labels[comp == c] = g + 1
+    # every other pixel of the mask (small pieces, no depth) to the nearest piece
     _, (iy, ix) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
     labels = np.where(mask, labels[iy, ix], 0)
     out = []
-    for g in sorted(set(group)):
+    for g in sorted(keep):
         m = np.zeros(seg.mask.shape, bool)
         m[y0:y1, x0:x1] = labels == g + 1
         out.append(Segment(seg.class_name, m, int(m.sum())))

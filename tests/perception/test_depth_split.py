@@ -14,7 +14,8 @@ def seg(mask, name="Mug"):
 
 
 def split(segs, depth):
-    return split_at_depth_jumps(segs, depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015, min_area=20)
+    return split_at_depth_jumps(segs, depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015, min_area=20,
+                                object_px=60)
 
 
 def test_a_mug_behind_another_is_split_off_and_every_pixel_kept():
@@ -57,3 +58,14 @@ def test_other_classes_and_touching_objects_are_left_alone():
     assert split([seg(m, "Table")], depth)[0].mask is m
     depth[10:30, 30:50] = 1.01  # two mugs touching: no jump, one piece
     assert len(split([seg(m)], depth)) == 1
+
+
+def test_a_small_piece_apart_in_depth_stays_with_its_neighbour():
+    """A few pixels of wall the network called mug, behind the mug: not an object."""
+    depth = np.full((60, 80), 2.0, np.float32)
+    m = np.zeros((60, 80), bool)
+    m[20:40, 20:40] = True
+    depth[m] = 1.0
+    m[20:25, 40:47] = True  # 35 px of wall, 1 m behind
+    out = split([seg(m)], depth)
+    assert len(out) == 1 and np.array_equal(out[0].mask, m)
