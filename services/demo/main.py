@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_MODEL_ROOT": str(models),
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
+        # a run whose collection stalled one short of 24 (23 exemplars) never trained: train
+        # on what there is once nothing new has come for 20 s (at least 12)
+        "HANGING_PART_LEARNING_QUIET_S": "20",
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         # 0.2 s a step on an idle machine, 0.6-0.9 s beside the running services
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "400",

@@ -10,6 +10,9 @@ class PartLearningConfig:
     camera: str = "head_cam"
     min_exemplars: int = 12  # train when a concept has this many
     retrain_growth: float = 2.0  # retrain again when the count has grown by this factor
+    # ... or first train with this many once no new one came for quiet_s (0: never)
+    quiet_min_exemplars: int = 12
+    quiet_s: float = 0.0
     max_exemplars_per_concept: int = 200
     part_radius_m: float = 0.025  # geodesic growth of the contact mask (labels.py)
     part_max_step_m: float = 0.008

@@ -43,6 +43,7 @@ class PartLearner:
         self.supports: list[Support] = []
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
+        self._count_since: dict[str, tuple[int, float]] = {}  # concept -> (count, since when)
         # why supports seen in a frame gave no exemplar (a user sees it in status and the log):
         # not_in_view, no_concept, store_full, no_contact_mask, no_load_bearing (contact with no
         # supporter below it), part_too_small, duplicate (near-identical view already stored)
@@ -112,15 +113,23 @@ class PartLearner:
                 stored.append(new_id)
         return stored
 
-    def due_for_training(self) -> list[ConceptEvent]:
-        """Concepts with enough exemplars that have not been trained on this many yet."""
+    def due_for_training(self, now: float) -> list[ConceptEvent]:
+        """Concepts with enough exemplars that have not been trained on this many yet; or,
+        for a first training, with ``quiet_min_exemplars`` and none new for ``quiet_s``
+        seconds (``now``: a monotonic clock): collection has settled short of the target,
+        and waiting longer would only wait for views that are not coming."""
         due = []
         for ev in self.concepts.values():
             if self.cfg.train_concepts and ev.concept not in self.cfg.train_concepts:
                 continue
             n = self.store.count(ev.concept)
+            if self._count_since.get(ev.concept, (None,))[0] != n:
+                self._count_since[ev.concept] = (n, now)
             last = self.trained_at.get(ev.concept)
             if n >= self.cfg.min_exemplars and (last is None or n >= last * self.cfg.retrain_growth):
+                due.append(ev)
+            elif last is None and self.cfg.quiet_s > 0 and n >= self.cfg.quiet_min_exemplars \
+                    and now - self._count_since[ev.concept][1] >= self.cfg.quiet_s:
                 due.append(ev)
         return due
 

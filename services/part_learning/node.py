@@ -76,7 +76,7 @@ class PartLearningNode:
     def maybe_train(self) -> None:
         if self.training is not None and self.training.is_alive():
             return
-        due = self.core.due_for_training()
+        due = self.core.due_for_training(time.monotonic())
         if due:
             ev = due[0]
             self.core.mark_trained(ev.concept, self.store.count(ev.concept))

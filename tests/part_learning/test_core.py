@@ -49,7 +49,7 @@ def test_an_exemplar_is_stored_where_the_hook_holds_the_mug_up(tmp_path):
     d = learner.store.load(item)
     ys, _ = np.nonzero(d["part_mask"])
     assert d["part_mask"][29, 25:35].all() and ys.max() < 30  # grown over the mug above the bar
-    assert learner.due_for_training() == []  # 1 < min_exemplars
+    assert learner.due_for_training(0.0) == []  # 1 < min_exemplars
 
 
 def test_a_contact_from_below_the_hook_is_not_the_part(tmp_path):
@@ -67,3 +67,27 @@ def test_masks_without_their_frame_or_beliefs_store_nothing(tmp_path):
     learner.on_frame(frame)
     learner.on_beliefs(BeliefState(2, 2.0))  # the support ended
     assert learner.on_masks(masks) == []
+
+
+def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp_path):
+    """min_exemplars 4 is not reached; with 2 (quiet_min_exemplars) and none new for
+    quiet_s, the concept is due once; a trained concept is not due again that way."""
+    cfg = PartLearningConfig(min_part_px=4, min_exemplars=4, quiet_min_exemplars=2, quiet_s=10.0)
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
+                                                       (("Supportee", "mug_1"), ("Supporter", "hook_1"))),)))
+    frame, masks = _observation(1, contact_row=29)
+    learner.on_frame(frame)
+    learner.on_masks(masks)
+    assert learner.due_for_training(0.0) == []
+    assert learner.due_for_training(20.0) == []  # quiet, but 1 < 2
+    frame, masks = _observation(2, contact_row=29, shift=5)
+    learner.on_frame(frame)
+    assert learner.on_masks(masks)
+    assert learner.due_for_training(21.0) == []  # a new one just came
+    assert learner.due_for_training(30.0) == []
+    (due,) = learner.due_for_training(31.0)
+    assert due.concept == "MugSuppByHook"
+    learner.mark_trained("MugSuppByHook", 2)
+    assert learner.due_for_training(100.0) == []
