@@ -207,7 +207,15 @@ def clouds_from_views(
             f"no {part_class} region of {object_id!r} in any view ({len(part_pts)} points)"
         )
     if trim_part and revolve_unseen and len(part_pts):
-        part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m, keep_at_least=min_points // 2)
+        seen_part_n = len(part_pts)
+        part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m)
+        if len(part_pts) < min_points // 2:
+            # what holds a mug on a hook sticks out of it: marked only on the wall or the rim,
+            # the part was not seen (another view may show it)
+            raise GeometryError(
+                "part_not_found",
+                f"the {part_class} region of {object_id!r} lies on its body: {len(part_pts)} of "
+                f"{seen_part_n} points stick out of it")
     if grow_part and len(part_pts):
         part_pts = grow_part_to_protrusion(obj_pts, part_pts, voxel_m)
     seen_obj_pts = obj_pts
@@ -293,8 +301,7 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     return best
 
 
-def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float,
-                            keep_at_least: int = 10) -> np.ndarray:
+def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:
     """The perceived part without the points that lie on the object's body of revolution.
 
     A part that holds a mug on a hook is what sticks out of the mug - a handle - not its wall;
@@ -302,7 +309,8 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     wall points in the part make the part look as wide as the mug, so no hook sticks out past
     it (``through_opening``). Per height slice along the fitted axis, part points no further
     out than the body's outer wall (90th percentile radius of the non-part points) plus one
-    voxel are dropped. Unchanged if no axis fits or fewer than ``keep_at_least`` would remain.
+    voxel are dropped (all of them, if the part lies on the body alone). Unchanged if no axis
+    fits.
     """
     if len(part_pts) == 0 or len(obj_pts) < 30:
         return part_pts
@@ -330,7 +338,7 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
         outer = float(np.percentile(rb[in_body], 90))
         sel = (hp >= lo) & (hp < lo + step)
         keep[sel & (rp <= outer + voxel_m)] = False
-    return part_pts[keep] if keep.sum() >= keep_at_least else part_pts
+    return part_pts[keep]
 
 
 def grow_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:

@@ -10,14 +10,14 @@ object's current pose (``relative=1``).
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import replace
 
 from hanging import keys
 from hanging.bus import Runtime
 from hanging.schema import Frame, MaskSet, Pose, SolveReply, SolveRequest
 
 from .config import PoseSolverConfig
-from .core import error_reply, solve
-from .geometry import GeometryError, clouds_from_views
+from .core import PoseSolver, error_reply
 
 MAX_VIEWS = 4
 
@@ -25,6 +25,7 @@ MAX_VIEWS = 4
 class PoseSolverNode:
     def __init__(self, rt: Runtime, cfg: PoseSolverConfig):
         self.rt, self.cfg = rt, cfg
+        self.solver = PoseSolver(cfg)
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
         rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
@@ -62,25 +63,14 @@ class PoseSolverNode:
         return [f for f, _ in picked], [m for _, m in picked]
 
     def on_solve(self, req: SolveRequest, _env) -> SolveReply:
-        frames, masks = (list(req.frames), list(req.masks)) if req.frames else \
-            self._views_with(req.object_id, req.supporter_id)
-        if not frames:
-            return error_reply(req.request_id, "not_in_view",
-                               f"no recent view shows {req.object_id!r} or {req.supporter_id!r}")
-        try:
-            clouds = clouds_from_views(frames, masks, req.object_id, req.supporter_id,
-                                       voxel_m=self.cfg.voxel_m, part_class=self.cfg.part_class,
-                                       workspace_margin_m=self.cfg.workspace_margin_m,
-                                       min_points=self.cfg.min_points,
-                                       revolve_unseen=self.cfg.revolve_unseen,
-                                       need_part=req.mode == "part" or req.goal == "set_down")
-        except GeometryError as exc:
-            return error_reply(req.request_id, exc.problem, exc.detail)
-        reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
-                      supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
-                      object_pose=Pose(), goal=req.goal, mode=req.mode, config=self.cfg,
-                      request_id=req.request_id, max_candidates=req.max_candidates,
-                      time_limit_s=min(req.time_limit_s, self.cfg.time_limit_s))
+        if not req.frames:  # the views it has seen; candidates transform what they show
+            frames, masks = self._views_with(req.object_id, req.supporter_id)
+            if not frames:
+                return error_reply(req.request_id, "not_in_view",
+                                   f"no recent view shows {req.object_id!r} or {req.supporter_id!r}")
+            req = replace(req, frames=tuple(frames), masks=tuple(masks),
+                          object_pose=req.object_pose or Pose())
+        reply = self.solver.handle(replace(req, time_limit_s=min(req.time_limit_s, self.cfg.time_limit_s)))
         self.rt.counters.extra.update(last_solve_s=round(reply.solve_s, 3),
                                       last_evaluated=reply.evaluated)
         return reply

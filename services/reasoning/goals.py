@@ -190,6 +190,11 @@ class GoalMachine:
             problem = reply.reason.split(":", 1)[0] if reply.failing_constraint == "input" else ""
             if problem == "part_not_found" and self._look_from_another_side(run):
                 return  # the handle may be on the far side: look again from elsewhere
+            if reply.failing_constraint != "input" and self._look_from_another_side(run):
+                # no pose fits what was seen: a part seen in part, or wrongly, from this side
+                # (a rim marked as the handle) may be seen as it is from another
+                run.detail = f"no pose ({reply.failing_constraint}); {run.detail}"
+                return
             why = ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
             if problem in NOT_SEEN_PROBLEMS and self._retry(run, why):
                 return  # not in the views the solver had: look at both again

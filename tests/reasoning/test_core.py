@@ -372,8 +372,18 @@ def test_hang_uses_the_functional_part_once_learned(reasoner):
     (look2,) = looked(reasoner, look, 0.11)
     (solve,) = looked(reasoner, look2, 0.2)
     assert solve.mode == "part"
+    from services.reasoning.goals import LOOK_SIDES_DEG
+    t = 0.3
+    for side in range(1, len(LOOK_SIDES_DEG)):
+        # no pose from what was seen: look from the next side and solve again
+        reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="overlap"))
+        (look,) = reasoner.step(batch(), t).decisions
+        assert look.object_id == "mug_1" and dict(look.params)["bearing"] == LOOK_SIDES_DEG[side]
+        (look2,) = looked(reasoner, look, t + 0.01)
+        (solve,) = looked(reasoner, look2, t + 0.02)
+        t += 0.1
     reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="overlap"))
-    out = reasoner.step(batch(), 0.3)
+    out = reasoner.step(batch(), t)
     assert out.goals[0].state == "failed" and "overlap" in out.goals[0].detail
 
 
