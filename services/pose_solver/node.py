@@ -18,6 +18,7 @@ from hanging.schema import Frame, MaskSet, Pose, SolveReply, SolveRequest
 
 from .config import PoseSolverConfig
 from .core import PoseSolver, error_reply
+from .sightings import Sightings, renamed
 
 MAX_VIEWS = 4
 
@@ -26,6 +27,7 @@ class PoseSolverNode:
     def __init__(self, rt: Runtime, cfg: PoseSolverConfig):
         self.rt, self.cfg = rt, cfg
         self.solver = PoseSolver(cfg)
+        self.sightings = Sightings(cfg.part_class)
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
         rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
@@ -40,9 +42,23 @@ class PoseSolverNode:
     def on_masks(self, masks: MaskSet, _env) -> None:
         frame = self.frames.get(masks.frame_id)
         if frame is not None and masks.objects:
+            self.sightings.remember(frame, masks)
             self.views[masks.frame_id] = (frame, masks)
             while len(self.views) > 60:
                 self.views.popitem(last=False)
+
+    def _current_ids(self, *named: str) -> dict[str, str]:
+        """For each named id, the id it has in the recent views: itself, or the object of its
+        class where it was last seen (sightings.py)."""
+        present = {m.object_id for _, ms in self.views.values() for m in ms.objects}
+        out = {}
+        for oid in named:
+            now = self.sightings.alias(oid, present)
+            if now is not None:
+                self.rt.log.info("solve: %s is not in the recent views; %s is where it was", oid, now)
+                self.rt.counters.extra["aliased_ids"] = self.rt.counters.extra.get("aliased_ids", 0) + 1
+            out[oid] = now or oid
+        return out
 
     def _views_with(self, object_id: str, supporter_id: str) -> tuple[list[Frame], list[MaskSet]]:
         """Recent, distinct views that show the object or the supporter (at least one each
@@ -64,7 +80,11 @@ class PoseSolverNode:
 
     def on_solve(self, req: SolveRequest, _env) -> SolveReply:
         if not req.frames:  # the views it has seen; candidates transform what they show
-            frames, masks = self._views_with(req.object_id, req.supporter_id)
+            ids = self._current_ids(req.object_id, req.supporter_id)
+            frames, masks = self._views_with(ids[req.object_id], ids[req.supporter_id])
+            for named, now in ids.items():  # the solver and the reply speak of what was asked
+                if now != named:
+                    masks = [renamed(ms, now, named, self.cfg.part_class) for ms in masks]
             if not frames:
                 return error_reply(req.request_id, "not_in_view",
                                    f"no recent view shows {req.object_id!r} or {req.supporter_id!r}")
