@@ -46,8 +46,9 @@ SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # (sim ``bearing``: 0 faces the robot's base). Absolute, so that the four looks see four
 # sides: swings relative to the head would be relative to the supporter's view in between.
 LOOK_SIDES_DEG = (0.0, 90.0, -90.0, 180.0)
-# Head swings around a placed object whose Support was not seen (the contact may be hidden).
-VERIFY_LOOK_DEG = (60.0, -120.0)
+# Sides (sim ``bearing``) a placed object whose Support was not seen is looked at from (the
+# contact may be hidden from the first view).
+VERIFY_LOOK_DEG = (60.0, -60.0)
 # Iterations running that must show an expectation failure before verification believes it.
 BAD_STREAK = 3
 
@@ -156,7 +157,7 @@ class GoalMachine:
             if run.phase in ("carry", "release") and not run.holding and \
                     self._retry(run, f"{run.phase}: {result.reason}"):
                 return
-            if run.phase == "look" and run.sides_tried and self._look_from_another_side(run):
+            if run.phase in ("look", "look2") and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
             if run.phase == "verify_look":
                 run.phase, run.phase_since = "verify", -1  # that side cannot be reached
@@ -291,7 +292,10 @@ class GoalMachine:
         if run.phase == "look2":
             run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
-            return [Action(run.waiting_for, "look_at", r, params=(("distance", self.look_m),))]
+            # from the side facing the base: "from where the head is" was, after a look at
+            # the object's far side, behind the wall and out of reach
+            return [Action(run.waiting_for, "look_at", r,
+                           params=(("distance", self.look_m), ("bearing", 0.0)))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).
@@ -324,6 +328,8 @@ class GoalMachine:
     def _step_verify(self, run: GoalRun, view: BeliefView, e: str, r: str) -> list:
         if run.phase_since < 0:
             run.phase_since, run.bad_streak = view.iteration, 0
+        if (e, r) not in view.supports:
+            r = self._rebind_supporter(run, view, e, r)
         if (e, r) in view.supports:
             self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
             return []
@@ -345,7 +351,7 @@ class GoalMachine:
                          f"({run.verify_looks}/{len(VERIFY_LOOK_DEG)})"
             run.waiting_for = f"{run.goal.goal_id}/verify_look{run.attempt}_{run.verify_looks}"
             return [Action(run.waiting_for, "look_at", e,
-                           params=(("distance", self.look_m), ("azimuth", angle)))]
+                           params=(("distance", self.look_m), ("bearing", angle)))]
         if not self._retry(run, why):
             self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
         return []
@@ -374,12 +380,31 @@ class GoalMachine:
         if view.reported_at.get(current, -1) >= view.iteration - REBIND_AFTER_ITERATIONS:
             return
         holders = {o for o, c in view.classes.items() if c.lower() == "gripper"} | {supporter}
+        holders |= set(_new_of_class(view, view.classes.get(run.goal.args[1]), run.known_at_pick,
+                                     view.iteration - REBIND_AFTER_ITERATIONS))  # it, renamed too
         new = [x for x in _new_of_class(view, view.classes.get(run.goal.args[0]), run.known_at_pick,
                                         view.iteration - REBIND_AFTER_ITERATIONS)
                if x != current and any(frozenset((x, h)) in view.contacts for h in holders)]
         if len(new) == 1:
             run.seen_as = new[0]
             run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
+
+    @staticmethod
+    def _rebind_supporter(run: GoalRun, view: BeliefView, e: str, r: str) -> str:
+        """The supporter, hidden behind the carried object and the gripper, may come back
+        under a new track id as well. Once ``r`` has not been reported for a few iterations,
+        the one new object of its class, first seen after the pick, that is believed to
+        support ``e`` is taken to be it."""
+        if not run.known_at_pick or view.reported_at.get(r, -1) >= view.iteration - REBIND_AFTER_ITERATIONS:
+            return r
+        new = [x for x in _new_of_class(view, view.classes.get(run.goal.args[1]), run.known_at_pick,
+                                        view.iteration - REBIND_AFTER_ITERATIONS)
+               if (e, x) in view.supports]
+        if len(new) != 1:
+            return r
+        run.supporter_as = new[0]
+        run.detail = f"{run.phase} ({run.goal.args[1]} now seen as {new[0]})"
+        return new[0]
 
     @staticmethod
     def _rebind_after_look(run: GoalRun, view: BeliefView, e: str, r: str) -> None:

@@ -306,7 +306,7 @@ def test_support_not_seen_makes_the_agent_verify_from_another_side(reasoner):
     out = until(r, lambda o: o.decisions, batch("stillness mug_1 floor"), t)
     (look,) = out.decisions
     assert (look.kind, look.object_id) == ("look_at", "mug_1")
-    assert dict(look.params)["azimuth"] == VERIFY_LOOK_DEG[0]
+    assert dict(look.params)["bearing"] == VERIFY_LOOK_DEG[0]
     assert out.goals[0].state == "active" and "another side" in out.goals[0].detail
     r.on_action_result(ActionResult(look.action_id, True))
     out = until(r, lambda o: o.goals[0].state != "active",
@@ -512,6 +512,18 @@ def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(re
             break
     assert out.goals[0].state == "succeeded", out.goals[0].detail
     assert out.goals[0].detail == "Support(mug_9, hook_1) holds" and out.goals[0].object_id == "mug_9"
+
+
+def test_mug_and_hook_both_back_under_new_ids_after_the_carry_are_verified(reasoner):
+    r = reasoner
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    # neither mug_1 nor hook_1 is reported any more; mug_9 hangs on hook_7 (both new), and an
+    # old hook (hook_2, known before the pick) supports nothing
+    r.register_objects({"mug_9": "mug", "hook_7": "hook"})
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_9 hook_7", "stillness mug_9 floor"), t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert out.goals[0].detail == "Support(mug_9, hook_7) holds"
 
 
 def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reasoner):
