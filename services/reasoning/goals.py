@@ -134,6 +134,7 @@ class GoalMachine:
         # Close enough that a handle is a few pixels thick at 320x240 (at 0.6 m the part head
         # found the part on 11 of 17 views with a handle in sight, at 0.4 m on 13 of 19).
         self.look_m = 0.45
+        self.table_look_m = 0.8
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -294,8 +295,11 @@ class GoalMachine:
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             # from the side facing the base: "from where the head is" was, after a look at
             # the object's far side, behind the wall and out of reach
+            # a table to set down on is seen from farther: from 0.45 m the view held too
+            # little free top for the solver to find a place ("no free stable pose")
+            dist = self.table_look_m if g.kind == "unhook" else self.look_m
             return [Action(run.waiting_for, "look_at", r,
-                           params=(("distance", self.look_m), ("bearing", 0.0)))]
+                           params=(("distance", dist), ("bearing", 0.0)))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).
