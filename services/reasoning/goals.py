@@ -134,7 +134,6 @@ class GoalMachine:
         # Close enough that a handle is a few pixels thick at 320x240 (at 0.6 m the part head
         # found the part on 11 of 17 views with a handle in sight, at 0.4 m on 13 of 19).
         self.look_m = 0.45
-        self.table_look_m = 0.8
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -295,11 +294,10 @@ class GoalMachine:
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             # from the side facing the base: "from where the head is" was, after a look at
             # the object's far side, behind the wall and out of reach
-            # a table to set down on is seen from farther: from 0.45 m the view held too
-            # little free top for the solver to find a place ("no free stable pose")
-            dist = self.table_look_m if g.kind == "unhook" else self.look_m
+            # (a table seen from 0.8 m instead, offline on hook_wall.json: the solver found
+            # no free stable pose on it for either hanging mug; from 0.45 m it did for both)
             return [Action(run.waiting_for, "look_at", r,
-                           params=(("distance", dist), ("bearing", 0.0)))]
+                           params=(("distance", self.look_m), ("bearing", 0.0)))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).
@@ -365,7 +363,8 @@ class GoalMachine:
         if run.attempt + 1 >= self.max_attempts:
             return False
         run.attempt += 1
-        run.phase, run.waypoints, run.verify_looks = "look", [], 0
+        # from the first side again: the last side tried may be one the head cannot reach
+        run.phase, run.waypoints, run.verify_looks, run.sides_tried = "look", [], 0, 0
         run.detail = f"attempt {run.attempt} failed ({why}); looking again"
         return True
 
