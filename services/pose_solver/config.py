@@ -15,6 +15,7 @@ class PoseSolverConfig:
     revolve_unseen: bool = True  # complete the object's hidden side by its symmetry axis
     trim_part_on_body: bool = True  # hang: drop perceived part points on the body's wall
     grow_part_to_protrusion: bool = True  # hang: ... and add the rest of the protrusion it is on
+    held_part_contact_m: float = 0.01  # set_down: no part seen -> the points a hook holds up
     # Constraints.
     contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
     clearance_m: float = 0.0005  # fcl: extra gap between object and obstacle sample blobs

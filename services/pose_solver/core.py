@@ -137,7 +137,10 @@ class PoseSolver:
                 # hanging puts the part on the hook: only what sticks out of the body counts
                 # (the set-down lift path uses the part as perceived)
                 trim_part=cfg.trim_part_on_body and request.goal == "hang",
-                grow_part=cfg.grow_part_to_protrusion and request.goal == "hang")
+                grow_part=cfg.grow_part_to_protrusion and request.goal == "hang",
+                # taking a hanging mug off: what its hook holds up is the part, if the part
+                # head does not see it (live unhook goals failed part_not_found so)
+                part_from_contact_m=cfg.held_part_contact_m if request.goal == "set_down" else 0.0)
         except GeometryError as exc:
             return error_reply(request.request_id, exc.problem, exc.detail, self.clock() - start)
         pose = request.object_pose

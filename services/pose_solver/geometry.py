@@ -149,6 +149,7 @@ def clouds_from_views(
     need_part: bool = True,
     trim_part: bool = False,
     grow_part: bool = False,
+    part_from_contact_m: float = 0.0,
 ) -> SceneClouds:
     """Merge every view into world clouds of object, part, supporter and obstacles.
 
@@ -201,6 +202,10 @@ def clouds_from_views(
     part_pts = voxelise(np.concatenate(part), voxel_m) if part else np.zeros((0, 3))
     if len(part_pts) and len(obj_pts):  # only what lies on the object's main body
         part_pts = part_pts[cKDTree(obj_pts).query(part_pts)[0] <= 1.5 * voxel_m]
+    if need_part and part_from_contact_m > 0 and len(part_pts) < min_points // 2:
+        held = held_points(obj_pts, other, part_from_contact_m, voxel_m)
+        if len(held) >= min_points // 2:
+            part_pts, seen_part = held, True
     if need_part and (not seen_part or len(part_pts) < min_points // 2):
         raise GeometryError(
             "part_not_found",
@@ -244,6 +249,25 @@ def clouds_from_views(
         if len(pts):
             obstacles[oid] = pts
     return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames))
+
+
+def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: float) -> np.ndarray:
+    """The object's points that something else holds up: within ``contact_m`` of a point of
+    another object (not the surroundings) lying lower than them - axiom (17) read straight
+    from the geometry. For an object that hangs now, this is the part its hook holds, seen
+    or not by the learned part head."""
+    pts = [np.concatenate(chunks) for oid, chunks in other.items() if oid != SURROUNDINGS]
+    if not pts or not len(obj_pts):
+        return np.zeros((0, 3))
+    others = voxelise(np.concatenate(pts), voxel_m)
+    if not len(others):
+        return np.zeros((0, 3))
+    tree = cKDTree(others)
+    held = np.zeros(len(obj_pts), bool)
+    for i, near in enumerate(tree.query_ball_point(obj_pts, contact_m)):
+        if near and np.any(others[near, 2] < obj_pts[i, 2] - voxel_m / 2):
+            held[i] = True
+    return obj_pts[held]
 
 
 def _circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float]:

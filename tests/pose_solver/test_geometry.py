@@ -163,3 +163,19 @@ def test_a_view_without_the_hooks_mask_does_not_make_the_hook_an_obstacle(hook_s
     hook = cKDTree(clouds.supporter_points)
     for pts in clouds.obstacles.values():
         assert hook.query(pts)[0].min() > 0.006
+
+
+def test_the_points_a_hook_holds_up_are_the_held_part():
+    from services.pose_solver.geometry import SURROUNDINGS, held_points
+    vox = 0.003
+    # a handle's top bar resting on a hook bar 5 mm below it, the rest of the mug well clear;
+    # the wall (surroundings) touches the mug's back but holds nothing up
+    handle_top = np.column_stack([np.linspace(0, 0.03, 11), np.zeros(11), np.full(11, 1.005)])
+    body = np.column_stack([np.linspace(0, 0.03, 11), np.full(11, 0.05), np.full(11, 0.95)])
+    hook = np.column_stack([np.linspace(-0.02, 0.05, 25), np.zeros(25), np.full(25, 1.0)])
+    wall = np.column_stack([np.linspace(0, 0.03, 11), np.full(11, 0.055), np.full(11, 0.94)])
+    obj = np.concatenate([handle_top, body])
+    held = held_points(obj, {"hook_1": [hook], SURROUNDINGS: [wall]}, 0.01, vox)
+    assert len(held) == len(handle_top) and np.allclose(np.sort(held[:, 2]), 1.005)
+    above = held_points(obj, {"hook_1": [hook + [0, 0, 0.01]]}, 0.01, vox)  # hook on top: holds nothing
+    assert len(above) == 0
