@@ -89,6 +89,7 @@ class GoalRun:
     waypoints: list = field(default_factory=list)  # poses still to carry through
     until: float = 0.0  # a carry motion is under way until this time
     sides_tried: int = 0  # views from other sides taken because the part was not seen
+    no_pose: str = ""  # why the last solve found no pose
     await_sight: str = ""  # after a look: the object that must be seen again before going on
     await_since: int = -1  # the iteration the wait began
     holding: bool = False  # the gripper holds the object (picked, not yet released)
@@ -159,6 +160,12 @@ class GoalMachine:
                 return
             if run.phase in ("look", "look2") and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
+            if run.phase in ("look", "look2") and run.sides_tried and run.no_pose:
+                # the sides were for finding a pose; say why there is none, not only that
+                # the last side is out of reach
+                self._finish(run, FAILED, f"pose solver found no pose: {run.no_pose} "
+                                          f"(the next side is out of reach)")
+                return
             if run.phase == "verify_look":
                 run.phase, run.phase_since = "verify", -1  # that side cannot be reached
                 return
@@ -189,6 +196,7 @@ class GoalMachine:
         if not reply.ok or not reply.candidates:
             # input problems come as failing_constraint "input", reason "<problem>: <detail>"
             problem = reply.reason.split(":", 1)[0] if reply.failing_constraint == "input" else ""
+            run.no_pose = why_no_pose(reply)
             if problem == "part_not_found" and self._look_from_another_side(run):
                 return  # the handle may be on the far side: look again from elsewhere
             if reply.failing_constraint != "input" and self._look_from_another_side(run):
@@ -196,7 +204,7 @@ class GoalMachine:
                 # (a rim marked as the handle) may be seen as it is from another
                 run.detail = f"no pose ({reply.failing_constraint}); {run.detail}"
                 return
-            why = ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
+            why = why_no_pose(reply)
             if problem in NOT_SEEN_PROBLEMS and self._retry(run, why):
                 return  # not in the views the solver had: look at both again
             self._finish(run, FAILED, f"pose solver found no pose: {why}")
@@ -449,6 +457,10 @@ class GoalMachine:
     @staticmethod
     def _finish(run: GoalRun, state: str, detail: str) -> None:
         run.state, run.detail, run.waiting_for = state, detail, ""
+
+
+def why_no_pose(reply: SolveReply) -> str:
+    return ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
 
 
 def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], since: int) -> list[str]:
