@@ -11,10 +11,14 @@ import time
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from hanging import keys
 from hanging.bus import Runtime
+from hanging.ids import whole_of
 from hanging.schema import (BeliefState, ConceptEvent, Frame, GoalStatus, GroundTruthFrame,
                             MaskSet, ModelAnnouncement, Progress, ServiceStatus, TripleBatch)
+from services.part_learning.bench import add_part_score, new_part_score, part_summary
 
 
 @dataclass
@@ -47,6 +51,12 @@ class Observer:
     last_seen: dict[str, tuple[float, int]] = field(default_factory=dict)  # id -> (when, pixels)
     sightings: dict[str, deque] = field(default_factory=dict)  # id -> recent (when, pixels)
     on_change: object = None  # callable(BeliefChange) for live display
+    # Part recognition is scored on every frame perception answers once ``part_concept`` is
+    # set (the scenario sets it when the retrained model is live), against the simulation's
+    # handle pixels; "on hook" is the simulation's word too (``GroundTruthFrame.hooked``).
+    part_concept: str = ""
+    part_acc: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
+    part_frames: int = 0
     cond: threading.Condition = field(default_factory=threading.Condition)
 
     def start(self) -> None:
@@ -80,11 +90,19 @@ class Observer:
 
     def _on_masks(self, ms: MaskSet) -> None:
         self._keep(self.masks, ms.frame_id, ms)
+        gt = self.gt.get(ms.frame_id)
+        if self.part_concept and gt is not None:
+            score_parts(self.part_acc, ms, gt, self.part_concept)
+            self.part_frames += 1
         now = time.monotonic()
         for m in ms.objects:
             self.classes[m.object_id] = m.class_name
             self.last_seen[m.object_id] = (now, int(m.mask.sum()))
             self.sightings.setdefault(m.object_id, deque(maxlen=600)).append(self.last_seen[m.object_id])
+
+    def part_scores(self) -> dict:
+        return {**{k: part_summary(a) for k, a in self.part_acc.items()},
+                "frames_scored": self.part_frames}
 
     def _on_triples(self, batch: TripleBatch) -> None:
         self.batches += 1
@@ -162,3 +180,20 @@ class Observer:
         if len(recent) < 2:
             return 0.0
         return (len(recent) - 1) / (recent[-1] - recent[0])
+
+
+def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> None:
+    """Add one frame's predicted part pixels of each perceived mug against the true handle
+    pixels of the simulation mug it overlaps most (evaluation only)."""
+    parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
+    for whole in (m for m in ms.objects if m.class_name == "Mug"):
+        inst = gt.instance[whole.mask]
+        if inst.size == 0:
+            continue
+        sim_index = int(np.bincount(inst).argmax())
+        if sim_index == 0:
+            continue
+        true_handle = (gt.instance == sim_index) & (gt.part > 0)
+        key = "on_hook" if gt.object_ids[sim_index - 1] in gt.hooked else "off_hook"
+        pred = parts[whole.object_id].mask if whole.object_id in parts else np.zeros_like(true_handle)
+        add_part_score(acc[key], pred, true_handle)

@@ -14,8 +14,6 @@ import cv2
 import numpy as np
 
 from hanging.files import write_atomic, write_json_atomic
-from hanging.ids import whole_of
-from services.part_learning.bench import add_part_score, new_part_score, part_summary
 
 from .observer import Observer
 from .scenario import Scenario
@@ -44,30 +42,6 @@ def figure(frame, masks, concept: str) -> np.ndarray:
 def png_b64(img_rgb: np.ndarray) -> str:
     ok, buf = cv2.imencode(".png", img_rgb[..., ::-1])
     return base64.b64encode(buf.tobytes()).decode() if ok else ""
-
-
-def part_scores(obs: Observer, concept: str, hanging: set[str]) -> dict:
-    """Predicted part pixels vs the simulation's true handle pixels (evaluation only)."""
-    res = {k: new_part_score() for k in ("on_hook", "off_hook")}
-    for fid, ms in obs.masks.items():
-        gt = obs.gt.get(fid)
-        if gt is None:
-            continue
-        wholes = {m.object_id: m for m in ms.objects if m.class_name == "Mug"}
-        parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
-        for mug_id, whole in wholes.items():
-            # the true handle pixels of the sim object this perceived mug overlaps most
-            inst = gt.instance[whole.mask]
-            if inst.size == 0:
-                continue
-            sim_index = np.bincount(inst).argmax()
-            if sim_index == 0:
-                continue
-            true_handle = (gt.instance == sim_index) & (gt.part > 0)
-            key = "on_hook" if mug_id in hanging else "off_hook"
-            pred = parts[mug_id].mask if mug_id in parts else np.zeros_like(true_handle)
-            add_part_score(res[key], pred, true_handle)
-    return {k: part_summary(r) for k, r in res.items()}
 
 
 def hanging_summary(sc: Scenario) -> dict:
@@ -99,7 +73,6 @@ def versions() -> dict:
 
 def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) -> dict:
     concept = sc.cfg.concept
-    hanging = {e for e, r in obs.supports() if obs.latest_objects().get(r) == "Hook"}
     concepts = [{"name": c.concept, "definition": c.definition, "supportee": c.supportee_class,
                  "supporter": c.supporter_class, "ontology": c.ontology_path,
                  "exemplars": obs.progress.get(f"collect:{c.concept}").done
@@ -113,7 +86,7 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "completed": result.get("completed", False),
         "phases": result.get("phases", {}),
         "concepts": concepts,
-        "parts": part_scores(obs, concept, hanging),
+        "parts": obs.part_scores(),
         **hanging_summary(sc),
         "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(30.0), 2),
                  "last_ms_per_stage": stages,

@@ -53,6 +53,7 @@ class TrialResult:
     agent_detail: str
     seconds: float
     truth: dict = field(default_factory=dict)
+    acted_on: str = ""  # the mug as perception named it when the goal ended
 
     @property
     def success(self) -> bool:
@@ -202,6 +203,8 @@ class Scenario:
             ok = self.obs.wait(lambda: any(
                 dict(s.counters).get("model_version", 0) >= version
                 for k, s in self.obs.statuses.items() if k.startswith("perception/")), 30.0)
+        if ok:
+            self.obs.part_concept = self.cfg.concept  # from now on, score what it sees
         self._phase("retrain", t0)
         return ok
 
@@ -262,7 +265,7 @@ class Scenario:
         self.obs.wait(lambda: False, 2.0)
         acted_on = st.object_id or mug  # a mug carried out of view comes back under a new id
         res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,
-                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook, before))
+                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook, before), acted_on)
         self.trials.append(res)
         self.snapshot(f"hang_{len(self.trials)}")
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
@@ -270,8 +273,7 @@ class Scenario:
         return res
 
     def unhook_trial(self) -> TrialResult | None:
-        seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
-        hanging = [(m, h) for m, h in self._believed("Hook") if m in seen]
+        hanging = self._hanging_to_take_off()
         tables = self.obs.seen_lately("Table", window_s=self._window(60.0))
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
@@ -286,11 +288,24 @@ class Scenario:
         truth = self.truth(acted_on, table, before[:2])
         truth["hooked_before_still"] = self.truth(acted_on, hook, (before[0], before[2])).get("hooked", False)
         res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
-                          round(time.monotonic() - t0, 2), truth)
+                          round(time.monotonic() - t0, 2), truth, acted_on)
         self.trials.append(res)
         self.say(f"  unhook {mug} from {hook} onto {table}: agent says {st.state}; "
                  f"truth: on table={truth.get('touching')} still hooked={truth['hooked_before_still']}")
         return res
+
+    def _hanging_to_take_off(self) -> list[tuple[str, str]]:
+        """(mug, hook) pairs the agent believes hang, the mug it has just hung first (the
+        story's reverse goal), then the most clearly seen lately (a belief about a track id
+        seen a few times, long ago, is no mug to act on)."""
+        seen = self.obs.seen_lately("Mug", window_s=self._window(30.0))
+        rank = {m: i for i, m in enumerate(seen)}
+        hanging = sorted(((m, h) for m, h in self._believed("Hook") if m in rank),
+                         key=lambda p: rank[p[0]])
+        last = self.trials[-1] if self.trials else None
+        if last is not None and last.goal == "hang" and last.agent_state == "succeeded":
+            hanging.sort(key=lambda p: p[0] != last.acted_on)  # stable: the rest keep their rank
+        return hanging
 
     def reset(self, seed: int) -> None:
         """A new scene; then look until the agent believes a mug on a hook and a mug on a

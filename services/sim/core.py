@@ -395,6 +395,7 @@ class SimWorld:
             tuple(self.object_class(i) for i in ids),
             part,
             tuple(self.object_pose(i) for i in ids),
+            self.hooked_mugs(),
         )
         return frame, gt
 
@@ -444,6 +445,14 @@ class SimWorld:
             self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)
         ).reshape(-1, 2, 3)
         return any(segment_through_polygon(s[0], s[1], polygon) for s in segments)
+
+    def hooked_mugs(self) -> tuple[str, ...]:
+        """The mugs some hook passes through the handle opening of (``is_hooked``)."""
+        def has(o, attr):
+            return o.geometry is not None and getattr(o.geometry, attr) is not None
+        mugs = [i for i, o in self._objects.items() if has(o, "handle_opening")]
+        hooks = [i for i, o in self._objects.items() if has(o, "hook_segments")]
+        return tuple(m for m in mugs if any(self.is_hooked(m, h) for h in hooks))
 
     # ------------------------------------------------------------------ actions
 

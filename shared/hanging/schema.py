@@ -69,6 +69,7 @@ class GroundTruthFrame:
     object_classes: tuple[str, ...]
     part: np.ndarray  # (H, W) uint8, 0 = none, 1 = mug handle (evaluation only)
     object_poses: tuple[Pose, ...]
+    hooked: tuple[str, ...] = ()  # mugs a hook passes through the handle of (evaluation only)
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,3 +38,44 @@ def test_after_a_reset_only_objects_seen_since_are_candidates():
     sc.reset_at = time.monotonic() - 2.0
     obs._on_masks(masks(1, hook_2=300))
     assert obs.seen_lately("Hook", window_s=sc._window(60.0)) == ["hook_2"]
+
+
+def test_parts_are_scored_against_the_true_handle_split_by_the_simulations_hooked():
+    from hanging.ids import part_id
+    from hanging.schema import GroundTruthFrame, Pose
+
+    instance = np.zeros((20, 40), np.int32)
+    instance[:, :20], instance[:, 20:] = 1, 2  # sim mug_1 left, sim mug_2 right
+    part = np.zeros((20, 40), np.uint8)
+    part[:5, :20] = part[:5, 20:] = 1  # each mug's handle: its top rows
+    gt = GroundTruthFrame(3, 0.0, "head_cam", instance, ("mug_1", "mug_2"), ("Mug", "Mug"), part,
+                          (Pose((0, 0, 0)), Pose((0, 0, 0))), hooked=("mug_1",))
+    left, right = instance == 1, instance == 2
+    on_left = left & (np.arange(20)[:, None] < 5)  # the predicted part: exactly the handle
+    ms = MaskSet(3, 0.0, (ObjectMask("mug_4", "Mug", left), ObjectMask("mug_7", "Mug", right),
+                          ObjectMask(part_id("mug_4", "MugSuppByHook"), "MugSuppByHook", on_left)), ())
+    obs = Observer(rt=None)
+    obs.gt[3] = gt
+    obs._on_masks(ms)
+    assert obs.part_scores()["frames_scored"] == 0  # not before the part model is live
+    obs.part_concept = "MugSuppByHook"
+    obs._on_masks(ms)
+    s = obs.part_scores()
+    assert s["on_hook"]["precision"] == 1.0 and s["on_hook"]["detection_rate"] == 1.0
+    assert s["off_hook"]["detection_rate"] == 0.0 and s["off_hook"]["precision"] is None
+    assert s["frames_scored"] == 1
+
+
+def test_the_reverse_goal_takes_off_the_mug_the_agent_has_just_hung():
+    from services.demo.scenario import Scenario, ScenarioConfig, TrialResult
+
+    obs = Observer(rt=None)
+    sc = Scenario(None, obs, ScenarioConfig(), say=lambda *_: None)
+    for k in range(10):  # mug_47 (stale, from long ago) is seen larger than mug_58
+        obs._on_masks(MaskSet(k, 0.0, tuple(
+            ObjectMask(o, c, np.ones((20, 40), bool) if o == "mug_47" else np.eye(20, 40, dtype=bool))
+            for o, c in (("mug_47", "Mug"), ("mug_58", "Mug"), ("hook_1", "Hook"), ("hook_5", "Hook"))), ()))
+    obs.supports = lambda: [("mug_47", "hook_5"), ("mug_58", "hook_1")]
+    assert sc._hanging_to_take_off()[0] == ("mug_47", "hook_5")  # the most clearly seen
+    sc.trials.append(TrialResult("hang", "part", "mug_44", "hook_1", "succeeded", "", 1.0, {}, "mug_58"))
+    assert sc._hanging_to_take_off() == [("mug_58", "hook_1"), ("mug_47", "hook_5")]

@@ -82,9 +82,11 @@ def test_place_on_hook_hangs_and_place_on_tip_does_not(world):
     r = world.apply(Action("h", "place", "mug_5", pose, params=(("settle", 2.0),)))
     assert r.ok, r.reason
     assert world.is_hooked("mug_5", "hook_3") and not world.is_on_floor("mug_5")
+    assert "mug_5" in world.hooked_mugs()
     above = Pose((0.5, 0.3, 0.5))
     assert world.apply(Action("d", "place", "mug_5", above, params=(("settle", 2.0),))).ok
     assert world.is_on_floor("mug_5") and not world.is_hooked("mug_5", "hook_3")
+    assert "mug_5" not in world.hooked_mugs()
 
 
 def test_camera_moves_by_velocity_over_steps(world):
