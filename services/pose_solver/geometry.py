@@ -99,12 +99,14 @@ def voxelise(points: np.ndarray, voxel_m: float) -> np.ndarray:
 
 
 def main_body(points: np.ndarray, voxel_m: float, join_m: float = 0.15,
-              min_share: float = 0.1) -> np.ndarray:
+              min_share: float = 0.1, near_m: float = 0.02) -> np.ndarray:
     """An object's points without stray ones: its largest connected piece (points 2.5 voxels
-    apart touch) and the pieces of at least ``min_share`` of its size within ``join_m`` of it
-    (a hook seen in two pieces either side of a mug in front of it). Mask pixels that took the
-    depth of the wall behind, or a blob mislabelled far away, would stretch the object and its
-    workspace: one perceived mask once asked for a 28 GB grid."""
+    apart touch), the pieces of at least ``min_share`` of its size within ``join_m`` of it
+    (a hook seen in two pieces either side of a mug in front of it) and any piece within
+    ``near_m`` of it (a mug's handle, cut from the body in the picture by the hook bar through
+    it: 60 and 23 points 1.2 and 1.6 cm from a body of 940, the very points the hook holds).
+    Mask pixels that took the depth of the wall behind, or a blob mislabelled far away, would
+    stretch the object and its workspace: one perceived mask once asked for a 28 GB grid."""
     if len(points) < 10:
         return points
     graph = cKDTree(points).sparse_distance_matrix(cKDTree(points), 2.5 * voxel_m)
@@ -113,9 +115,12 @@ def main_body(points: np.ndarray, voxel_m: float, join_m: float = 0.15,
     big = int(counts.argmax())
     keep = label == big
     tree = cKDTree(points[keep])
-    for k in np.nonzero(counts >= min_share * counts[big])[0]:
+    for k in range(len(counts)):
+        if k == big:
+            continue
         piece = label == k
-        if k != big and tree.query(points[piece])[0].min() <= join_m:
+        gap = tree.query(points[piece])[0].min()
+        if gap <= near_m or (counts[k] >= min_share * counts[big] and gap <= join_m):
             keep |= piece
     return points[keep]
 
@@ -251,22 +256,23 @@ def clouds_from_views(
     return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames))
 
 
-def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: float) -> np.ndarray:
-    """The object's points that something else holds up: within ``contact_m`` of a point of
-    another object (not the surroundings) lying lower than them - axiom (17) read straight
-    from the geometry. For an object that hangs now, this is the part its hook holds, seen
-    or not by the learned part head."""
-    pts = [np.concatenate(chunks) for oid, chunks in other.items() if oid != SURROUNDINGS]
-    if not pts or not len(obj_pts):
-        return np.zeros((0, 3))
-    others = voxelise(np.concatenate(pts), voxel_m)
-    if not len(others):
-        return np.zeros((0, 3))
-    tree = cKDTree(others)
+def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: float,
+                beneath_share: float = 0.8) -> np.ndarray:
+    """The object's points that something else holds up: within ``contact_m`` of another
+    object (not the surroundings) whose points there lie lower than them - at least
+    ``beneath_share`` of them: beneath, not beside - axiom (17) read straight from the
+    geometry. For an object that hangs now, this is the part its hook holds, seen or not by
+    the learned part head. (A wall a hanging mug leans on has points above as well as below
+    the mug's within 1 cm: any one lower point made 37 points of a mug's back "held" by the
+    wall in one view, its hook 36; with 0.8 the wall holds 1, the hook 14.)"""
     held = np.zeros(len(obj_pts), bool)
-    for i, near in enumerate(tree.query_ball_point(obj_pts, contact_m)):
-        if near and np.any(others[near, 2] < obj_pts[i, 2] - voxel_m / 2):
-            held[i] = True
+    for oid, chunks in other.items():
+        holder = voxelise(np.concatenate(chunks), voxel_m) if oid != SURROUNDINGS else ()
+        if not len(holder) or not len(obj_pts):
+            continue
+        for i, near in enumerate(cKDTree(holder).query_ball_point(obj_pts, contact_m)):
+            if near and np.mean(holder[near, 2] < obj_pts[i, 2] - voxel_m / 2) >= beneath_share:
+                held[i] = True
     return obj_pts[held]
 
 

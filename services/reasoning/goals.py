@@ -135,6 +135,7 @@ class GoalMachine:
         # Close enough that a handle is a few pixels thick at 320x240 (at 0.6 m the part head
         # found the part on 11 of 17 views with a handle in sight, at 0.4 m on 13 of 19).
         self.look_m = 0.45
+        self.set_down_look_m = 0.8
         self.runs: dict[str, GoalRun] = {}
 
     def add(self, goal: Goal, iteration: int) -> None:
@@ -302,10 +303,13 @@ class GoalMachine:
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
             # from the side facing the base: "from where the head is" was, after a look at
             # the object's far side, behind the wall and out of reach
-            # (a table seen from 0.8 m instead, offline on hook_wall.json: the solver found
-            # no free stable pose on it for either hanging mug; from 0.45 m it did for both)
+            # A place to set something down is looked at from farther: from 0.45 m a table
+            # fills the picture past its edges and the solver found no free stable place on
+            # the top it saw; from 0.8 m it did (offline, hook_wall.json, both mugs the
+            # agent hung, looking where perception had seen the table, as live)
+            dist = self.look_m if g.kind == "hang" else self.set_down_look_m
             return [Action(run.waiting_for, "look_at", r,
-                           params=(("distance", self.look_m), ("bearing", 0.0)))]
+                           params=(("distance", dist), ("bearing", 0.0)))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             # Solve for the functional part when its concept exists (paper section 5).

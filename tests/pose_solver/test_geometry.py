@@ -144,6 +144,10 @@ def test_main_body_drops_stray_points_and_keeps_a_nearby_piece():
     stray = np.array([[3.0, 0.0, 0.0], [3.0, 0.003, 0.0]] * 10)        # far: the wall behind
     out = main_body(np.concatenate([body, piece, stray]), v)
     assert len(out) == len(body) + len(piece) and out[:, 0].max() < 0.2
+    # a small piece (a handle cut from the body by a hook bar) 1.5 cm away stays; 5 cm, not
+    handle, far = body[:12] + [0.075, 0.0, 0.0], body[:12] + [0.0, 0.11, 0.0]
+    out = main_body(np.concatenate([body, handle, far]), v)
+    assert len(out) == len(body) + len(handle) and out[:, 1].max() < 0.1
 
 
 
@@ -179,3 +183,8 @@ def test_the_points_a_hook_holds_up_are_the_held_part():
     assert len(held) == len(handle_top) and np.allclose(np.sort(held[:, 2]), 1.005)
     above = held_points(obj, {"hook_1": [hook + [0, 0, 0.01]]}, 0.01, vox)  # hook on top: holds nothing
     assert len(above) == 0
+    # a perceived wall the mug's back leans on, points above and below: beside, not beneath
+    grid = np.arange(0.9, 1.0, vox)
+    leaned_on = np.stack(np.meshgrid(np.linspace(0, 0.03, 11), [0.055], grid), -1).reshape(-1, 3)
+    beside = held_points(obj, {"hook_1": [hook], "wall": [leaned_on]}, 0.01, vox)
+    assert len(beside) == len(handle_top)

@@ -323,6 +323,7 @@ def test_hang_goal_state_machine(reasoner):
     assert r.step(batch(), 0.1).decisions == ()  # waits for the action result
     (look2,) = looked(r, look, 0.15)
     assert (look2.kind, look2.object_id) == ("look_at", "hook_1")  # then the supporter
+    assert dict(look2.params)["distance"] == dict(look.params)["distance"]  # a hook: close
     (solve,) = looked(r, look2, 0.2)
     assert isinstance(solve, SolveRequest)
     assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \
@@ -550,6 +551,8 @@ def test_a_supporter_seen_under_a_new_id_after_the_look_is_the_one_asked_for(rea
     (look,) = r.step(batch(), 0.0).decisions
     (look2,) = looked(r, look, 0.01)
     assert look2.object_id == "table_1"
+    # a place to set down is looked at from farther than the object (a whole table top)
+    assert dict(look2.params)["distance"] > dict(look.params)["distance"]
     r.on_action_result(ActionResult(look2.action_id, True))
     # from the new viewpoint the table is a new track, table_7; table_2 was known before
     solve = None
