@@ -63,6 +63,9 @@ class TrialResult:
         return bool(t.get("touching") and not t.get("on_floor") and not t.get("hooked_before_still"))
 
 
+FIXTURE_WINDOW_S = 300.0
+
+
 class Scenario:
     def __init__(self, rt: Runtime, observer: Observer, cfg: ScenarioConfig, say):
         self.rt, self.obs, self.cfg, self.say = rt, observer, cfg, say
@@ -250,7 +253,10 @@ class Scenario:
         busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
-        hooks = [o for o in self.obs.seen_lately("Hook", window_s=self._window(60.0))
+        # hooks and tables stay where they are: seen in the last few minutes is seen (the
+        # first trial comes after minutes of training with the head on the table's mugs;
+        # with a 60 s window it found no free hook and was skipped)
+        hooks = [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
                  if o not in busy_hooks]
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         mugs = [m for m in mugs if m in seen]
@@ -274,7 +280,7 @@ class Scenario:
 
     def unhook_trial(self) -> TrialResult | None:
         hanging = self._hanging_to_take_off()
-        tables = self.obs.seen_lately("Table", window_s=self._window(60.0))
+        tables = self.obs.seen_lately("Table", window_s=self._window(FIXTURE_WINDOW_S))
         if not hanging or not tables:
             self.notes.append(f"unhook trial skipped: hanging {hanging}, tables {tables}")
             return None

@@ -61,6 +61,9 @@ HANG_CONSTRAINTS = {"part": ("contact", "above", "through_opening", "no_overlap"
 UP = np.array([0.0, 0.0, 1.0])
 
 
+MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
+
+
 def error_reply(request_id: str, problem: str, detail: str, solve_s: float = 0.0) -> SolveReply:
     """A typed error: ``failing_constraint="input"`` and ``reason`` starting with the problem."""
     return SolveReply(request_id, ok=False, failing_constraint="input",
@@ -619,9 +622,13 @@ class _Search:
         if not resting:
             return SolveReply("", False, failing_constraint="support",
                               reason="no resting face holds the centre of mass with margin")
-        for prob, r_stable in resting[:2]:
+        # The deadline bounds the search beyond the first resting face and the first free
+        # candidate, never those: under a live load (2 cores shared with rendering and
+        # perception) the clouds alone took most of 2 s, and a solver out of time before it
+        # looked at any place answered "no free stable pose" for a table with room on it.
+        for n_face, (prob, r_stable) in enumerate(resting[:2]):
             for yaw in np.arange(0.0, 360.0, 45.0):
-                if clock() > deadline:
+                if n_face > 0 and clock() > deadline:
                     break
                 rot = _rot(UP, yaw) @ r_stable
                 o_rel = (self.obj - self.pivot) @ rot.T
@@ -652,8 +659,9 @@ class _Search:
                                  float(inset[j])))
         good.sort(key=lambda g: g[0], reverse=True)
         out = []
-        for score, rot, trans, inset_m in good:
-            if len(out) >= n_out or clock() > deadline:
+        for n_checked, (score, rot, trans, inset_m) in enumerate(good):
+            late = clock() > deadline and (out or n_checked >= MIN_CHECKS_PAST_DEADLINE)
+            if len(out) >= n_out or late:
                 break
             clear = self.fcl.clearance_at(rot, trans)
             if clear <= 0:

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
@@ -109,7 +110,9 @@ def main_body(points: np.ndarray, voxel_m: float, join_m: float = 0.15,
     stretch the object and its workspace: one perceived mask once asked for a 28 GB grid."""
     if len(points) < 10:
         return points
-    graph = cKDTree(points).sparse_distance_matrix(cKDTree(points), 2.5 * voxel_m)
+    pairs = cKDTree(points).query_pairs(2.5 * voxel_m, output_type="ndarray")
+    n = len(points)
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _n, label = connected_components(graph, directed=False)
     counts = np.bincount(label)
     big = int(counts.argmax())

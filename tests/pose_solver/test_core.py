@@ -8,6 +8,7 @@ from pathlib import Path
 import fcl
 import numpy as np
 import pytest
+import trimesh
 
 from hanging.schema import MaskSet, ObjectMask, Pose, SolveRequest
 from services.pose_solver.core import PoseSolver, solve
@@ -110,6 +111,26 @@ def test_time_limit_is_kept_with_an_injected_clock(hook_clouds, synth, hook_scen
                    clock=lambda: float(next(ticks)))
     assert "time_limit" in reply.reason
     assert reply.solve_s <= 2.0
+
+
+def test_set_down_out_of_time_still_tries_the_first_places(synth):
+    """Live, the clouds alone took the whole 2 s budget under load; a solver that then gave
+    up before looking at any place said "no free stable pose" for an empty table."""
+    mug = synth.make_mug()
+    lift = np.eye(4)
+    lift[:3, 3] = [0.0, 0.0, 1.2]  # hanging somewhere above the table, upright
+    mug_pts = trimesh.sample.sample_surface(mug.mesh, 3000, seed=3)[0] + lift[:3, 3]
+    g = np.arange(-0.3, 0.3, 0.004)
+    top = np.stack(np.meshgrid(g, g, [0.75]), -1).reshape(-1, 3)
+    handle = trimesh.sample.sample_surface(mug.handle, 300, seed=3)[0] + lift[:3, 3]
+    ticks = iter(np.arange(0.0, 1e6, 10.0))  # every clock read is past the deadline
+    reply = solve(object_points=mug_pts, part_points=handle, supporter_points=top, obstacles={},
+                  object_pose=synth.pose_of(lift), goal="set_down", time_limit_s=1.0,
+                  clock=lambda: float(next(ticks)))
+    assert reply.ok and len(reply.candidates) >= 1, reply.reason
+    pose = reply.candidates[0].pose
+    assert abs(pose.position[0]) < 0.3 and abs(pose.position[1]) < 0.3  # on the table top
+    assert pose.position[2] > 0.75
 
 
 @pytest.mark.parametrize("kw, problem", [
