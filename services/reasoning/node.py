@@ -13,6 +13,7 @@ import queue
 import re
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import replace
 
 from hanging import keys
@@ -28,6 +29,7 @@ from .ontology_store import OntologyStore
 IDLE_TICK_S = 0.2
 _CONCEPT = re.compile(r"^([A-Z][a-z0-9]*)SuppBy([A-Z][A-Za-z0-9]*)$")
 IDLE_AFTER_S = 0.5
+KEEP_POSITIONS = 512  # where-seen entries the node keeps (every track id is new: bounded)
 
 
 class ReasoningNode:
@@ -48,7 +50,10 @@ class ReasoningNode:
             except ValueError as exc:
                 rt.log.warning("journalled goal %s dropped: %s", goal.goal_id, exc)
         self.last_batch_at = 0.0
-        self.positions: dict[str, tuple[float, float, float]] = {}  # where objects were seen
+        # where objects were last seen, most recent last; kept for objects the core has
+        # forgotten too (a hook out of view for a minute is still where it was: a demo goal
+        # to hang on it failed "hook_1 has not been seen with depth"), up to KEEP_POSITIONS
+        self.positions: OrderedDict[str, tuple[float, float, float]] = OrderedDict()
         self.last_belief = BeliefState(0, 0.0)
         self.last_goals: dict[str, GoalStatus] = {}
         self.stage_ms: list[float] = []
@@ -77,6 +82,7 @@ class ReasoningNode:
         for m in masks.objects:
             if m.position is not None:
                 self.positions[m.object_id] = m.position
+                self.positions.move_to_end(m.object_id)
 
     def grounded(self, action: Action) -> Action | str:
         """The action as the robot can carry it out: object ids are the agent's own names,
@@ -116,8 +122,8 @@ class ReasoningNode:
             self.rt.counters.last_error = self.core.rejected[-1][:300]
         self.rt.counters.extra["iteration"] = out.belief.iteration
         self.rt.counters.extra["objects"] = len(self.core.objects)
-        if len(self.positions) > len(self.core.objects):  # forgotten objects: where seen too
-            self.positions = {o: p for o, p in self.positions.items() if o in self.core.objects}
+        while len(self.positions) > KEEP_POSITIONS:
+            self.positions.popitem(last=False)
         self.queries.put(out.queries)
         self.last_belief = out.belief
         self.beliefs.put(out.belief)

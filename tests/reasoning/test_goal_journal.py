@@ -51,3 +51,28 @@ def test_restarted_node_takes_up_accepted_goals_and_drops_finished_ones(tmp_path
         assert second.core.goals.runs["g1"].phase == "start"
     finally:
         rt2.close()
+
+
+@pytest.mark.bus
+def test_a_look_at_a_forgotten_object_goes_where_it_was_last_seen(tmp_path, peer_factory):
+    """The core forgets objects out of view for a while; their place is remembered (a hook
+    does not move: a demo goal to hang on one seen two minutes before failed without it)."""
+    import numpy as np
+
+    from hanging.schema import Action, MaskSet, ObjectMask
+    from services.reasoning.node import ReasoningNode
+    cfg = ReasoningConfig(grown_ontology_dir=str(tmp_path / "ontology"), goal_journal=None,
+                          forget_after_iterations=3)
+    rt = Runtime(peer_factory(), "sim_0", "reasoning")
+    try:
+        node = ReasoningNode(rt, cfg)
+        seen = ObjectMask("hook_1", "Hook", np.ones((4, 4), bool), position=(1.1, 0.15, 1.35))
+        with rt.lock:
+            node.on_masks(MaskSet(1, 0.0, (seen,)), None)
+            for _ in range(10):
+                node.iterate(TripleBatch(frame_id=0, stamp=0.0, iteration=0))
+        assert "hook_1" not in node.core.objects  # forgotten by the core ...
+        look = node.grounded(Action("a1", "look_at", "hook_1", params=(("distance", 0.45),)))
+        assert dict(look.params)["x"] == 1.1 and look.object_id == ""  # ... not where it was
+    finally:
+        rt.close()
