@@ -16,6 +16,10 @@ Object permanence: a track only counts as missed in frames where it *should* hav
 recognised where it was when the head turns back; a mug the robot took away is dropped after
 ``max_missed`` frames of looking at its empty place. Ids are never reused.
 
+Pieces: a segment that finds no track of its own but lies on the kept points of an object
+matched in the same frame is another piece of that object (seen either side of something in
+front of it): its mask joins that object's, under its id.
+
 Confirmation: a new segment becomes an object (gets an id, is reported) only once it has
 been matched in ``min_hits`` frames running; a blob the network mislabels for a frame or two
 (a patch of wall read as "mug") never does. Tracks once confirmed are reported at once.
@@ -53,6 +57,10 @@ class TrackerParams:
     min_hits: int = 1  # frames running a new track must be matched before it gets an id
     max_points: int = 300  # world points a track keeps of its object
     static_m: float = 0.015  # a view this close to the kept points: the object did not move
+    # a second segment whose points lie this close (median) to the kept points of an object
+    # matched in the same frame is a piece of it (the hook seen either side of a mug on it
+    # was two ids, and the agent's verification looked for Support by the other one)
+    piece_m: float = 0.01
 
 
 @dataclass(slots=True, eq=False)
@@ -176,6 +184,7 @@ class Tracker:
                     if cost[r, c] < _INFEASIBLE
                 ]
             paired = {i for i, _ in pairs}
+            seg_of = {j: i for i, j in pairs}
             for i, j in pairs:
                 self._refresh(j, segments[i], centroids[i], pts[i])
                 matched.add(j)
@@ -188,6 +197,13 @@ class Tracker:
                     out[i] = TrackedObject(t.object_id, cls, segments[i].mask)
             for i in seg_idx:
                 if i in paired:
+                    continue
+                whole = self._whole_of_piece(pts[i], seg_of)
+                if whole is not None and out[seg_of[whole]] is not None:
+                    # another piece of an object matched in this frame (a hook cut in two by
+                    # the mug hanging on it): one object, one id, one mask
+                    k = seg_of[whole]
+                    out[k] = TrackedObject(out[k].object_id, cls, out[k].mask | segments[i].mask)
                     continue
                 confirmed = self.params.min_hits <= 1
                 t = Track(self._new_id(cls) if confirmed else "", cls, segments[i].mask,
@@ -205,6 +221,21 @@ class Tracker:
         self.tracks = [t for t in self.tracks if t.missed <= p.max_missed and t.unseen <= p.max_unseen
                        and (t.object_id or t.unseen == 0)]  # tentative: matched every frame
         return [o for o in out if o is not None]
+
+    def _whole_of_piece(self, pts: np.ndarray | None, seg_of: dict[int, int]) -> int | None:
+        """The track, matched this frame, whose kept points this segment's points lie on
+        (median distance within ``piece_m``), if any."""
+        if pts is None or not len(pts):
+            return None
+        best = None
+        for j in seg_of:
+            t = self.tracks[j]
+            if t.points is None or not t.object_id or _box_gap(t.points, pts) > self.params.piece_m:
+                continue
+            d = t.distance_to(pts)
+            if d <= self.params.piece_m and (best is None or d < best[0]):
+                best = (d, j)
+        return None if best is None else best[1]
 
     def _refresh(self, j: int, s: Segment, c: np.ndarray | None,
                  pts: np.ndarray | None = None) -> None:

@@ -109,6 +109,9 @@ class Reasoner:
         self.last_facts = ""  # the facts of the last step, for explanations
         self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
         self._explainer = None
+        # where perception saw each object (world metres); the node keeps it up to date. Only
+        # goals read it: identity after a carry (which hook the mug now hangs on)
+        self.positions: Mapping[str, tuple[float, float, float]] = {}
 
     # --- inputs between iterations ------------------------------------------------------
     def register_objects(self, classes: Mapping[str, str]) -> None:
@@ -308,7 +311,7 @@ class Reasoner:
         view = BeliefView(self.iteration, supports, failed, no_contact, frozenset(moving_down),
                           concept_of_pair, dict(self.objects), frozenset(self.concepts),
                           movable=movable, now=now, reported_at=dict(self._reported_at),
-                          contacts=contacts)
+                          contacts=contacts, positions=self.positions)
         goal_queries, decisions = self.goals.step(view)
         queries += self._persistence_queries(situations, queries)
         queries += goal_queries

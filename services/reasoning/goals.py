@@ -28,6 +28,7 @@ status says which functional-part concepts have been learned.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from hanging.schema import Action, ActionResult, Goal, GoalStatus, PoseCandidate, Query, \
@@ -40,6 +41,12 @@ NOT_SEEN_PROBLEMS = ("not_in_view", "unknown_object", "unknown_supporter", "supp
                      "empty_mask")
 # The picked object unseen this many iterations: look for it under a new id (``_rebind``).
 REBIND_AFTER_ITERATIONS = 3
+# Identity by place after a carry: the carried object is seen (median of its pixels) within
+# PLACED_M of where the chosen pose put its origin (a mug's pixels' median lies a few cm from
+# its origin); a fixed supporter within SAME_PLACE_M of where it was seen (a hook's seen
+# position moves with the view by up to its arm's 12 cm; the shipped hooks are 30 cm apart)
+PLACED_M = 0.10
+SAME_PLACE_M = 0.15
 # After a look, wait until the object was seen this many iterations later (at most the timeout).
 SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # The sides the head looks at an object from, one after another while its part is not seen
@@ -73,6 +80,7 @@ class BeliefView:
     reported_at: dict[str, int] = field(default_factory=dict)  # object id -> last iteration seen
     contacts: frozenset[frozenset[str]] = frozenset()  # pairs believed in contact
     now: float = 0.0  # seconds (the clock the node passes to Reasoner.step)
+    positions: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)  # where seen
 
 
 @dataclass
@@ -99,6 +107,7 @@ class GoalRun:
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
     verify_looks: int = 0  # views from other sides taken while verifying
     bad_streak: int = 0  # iterations running with an expectation failure while verifying
+    placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts the object
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -213,6 +222,7 @@ class GoalMachine:
         run.candidates = list(reply.candidates)
         best = run.candidates[0]
         run.waypoints = list(best.approach) + [best.pose]
+        run.placed_at = tuple(best.pose.position)
         run.phase = "pick"
 
     # --- one iteration -------------------------------------------------------------------
@@ -344,6 +354,8 @@ class GoalMachine:
             run.phase_since, run.bad_streak = view.iteration, 0
         if (e, r) not in view.supports:
             r = self._rebind_supporter(run, view, e, r)
+        if (e, r) not in view.supports:
+            e, r = self._support_where_placed(run, view, e, r)
         if (e, r) in view.supports:
             self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
             return []
@@ -422,6 +434,30 @@ class GoalMachine:
         return new[0]
 
     @staticmethod
+    def _support_where_placed(run: GoalRun, view: BeliefView, e: str, r: str) -> tuple[str, str]:
+        """Both may have new ids after the carry, and the old ones may live on (a second
+        track of the mug, the hook seen in two pieces: offline, the view from the other side
+        gave Support(mug_3, hook_5) while mug_2 and hook_2 were still reported). The one
+        Support seen since the release of an object of the carried one's class, where the
+        robot put it, by an object of the supporter's class where the supporter was seen, is
+        the one the goal asked for. Otherwise ``(e, r)`` unchanged."""
+        r_at = view.positions.get(r) or view.positions.get(run.goal.args[1])
+        if run.placed_at is None or r_at is None:
+            return e, r
+        cls_e, cls_r = view.classes.get(run.goal.args[0]), view.classes.get(run.goal.args[1])
+        found = [(x, y) for x, y in view.supports
+                 if view.classes.get(x) == cls_e and view.classes.get(y) == cls_r
+                 and view.reported_at.get(x, -1) >= run.phase_since
+                 and _within(view.positions.get(x), run.placed_at, PLACED_M)
+                 and (y == r or _within(view.positions.get(y), r_at, SAME_PLACE_M))]
+        if len(found) != 1:
+            return e, r
+        x, y = found[0]
+        run.seen_as, run.supporter_as = x, y
+        run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {x}, {run.goal.args[1]} as {y})"
+        return x, y
+
+    @staticmethod
     def _rebind_after_look(run: GoalRun, view: BeliefView, e: str, r: str) -> None:
         """The head moved to look at ``e`` or ``r``, and that id has not been reported since:
         seen from the new viewpoint, perception may give it a new track id (a table's views
@@ -465,6 +501,11 @@ class GoalMachine:
 
 def why_no_pose(reply: SolveReply) -> str:
     return ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
+
+
+def _within(a, b, radius_m: float) -> bool:
+    return a is not None and b is not None and \
+        sum((float(p) - float(q)) ** 2 for p, q in zip(a, b)) <= radius_m ** 2
 
 
 def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], since: int) -> list[str]:

@@ -54,6 +54,7 @@ class ReasoningNode:
         # forgotten too (a hook out of view for a minute is still where it was: a demo goal
         # to hang on it failed "hook_1 has not been seen with depth"), up to KEEP_POSITIONS
         self.positions: OrderedDict[str, tuple[float, float, float]] = OrderedDict()
+        self.core.positions = self.positions
         self.last_belief = BeliefState(0, 0.0)
         self.last_goals: dict[str, GoalStatus] = {}
         self.stage_ms: list[float] = []

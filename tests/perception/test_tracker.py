@@ -109,3 +109,20 @@ def test_a_new_object_gets_an_id_only_once_seen_in_frames_running():
     for _ in range(3):
         out = t.update([seg(square(10, 10)), seg(square(40, 60))], [c, c + 0.5])
     assert [o.object_id for o in out] == ["mug_1", "mug_2"]
+
+
+def test_two_pieces_of_one_object_in_a_frame_are_one_object():
+    """A hook seen whole, then cut in two by the mug hanging on it: one id, both masks."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.16, 60), np.zeros(60), np.full(60, 1.0)], axis=1)
+    t.update([seg(square(10, 10), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    left, right = bar[:25], bar[-25:]
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(10, 40), "Hook")],
+                   [np.median(left, axis=0), np.median(right, axis=0)], points=[left, right])
+    assert [o.object_id for o in out] == ["hook_1"]
+    assert out[0].mask.sum() == square(10, 10).sum() + square(10, 40).sum()
+    # a second hook beside it (its points 5 cm away) stays an object of its own
+    other = bar + [0.0, 0.05, 0.0]
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(30, 10), "Hook")],
+                   [np.median(bar, axis=0), np.median(other, axis=0)], points=[bar, other])
+    assert sorted(o.object_id for o in out) == ["hook_1", "hook_2"]

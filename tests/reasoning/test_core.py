@@ -527,6 +527,31 @@ def test_mug_and_hook_both_back_under_new_ids_after_the_carry_are_verified(reaso
     assert out.goals[0].detail == "Support(mug_9, hook_7) holds"
 
 
+def test_support_seen_where_the_mug_was_put_is_verified_while_old_ids_live_on(reasoner):
+    """Offline (sim + perception + reasoner cores), the view from the hook's other side gave
+    Support(mug_3, hook_5) while mug_2 and hook_2 were still reported: a second track of the
+    mug, the hook seen in two pieces. Identity by place: where the pose put the mug, where the
+    hook was seen."""
+    r = reasoner
+    r.positions = {"hook_1": (0.1, 0.05, 0.75)}  # where the hook was seen before the pick
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))  # the pose put mug_1 at (0.1, 0, 0.7)
+    r.register_objects({"mug_8": "mug", "mug_9": "mug", "hook_7": "hook"})
+    # mug_8 hangs on a hook elsewhere (a wrong place for either): not the goal's Support
+    r.positions.update({"mug_1": (0.5, 0.0, 0.7), "mug_8": (0.6, 0.3, 0.7), "hook_7": (0.6, 0.3, 0.8)})
+    still_there = ("contacts mug_1 table_1", "contacts hook_1 wall")  # the old ids live on
+    b = batch(*still_there, "contacts mug_8 hook_7", "stillness mug_8 floor")
+    for k in range(5):
+        out = r.step(b, t + 0.1 + k / 1000)
+    assert out.goals[0].state == "active"
+    # now mug_9 hangs on hook_9, a second track of the hook: where the mug was put and the hook seen
+    r.register_objects({"hook_9": "hook"})
+    r.positions.update({"mug_9": (0.12, 0.01, 0.72), "hook_9": (0.16, 0.05, 0.76)})
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch(*still_there, "contacts mug_9 hook_9", "stillness mug_9 floor"), t + 0.2)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert out.goals[0].detail == "Support(mug_9, hook_9) holds" and out.goals[0].object_id == "mug_9"
+
+
 def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reasoner):
     r = reasoner
     solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
