@@ -41,7 +41,11 @@ dir(react(O,D2),D2) :- force(react(O,D2)).
 % candidate is taken to exert it. A candidate seen touching at its side (a wall beside a
 % hanging mug) yields to the one candidate that is not (the hook): a vertical surface cannot
 % push up, though a side grip can (a gripper alone still supports what it holds).
-up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R).
+% The robot's own gripper, open (it released what it held and has picked nothing since: known
+% to the robot without seeing it, fact open_gripper(G)), holds nothing up though it may still
+% touch it: a Contact with the open gripper that lingered after the release made the hook
+% one of two candidates and no Support by it was believed.
+up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R), not open_gripper(R).
 up_from_top(R,O) :- up_candidate(R,O), not ev(nbelow,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).

@@ -17,7 +17,8 @@ from hanging import keys
 from hanging.bus import Runtime
 from hanging.ids import whole_of
 from hanging.schema import (BeliefState, ConceptEvent, Frame, GoalStatus, GroundTruthFrame,
-                            MaskSet, ModelAnnouncement, Progress, ServiceStatus, TripleBatch)
+                            MaskSet, ModelAnnouncement, ObjectMask, Progress, ServiceStatus,
+                            TripleBatch)
 from services.part_learning.bench import add_part_score, new_part_score, part_summary
 
 
@@ -57,6 +58,9 @@ class Observer:
     part_concept: str = ""
     part_acc: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
     part_frames: int = 0
+    # evaluation only: the simulation object each perceived object last overlapped most (a
+    # mug out of view at the end of a goal is still scored; "cannot match" lost 5 trials)
+    sim_of: dict[str, str] = field(default_factory=dict)
     cond: threading.Condition = field(default_factory=threading.Condition)
 
     def start(self) -> None:
@@ -91,6 +95,12 @@ class Observer:
     def _on_masks(self, ms: MaskSet) -> None:
         self._keep(self.masks, ms.frame_id, ms)
         gt = self.gt.get(ms.frame_id)
+        if gt is not None:
+            for m in ms.objects:
+                if m.class_name in SCORED_CLASSES:
+                    sim = sim_object(m, gt)
+                    if sim:
+                        self.sim_of[m.object_id] = sim
         if self.part_concept and gt is not None:
             score_parts(self.part_acc, ms, gt, self.part_concept)
             self.part_frames += 1
@@ -180,6 +190,20 @@ class Observer:
         if len(recent) < 2:
             return 0.0
         return (len(recent) - 1) / (recent[-1] - recent[0])
+
+
+SCORED_CLASSES = ("Mug", "Hook", "Table")
+
+
+def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> str:
+    """Evaluation only: the simulation object a perceived mask overlaps most (of its own
+    class if any: a mug in the gripper's hand lies behind the gripper)."""
+    counts = np.bincount(gt.instance[m.mask].ravel(), minlength=len(gt.object_ids) + 1)
+    counts[0] = 0
+    same = np.array([False] + [c == m.class_name for c in gt.object_classes], bool)
+    if (counts * same).any():
+        counts = counts * same
+    return gt.object_ids[int(counts.argmax()) - 1] if counts.any() else ""
 
 
 def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> None:

@@ -100,23 +100,9 @@ class Scenario:
         return self.obs.goals.get(gid, GoalStatus(gid, "timeout", f"no result in {timeout:.0f} s"))
 
     def sim_id(self, perceived: str) -> str:
-        """Evaluation only: the simulation object a perceived object is (most pixel overlap)."""
-        import numpy as np
-        for fid in reversed(list(self.obs.masks)):
-            gt = self.obs.gt.get(fid)
-            if gt is None:
-                continue
-            for m in self.obs.masks[fid].objects:
-                if m.object_id == perceived and m.mask.any():
-                    counts = np.bincount(gt.instance[m.mask].ravel(), minlength=len(gt.object_ids) + 1)
-                    counts[0] = 0
-                    # a mug in the gripper's hand is behind the gripper: count its own class
-                    same = np.array([0] + [c == m.class_name for c in gt.object_classes], bool)
-                    if (counts * same).any():
-                        counts = counts * same
-                    if counts.any():
-                        return gt.object_ids[int(counts.argmax()) - 1]
-        return ""
+        """Evaluation only: the simulation object a perceived object is (most pixel overlap,
+        the last time it was seen)."""
+        return self.obs.sim_of.get(perceived, "")
 
     def truth(self, obj: str, supporter: str, fallback: tuple[str, str] = ("", "")) -> dict:
         """Simulation ground truth about a perceived object (scoring only, never the agent).

@@ -9,7 +9,7 @@ Queries (``hanging.schema.Query``):
   every other visible object. Contact masks of touching pairs go into the MaskSet.
 * ``("relative_movement", s, o)`` -> ``approaches`` / ``departs`` / ``stillness s o``;
   ``o == "floor"`` means movement relative to the floor: ``moves_down s floor`` or its
-  negation; ``o == ""`` asks about every other visible object (the floor included).
+  negation, and ``stillness s floor`` when it is at rest; ``o == ""`` asks about every other visible object (the floor included).
 * ``("objects", c, "")`` -> ``is_a id Class`` for every visible object (of class ``c`` when
   given), with their masks.
 
@@ -38,7 +38,7 @@ from hanging.schema import (
 
 from .config import PerceptionConfig
 from .contact import contact
-from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion
+from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
@@ -339,6 +339,9 @@ class _Answer:
         if oid == FLOOR:
             down = moves_down(ms, self.p._flow_params)
             self.triples.append(Triple("moves_down", s.object_id, FLOOR, negated=not down))
+            if not down and still(ms, self.p._flow_params):
+                # what ends a Movement situation (axiom-free persistence in the rules)
+                self.triples.append(Triple("stillness", s.object_id, FLOOR))
             return
         mo = self._motion(oid)
         if mo is None:

@@ -9,7 +9,7 @@ thresholds are in m/s and do not depend on the frame rate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -33,6 +33,7 @@ class FlowParams:
     land_margin_px: int = 2  # tracked points may land this close outside the current mask
     approach_mps: float = 0.03  # |relative speed along the line| above this is movement
     moves_down_mps: float = 0.03  # world -z speed above this is moving down
+    significance: float = 2.0  # ... and this many standard errors of the velocity
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +52,10 @@ class ObjectMotion:
     velocity: np.ndarray  # (3,) world m/s
     centroid: np.ndarray  # (3,) world m, current frame
     tracked: int  # points that survived tracking
+    # standard error of the velocity (median of the tracked points' velocities), per axis:
+    # an untextured mug gives few corners, mostly on its silhouette, whose depth mixes in the
+    # background's; a still mug read "moves down" on 7 of 30 frames so (offline, 0.45 m)
+    velocity_se: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def to_gray(rgb: np.ndarray) -> np.ndarray:
@@ -168,8 +173,12 @@ def object_motion(
         return None
     w0 = world_points(p0[ok], d0[ok], prev)
     w1 = world_points(p1[ok], d1[ok], cur)
-    velocity = np.median(w1 - w0, axis=0) / dt
-    return ObjectMotion(velocity=velocity, centroid=c, tracked=int(ok.sum()))
+    v = (w1 - w0) / dt
+    velocity = np.median(v, axis=0)
+    # robust spread (MAD) -> standard error of a median (1.2533 sigma / sqrt(n))
+    sigma = 1.4826 * np.median(np.abs(v - velocity), axis=0)
+    se = 1.2533 * sigma / np.sqrt(len(v))
+    return ObjectMotion(velocity=velocity, centroid=c, tracked=int(ok.sum()), velocity_se=se)
 
 
 def classify_relative(
@@ -190,5 +199,12 @@ def classify_relative(
 
 
 def moves_down(m: ObjectMotion, params: FlowParams = FlowParams()) -> bool:
-    """Moving down relative to the floor: world-z velocity below -threshold (z is up)."""
-    return bool(m.velocity[2] < -params.moves_down_mps)
+    """Moving down relative to the floor: world-z velocity below -threshold (z is up), and
+    below it by more than ``significance`` standard errors (noise is no motion)."""
+    vz, se = float(m.velocity[2]), float(m.velocity_se[2])
+    return bool(vz < -params.moves_down_mps and vz < -params.significance * se)
+
+
+def still(m: ObjectMotion, params: FlowParams = FlowParams()) -> bool:
+    """At rest relative to the floor: speed below the movement threshold."""
+    return bool(np.linalg.norm(m.velocity) < params.approach_mps)

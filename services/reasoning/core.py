@@ -207,6 +207,8 @@ class Reasoner:
         lines += [f'sub("{c}","{p}").' for c, p in self.class_parent.items()]
         lines += [f'part_concept("{c}").' for c in self.concepts.values()]
         lines += [f"prev({term})." for term in self._prev]
+        if self.goals.gripper_closed is False:  # the robot knows it opened its gripper
+            lines += [f"open_gripper({o})." for o, c in self.objects.items() if c == V.GRIPPER]
         lines += obs
         return "\n".join(lines)
 

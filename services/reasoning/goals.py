@@ -146,6 +146,9 @@ class GoalMachine:
         self.look_m = 0.45
         self.set_down_look_m = 0.8
         self.runs: dict[str, GoalRun] = {}
+        # True after a pick that succeeded, False after a release; None: no goal has used it
+        # (someone else may drive the gripper)
+        self.gripper_closed: bool | None = None
 
     def add(self, goal: Goal, iteration: int) -> None:
         validate_goal(goal)
@@ -183,6 +186,7 @@ class GoalMachine:
             return
         if run.phase in ("pick", "release"):
             run.holding = run.phase == "pick"
+            self.gripper_closed = run.holding
         if run.phase in ("look", "look2", "verify_look") and len(run.goal.args) >= 2:
             looked_at = run.supporter_as or run.goal.args[1] if run.phase == "look2" \
                 else run.seen_as or run.goal.args[0]

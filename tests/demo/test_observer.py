@@ -79,3 +79,20 @@ def test_the_reverse_goal_takes_off_the_mug_the_agent_has_just_hung():
     assert sc._hanging_to_take_off()[0] == ("mug_47", "hook_5")  # the most clearly seen
     sc.trials.append(TrialResult("hang", "part", "mug_44", "hook_1", "succeeded", "", 1.0, {}, "mug_58"))
     assert sc._hanging_to_take_off() == [("mug_58", "hook_1"), ("mug_47", "hook_5")]
+
+
+def test_a_perceived_object_keeps_the_simulation_object_it_was_last_seen_as():
+    from hanging.schema import GroundTruthFrame, Pose
+
+    instance = np.zeros((20, 40), np.int32)
+    instance[:, :20], instance[:, 20:] = 1, 2
+    gt = GroundTruthFrame(5, 0.0, "head_cam", instance, ("gripper", "mug_2"), ("Gripper", "Mug"),
+                          np.zeros((20, 40), np.uint8), (Pose((0, 0, 0)), Pose((0, 0, 0))))
+    held = np.zeros((20, 40), bool)
+    held[:, 12:24] = True  # mostly over the gripper, partly the mug behind it
+    obs = Observer(rt=None)
+    obs.gt[5] = gt
+    obs._on_masks(MaskSet(5, 0.0, (ObjectMask("mug_9", "Mug", held),)))
+    assert obs.sim_of["mug_9"] == "mug_2"  # its own class wins
+    obs._on_masks(MaskSet(6, 0.0, ()))  # out of view since: still known
+    assert obs.sim_of["mug_9"] == "mug_2"

@@ -116,7 +116,7 @@ def test_queries_arriving_late_still_answer_movement_at_the_next_frame(rig, cast
     ask(perception, ("relative_movement", "mug_2", "floor"))
     # the previous frame is segmented on demand, so one frame suffices
     batch, _ = shoot(boxes(caster), 0.1)
-    assert texts(batch) == ["-moves_down mug_2 floor"]
+    assert texts(batch) == ["-moves_down mug_2 floor", "stillness mug_2 floor"]
 
 
 def test_see_all_gives_every_object_unasked_for_offline_tools(rig, caster):

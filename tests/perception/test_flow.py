@@ -57,6 +57,18 @@ def test_falling_object_moves_down_and_resting_one_does_not(caster):
     assert moves_down(falling) and not moves_down(resting)
 
 
+def test_a_downward_reading_within_its_own_noise_is_not_moving_down():
+    import numpy as np
+
+    from services.perception.flow import ObjectMotion, still
+    c = np.zeros(3)
+    # 4 cm/s down on the median, but the tracked points scatter by far more than that
+    noisy = ObjectMotion(np.array([0.0, 0.0, -0.04]), c, 5, velocity_se=np.array([0.0, 0.0, 0.03]))
+    sure = ObjectMotion(np.array([0.0, 0.0, -0.04]), c, 40, velocity_se=np.array([0.0, 0.0, 0.005]))
+    assert not moves_down(noisy) and moves_down(sure)
+    assert still(ObjectMotion(np.array([0.01, 0.0, -0.01]), c, 20)) and not still(sure)
+
+
 def test_two_boxes_approach_depart_stillness(caster):
     pose = caster.look_at((0.0, -1.1, 0.7), (0.0, 0.0, 0.05))
     dt = 0.1

@@ -188,3 +188,14 @@ def test_the_program_has_one_answer_set_for_mutual_contacts(program):
               "obs(contacts,mug_2,table_1).obs(stillness,mug_1,floor)."
               "obs(stillness,mug_2,floor).")
     assert "holds(support(mug_1,mug_2))" not in m and "holds(support(mug_2,mug_1))" not in m
+
+
+def test_an_open_gripper_still_touching_what_it_let_go_holds_nothing_up(program):
+    objs = {"mug_1": "Mug", "hook_1": "Hook", "gripper_1": "Gripper"}
+    hung = "obs(contacts,mug_1,hook_1).obs(contacts,mug_1,gripper_1).obs(nmoves_down,mug_1)."
+    # gripper closed (no fact): two things could hold the mug up, neither is taken
+    assert "holds(support(mug_1,hook_1))" not in model(program, objs, hung)
+    # the robot knows it opened its gripper: the hook holds the mug
+    released = model(program, objs, hung + "open_gripper(gripper_1).")
+    assert "holds(support(mug_1,hook_1))" in released
+    assert "holds(support(mug_1,gripper_1))" not in released

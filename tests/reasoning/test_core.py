@@ -552,6 +552,19 @@ def test_support_seen_where_the_mug_was_put_is_verified_while_old_ids_live_on(re
     assert out.goals[0].detail == "Support(mug_9, hook_9) holds" and out.goals[0].object_id == "mug_9"
 
 
+def test_after_its_own_release_a_lingering_gripper_contact_does_not_hide_the_hooks_support(reasoner):
+    """Live: Contact(gripper_2, mug_11) lingered after the release (the gripper out of view,
+    never seen apart), so the hook was one of two candidates and Support was never believed."""
+    r = reasoner
+    r.register_objects({"gripper_1": "gripper"})
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 gripper_1", "contacts mug_1 hook_1", "stillness mug_1 floor"),
+                t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert "support(mug_1,gripper_1)" not in schemas(out)
+
+
 def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reasoner):
     r = reasoner
     solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
