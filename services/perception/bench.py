@@ -146,12 +146,20 @@ class _Scores:
         return out
 
 
-def _true_motion_label(w, s, o, prev_pos, dt: float, cfg: PerceptionConfig) -> str | None:
-    """The label the sim's own object positions give for s and o over the last frame gap."""
+def _true_motion_label(w, s, o, prev_pos, dt: float, cfg: PerceptionConfig,
+                       predicate: str = "") -> str | None:
+    """The label the sim's own object positions give for s and o over the last frame gap
+    (relative to the floor: ``moves_down`` or not, or for a ``stillness`` triple, at rest
+    or not)."""
     if s not in prev_pos or (o != "floor" and o not in prev_pos):
         return None
     ps1 = np.asarray(w.object_pose(s).position)
     vs = (ps1 - prev_pos[s]) / dt
+    if o == "floor" and predicate == "stillness":
+        speed = float(np.linalg.norm(vs))
+        if abs(speed - cfg.approach_mps) < AMBIGUOUS * cfg.approach_mps:
+            return None
+        return "stillness" if speed < cfg.approach_mps else "-stillness"
     if o == "floor":
         if abs(abs(vs[2]) - cfg.moves_down_mps) < AMBIGUOUS * cfg.moves_down_mps:
             return None
@@ -200,7 +208,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
             go = "floor" if t.object == "floor" else ids.get(t.object)
             if gs is None or go is None:
                 continue
-            label = _true_motion_label(w, gs, go, prev_pos, dt, p.config)
+            label = _true_motion_label(w, gs, go, prev_pos, dt, p.config, t.predicate)
             if label is None:
                 scores.movement["ambiguous"] += 1
                 continue
