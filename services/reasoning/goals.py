@@ -31,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from hanging.schema import Action, ActionResult, Goal, GoalStatus, PoseCandidate, Query, \
+from hanging.schema import Action, ActionResult, Goal, GoalStatus, Pose, PoseCandidate, Query, \
     SolveReply, SolveRequest
 
 GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
@@ -107,7 +107,8 @@ class GoalRun:
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
     verify_looks: int = 0  # views from other sides taken while verifying
     bad_streak: int = 0  # iterations running with an expectation failure while verifying
-    placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts the object
+    seen_at_solve: tuple[float, float, float] | None = None  # where the object was seen then
+    placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts that point
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -226,7 +227,8 @@ class GoalMachine:
         run.candidates = list(reply.candidates)
         best = run.candidates[0]
         run.waypoints = list(best.approach) + [best.pose]
-        run.placed_at = tuple(best.pose.position)
+        # candidate poses are rigid transforms of the object as seen: where it was seen, moved
+        run.placed_at = transform_point(best.pose, run.seen_at_solve) if run.seen_at_solve else None
         run.phase = "pick"
 
     # --- one iteration -------------------------------------------------------------------
@@ -326,6 +328,7 @@ class GoalMachine:
                            params=(("distance", dist), ("bearing", 0.0)))]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
+            run.seen_at_solve = view.positions.get(e)
             # Solve for the functional part when its concept exists (paper section 5).
             pair = (view.classes.get(e, ""), view.classes.get(r, ""))
             mode = "part" if pair in view.concept_pairs else "whole"
@@ -505,6 +508,17 @@ class GoalMachine:
 
 def why_no_pose(reply: SolveReply) -> str:
     return ": ".join(x for x in (reply.failing_constraint, reply.reason) if x) or "no candidates"
+
+
+def transform_point(pose: Pose, p) -> tuple[float, float, float]:
+    """``pose`` (a rigid transform, quaternion wxyz) applied to the point ``p``."""
+    w, qx, qy, qz = pose.orientation
+    x, y, z = (float(v) for v in p)
+    # v' = v + 2 w (q x v) + 2 q x (q x v)
+    cx, cy, cz = qy * z - qz * y, qz * x - qx * z, qx * y - qy * x
+    ddx, ddy, ddz = qy * cz - qz * cy, qz * cx - qx * cz, qx * cy - qy * cx
+    t = pose.position
+    return (x + 2 * (w * cx + ddx) + t[0], y + 2 * (w * cy + ddy) + t[1], z + 2 * (w * cz + ddz) + t[2])
 
 
 def _within(a, b, radius_m: float) -> bool:

@@ -533,8 +533,15 @@ def test_support_seen_where_the_mug_was_put_is_verified_while_old_ids_live_on(re
     mug, the hook seen in two pieces. Identity by place: where the pose put the mug, where the
     hook was seen."""
     r = reasoner
-    r.positions = {"hook_1": (0.1, 0.05, 0.75)}  # where the hook was seen before the pick
-    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))  # the pose put mug_1 at (0.1, 0, 0.7)
+    # where the hook and the mug were seen before the pick; the candidate (a rigid transform
+    # of the mug as seen: a quarter turn about z, then up 0.7 m) puts the mug's seen point at
+    # (0.1, 0, 0.7)
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
+    quarter = Pose((0.0, 0.0, 0.7), (0.7071068, 0.0, 0.0, 0.7071068))
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(quarter, 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
     r.register_objects({"mug_8": "mug", "mug_9": "mug", "hook_7": "hook"})
     # mug_8 hangs on a hook elsewhere (a wrong place for either): not the goal's Support
     r.positions.update({"mug_1": (0.5, 0.0, 0.7), "mug_8": (0.6, 0.3, 0.7), "hook_7": (0.6, 0.3, 0.8)})
