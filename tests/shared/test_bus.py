@@ -33,9 +33,12 @@ def test_malformed_samples_are_counted_and_good_ones_still_served(peer_factory):
                  max_bytes=1024 * 1024)
     time.sleep(0.3)
     good = codec.encode(TripleBatch(1, 0.1, 1, (TRIPLE,)), "perception/main", 1)
+    # BLOCK: under a loaded machine zenoh may drop a 2 MB sample on the way (CI once received
+    # 9 of 10); what is tested is that every bad sample that arrives is counted
+    block = zenoh.CongestionControl.BLOCK
     for bad in BAD_PAYLOADS:
-        pub_session.put(keys.triples("sim_0"), bad)
-        pub_session.put(keys.triples("sim_0"), good)
+        pub_session.put(keys.triples("sim_0"), bad, congestion_control=block)
+        pub_session.put(keys.triples("sim_0"), good, congestion_control=block)
     ok = wait_until(lambda: len(got) == len(BAD_PAYLOADS) and rt.counters.decode_errors == len(BAD_PAYLOADS))
     assert ok, (len(got), rt.counters)
     assert all(m.triples == (TRIPLE,) for m in got)
