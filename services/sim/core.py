@@ -140,6 +140,7 @@ class SimWorld:
             self._add_camera(cam)
         self._steps = 0
         self._frame_id = 0
+        self._hooked_cache: tuple[float, tuple[str, ...]] | None = None  # (sim time, mugs)
         self._motion: _Motion | None = None  # the gripper's
         self._camera_motions: dict[str, _Motion] = {}
         self._held: str | None = None
@@ -395,7 +396,7 @@ class SimWorld:
             tuple(self.object_class(i) for i in ids),
             part,
             tuple(self.object_pose(i) for i in ids),
-            self.hooked_mugs(),
+            self._hooked_for_frame(),
         )
         return frame, gt
 
@@ -445,6 +446,14 @@ class SimWorld:
             self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)
         ).reshape(-1, 2, 3)
         return any(segment_through_polygon(s[0], s[1], polygon) for s in segments)
+
+    def _hooked_for_frame(self) -> tuple[str, ...]:
+        """``hooked_mugs`` for the ground-truth frames, recomputed every 0.2 s of simulated
+        time (3 ms for 5 mugs and 4 hooks: at 15 Hz, 4 % of a core for evaluation alone)."""
+        cached = self._hooked_cache
+        if cached is None or abs(self.time - cached[0]) >= 0.2:
+            cached = self._hooked_cache = (self.time, self.hooked_mugs())
+        return cached[1]
 
     def hooked_mugs(self) -> tuple[str, ...]:
         """The mugs some hook passes through the handle opening of (``is_hooked``)."""

@@ -69,6 +69,8 @@ def test_instance_masks_match_object_ids(hook_wall):
     frame, gt = hook_wall.render()
     present = set(np.unique(gt.instance)) - {0}
     assert len(gt.object_ids) == len(gt.object_classes) == len(gt.object_poses)
+    # the mugs hanging in the scene, for evaluation (a hook through the handle's opening)
+    assert gt.hooked == hook_wall.hooked_mugs() and gt.hooked
     names = {gt.object_ids[i - 1] for i in present}
     assert {
         "wall_1",
