@@ -23,3 +23,9 @@ class PartLearningConfig:
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one
+
+    @property
+    def least_exemplars(self) -> int:
+        """The fewest exemplars a training may use: with the quiet trigger on, its minimum
+        (a demo run's trainer refused the 12 the trigger had started it with: "need 24")."""
+        return min(self.min_exemplars, self.quiet_min_exemplars) if self.quiet_s > 0 else self.min_exemplars

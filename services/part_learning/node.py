@@ -103,7 +103,7 @@ class PartLearningNode:
                                      step, total, loss, time.time() - t0)
 
             model, metrics = finetune(self.store, ev.concept, ev.supportee_class, base,
-                                      FinetuneConfig(min_exemplars=self.cfg.min_exemplars,
+                                      FinetuneConfig(min_exemplars=self.cfg.least_exemplars,
                                                      steps=total), on_step)
             metrics["seconds_from_trigger"] = round(time.time() - t0, 1)
             saved = save_model(self.cfg.model_root, model, train_data_hash=_exemplar_hash(self.store, ev.concept),

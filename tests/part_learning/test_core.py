@@ -89,5 +89,8 @@ def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp
     assert learner.due_for_training(30.0) == []
     (due,) = learner.due_for_training(31.0)
     assert due.concept == "MugSuppByHook"
+    # the trainer is told it may train on that few (it used to refuse: "need at least 4")
+    assert cfg.least_exemplars == 2 <= learner.store.count("MugSuppByHook")
+    assert PartLearningConfig(min_exemplars=24, quiet_min_exemplars=12).least_exemplars == 24
     learner.mark_trained("MugSuppByHook", 2)
     assert learner.due_for_training(100.0) == []
