@@ -117,15 +117,13 @@ def main_body(points: np.ndarray, voxel_m: float, join_m: float = 0.15,
     counts = np.bincount(label)
     big = int(counts.argmax())
     keep = label == big
-    tree = cKDTree(points[keep])
-    for k in range(len(counts)):
-        if k == big:
-            continue
-        piece = label == k
-        gap = tree.query(points[piece])[0].min()
-        if gap <= near_m or (counts[k] >= min_share * counts[big] and gap <= join_m):
-            keep |= piece
-    return points[keep]
+    # each piece's gap to the largest: one query for all other points, the least per piece
+    rest = ~keep
+    gap = np.full(len(counts), np.inf)
+    if rest.any():
+        np.minimum.at(gap, label[rest], cKDTree(points[keep]).query(points[rest])[0])
+    joined = (gap <= near_m) | ((counts >= min_share * counts[big]) & (gap <= join_m))
+    return points[keep | joined[label]]
 
 
 def _object_mask(masks: MaskSet, object_id: str, part_class: str) -> ObjectMask | None:
