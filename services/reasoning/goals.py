@@ -109,6 +109,7 @@ class GoalRun:
     bad_streak: int = 0  # iterations running with an expectation failure while verifying
     seen_at_solve: tuple[float, float, float] | None = None  # where the object was seen then
     placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts that point
+    supported_at_solve: frozenset[str] = frozenset()  # supportees believed supported then
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -329,6 +330,8 @@ class GoalMachine:
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             run.seen_at_solve = view.positions.get(e)
+            run.supported_at_solve = frozenset(x for x, y in view.supports
+                                               if view.classes.get(y) == view.classes.get(r))
             # Solve for the functional part when its concept exists (paper section 5).
             pair = (view.classes.get(e, ""), view.classes.get(r, ""))
             mode = "part" if pair in view.concept_pairs else "whole"
@@ -447,7 +450,9 @@ class GoalMachine:
         gave Support(mug_3, hook_5) while mug_2 and hook_2 were still reported). The one
         Support seen since the release of an object of the carried one's class, where the
         robot put it, by an object of the supporter's class where the supporter was seen, is
-        the one the goal asked for. Otherwise ``(e, r)`` unchanged."""
+        the one the goal asked for - unless that object already hung there before this one
+        was moved (live: a mug on the next hook, 10 cm away, was taken for the one put on a
+        hook it missed). Otherwise ``(e, r)`` unchanged."""
         r_at = view.positions.get(r) or view.positions.get(run.goal.args[1])
         if run.placed_at is None or r_at is None:
             return e, r
@@ -455,6 +460,7 @@ class GoalMachine:
         found = [(x, y) for x, y in view.supports
                  if view.classes.get(x) == cls_e and view.classes.get(y) == cls_r
                  and view.reported_at.get(x, -1) >= run.phase_since
+                 and x not in run.supported_at_solve
                  and _within(view.positions.get(x), run.placed_at, PLACED_M)
                  and (y == r or _within(view.positions.get(y), r_at, SAME_PLACE_M))]
         if len(found) != 1:

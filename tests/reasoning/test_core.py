@@ -23,25 +23,27 @@ def batch(*texts: str, iteration: int = 0) -> TripleBatch:
                        triples=tuple(T(t) for t in texts))
 
 
-def looked(r, look, t):
+def looked(r, look, t, seen=()):
     """Answer a look as the robot does, then report the looked-at object in the next frames,
-    as perception does; the decisions the reasoner makes once it goes on."""
+    as perception does (with the triples ``seen``); the decisions the reasoner makes once it
+    goes on."""
     from services.reasoning.goals import SIGHT_ITERATIONS
     r.on_action_result(ActionResult(look.action_id, True))
     for k in range(SIGHT_ITERATIONS + 2):
         r.register_objects({look.object_id: r.objects[look.object_id]})
-        out = r.step(batch(), t + k / 1000)
+        out = r.step(batch(*seen), t + k / 1000)
         if out.decisions:
             return out.decisions
     return ()
 
 
-def looked_and_solving(r, goal):
-    """Add a place goal, answer its two looks; the SolveRequest it then sends."""
+def looked_and_solving(r, goal, seen=()):
+    """Add a place goal, answer its two looks (perception reporting ``seen``); the
+    SolveRequest it then sends."""
     r.add_goal(goal)
-    (look,) = r.step(batch(), 0.0).decisions
-    (look2,) = looked(r, look, 0.01)
-    (solve,) = looked(r, look2, 0.1)
+    (look,) = r.step(batch(*seen), 0.0).decisions
+    (look2,) = looked(r, look, 0.01, seen)
+    (solve,) = looked(r, look2, 0.1, seen)
     return solve
 
 
@@ -557,6 +559,29 @@ def test_support_seen_where_the_mug_was_put_is_verified_while_old_ids_live_on(re
                 batch(*still_there, "contacts mug_9 hook_9", "stillness mug_9 floor"), t + 0.2)
     assert out.goals[0].state == "succeeded", out.goals[0].detail
     assert out.goals[0].detail == "Support(mug_9, hook_9) holds" and out.goals[0].object_id == "mug_9"
+
+
+def test_a_mug_that_hung_beside_the_goals_hook_before_is_not_taken_for_the_one_put_there(reasoner):
+    """Live: the mug the agent put on hook_22 missed it; mug_49, hanging on the next hook
+    since the scene began (10 cm away), was taken for it and the goal "succeeded"."""
+    r = reasoner
+    r.register_objects({"mug_8": "mug", "hook_2": "hook"})
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
+                   "mug_8": (0.13, -0.05, 0.7), "hook_2": (0.18, 0.05, 0.76)}
+    hanging = ("contacts mug_8 hook_2", "stillness mug_8 floor")
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(*hanging), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    for k in range(3):  # mug_1 is nowhere to be seen; mug_8 still hangs where it did
+        out = r.step(batch(*hanging), t + 0.1 + k / 1000)
+    assert out.goals[0].state == "active" and "mug_8" not in out.goals[0].detail
+    # a new track of the goal's mug where it was put, on the hook (seen as hook_2): that one is
+    r.register_objects({"mug_9": "mug"})
+    r.positions.update({"mug_9": (0.1, -0.08, 0.71)})
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch(*hanging, "contacts mug_9 hook_2", "stillness mug_9 floor"), t + 0.2)
+    assert out.goals[0].detail == "Support(mug_9, hook_2) holds"
 
 
 def test_after_its_own_release_a_lingering_gripper_contact_does_not_hide_the_hooks_support(reasoner):
