@@ -208,6 +208,15 @@ def test_new_concept_becomes_a_class_perception_may_report(reasoner):
     assert out.concepts == ()
 
 
+def test_a_mug_resting_on_a_learned_part_makes_no_concept_of_support_by_a_part(reasoner):
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)  # MugSuppByHook
+    reasoner.register_objects({"mug_1_mugsuppbyhook": "MugSuppByHook", "mug_2": "mug"})
+    out = reasoner.step(batch("contacts mug_2 mug_1_mugsuppbyhook", "stillness mug_2 floor",
+                              "has_part mug_1 mug_1_mugsuppbyhook"), 0.1)
+    assert "support(mug_2,mug_1_mugsuppbyhook)" in schemas(out)
+    assert out.concepts == ()
+
+
 def test_unknown_predicate_is_named(reasoner):
     with pytest.raises(UnknownPredicateError, match="'touches'"):
         reasoner.step(batch("touches mug_1 hook_1"), 0.0)
