@@ -43,7 +43,7 @@ from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
-from .parts import attach_parts, related, split_parts
+from .parts import attach_parts, cut_to_protrusion, related, split_parts
 from .segmentation import STUFF_CLASSES, instances
 from .tracker import TrackedObject, Tracker
 from .vertical import vertical_order
@@ -203,8 +203,16 @@ class Perception:
         tracked = self.tracker.update(segs, cents, visible=lambda x: in_view(
             x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
-        for part in attach_parts(objects, part_masks, part_of, self.config.min_part_px):
+        t0 = time.perf_counter()
+        cfg = self.config
+        refine = None if not cfg.part_to_protrusion else (
+            lambda region, whole: cut_to_protrusion(region, whole, frame.depth, frame.intrinsics,
+                                                    frame.camera_pose, cfg.part_axis_voxel_m,
+                                                    cfg.part_axis_residual_m))
+        for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px, refine):
             objects[part.object_id] = part
+        if part_masks:
+            self.stage_s["parts"] = time.perf_counter() - t0
         return _Seen(frame.frame_id, view, objects)
 
 

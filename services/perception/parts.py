@@ -13,7 +13,10 @@ import cv2
 import numpy as np
 
 from hanging.ids import part_id
+from hanging.revolution import beyond_wall, radial, symmetry_axis
+from hanging.schema import CameraIntrinsics, Pose
 
+from .geometry import camera_to_world, mask_points
 from .tracker import TrackedObject
 
 
@@ -41,8 +44,10 @@ def split_parts(labels: np.ndarray, classes: tuple[str, ...],
 
 
 def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.ndarray],
-                 part_of: dict[str, str], min_px: int) -> list[TrackedObject]:
-    """One part object per (whole, part class) whose region on the whole has ``min_px`` pixels."""
+                 part_of: dict[str, str], min_px: int, refine=None) -> list[TrackedObject]:
+    """One part object per (whole, part class) whose region on the whole has ``min_px``
+    pixels; ``refine(region, whole_mask)``, if given, turns a region into the part's pixels
+    first (``cut_to_protrusion``)."""
     out = []
     kernel = np.ones((3, 3), np.uint8)
     for part, mask in part_masks.items():
@@ -52,9 +57,70 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
                 continue
             near = cv2.dilate(obj.mask.astype(np.uint8), kernel).astype(bool)
             region = mask & near
+            if refine is not None and int(region.sum()) >= min_px:
+                region = refine(region, obj.mask)
             if int(region.sum()) >= min_px:
                 out.append(TrackedObject(part_id(obj.object_id, part), part, region))
     return out
+
+
+def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
+                      intrinsics: CameraIntrinsics, camera_pose: Pose, voxel_m: float = 0.003,
+                      max_residual_m: float = 0.018, fit_points: int = 800) -> np.ndarray:
+    """The learned part cut to the protrusion of its whole that it lies on.
+
+    The part head says *which* piece of a mug holds it up; it also marks wall pixels around
+    it, and on mugs away from hooks mostly wall (held-out precision 0.36). What holds a mug
+    on a hook sticks out of its body of revolution, so: fit the axis to the whole's points
+    (world frame, from depth) outside the region, mark the pixels further out than the outer
+    wall (``hanging.revolution.beyond_wall``), keep the region's pixels among them and add
+    the rest of each protruding piece (8-connected in the image) they touch. A region on the
+    wall alone comes back empty (but for rim pixels below or above the fitted body). Unchanged
+    when no body of revolution fits within ``max_residual_m`` or the fit is not one seen from
+    outside (a whole that is not turned, too little of it seen, a view down its axis): the
+    shape cannot tell, and the head's answer stands. The fit uses at most ``fit_points``
+    points, and is made again (up to three times) without the ones found beyond the wall: the
+    part of the handle the region missed pulls it (a synthetic mug: centre 13 mm off, then 4,
+    then 1).
+    """
+    pts, flat = mask_points(whole, depth, intrinsics)
+    if len(pts) < 30:
+        return part
+    pts = camera_to_world(pts, camera_pose)
+    on_part = part.ravel()[flat]
+    # a region covering (nearly) the whole object: fit to all of it (the fit drops outliers)
+    body = pts[~on_part] if (~on_part).sum() >= max(30, len(pts) // 4) else pts
+    body = body[:: max(1, int(np.ceil(len(body) / fit_points)))]
+    for _ in range(3):  # the rest of the handle pulls a fit; fit again without it
+        origin, axis, residual = symmetry_axis(body, voxel_m)
+        if not np.isfinite(residual) or residual > max_residual_m or not \
+                _seen_from_outside(body, origin, axis, np.asarray(camera_pose.position, float)):
+            return part
+        out = beyond_wall(body, body, origin, axis, voxel_m)
+        if not out.any() or len(body) - out.sum() < 30:
+            break
+        body = body[~out]
+    sticks_out = np.zeros(part.shape, bool)
+    sticks_out.ravel()[flat[beyond_wall(pts, body, origin, axis, voxel_m)]] = True
+    kept = part & sticks_out
+    if not kept.any():
+        return kept
+    _n, pieces = cv2.connectedComponents(sticks_out.astype(np.uint8), connectivity=8)
+    touched = np.unique(pieces[kept])
+    return np.isin(pieces, touched[touched > 0])
+
+
+def _seen_from_outside(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
+                       eye: np.ndarray) -> bool:
+    """Whether the fitted axis makes ``points`` the near side of a body of revolution seen
+    from ``eye``: across the axis, they lie nearer the eye than the axis does, by at least a
+    third of their radius. (A flat board fits circles too, centred on itself.)"""
+    def across(p):
+        return p - np.outer((p - origin) @ axis, axis)
+    _h, r = radial(points, origin, axis)
+    e = across(eye[None])[0]
+    nearer = np.linalg.norm(across(origin[None])[0] - e) - np.median(np.linalg.norm(across(points) - e, axis=1))
+    return float(nearer) >= float(np.median(r)) / 3
 
 
 def related(a: str, b: str) -> bool:

@@ -37,6 +37,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from hanging.ids import part_id
+from hanging.revolution import beyond_wall, radial, symmetry_axis
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
 
 SURROUNDINGS = "_surroundings"  # obstacle id for depth pixels that belong to no mask
@@ -277,61 +278,6 @@ def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: flo
     return obj_pts[held]
 
 
-def _circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares circle (Kasa fit): centre, radius."""
-    a = np.column_stack([2 * xy, np.ones(len(xy))])
-    b = (xy**2).sum(1)
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    centre = sol[:2]
-    return centre, float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
-
-
-def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
-
-    Tries world up and the cloud's principal axes; for each, fits one circle per height slice
-    (robustly: twice, dropping far points) and keeps the axis with the smallest median residual.
-    """
-    c = points.mean(0)
-    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
-    best = (c, np.array([0.0, 0.0, 1.0]), np.inf)
-    for axis in [np.array([0.0, 0.0, 1.0]), *vt]:
-        axis = axis / np.linalg.norm(axis)
-        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
-        rel = points - c
-        h, xy = rel @ axis, np.column_stack([rel @ e1, rel @ e2])
-        centres, residuals = [], []
-        edges = np.arange(h.min(), h.max() + 3 * voxel_m, 3 * voxel_m)
-        for lo, hi in zip(edges[:-1], edges[1:]):
-            sel = xy[(h >= lo) & (h < hi)]
-            if len(sel) < 8:
-                continue
-            centre, r = _circle_fit(sel)
-            # a slice of a mug has two walls (outer, inner) and maybe a handle: fit again to
-            # the points on the outer side of the first circle, without far outliers (handle)
-            for _ in range(2):
-                d = np.linalg.norm(sel - centre, axis=1) - r
-                keep = sel[(d > -voxel_m) & (d < max(2 * np.median(np.abs(d)), voxel_m))]
-                if len(keep) < 6:
-                    break
-                centre, r = _circle_fit(keep)
-            d = np.abs(np.linalg.norm(sel - centre, axis=1) - r)
-            centres.append(centre)
-            residuals.append(np.median(d[d < 3 * voxel_m]) if (d < 3 * voxel_m).sum() >= 6
-                             else np.inf)
-        if len(centres) < 3:
-            continue
-        centre = np.median(np.array(centres), axis=0)
-        # Slices of one axis share a centre: add the spread of the centres to the residual.
-        spread = float(np.median(np.linalg.norm(np.array(centres) - centre, axis=1)))
-        score = float(np.median(residuals)) + spread
-        if score < best[2]:
-            best = (c + centre[0] * e1 + centre[1] * e2, axis, score)
-    return best
-
-
 def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:
     """The perceived part without the points that lie on the object's body of revolution.
 
@@ -352,24 +298,7 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     origin, axis, residual = symmetry_axis(body, voxel_m)
     if not np.isfinite(residual) or residual > 2 * voxel_m:
         return part_pts
-
-    def height_radius(pts):
-        rel = pts - origin
-        h = rel @ axis
-        return h, np.linalg.norm(rel - np.outer(h, axis), axis=1)
-
-    hb, rb = height_radius(body)
-    hp, rp = height_radius(part_pts)
-    step = 3 * voxel_m
-    keep = np.ones(len(part_pts), bool)
-    for lo in np.arange(hb.min(), hb.max() + step, step):
-        in_body = (hb >= lo) & (hb < lo + step)
-        if in_body.sum() < 4:
-            continue
-        outer = float(np.percentile(rb[in_body], 90))
-        sel = (hp >= lo) & (hp < lo + step)
-        keep[sel & (rp <= outer + voxel_m)] = False
-    return part_pts[keep]
+    return part_pts[beyond_wall(part_pts, body, origin, axis, voxel_m)]
 
 
 def grow_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -388,9 +317,7 @@ def grow_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     origin, axis, residual = symmetry_axis(obj_pts, voxel_m)
     if not np.isfinite(residual) or residual > 2 * voxel_m:
         return part_pts
-    rel = obj_pts - origin
-    h = rel @ axis
-    r = np.linalg.norm(rel - np.outer(h, axis), axis=1)
+    h, r = radial(obj_pts, origin, axis)
     step = 3 * voxel_m
     out = np.zeros(len(obj_pts), bool)
     for lo in np.arange(h.min(), h.max() + step, step):

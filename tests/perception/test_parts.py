@@ -30,3 +30,71 @@ def test_models_without_parts_are_untouched():
 def test_part_and_whole_are_related():
     assert related("mug_1", "mug_1_mugsuppbyhook") and related("mug_1_mugsuppbyhook", "mug_1")
     assert not related("mug_1", "mug_12") and not related("mug_1", "hook_1")
+
+
+# --- cutting a learned part to the protrusion it lies on -----------------------------------
+from hanging.schema import CameraIntrinsics, Pose  # noqa: E402
+from services.perception.parts import cut_to_protrusion  # noqa: E402
+
+K = CameraIntrinsics(320, 240, 300.0, 300.0, 160.0, 120.0)
+# camera at the origin looking along world +y (OpenCV axes: x right, y down = world -z)
+LOOK_Y = Pose((0.0, 0.0, 0.0), (0.70710678, -0.70710678, 0.0, 0.0))
+
+
+def _mug_picture(radius=0.04, handle=True):
+    """Depth of an upright cylinder (axis at y = 0.5 m) with a slab sticking out on its right,
+    ray-cast; the whole's mask and the slab's (the handle's) pixels."""
+    u, v = np.meshgrid(np.arange(320.0), np.arange(240.0))
+    dx, dz = (u - 160) / 300, -(v - 120) / 300  # world direction per unit of depth (y = 1)
+    # cylinder x^2 + (y - 0.5)^2 = r^2 along the ray (t dx, t, t dz)
+    a, b, c = dx**2 + 1, -1.0, 0.25 - radius**2
+    disc = b * b - 4 * a * c
+    t_cyl = np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
+    with np.errstate(invalid="ignore"):  # inf * 0 on the middle row
+        t_cyl[np.abs(t_cyl * dz) > 0.05] = np.inf
+    t_box = np.full(u.shape, np.inf)
+    if handle:  # x in [r, r + 0.03], y in [0.49, 0.51], z in [-0.03, 0.03]
+        lo, hi = np.array([radius, 0.49, -0.03]), np.array([radius + 0.03, 0.51, 0.03])
+        d = np.stack([dx, np.ones_like(dx), dz], -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = lo / d, hi / d
+        near = np.nanmax(np.minimum(t1, t2), -1)
+        far = np.nanmin(np.maximum(t1, t2), -1)
+        t_box = np.where((far >= near) & (near > 0), near, np.inf)
+    t = np.minimum(t_cyl, t_box)
+    depth = np.where(np.isfinite(t), t, 0.0).astype(np.float32)
+    return depth, depth > 0, (t_box < t_cyl) & np.isfinite(t_box)
+
+
+def test_a_part_on_the_handle_grows_to_it_and_loses_the_wall_around_it():
+    depth, whole, handle = _mug_picture()
+    assert handle.sum() > 100
+    ys, xs = np.nonzero(handle)
+    part = np.zeros_like(whole)
+    part[ys[:15], xs[:15]] = True  # the head found a patch of the handle...
+    wall = whole & ~handle
+    wy, wx = np.nonzero(wall)
+    part[wy[::7], wx[::7]] = True  # ... and marked the wall all over
+    cut = cut_to_protrusion(part, whole, depth, K, LOOK_Y)
+    # most of the slab (not the pixels within two voxels of the wall), hardly any wall
+    assert (cut & handle).sum() >= max(0.6 * handle.sum(), 10 * 15)
+    assert (cut & wall).sum() <= 0.05 * handle.sum()
+
+
+def test_a_part_on_the_wall_alone_is_no_part():
+    depth, whole, handle = _mug_picture()
+    part = whole & ~handle
+    part[:, :150] = False
+    assert part.sum() > 100
+    # what is left is a few pixels of the rim below the fitted body's lowest slice (below or
+    # above a body counts as sticking out: a hanging mug's handle can be there)
+    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y).sum() <= 0.02 * part.sum()
+
+
+def test_a_whole_that_is_not_turned_keeps_the_part_as_found():
+    depth = np.full((240, 320), 0.5, np.float32)  # a flat board facing the camera
+    whole = np.zeros((240, 320), bool)
+    whole[60:180, 80:240] = True
+    part = np.zeros_like(whole)
+    part[100:120, 100:130] = True
+    assert (cut_to_protrusion(part, whole, depth, K, LOOK_Y) == part).all()

@@ -1,0 +1,144 @@
+"""Bodies of revolution (a mug's body) in point clouds, and what sticks out of them.
+
+A mug is a cup turned about an axis plus a handle. Fitting that axis to the points of its
+body tells, for any point, how far out from the axis it lies; the wall is at the body's outer
+radius, height slice by height slice, and what lies further out - the handle - protrudes.
+Perception uses it to cut a learned part to the protrusion it lies on, the pose solver to
+tell a handle from the wall and to complete the unseen side (pure numpy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+def _circle_fits(label: np.ndarray, xy: np.ndarray, weight: np.ndarray, n: int):
+    """Least-squares circles (Kasa fit) of every group of points at once (group ``label``,
+    points weighted 0 or 1): the normal equations summed per group, solved by pseudo-inverse
+    (the least-norm solution, as ``lstsq``). Centres (n, 2) and radii (n,). One fit per
+    slice in a Python loop took 2-3 times as long."""
+    x, y = xy[:, 0], xy[:, 1]
+    b = x * x + y * y
+
+    def total(v):
+        return np.bincount(label, weights=weight * v, minlength=n)
+
+    sxx, sxy, syy, sx, sy, s1 = total(x * x), total(x * y), total(y * y), total(x), total(y), total(1.0)
+    m = np.stack([np.stack([4 * sxx, 4 * sxy, 2 * sx], -1), np.stack([4 * sxy, 4 * syy, 2 * sy], -1),
+                  np.stack([2 * sx, 2 * sy, s1], -1)], 1)
+    v = np.stack([2 * total(x * b), 2 * total(y * b), total(b)], -1)
+    sol = (np.linalg.pinv(m) @ v[:, :, None])[:, :, 0]
+    centre = sol[:, :2]
+    return centre, np.sqrt(np.maximum(sol[:, 2] + (centre**2).sum(1), 0.0))
+
+
+def _group_median(label: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """Median of ``values`` per group (NaN for an empty group)."""
+    order = np.lexsort((values, label))
+    v = values[order]
+    counts = np.bincount(label, minlength=n)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    out = np.full(n, np.nan)
+    some = counts > 0
+    lo = starts[some] + (counts[some] - 1) // 2
+    hi = starts[some] + counts[some] // 2
+    out[some] = 0.5 * (v[lo] + v[hi])
+    return out
+
+
+def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One circle per height slice of three voxels with at least 8 points: centres (S, 2) and
+    median residuals (S,; inf where under 6 points lie within three voxels of the circle).
+
+    A slice of a mug has two walls (outer, inner) and maybe a handle: each circle is fitted
+    again, twice, to the points on the outer side of the last one without far outliers (the
+    handle); a slice with under 6 such points keeps its last circle. All slices at once."""
+    step = 3 * voxel_m
+    edges = np.arange(h.min(), h.max() + step, step)
+    label = np.searchsorted(edges, h, side="right") - 1  # slice k is [edges[k], edges[k + 1])
+    inside = (label >= 0) & (label < len(edges) - 1)
+    counts = np.bincount(label[inside], minlength=len(edges) - 1)
+    full = np.nonzero(counts >= 8)[0]
+    if len(full) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    slot = np.full(len(edges), -1)
+    slot[full] = np.arange(len(full))
+    lab = np.where(inside, slot[np.clip(label, 0, len(edges) - 1)], -1)
+    use = lab >= 0
+    lab, xy = lab[use], xy[use]
+    n = len(full)
+    centre, r = _circle_fits(lab, xy, np.ones(len(lab)), n)
+    active = np.ones(n, bool)
+    for _ in range(2):
+        d = np.linalg.norm(xy - centre[lab], axis=1) - r[lab]
+        limit = np.maximum(2 * _group_median(lab, np.abs(d), n), voxel_m)
+        keep = (d > -voxel_m) & (d < limit[lab])
+        enough = np.bincount(lab, weights=keep.astype(float), minlength=n) >= 6
+        active &= enough
+        if not active.any():
+            break
+        c2, r2 = _circle_fits(lab, xy, (keep & active[lab]).astype(float), n)
+        centre[active], r[active] = c2[active], r2[active]
+    d = np.abs(np.linalg.norm(xy - centre[lab], axis=1) - r[lab])
+    near = d < 3 * voxel_m
+    residual = _group_median(lab[near], d[near], n)
+    residual[np.bincount(lab[near], minlength=n) < 6] = np.inf
+    return centre, residual
+
+
+def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
+
+    Tries world up and the cloud's principal axes; for each, fits one circle per height slice
+    (``slice_circles``) and keeps the axis with the smallest median residual plus spread of the
+    slices' centres.
+    """
+    c = points.mean(0)
+    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+    best = (c, np.array([0.0, 0.0, 1.0]), np.inf)
+    for axis in [np.array([0.0, 0.0, 1.0]), *vt]:
+        axis = axis / np.linalg.norm(axis)
+        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        rel = points - c
+        centres, residuals = slice_circles(rel @ axis, np.column_stack([rel @ e1, rel @ e2]), voxel_m)
+        if len(centres) < 3:
+            continue
+        centre = np.median(centres, axis=0)
+        # Slices of one axis share a centre: add the spread of the centres to the residual.
+        spread = float(np.median(np.linalg.norm(centres - centre, axis=1)))
+        score = float(np.median(residuals)) + spread
+        if score < best[2]:
+            best = (c + centre[0] * e1 + centre[1] * e2, axis, score)
+    return best
+
+
+def radial(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Height along the axis and distance from it, of each point."""
+    rel = points - origin
+    h = rel @ axis
+    return h, np.linalg.norm(rel - np.outer(h, axis), axis=1)
+
+
+def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: np.ndarray,
+                voxel_m: float, wall_percentile: float = 90.0, margin_voxels: float = 1.0,
+                unknown_beyond: bool = True) -> np.ndarray:
+    """Which ``points`` lie further out than the outer wall of ``body``: per slice of three
+    voxels along the axis, than the ``wall_percentile`` radius of the body's points there plus
+    ``margin_voxels``. Points in slices where the body has fewer than four points count as
+    beyond it if ``unknown_beyond`` (what sticks out above or below a body), else not (a
+    rim, where the slices thin out). (A cloud of several views has the inner wall too, and the 90th percentile is
+    the outer one; in a single view the body may still hold some of the handle, and the median
+    is the wall.)"""
+    hb, rb = radial(body, origin, axis)
+    hp, rp = radial(points, origin, axis)
+    step = 3 * voxel_m
+    out = np.full(len(points), unknown_beyond)
+    for lo in np.arange(hb.min(), hb.max() + step, step):
+        in_body = (hb >= lo) & (hb < lo + step)
+        if in_body.sum() < 4:
+            continue
+        outer = float(np.percentile(rb[in_body], wall_percentile))
+        sel = (hp >= lo) & (hp < lo + step)
+        out[sel] = rp[sel] > outer + margin_voxels * voxel_m
+    return out

@@ -1,0 +1,44 @@
+"""Bodies of revolution: the axis of a mug-like cloud, and what sticks out of it."""
+
+import numpy as np
+
+from hanging.revolution import beyond_wall, radial, slice_circles, symmetry_axis
+
+VOX = 0.003
+
+
+def _mug_cloud(rng, tilt: np.ndarray):
+    """A noisy 3/4 cylinder (radius 4 cm, 10 cm tall) and a 2 cm slab sticking out of it,
+    turned by ``tilt`` and moved; (points, is_handle, true axis, a point on it)."""
+    th = rng.uniform(0, 4.7, 1500)
+    z = rng.uniform(0, 0.1, 1500)
+    wall = np.c_[0.04 * np.cos(th), 0.04 * np.sin(th), z] + rng.normal(0, 0.0007, (1500, 3))
+    handle = np.c_[0.045 + 0.02 * rng.random(200), 0.004 * rng.standard_normal(200),
+                   0.03 + 0.04 * rng.random(200)]
+    pts = np.r_[wall, handle] @ tilt.T + [0.3, -0.2, 0.7]
+    return pts, np.r_[np.zeros(1500, bool), np.ones(200, bool)], tilt @ [0, 0, 1.0], np.array([0.3, -0.2, 0.7])
+
+
+def test_the_axis_of_a_tilted_mug_is_found_and_its_handle_sticks_out():
+    rng = np.random.default_rng(3)
+    c, s = np.cos(0.6), np.sin(0.6)
+    tilt = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    pts, is_handle, axis_true, on_axis = _mug_cloud(rng, tilt)
+    origin, axis, residual = symmetry_axis(pts, VOX)
+    assert residual < 2 * VOX
+    assert abs(axis @ axis_true) > 0.99
+    off = (origin - on_axis) - ((origin - on_axis) @ axis_true) * axis_true
+    assert np.linalg.norm(off) < 0.005
+    out = beyond_wall(pts, pts[~is_handle], origin, axis, VOX)
+    assert out[is_handle].mean() > 0.8 and out[~is_handle].mean() < 0.05
+    _h, r = radial(pts[~is_handle], origin, axis)
+    assert abs(np.median(r) - 0.04) < 0.003
+
+
+def test_slices_too_thin_to_fit_give_no_circle():
+    rng = np.random.default_rng(0)
+    h = rng.uniform(0, 0.1, 30)  # 30 points over 33 slices: none has 8
+    centres, residuals = slice_circles(h, rng.normal(size=(30, 2)) * 0.04, VOX)
+    assert len(centres) == 0 and len(residuals) == 0
+    # scattered points (no circle) have no axis that fits within a voxel
+    assert symmetry_axis(rng.normal(size=(500, 3)) * 0.05, VOX)[2] > VOX
