@@ -91,8 +91,10 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
         # a run whose collection stalled one short of 24 (23 exemplars) never trained: train
-        # on what there is once nothing new has come for 20 s (at least 12)
-        "HANGING_PART_LEARNING_QUIET_S": "20",
+        # on what there is once nothing new has come for 60 s (at least 12). With 20 s, two
+        # runs trained on the first 12, 26 s after the start, while the camera was on its
+        # way to the next view (before: 24-30 in the first 10 s)
+        "HANGING_PART_LEARNING_QUIET_S": "60",
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
         # 0.2 s a step on an idle machine, 0.6-0.9 s beside the running services
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "400",
