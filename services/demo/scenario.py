@@ -27,6 +27,9 @@ COLLECT_AZIMUTHS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 
 
+WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     concept: str = "MugSuppByHook"
@@ -242,10 +245,20 @@ class Scenario:
         # hooks and tables stay where they are: seen in the last few minutes is seen (the
         # first trial comes after minutes of training with the head on the table's mugs;
         # with a 60 s window it found no free hook and was skipped)
-        hooks = [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
-                 if o not in busy_hooks]
+        def free_hooks():
+            return [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
+                    if o not in busy_hooks]
+        hooks = free_hooks()
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         mugs = [m for m in mugs if m in seen]
+        for busy in sorted(busy_hooks)[:2] if mugs and not hooks else ():
+            # every hook seen since the reset holds a mug (live: three trials skipped so):
+            # step back from one to see the hooks beside it
+            self.wait_goal(self.goal("look", busy, f"{WIDE_LOOK_M:.2f}"), 15.0)
+            self.obs.wait(lambda: False, 2.0)
+            hooks = free_hooks()
+            if hooks:
+                break
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {mugs}, free hooks {hooks}")
             return None

@@ -21,7 +21,7 @@ class PerceptionConfig:
     # across is 50-90 px; the part head marks a piece of it)
     min_part_px: int = 8
     # ... cut to the protrusion of its whole that it lies on (parts.cut_to_protrusion): held
-    # out, off hooks, precision 0.36 -> 0.56 at detection 0.59 -> 0.57 (part_learning/README.md)
+    # out, off hooks, precision 0.36 -> 0.58 at detection 0.59 -> 0.55 (part_learning/README.md)
     part_to_protrusion: bool = True
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged

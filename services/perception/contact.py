@@ -134,6 +134,28 @@ def _subsample(idx: np.ndarray, cap: int) -> np.ndarray:
     return idx[np.linspace(0, len(idx) - 1, cap).astype(np.int64)]
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class Prepared:
+    """What contact needs of one object's mask, once per frame however many pairs it is in."""
+
+    eroded: np.ndarray  # (H, W) bool
+    points: np.ndarray  # (N, 3) camera-frame points of the eroded pixels with depth
+    flat: np.ndarray  # (N,) their flat pixel indices
+    box: tuple[int, int, int, int] | None  # eroded pixels' rows v0..v1, columns u0..u1 (inclusive)
+
+
+def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
+            params: ContactParams = ContactParams()) -> Prepared:
+    if mask.shape != depth.shape:
+        raise ValueError(f"mask shape {mask.shape} does not match depth {depth.shape}")
+    eroded = erode(mask, params.erode_px)
+    points, flat = mask_points(eroded, depth, intrinsics)
+    vs = np.flatnonzero(eroded.any(axis=1))
+    us = np.flatnonzero(eroded.any(axis=0))
+    box = (int(vs[0]), int(vs[-1]), int(us[0]), int(us[-1])) if len(vs) else None
+    return Prepared(eroded, points, flat, box)
+
+
 def contact(
     mask_a: np.ndarray,
     mask_b: np.ndarray,
@@ -142,23 +164,24 @@ def contact(
     params: ContactParams = ContactParams(),
 ) -> ContactResult:
     """Decide whether the objects under ``mask_a`` and ``mask_b`` touch, and where."""
-    if mask_a.shape != depth.shape or mask_b.shape != depth.shape:
-        raise ValueError(
-            f"mask shapes {mask_a.shape}, {mask_b.shape} do not match depth {depth.shape}"
-        )
-    seen = _visible_contact(mask_a, mask_b, depth, intrinsics, params)
+    return contact_prepared(prepare(mask_a, depth, intrinsics, params),
+                            prepare(mask_b, depth, intrinsics, params), depth, intrinsics, params)
+
+
+def contact_prepared(a: Prepared, b: Prepared, depth: np.ndarray, intrinsics: CameraIntrinsics,
+                     params: ContactParams = ContactParams()) -> ContactResult:
+    """``contact`` of two prepared objects (a frame's pairs share each object's preparation)."""
+    seen = _visible_contact(a, b, depth, intrinsics, params)
     if seen.in_contact or params.occluded_gap_m <= 0:
         return seen
-    hidden = _occluded_contact(mask_a, mask_b, depth, params)
+    hidden = _occluded_contact(a, b, depth, params)
     return hidden if hidden.in_contact else seen
 
 
-def _visible_contact(mask_a, mask_b, depth, intrinsics, params) -> ContactResult:
+def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> ContactResult:
     shape = depth.shape
     empty = np.zeros(shape, bool)
-    eroded_a, eroded_b = erode(mask_a, params.erode_px), erode(mask_b, params.erode_px)
-    pa, flat_a = mask_points(eroded_a, depth, intrinsics)
-    pb, flat_b = mask_points(eroded_b, depth, intrinsics)
+    pa, flat_a, pb, flat_b = a.points, a.flat, b.points, b.flat
     if len(pa) == 0 or len(pb) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
 
@@ -172,8 +195,10 @@ def _visible_contact(mask_a, mask_b, depth, intrinsics, params) -> ContactResult
     z_max = max(pa[:, 2].max(), pb[:, 2].max())
     margin = d + 2 * reach * params.max_footprint_px * z_max / min(intrinsics.fx, intrinsics.fy)
     sel_a = np.flatnonzero(_near_box(pa, pb, margin))
+    if len(sel_a) == 0:
+        return ContactResult(False, empty, empty.copy(), 0, 0)
     sel_b = np.flatnonzero(_near_box(pb, pa, margin))
-    if len(sel_a) == 0 or len(sel_b) == 0:
+    if len(sel_b) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
     sel_a = _subsample(sel_a, params.max_points)
     sel_b = _subsample(sel_b, params.max_points)
@@ -196,9 +221,14 @@ def _visible_contact(mask_a, mask_b, depth, intrinsics, params) -> ContactResult
     out_b = empty.copy()
     out_a.ravel()[flat_a[near_a]] = True
     out_b.ravel()[flat_b[near_b]] = True
-    touching = (len(near_a) >= _needed(eroded_a, len(near_a), params)
-                and len(near_b) >= _needed(eroded_b, len(near_b), params))
+    touching = (len(near_a) >= _needed(a.eroded, len(near_a), params)
+                and len(near_b) >= _needed(b.eroded, len(near_b), params))
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
+
+
+def _apart(p: tuple[int, int, int, int], q: tuple[int, int, int, int], px: int) -> bool:
+    """Whether two pixel boxes are more than ``px`` apart along rows or columns."""
+    return p[0] > q[1] + px or q[0] > p[1] + px or p[2] > q[3] + px or q[2] > p[3] + px
 
 
 def _behind_silhouette(front: np.ndarray, back: np.ndarray, depth: np.ndarray,
@@ -215,16 +245,17 @@ def _behind_silhouette(front: np.ndarray, back: np.ndarray, depth: np.ndarray,
     return hit_back, hit_front
 
 
-def _occluded_contact(mask_a, mask_b, depth, params) -> ContactResult:
-    a, b = erode(mask_a, params.erode_px), erode(mask_b, params.erode_px)
-    if not a.any() or not b.any():
+def _occluded_contact(pa: Prepared, pb: Prepared, depth, params) -> ContactResult:
+    a, b = pa.eroded, pb.eroded
+    reach = 2 * (params.erode_px + 1)
+    if pa.box is None or pb.box is None or _apart(pa.box, pb.box, reach):
+        # nothing of one lies within reach of the other's silhouette
         empty = np.zeros(depth.shape, bool)
         return ContactResult(False, empty, empty.copy(), 0, 0)
     # work on the box around both masks: a small pair costs a small window
-    vs, us = np.nonzero(a | b)
-    pad = 2 * (params.erode_px + 1) + 1
-    v0, v1 = max(0, vs.min() - pad), min(depth.shape[0], vs.max() + pad + 1)
-    u0, u1 = max(0, us.min() - pad), min(depth.shape[1], us.max() + pad + 1)
+    pad = reach + 1
+    v0, v1 = max(0, min(pa.box[0], pb.box[0]) - pad), min(depth.shape[0], max(pa.box[1], pb.box[1]) + pad + 1)
+    u0, u1 = max(0, min(pa.box[2], pb.box[2]) - pad), min(depth.shape[1], max(pa.box[3], pb.box[3]) + pad + 1)
     box = (slice(v0, v1), slice(u0, u1))
     ca, cb, cd = a[box], b[box], depth[box]
     b_behind, a_front = _behind_silhouette(ca, cb, cd, params)

@@ -37,7 +37,7 @@ from hanging.schema import (
 )
 
 from .config import PerceptionConfig
-from .contact import contact
+from .contact import contact_prepared, prepare
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
@@ -119,6 +119,7 @@ class Perception:
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
+        self._body_axes: dict = {}  # object id -> parts.BodyAxis, while it is in view
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
 
     # -- control ---------------------------------------------------------------------------
@@ -205,12 +206,18 @@ class Perception:
         objects = {o.object_id: o for o in tracked}
         t0 = time.perf_counter()
         cfg = self.config
-        refine = None if not cfg.part_to_protrusion else (
-            lambda region, whole: cut_to_protrusion(region, whole, frame.depth, frame.intrinsics,
-                                                    frame.camera_pose, cfg.part_axis_voxel_m,
-                                                    cfg.part_axis_residual_m))
-        for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px, refine):
+        # each whole's fitted body, kept while it stays put (parts.cut_to_protrusion)
+        axes = {k: v for k, v in self._body_axes.items() if k in objects}
+
+        def refine(region, whole):
+            cut, axes[whole.object_id] = cut_to_protrusion(
+                region, whole.mask, frame.depth, frame.intrinsics, frame.camera_pose,
+                cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
+            return cut
+        for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px,
+                                 refine if cfg.part_to_protrusion else None):
             objects[part.object_id] = part
+        self._body_axes = axes
         if part_masks:
             self.stage_s["parts"] = time.perf_counter() - t0
         return _Seen(frame.frame_id, view, objects)
@@ -226,6 +233,7 @@ class _Answer:
         self.masks: dict[str, ObjectMask] = {}
         self.contacts: dict[tuple[str, str], ContactMask] = {}
         self._contact_cache: dict[frozenset, tuple] = {}
+        self._prepared: dict = {}  # object id -> contact.Prepared (eroded mask, its points)
         self._motion_cache: dict[str, ObjectMotion | None] = {}
 
     def result(self, iteration: int) -> tuple[TripleBatch, MaskSet]:
@@ -290,11 +298,12 @@ class _Answer:
         key = frozenset((s.object_id, o.object_id))
         if key not in self._contact_cache:
             t0 = time.perf_counter()
-            f = self.frame
-            self._contact_cache[key] = (
-                s.object_id,
-                contact(s.mask, o.mask, f.depth, f.intrinsics, self.p._contact_params),
-            )
+            f, params = self.frame, self.p._contact_params
+            for obj in (s, o):
+                if obj.object_id not in self._prepared:
+                    self._prepared[obj.object_id] = prepare(obj.mask, f.depth, f.intrinsics, params)
+            self._contact_cache[key] = (s.object_id, contact_prepared(
+                self._prepared[s.object_id], self._prepared[o.object_id], f.depth, f.intrinsics, params))
             st = self.p.stage_s
             st["contact"] = st.get("contact", 0.0) + time.perf_counter() - t0
         first, r = self._contact_cache[key]

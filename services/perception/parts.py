@@ -9,6 +9,8 @@ touches, with an id derived from the whole's (``hanging.ids.part_id``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -46,8 +48,8 @@ def split_parts(labels: np.ndarray, classes: tuple[str, ...],
 def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.ndarray],
                  part_of: dict[str, str], min_px: int, refine=None) -> list[TrackedObject]:
     """One part object per (whole, part class) whose region on the whole has ``min_px``
-    pixels; ``refine(region, whole_mask)``, if given, turns a region into the part's pixels
-    first (``cut_to_protrusion``)."""
+    pixels; ``refine(region, whole)``, if given, turns a region into the part's pixels first
+    (``cut_to_protrusion``)."""
     out = []
     kernel = np.ones((3, 3), np.uint8)
     for part, mask in part_masks.items():
@@ -58,15 +60,27 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
             near = cv2.dilate(obj.mask.astype(np.uint8), kernel).astype(bool)
             region = mask & near
             if refine is not None and int(region.sum()) >= min_px:
-                region = refine(region, obj.mask)
+                region = refine(region, obj)
             if int(region.sum()) >= min_px:
                 out.append(TrackedObject(part_id(obj.object_id, part), part, region))
     return out
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class BodyAxis:
+    """A whole's fitted body of revolution (world frame), or that none fits (``axis`` None),
+    and where the whole's points were then (their median)."""
+
+    origin: np.ndarray | None
+    axis: np.ndarray | None
+    centre: np.ndarray
+
+
 def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
                       intrinsics: CameraIntrinsics, camera_pose: Pose, voxel_m: float = 0.003,
-                      max_residual_m: float = 0.018, fit_points: int = 800) -> np.ndarray:
+                      max_residual_m: float = 0.018, fit_points: int = 800,
+                      known: BodyAxis | None = None,
+                      still_m: float = 0.02) -> tuple[np.ndarray, BodyAxis | None]:
     """The learned part cut to the protrusion of its whole that it lies on.
 
     The part head says *which* piece of a mug holds it up; it also marks wall pixels around
@@ -82,32 +96,51 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     points, and is made again (up to three times) without the ones found beyond the wall: the
     part of the handle the region missed pulls it (a synthetic mug: centre 13 mm off, then 4,
     then 1).
+
+    Returns the cut region and the fit, which a later frame may pass back as ``known``: while
+    the whole's points stay within ``still_m`` of where they were, the body has not moved and
+    its axis is not fitted again (5-10 ms a mug; ``known.axis`` None: no body fitted then).
     """
     pts, flat = mask_points(whole, depth, intrinsics)
     if len(pts) < 30:
-        return part
+        return part, None
     pts = camera_to_world(pts, camera_pose)
+    centre = np.median(pts, axis=0)
     on_part = part.ravel()[flat]
     # a region covering (nearly) the whole object: fit to all of it (the fit drops outliers)
     body = pts[~on_part] if (~on_part).sum() >= max(30, len(pts) // 4) else pts
     body = body[:: max(1, int(np.ceil(len(body) / fit_points)))]
+    if known is not None and np.linalg.norm(known.centre - centre) <= still_m:
+        fit = known
+    else:
+        fit = _fit_body(body, voxel_m, max_residual_m, np.asarray(camera_pose.position, float), centre)
+    if fit.axis is None:
+        return part, fit
+    body = body[~beyond_wall(body, body, fit.origin, fit.axis, voxel_m)]
+    if len(body) < 30:
+        return part, fit
+    sticks_out = np.zeros(part.shape, bool)
+    sticks_out.ravel()[flat[beyond_wall(pts, body, fit.origin, fit.axis, voxel_m)]] = True
+    kept = part & sticks_out
+    if not kept.any():
+        return kept, fit
+    _n, pieces = cv2.connectedComponents(sticks_out.astype(np.uint8), connectivity=8)
+    touched = np.unique(pieces[kept])
+    return np.isin(pieces, touched[touched > 0]), fit
+
+
+def _fit_body(body: np.ndarray, voxel_m: float, max_residual_m: float, eye: np.ndarray,
+              centre: np.ndarray) -> BodyAxis:
     for _ in range(3):  # the rest of the handle pulls a fit; fit again without it
         origin, axis, residual = symmetry_axis(body, voxel_m)
-        if not np.isfinite(residual) or residual > max_residual_m or not \
-                _seen_from_outside(body, origin, axis, np.asarray(camera_pose.position, float)):
-            return part
+        if not np.isfinite(residual) or residual > max_residual_m or \
+                not _seen_from_outside(body, origin, axis, eye):
+            return BodyAxis(None, None, centre)
         out = beyond_wall(body, body, origin, axis, voxel_m)
         if not out.any() or len(body) - out.sum() < 30:
             break
         body = body[~out]
-    sticks_out = np.zeros(part.shape, bool)
-    sticks_out.ravel()[flat[beyond_wall(pts, body, origin, axis, voxel_m)]] = True
-    kept = part & sticks_out
-    if not kept.any():
-        return kept
-    _n, pieces = cv2.connectedComponents(sticks_out.astype(np.uint8), connectivity=8)
-    touched = np.unique(pieces[kept])
-    return np.isin(pieces, touched[touched > 0])
+    return BodyAxis(origin, axis, centre)
 
 
 def _seen_from_outside(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,

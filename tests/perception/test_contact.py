@@ -119,3 +119,19 @@ def test_an_object_in_front_of_a_wall_is_not_a_hidden_contact():
     hidden = ContactParams(occluded_gap_m=0.04)
     a, b, depth = two_patches(slice(40, 60), b_depth=1.08)  # a mug 8 cm from the wall behind
     assert not contact(a, b, depth, K, hidden).in_contact
+
+
+def test_one_preparation_per_object_serves_all_its_pairs():
+    from services.perception.contact import contact_prepared, prepare
+    a, b, depth = two_patches(slice(40, 60))
+    c = np.zeros_like(a)
+    c[45:55, 5:15] = True  # far from both, in the image and in 3D
+    depth[c] = 1.0
+    params = ContactParams(occluded_gap_m=0.05)
+    prepared = {k: prepare(m, depth, K, params) for k, m in (("a", a), ("b", b), ("c", c))}
+    masks = {"a": a, "b": b, "c": c}
+    for x, y in (("a", "b"), ("a", "c"), ("b", "c")):
+        once = contact_prepared(prepared[x], prepared[y], depth, K, params)
+        fresh = contact(masks[x], masks[y], depth, K, params)
+        assert once.in_contact == fresh.in_contact == ((x, y) == ("a", "b"))
+        assert (once.mask_a == fresh.mask_a).all() and (once.mask_b == fresh.mask_b).all()

@@ -75,10 +75,16 @@ def test_a_part_on_the_handle_grows_to_it_and_loses_the_wall_around_it():
     wall = whole & ~handle
     wy, wx = np.nonzero(wall)
     part[wy[::7], wx[::7]] = True  # ... and marked the wall all over
-    cut = cut_to_protrusion(part, whole, depth, K, LOOK_Y)
+    cut, fit = cut_to_protrusion(part, whole, depth, K, LOOK_Y)
     # most of the slab (not the pixels within two voxels of the wall), hardly any wall
     assert (cut & handle).sum() >= max(0.6 * handle.sum(), 10 * 15)
     assert (cut & wall).sum() <= 0.05 * handle.sum()
+    # the next frame, the mug where it was: the same cut from the fit kept
+    again, fit2 = cut_to_protrusion(part, whole, depth, K, LOOK_Y, known=fit)
+    assert fit2 is fit and (again == cut).all()
+    # a fit of a mug somewhere else is not used
+    moved = type(fit)(fit.origin + 0.3, fit.axis, fit.centre + 0.3)
+    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y, known=moved)[1] is not moved
 
 
 def test_a_part_on_the_wall_alone_is_no_part():
@@ -88,7 +94,7 @@ def test_a_part_on_the_wall_alone_is_no_part():
     assert part.sum() > 100
     # what is left is a few pixels of the rim below the fitted body's lowest slice (below or
     # above a body counts as sticking out: a hanging mug's handle can be there)
-    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y).sum() <= 0.02 * part.sum()
+    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y)[0].sum() <= 0.02 * part.sum()
 
 
 def test_a_whole_that_is_not_turned_keeps_the_part_as_found():
@@ -97,4 +103,5 @@ def test_a_whole_that_is_not_turned_keeps_the_part_as_found():
     whole[60:180, 80:240] = True
     part = np.zeros_like(whole)
     part[100:120, 100:130] = True
-    assert (cut_to_protrusion(part, whole, depth, K, LOOK_Y) == part).all()
+    cut, fit = cut_to_protrusion(part, whole, depth, K, LOOK_Y)
+    assert (cut == part).all() and fit.axis is None
