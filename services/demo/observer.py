@@ -92,6 +92,15 @@ class Observer:
         while len(store) > self.keep_frames:
             store.popitem(last=False)
 
+    def latest_truth(self) -> GroundTruthFrame | None:
+        """The newest ground-truth frame (evaluation only); the store grows on another thread."""
+        for _ in range(3):
+            try:
+                return next(reversed(self.gt.values()), None)
+            except RuntimeError:  # changed while read
+                continue
+        return None
+
     def _on_masks(self, ms: MaskSet) -> None:
         self._keep(self.masks, ms.frame_id, ms)
         gt = self.gt.get(ms.frame_id)

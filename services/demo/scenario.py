@@ -118,8 +118,12 @@ class Scenario:
                                 GroundTruthQuery(sim_obj, sim_sup), GroundTruthReport, timeout_s=5.0)
         except RequestError as exc:
             return {"error": str(exc)}
+        latest = self.obs.latest_truth()
         return {"sim_ids": [sim_obj, sim_sup], "known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
-                "touching": r.touching, "hooked": r.hooked, "reason": r.reason}
+                "touching": r.touching, "hooked": r.hooked, "reason": r.reason,
+                # on some hook, in the last frame's ground truth (a mug that missed its hook
+                # may hang on the next one: a diagnosis, not a success)
+                "hooked_anywhere": latest is not None and sim_obj in latest.hooked}
 
     def act(self, kind: str, **params: float) -> ActionResult:
         """Environment operations of the experimenter (scene resets), not the agent's actions."""
@@ -170,6 +174,10 @@ class Scenario:
             # enough exemplars, and from several viewpoints (not one view of a swaying mug)
             if p is not None and p.done >= self.cfg.min_exemplars and i >= self.cfg.min_views:
                 break
+            if f"train:{self.cfg.concept}" in self.obs.progress and i >= self.cfg.min_views:
+                # part learning has begun training on what there is (its quiet trigger): more
+                # views now would not reach this model (live: 3 more minutes of looks for 2)
+                break
             if targets:  # go close to each supporting hook in turn, from new angles and
                 # distances each round (a view seen before gives only duplicate exemplars)
                 n = len(targets)
@@ -183,7 +191,8 @@ class Scenario:
         self.snapshot("collect")
         self._phase("collect", t0)
         p = self.obs.progress.get(task)
-        return p is not None and p.done >= self.cfg.min_exemplars
+        return p is not None and (p.done >= self.cfg.min_exemplars
+                                  or f"train:{self.cfg.concept}" in self.obs.progress)
 
     def retrain(self) -> bool:
         t0 = time.monotonic()
