@@ -120,11 +120,9 @@ def _needed(eroded: np.ndarray, have: int, params: ContactParams) -> int:
     return max(params.thin_min_points, min(params.min_points, round(eroded_width_px(eroded))))
 
 
-def _near_box(points: np.ndarray, other: np.ndarray, margin: float) -> np.ndarray:
+def _near_box(points: np.ndarray, other: Prepared, margin: float) -> np.ndarray:
     """Boolean selector of ``points`` inside ``other``'s bounding box grown by ``margin``."""
-    lo = other.min(axis=0) - margin
-    hi = other.max(axis=0) + margin
-    return np.all((points >= lo) & (points <= hi), axis=1)
+    return np.all((points >= other.lo - margin) & (points <= other.hi + margin), axis=1)
 
 
 def _subsample(idx: np.ndarray, cap: int) -> np.ndarray:
@@ -142,6 +140,8 @@ class Prepared:
     points: np.ndarray  # (N, 3) camera-frame points of the eroded pixels with depth
     flat: np.ndarray  # (N,) their flat pixel indices
     box: tuple[int, int, int, int] | None  # eroded pixels' rows v0..v1, columns u0..u1 (inclusive)
+    lo: np.ndarray | None = None  # the points' 3D bounding box (None: no points)
+    hi: np.ndarray | None = None
 
 
 def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
@@ -153,7 +153,9 @@ def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     vs = np.flatnonzero(eroded.any(axis=1))
     us = np.flatnonzero(eroded.any(axis=0))
     box = (int(vs[0]), int(vs[-1]), int(us[0]), int(us[-1])) if len(vs) else None
-    return Prepared(eroded, points, flat, box)
+    if len(points) == 0:
+        return Prepared(eroded, points, flat, box)
+    return Prepared(eroded, points, flat, box, points.min(axis=0), points.max(axis=0))
 
 
 def contact(
@@ -192,12 +194,14 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     reach = params.erode_px + 1.0
     # Only points near the other object's bounding box can be close to it; this exact
     # prefilter (with the largest possible allowance) keeps the trees small.
-    z_max = max(pa[:, 2].max(), pb[:, 2].max())
+    z_max = max(a.hi[2], b.hi[2])
     margin = d + 2 * reach * params.max_footprint_px * z_max / min(intrinsics.fx, intrinsics.fy)
-    sel_a = np.flatnonzero(_near_box(pa, pb, margin))
+    if np.any(a.lo > b.hi + margin) or np.any(b.lo > a.hi + margin):
+        return ContactResult(False, empty, empty.copy(), 0, 0)  # boxes apart: no point is near
+    sel_a = np.flatnonzero(_near_box(pa, b, margin))
     if len(sel_a) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
-    sel_b = np.flatnonzero(_near_box(pb, pa, margin))
+    sel_b = np.flatnonzero(_near_box(pb, a, margin))
     if len(sel_b) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
     sel_a = _subsample(sel_a, params.max_points)
