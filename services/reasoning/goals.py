@@ -110,6 +110,7 @@ class GoalRun:
     seen_at_solve: tuple[float, float, float] | None = None  # where the object was seen then
     placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts that point
     supported_at_solve: frozenset[str] = frozenset()  # supportees believed supported then
+    putting_back: str = ""  # why the goal failed while the object was held: put it back first
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -173,6 +174,15 @@ class GoalMachine:
             if run.phase in ("carry", "release") and not run.holding and \
                     self._retry(run, f"{run.phase}: {result.reason}"):
                 return
+            if run.phase == "carry" and run.holding:
+                # no candidate left to carry to (live: out of reach): do not walk off with
+                # the mug - the next goal's pick found the gripper full - put it back first
+                run.putting_back = f"carry failed: {result.reason}"
+                run.phase, run.detail = "put_back", f"{run.putting_back}; putting it back"
+                return
+            if run.phase == "put_back":  # cannot carry it back either: let go where it is
+                run.phase = "put_back_release"
+                return
             if run.phase in ("look", "look2") and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
             if run.phase in ("look", "look2") and run.sides_tried and run.no_pose:
@@ -186,9 +196,15 @@ class GoalMachine:
                 return
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
-        if run.phase in ("pick", "release"):
+        if run.phase == "put_back":
+            run.phase = "put_back_moving"
+            return
+        if run.phase in ("pick", "release", "put_back_release"):
             run.holding = run.phase == "pick"
             self.gripper_closed = run.holding
+        if run.phase == "put_back_release":
+            self._finish(run, FAILED, f"{run.putting_back}; put back where it was picked")
+            return
         if run.phase in ("look", "look2", "verify_look") and len(run.goal.args) >= 2:
             looked_at = run.supporter_as or run.goal.args[1] if run.phase == "look2" \
                 else run.seen_as or run.goal.args[0]
@@ -351,6 +367,18 @@ class GoalMachine:
             run.until = view.now + self.carry_s + 0.3
             return [Action(run.waiting_for, "carry", e, pose=pose,
                            params=(("relative", 1.0), ("duration", self.carry_s)))]
+        if run.phase == "put_back":  # the pose it was picked in: the identity, relative
+            run.waiting_for = f"{g.goal_id}/put_back{run.attempt}"
+            run.until = view.now + self.carry_s + 0.3
+            return [Action(run.waiting_for, "carry", e, pose=Pose(),
+                           params=(("relative", 1.0), ("duration", self.carry_s)))]
+        if run.phase == "put_back_moving":
+            if view.now < run.until:
+                return []
+            run.phase = "put_back_release"
+        if run.phase == "put_back_release":
+            run.waiting_for = f"{g.goal_id}/put_down{run.attempt}"
+            return [Action(run.waiting_for, "release", e)]
         if run.phase == "release":
             run.waiting_for = f"{g.goal_id}/release{run.attempt}"
             run.phase_since = view.iteration

@@ -619,8 +619,20 @@ def test_a_refused_carry_moves_on_to_the_next_candidate_without_letting_go(reaso
     (carry2,) = r.step(batch(), 0.4).decisions
     assert (carry2.kind, carry2.pose) == ("carry", near)  # no new pick: still in hand
     r.on_action_result(ActionResult(carry2.action_id, False, reason="beyond its reach"))
+    # no candidate left: it does not keep the mug (the next goal's pick found the gripper
+    # full), it carries it back to where it was picked and lets go there
     out = r.step(batch(), 0.5)
+    (back,) = out.decisions
+    assert out.goals[0].state == "active" and "putting it back" in out.goals[0].detail
+    assert (back.kind, back.pose, dict(back.params)["relative"]) == ("carry", Pose(), 1.0)
+    r.on_action_result(ActionResult(back.action_id, True))
+    assert r.step(batch(), 0.6).decisions == ()  # the motion takes carry_s
+    (down,) = r.step(batch(), 5.0).decisions
+    assert down.kind == "release"
+    r.on_action_result(ActionResult(down.action_id, True))
+    out = r.step(batch(), 5.1)
     assert out.goals[0].state == "failed" and "reach" in out.goals[0].detail
+    assert "put back" in out.goals[0].detail and r.goals.gripper_closed is False
 
 
 def test_a_supporter_seen_under_a_new_id_after_the_look_is_the_one_asked_for(reasoner):
