@@ -12,6 +12,11 @@ from .tracker import TrackerParams
 @dataclass(frozen=True, slots=True)
 class PerceptionConfig:
     model_root: str = "var/models"  # where seg-vNNNN directories live
+    # torch threads for the network (0: torch's default, the core count). One: on this 2-core
+    # machine, beside the simulation and the other services, 3-minute soaks (no training) ran
+    # the loop at 6.7 / 7.5 Hz (first / last third) with the default 2 and 8.5 / 8.9 Hz with
+    # 1 (network median 55 -> 39-52 ms). A perception host with cores to spare: set 0.
+    threads: int = 1
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
     # objects smaller than this once pieces are joined are not reported: on the identity
@@ -67,6 +72,8 @@ class PerceptionConfig:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.contact_min_points < 1:
             raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
+        if self.threads < 0:
+            raise ValueError(f"PerceptionConfig.threads must be >= 0 (0: torch's default), got {self.threads}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")

@@ -19,6 +19,9 @@ from .model_store import ModelStoreError, load_latest, load_model
 class PerceptionNode:
     def __init__(self, rt: Runtime, cfg: PerceptionConfig):
         self.rt, self.cfg = rt, cfg
+        if cfg.threads > 0:
+            import torch
+            torch.set_num_threads(cfg.threads)
         self.core: Perception | None = None
         self.model_version = 0
         try:
