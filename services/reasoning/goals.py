@@ -176,12 +176,16 @@ class GoalMachine:
                 return
             if run.phase == "carry" and run.holding:
                 # no candidate left to carry to (live: out of reach): do not walk off with
-                # the mug - the next goal's pick found the gripper full - put it back first
-                run.putting_back = f"carry failed: {result.reason}"
-                run.phase, run.detail = "put_back", f"{run.putting_back}; putting it back"
-                return
-            if run.phase == "put_back":  # cannot carry it back either: let go where it is
-                run.phase = "put_back_release"
+                # the mug - the next goal's pick found the gripper full. Carry it back to the
+                # pose it was picked in (the identity, relative) and let go there; if even
+                # that is refused, let go where it is.
+                if not run.putting_back:
+                    run.putting_back = f"carry failed: {result.reason}"
+                    run.waypoints = [Pose()]
+                else:
+                    run.waypoints = []
+                run.phase = "carry" if run.waypoints else "release"
+                run.detail = f"{run.putting_back}; putting it back"
                 return
             if run.phase in ("look", "look2") and self._look_from_another_side(run):
                 return  # that side cannot be reached: try the next one
@@ -196,13 +200,10 @@ class GoalMachine:
                 return
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
             return
-        if run.phase == "put_back":
-            run.phase = "put_back_moving"
-            return
-        if run.phase in ("pick", "release", "put_back_release"):
+        if run.phase in ("pick", "release"):
             run.holding = run.phase == "pick"
             self.gripper_closed = run.holding
-        if run.phase == "put_back_release":
+        if run.phase == "release" and run.putting_back:
             self._finish(run, FAILED, f"{run.putting_back}; put back where it was picked")
             return
         if run.phase in ("look", "look2", "verify_look") and len(run.goal.args) >= 2:
@@ -367,18 +368,6 @@ class GoalMachine:
             run.until = view.now + self.carry_s + 0.3
             return [Action(run.waiting_for, "carry", e, pose=pose,
                            params=(("relative", 1.0), ("duration", self.carry_s)))]
-        if run.phase == "put_back":  # the pose it was picked in: the identity, relative
-            run.waiting_for = f"{g.goal_id}/put_back{run.attempt}"
-            run.until = view.now + self.carry_s + 0.3
-            return [Action(run.waiting_for, "carry", e, pose=Pose(),
-                           params=(("relative", 1.0), ("duration", self.carry_s)))]
-        if run.phase == "put_back_moving":
-            if view.now < run.until:
-                return []
-            run.phase = "put_back_release"
-        if run.phase == "put_back_release":
-            run.waiting_for = f"{g.goal_id}/put_down{run.attempt}"
-            return [Action(run.waiting_for, "release", e)]
         if run.phase == "release":
             run.waiting_for = f"{g.goal_id}/release{run.attempt}"
             run.phase_since = view.iteration
