@@ -161,22 +161,26 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_story(sc: Scenario, console: Console) -> dict:
-    phases = {}
+    phases, spans = {}, {}  # spans: phase -> (start, end), monotonic (the loop rate per phase)
     for name, fn in (("observe", sc.observe), ("concept", sc.concept), ("collect", sc.collect),
                      ("retrain", sc.retrain), ("recognise", sc.recognise)):
         console.rule(name)
+        t0 = time.monotonic()
         phases[name] = bool(fn())
+        spans[name] = (t0, time.monotonic())
         if not phases[name] and name in ("observe", "concept", "retrain"):
             console.print(f"[red]phase {name} did not complete[/]")
             break
     if phases.get("retrain"):
+        t0 = time.monotonic()
         for i in range(sc.cfg.trials):
             console.rule(f"trial {i + 1}/{sc.cfg.trials}")
             if i > 0:
                 sc.reset(sc.cfg.seed + i)
             sc.hang_trial()
             sc.unhook_trial()
-    return {"phases": phases, "completed": all(phases.get(p) for p in ("observe", "concept", "retrain"))}
+        spans["trials"] = (t0, time.monotonic())
+    return {"phases": phases, "spans": spans, "completed": all(phases.get(p) for p in ("observe", "concept", "retrain"))}
 
 
 if __name__ == "__main__":

@@ -58,6 +58,7 @@ class Observer:
     part_concept: str = ""
     part_acc: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
     part_frames: int = 0
+    part_views: list = field(default_factory=list)  # one record per scored mug view (part_views.jsonl)
     # evaluation only: the simulation object each perceived object last overlapped most (a
     # mug out of view at the end of a goal is still scored; "cannot match" lost 5 trials)
     sim_of: dict[str, str] = field(default_factory=dict)
@@ -111,7 +112,7 @@ class Observer:
                     if sim:
                         self.sim_of[m.object_id] = sim
         if self.part_concept and gt is not None:
-            score_parts(self.part_acc, ms, gt, self.part_concept)
+            self.part_views.extend(score_parts(self.part_acc, ms, gt, self.part_concept))
             self.part_frames += 1
         now = time.monotonic()
         for m in ms.objects:
@@ -193,6 +194,11 @@ class Observer:
                 ranked.append((-len(px) * sorted(px)[len(px) // 2], o))
         return [o for _score, o in sorted(ranked)]
 
+    def hz_between(self, start: float, end: float) -> float:
+        """Perception answers per second between two monotonic times."""
+        n = sum(1 for t in self.batch_times if start <= t <= end)
+        return n / (end - start) if end > start else 0.0
+
     def loop_hz(self, window_s: float = 10.0) -> float:
         now = time.monotonic()
         recent = [t for t in self.batch_times if now - t <= window_s]
@@ -215,10 +221,13 @@ def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> str:
     return gt.object_ids[int(counts.argmax()) - 1] if counts.any() else ""
 
 
-def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> None:
+def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> list[dict]:
     """Add one frame's predicted part pixels of each perceived mug against the true handle
-    pixels of the simulation mug it overlaps most (evaluation only)."""
+    pixels of the simulation mug it overlaps most (evaluation only). Returns one record per
+    mug view: where the pixels went, and the true mug's height and tilt (a standing mug, one
+    in the gripper's hand and one lying down score differently)."""
     parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
+    views = []
     for whole in (m for m in ms.objects if m.class_name == "Mug"):
         inst = gt.instance[whole.mask]
         if inst.size == 0:
@@ -230,3 +239,16 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> N
         key = "on_hook" if gt.object_ids[sim_index - 1] in gt.hooked else "off_hook"
         pred = parts[whole.object_id].mask if whole.object_id in parts else np.zeros_like(true_handle)
         add_part_score(acc[key], pred, true_handle)
+        pose = gt.object_poses[sim_index - 1]
+        views.append({"frame": ms.frame_id, "stamp": round(ms.stamp, 3), "mug": gt.object_ids[sim_index - 1],
+                      "perceived": whole.object_id, "where": key, "mug_px": int(whole.mask.sum()),
+                      "part_px": int(pred.sum()), "on_handle_px": int((pred & true_handle).sum()),
+                      "handle_px": int(true_handle.sum()), "z_m": round(float(pose.position[2]), 3),
+                      "tilt_deg": round(_tilt_deg(pose), 1)})
+    return views
+
+
+def _tilt_deg(pose) -> float:
+    """Angle between the object's up axis and the world's (evaluation records only)."""
+    _w, x, y, _z = pose.orientation
+    return float(np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))))

@@ -89,6 +89,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "parts": obs.part_scores(),
         **hanging_summary(sc),
         "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(30.0), 2),
+                 "hz_by_phase": {name: round(obs.hz_between(*span), 2)
+                                 for name, span in result.get("spans", {}).items()},
                  "last_ms_per_stage": stages,
                  "reasoner_iterations": obs.beliefs.iteration if obs.beliefs else 0},
         "timings": result.get("timings", {}),
@@ -99,6 +101,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "versions": versions(),
     }
     write_json_atomic(out / "report.json", report)
+    write_atomic(out / "part_views.jsonl",
+                 "".join(json.dumps(v) + "\n" for v in obs.part_views).encode())
     grown = [c["ontology"] for c in concepts if c["ontology"]]
     if grown and Path(grown[-1]).is_file():
         shutil.copy(grown[-1], out / Path(grown[-1]).name)

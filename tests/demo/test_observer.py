@@ -64,6 +64,18 @@ def test_parts_are_scored_against_the_true_handle_split_by_the_simulations_hooke
     assert s["on_hook"]["precision"] == 1.0 and s["on_hook"]["detection_rate"] == 1.0
     assert s["off_hook"]["detection_rate"] == 0.0 and s["off_hook"]["precision"] is None
     assert s["frames_scored"] == 1
+    views = {v["mug"]: v for v in obs.part_views}  # one record per mug view, for diagnosis
+    assert views["mug_1"]["where"] == "on_hook" and views["mug_1"]["on_handle_px"] == 100
+    assert views["mug_2"]["part_px"] == 0 and views["mug_2"]["handle_px"] == 100
+    assert views["mug_1"]["tilt_deg"] == 0.0
+
+
+def test_a_mug_on_its_side_is_recorded_tilted_by_90_degrees():
+    from hanging.schema import Pose
+    from services.demo.observer import _tilt_deg
+    s = np.sqrt(0.5)
+    assert abs(_tilt_deg(Pose((0, 0, 0), (s, s, 0.0, 0.0))) - 90.0) < 1e-6
+    assert abs(_tilt_deg(Pose((0, 0, 0), (s, 0.0, 0.0, s)))) < 1e-6  # turned about z only
 
 
 def test_the_reverse_goal_takes_off_the_mug_the_agent_has_just_hung():
