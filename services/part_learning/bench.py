@@ -109,17 +109,22 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
             frames_gt.append((frame, gt))
             _batch, masks = perception.process(frame)
             parts = {m.object_id: m.mask for m in masks.objects if m.class_name == concept}
+            placed = set()
             for idx, sim_id in enumerate(gt.object_ids, start=1):
                 if world.object_class(sim_id) != "Mug":
                     continue
                 true_handle = (gt.instance == idx) & (gt.part > 0)
                 obj_px = gt.instance == idx
                 pred = np.zeros_like(true_handle)
-                for m in parts.values():  # parts whose pixels fall on this mug
+                for pid, m in parts.items():  # parts whose pixels fall on this mug
                     if (m & obj_px).sum() * 2 >= m.sum():
                         pred |= m
+                        placed.add(pid)
                 hooked = any(world.is_hooked(sim_id, h) for h in hooks)
                 add_part_score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
+            # a part on no mug (a "mug" segmented on a hook or the wall) is wrong everywhere:
+            # its pixels count against off-hook precision, as the live demo scores them
+            acc["off_hook"]["pred"] += sum(int(m.sum()) for pid, m in parts.items() if pid not in placed)
     old = [c for c in model.classes[1:] if c != concept and "SuppBy" not in c]
     store_count = None
     if exemplar_dir:

@@ -183,7 +183,8 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
     p.set_queries(QuerySet(frame.frame_id, tuple(queries(p))))
     out = p.process(frame)
     truth_labels = class_labels(gt, classes)
-    pred = p.model.predict(frame.rgb, frame.depth)  # same net, scored separately from timing
+    # same net and filter, scored separately from timing
+    pred = p.model.predict(frame.rgb, frame.depth, p.config.confidence_floors())
     scores.iou(pred, truth_labels, kind)
     if out is None:
         return None, gt

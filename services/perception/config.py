@@ -19,6 +19,13 @@ class PerceptionConfig:
     threads: int = 1
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
+    # a piece of these classes whose mean network probability is under min_confidence is
+    # not an object (segmentation.drop_unsure; 0: keep all). Not hooks: a thin hook's mean is
+    # its edges' (at 0.6, 13 of 153 real hook pieces went, with 8 of 26 false ones); not the
+    # gripper: holding a mug it is unsure and would vanish, and with it Transportation
+    # (perception bench, carries: Gripper IoU 0.17 -> 0). README: measured
+    min_confidence: float = 0.6
+    confidence_classes: tuple[str, ...] = ("Mug", "Table", "Rack")
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
@@ -77,6 +84,12 @@ class PerceptionConfig:
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")
+
+    def confidence_floors(self) -> dict[str, float] | None:
+        """class -> the least mean probability of its pieces (SegModel.predict)."""
+        if self.min_confidence <= 0:
+            return None
+        return {name: self.min_confidence for name in self.confidence_classes}
 
     def contact_params(self) -> ContactParams:
         return ContactParams(

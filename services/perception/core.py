@@ -59,7 +59,8 @@ class Segmenter(Protocol):
     classes: tuple[str, ...]
     version: int
 
-    def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray: ...
+    def predict(self, rgb: np.ndarray, depth: np.ndarray,
+                min_confidence: dict[str, float] | None = None) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -116,6 +117,7 @@ class Perception:
         self.queries = QuerySet(iteration=0)
         self.tracker = Tracker(config.tracker_params())
         self._contact_params = config.contact_params()
+        self._confidence = config.confidence_floors()
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
@@ -181,7 +183,7 @@ class Perception:
 
     def _see(self, frame: Frame) -> _Seen:
         t0 = time.perf_counter()
-        labels = self.model.predict(frame.rgb, frame.depth)
+        labels = self.model.predict(frame.rgb, frame.depth, self._confidence)
         self.stage_s["network"] = self.stage_s.get("network", 0.0) + time.perf_counter() - t0
         view = FlowView(
             to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp

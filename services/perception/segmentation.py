@@ -176,15 +176,24 @@ class SegModel:
         return SegModel(self.net, self.net_classes + tuple(h.concept for h in parts),
                         self.input_size, self.version, parts)
 
-    def predict(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    def predict(self, rgb: np.ndarray, depth: np.ndarray,
+                min_confidence: dict[str, float] | None = None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
-        pixels carry the part's index (its whole's mask is the union of both)."""
+        pixels carry the part's index (its whole's mask is the union of both).
+        ``min_confidence`` (class -> probability): a connected piece of such a class whose
+        mean softmax probability is lower becomes background (``drop_unsure``)."""
         h, w = depth.shape
         with torch.inference_mode():
-            labels = self.logits(rgb, depth).argmax(1)[0].numpy()
+            logits = self.logits(rgb, depth)
+            labels = logits.argmax(1)[0].numpy()
+            conf = logits.softmax(1).amax(1)[0].numpy() if min_confidence else None
         if labels.shape != (h, w):
             labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+            if conf is not None:
+                conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
         labels = labels.astype(np.int64)
+        if conf is not None:
+            drop_unsure(labels, conf, self.net_classes, min_confidence)
         for head in self.parts:
             whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
             is_whole = (labels == whole_idx).astype(np.uint8)  # 1 = the whole's class
@@ -220,6 +229,31 @@ class SegModel:
 
     def forget_inference_net(self) -> None:
         self._cache.clear()
+
+
+def drop_unsure(labels: np.ndarray, conf: np.ndarray, classes: tuple[str, ...],
+                min_confidence: dict[str, float]) -> None:
+    """Set to background (0), in place, each 8-connected piece of a class in
+    ``min_confidence`` whose mean probability ``conf`` (the winning class's, per pixel) is
+    below the class's floor. Why: the network's mistakes are mostly small unsure pieces - on
+    close views of the demo's hook wall, 74 "mugs" of 196 lay on hooks, the wall or the
+    floor, with a mean Mug probability under 0.6 for 67 of them and for none of the 122 real
+    ones (perception/README.md)."""
+    for name, floor in min_confidence.items():
+        if name not in classes:
+            continue
+        idx = classes.index(name)
+        mask = labels == idx
+        if not mask.any():
+            continue
+        n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+        flat = comp.ravel()
+        sums = np.bincount(flat, weights=conf.ravel(), minlength=n)
+        counts = np.bincount(flat, minlength=n)
+        unsure = (sums / np.maximum(counts, 1)) < floor
+        unsure[0] = False  # the component of everything else
+        if unsure.any():
+            labels[unsure[comp]] = 0
 
 
 def fold_batch_norms(net: nn.Module) -> nn.Module:

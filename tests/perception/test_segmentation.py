@@ -128,3 +128,29 @@ def test_folded_inference_matches_the_network_and_follows_training():
         model.net.head.bias += 5.0  # trained in place ...
     model.forget_inference_net()  # ... as fit() does
     assert torch.allclose(model.logits(rgb, depth), plain + 5.0, atol=1e-4)
+
+
+def test_unsure_pieces_of_a_listed_class_become_background():
+    from services.perception.segmentation import drop_unsure
+    labels = np.zeros((10, 20), np.int64)
+    labels[1:4, 1:4] = 4  # a sure Mug piece
+    labels[6:9, 1:4] = 4  # an unsure one
+    labels[1:4, 10:13] = 5  # an unsure piece of a class without a floor
+    conf = np.full((10, 20), 0.9, np.float32)
+    conf[6:9, 1:4] = 0.5
+    conf[1:4, 10:13] = 0.3
+    classes = ("background", "Floor", "Wall", "Table", "Mug", "Hook")
+    drop_unsure(labels, conf, classes, {"Mug": 0.6, "Rack": 0.6})
+    assert (labels[1:4, 1:4] == 4).all()
+    assert (labels[6:9, 1:4] == 0).all()
+    assert (labels[1:4, 10:13] == 5).all()
+
+
+def test_predict_with_floors_only_removes_pieces():
+    net = build_net(DEFAULT_ARCH, len(CLASSES), base=4)
+    model = SegModel(net.eval(), CLASSES, (64, 48))
+    rgb, depth = frame(64, 48)
+    plain = model.predict(rgb, depth)
+    floored = model.predict(rgb, depth, {c: 0.99 for c in CLASSES[1:]})
+    assert ((floored == plain) | (floored == 0)).all()
+    assert (floored == 0).sum() > (plain == 0).sum()  # an untrained net is sure of nothing
