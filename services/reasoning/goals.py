@@ -492,12 +492,21 @@ class GoalMachine:
         """The head moved to look at ``e`` or ``r``, and that id has not been reported since:
         seen from the new viewpoint, perception may give it a new track id (a table's views
         from two sides share no point). If exactly one object of its class that was unknown
-        before the move has been reported since, that is it."""
+        before the move has been reported since, that is it - if it is where the head looked.
+        The goal's object must be seen within SAME_PLACE_M of where it was (live: the one new
+        Mug after a look at a standing mug was a piece of the wall 60 cm away, and the goal
+        went on to hang the wall); a supporter preferably so (a table seen from another side
+        may have its median far from where it was)."""
         target = run.await_sight
         if target not in (e, r) or view.reported_at.get(target, -1) >= run.await_since or \
                 view.iteration - run.await_since < SIGHT_ITERATIONS:
             return
         new = _new_of_class(view, view.classes.get(target), run.known_at_look, run.await_since)
+        here = view.positions.get(target)
+        if here is not None:
+            near = [x for x in new if _within(view.positions.get(x), here, SAME_PLACE_M)]
+            if near or target == e:
+                new = near
         if len(new) != 1:
             return
         if target == r:

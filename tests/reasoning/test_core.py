@@ -661,3 +661,26 @@ def test_a_supporter_seen_under_a_new_id_after_the_look_is_the_one_asked_for(rea
     out = r.step(batch("-contacts mug_1 hook_1", "contacts mug_1 table_7",
                        "stillness mug_1 floor"), t + 0.1)
     assert out.goals[0].state == "succeeded", out.goals[0].detail
+
+
+def test_after_a_look_only_a_new_object_where_the_head_looked_is_the_goals_object(reasoner):
+    """Seen from a new side the mug may get a new track id; a new "mug" elsewhere (a piece of
+    the wall the network took for one) is not it."""
+    r = reasoner
+    r.positions = {"mug_1": (0.5, 0.0, 0.75), "hook_1": (1.1, 0.0, 1.25)}
+    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = r.step(batch(), 0.0).decisions
+    assert look.object_id == "mug_1"
+    r.on_action_result(ActionResult(look.action_id, True))
+    r.positions["mug_9"] = (1.1, 0.3, 1.2)  # on the wall, 0.8 m away
+    for k in range(8):
+        r.register_objects({"mug_9": "mug"})
+        out = r.step(batch(), 0.01 + k / 1000)
+    assert "now seen as" not in out.goals[0].detail
+    r.positions["mug_8"] = (0.55, 0.04, 0.74)  # the mug, its other side
+    for k in range(8):
+        r.register_objects({"mug_9": "mug", "mug_8": "mug"})
+        out = r.step(batch(), 0.02 + k / 1000)
+        if out.decisions:
+            break
+    assert "mug_1 now seen as mug_8" in out.goals[0].detail
