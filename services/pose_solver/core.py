@@ -48,7 +48,7 @@ import trimesh
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
-from hanging.schema import Pose, PoseCandidate, SolveReply, SolveRequest
+from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
 from services.pose_solver.geometry import (GeometryError, clouds_from_views, mass_centre,
@@ -84,8 +84,10 @@ def solve(
     max_candidates: int | None = None,
     time_limit_s: float | None = None,
     clock: Callable[[], float] = time.perf_counter,
+    robot: RobotDescription | None = None,
 ) -> SolveReply:
-    """Ranked poses for ``goal`` ("hang" on the supporter, or "set_down" on it as a table)."""
+    """Ranked poses for ``goal`` ("hang" on the supporter, or "set_down" on it as a table).
+    With ``robot``, poses and paths the gripper cannot reach are left out ("reach")."""
     start = clock()
     if goal not in GOALS:
         return error_reply(request_id, "unknown_goal", f"{goal!r}, expected one of {GOALS}")
@@ -105,7 +107,7 @@ def solve(
     deadline = start + (config.time_limit_s if time_limit_s is None else time_limit_s)
     n_out = config.max_candidates if max_candidates is None else max_candidates
     search = _Search(np.asarray(object_points, float), np.asarray(part_points, float),
-                     np.asarray(supporter_points, float), obstacles, object_pose, mode, config)
+                     np.asarray(supporter_points, float), obstacles, object_pose, mode, config, robot)
     if goal == "hang":
         reply = search.hang(n_out, deadline, clock)
     else:
@@ -121,6 +123,7 @@ class PoseSolver:
                  clock: Callable[[], float] = time.perf_counter) -> None:
         self.config = config
         self.clock = clock
+        self.robot: RobotDescription | None = None  # set by the node from the sim's description
 
     def handle(self, request: SolveRequest) -> SolveReply:
         cfg, start = self.config, self.clock()
@@ -154,7 +157,7 @@ class PoseSolver:
                       supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
                       object_pose=pose, goal=request.goal, mode=request.mode, config=cfg,
                       request_id=request.request_id, max_candidates=request.max_candidates,
-                      time_limit_s=max(remaining, 0.05), clock=self.clock)
+                      time_limit_s=max(remaining, 0.05), clock=self.clock, robot=self.robot)
         return replace(reply, solve_s=self.clock() - start)
 
 
@@ -204,8 +207,10 @@ def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float,
 
 
 class _Search:
-    def __init__(self, obj, part, sup, obstacles, object_pose, mode, cfg: PoseSolverConfig):
+    def __init__(self, obj, part, sup, obstacles, object_pose, mode, cfg: PoseSolverConfig,
+                 robot: RobotDescription | None = None):
         self.cfg, self.mode, self.vox = cfg, mode, cfg.voxel_m
+        self.robot = robot
         self.obj, self.part, self.sup = obj, part, sup
         self.geom = part if mode == "part" else obj
         self.pivot = obj.mean(0)
@@ -216,6 +221,17 @@ class _Search:
         self.extent = float(np.linalg.norm(obj.max(0) - obj.min(0)))
         self.raw_obstacles = {k: np.asarray(p, float) for k, p in obstacles.items() if len(p)}
         self.sup_tree = cKDTree(sup)
+
+    def out_of_reach(self, centres) -> bool:
+        """Whether the object, its centre at any of ``centres`` (world), would be farther from
+        the robot's base than its reach (less ``reach_margin_m``: the gripper holds the object
+        a few cm from its centre) or outside its working heights. Unknown robot: never."""
+        if self.robot is None:
+            return False
+        c = np.atleast_2d(np.asarray(centres, float))
+        far = np.linalg.norm(c - np.asarray(self.robot.base, float), axis=1) > \
+            self.robot.reach_m - self.cfg.reach_margin_m
+        return bool(far.any() or (c[:, 2] < self.robot.min_z).any() or (c[:, 2] > self.robot.max_z).any())
 
     def use_region(self, lo, hi, extra=()) -> None:
         """Collision geometry (grid + fcl) of the obstacles inside the box lo..hi, plus extra."""
@@ -373,7 +389,13 @@ class _Search:
             contact = tops[ti]["point"]
             score = -(float(np.linalg.norm(com[:2] - contact[:2]))
                       + max(0.0, float(com[2] - contact[2])))
-            good.append(self.hang_candidate(score, rot, trans, tops[ti], margins))
+            candidate = self.hang_candidate(score, rot, trans, tops[ti], margins)
+            checked["reach"] += 1
+            if candidate is None:
+                failures["reach"] += 1
+                per_orientation[oi] -= 1
+                continue
+            good.append(candidate)
         if good:
             good.sort(key=lambda c: c.score, reverse=True)
             return SolveReply("", True, tuple(good), evaluated=self.evaluated,
@@ -479,7 +501,9 @@ class _Search:
                 best, best_count = sign * axis, count
         return best
 
-    def hang_candidate(self, score, rot, trans, top, margins) -> PoseCandidate:
+    def hang_candidate(self, score, rot, trans, top, margins) -> PoseCandidate | None:
+        """The candidate with its approach path (along the hook from past its free end), or
+        None when the robot cannot reach the pose or the path."""
         tip = self.tip_direction(top["point"], top["axis"])
         g = (self.geom - self.pivot) @ rot.T + trans
         along = (g - top["point"]) @ tip
@@ -487,6 +511,8 @@ class _Search:
         slide = float(s_end - along.min() + self.cfg.exit_margin_m)
         up = UP * self.cfg.lift_m
         waypoints = [trans + tip * slide + up, trans + up, trans]
+        if self.out_of_reach(waypoints):
+            return None
         blocked = sum(self._blocked(rot, w) for w in np.linspace(waypoints[0], waypoints[1], 8))
         margins = dict(margins, approach_clear=self.vox if blocked == 0 else -self.vox * blocked)
         score = score - 0.05 * blocked
@@ -601,6 +627,11 @@ class _Search:
                     break
             blocked, up = best
             lift_path = [up, up + tip * slide, up + tip * slide + UP * 0.05]
+            if self.out_of_reach(self.pivot + lift_path[-1]):
+                lift_path = lift_path[:-1]  # clear of the hook already: no extra rise (live: 1.81 m)
+            if self.out_of_reach(self.pivot + np.array(lift_path)):
+                return SolveReply("", False, failing_constraint="reach",
+                                  reason="the path off the hook leaves the robot's reach")
             lift_margin = vox if blocked == 0 else -vox * blocked
         mesh = trimesh.PointCloud(self.obj).convex_hull
         try:
@@ -663,6 +694,10 @@ class _Search:
             late = clock() > deadline and (out or n_checked >= MIN_CHECKS_PAST_DEADLINE)
             if len(out) >= n_out or late:
                 break
+            checked["reach"] += 1
+            if self.out_of_reach([trans, trans + UP * 0.1]):
+                failures["reach"] += 1
+                continue
             clear = self.fcl.clearance_at(rot, trans)
             if clear <= 0:
                 failures["no_overlap"] += 1

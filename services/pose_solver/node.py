@@ -14,7 +14,7 @@ from dataclasses import replace
 
 from hanging import keys
 from hanging.bus import Runtime
-from hanging.schema import Frame, MaskSet, Pose, SolveReply, SolveRequest
+from hanging.schema import Frame, MaskSet, Pose, RobotDescription, SolveReply, SolveRequest
 
 from .config import PoseSolverConfig
 from .core import PoseSolver, error_reply
@@ -32,7 +32,13 @@ class PoseSolverNode:
         self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
         rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
         rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
+        rt.subscribe(keys.robot_description(rt.robot), RobotDescription, self.on_robot)
         rt.queryable(keys.solve(rt.robot), SolveRequest, self.on_solve)
+
+    def on_robot(self, robot: RobotDescription, _env) -> None:
+        if self.solver.robot != robot:
+            self.rt.log.info("robot: base %s, reach %.2f m", robot.base, robot.reach_m)
+        self.solver.robot = robot
 
     def on_frame(self, frame: Frame, _env) -> None:
         self.frames[frame.frame_id] = frame

@@ -17,7 +17,8 @@ from dataclasses import replace
 
 import numpy as np
 import sapien
-from hanging.schema import Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose
+from hanging.schema import (Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose,
+                            RobotDescription)
 
 from services.sim import assets, poses
 from services.sim.placements import rearranged
@@ -499,6 +500,11 @@ class SimWorld:
             raise _Refused(
                 f"unknown parameter {extra[0]!r} (allowed: {', '.join(sorted(allowed)) or 'none'})"
             )
+
+    def robot_description(self) -> RobotDescription:
+        """What the robot can reach: the same limits ``_check_reachable`` enforces."""
+        r = self.scene.robot
+        return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z)
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:

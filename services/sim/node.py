@@ -32,6 +32,9 @@ class SimNode:
         rt.queryable(keys.sim_action(rt.robot), Action, self.on_action)
         # Evaluation only (demo report, benchmarks): the agent's services never ask this.
         rt.queryable(keys.ground_truth_eval(rt.robot), GroundTruthQuery, self.on_ground_truth)
+        # where the gripper can go, for the pose solver (state: repeated for late joiners)
+        self.robot = rt.publisher(keys.robot_description(rt.robot))
+        rt.every(1.0, lambda: self.robot.put(self.world.robot_description()), name="robot-description")
         self._last_positions: dict[str, tuple] = {}
         if cfg.clock == "realtime":
             rt.every(1.0 / cfg.rate_hz, self.tick, name="physics+render")

@@ -108,6 +108,10 @@ def ground_truth_eval(robot: str) -> str:
     return data_key(robot, "sim", "gt", "eval")
 
 
+def robot_description(robot: str) -> str:
+    return data_key(robot, "sim", "state", "robot")
+
+
 def sim_action(robot: str) -> str:
     return data_key(robot, "sim", "rpc", "action")
 

@@ -213,6 +213,17 @@ class SolveRequest:
 
 
 @dataclass(frozen=True, slots=True)
+class RobotDescription:
+    """Where the robot's gripper can go (the simulation publishes its robot's): the pose
+    solver keeps candidates and their paths inside it instead of leaving the robot to refuse."""
+
+    base: Vec3  # world position the reach is measured from
+    reach_m: float  # the gripper (and what it holds) within this distance of the base
+    min_z: float = 0.0  # world heights the gripper can work at
+    max_z: float = 2.5
+
+
+@dataclass(frozen=True, slots=True)
 class PoseCandidate:
     pose: Pose  # target world pose of the object's frame
     score: float
@@ -332,6 +343,7 @@ MESSAGE_TYPES: dict[str, type] = {
         Action,
         ActionResult,
         SolveRequest,
+        RobotDescription,
         PoseCandidate,
         SolveReply,
         ModelAnnouncement,

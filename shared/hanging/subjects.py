@@ -31,6 +31,8 @@ SUBJECTS: tuple[Subject, ...] = (
             "training-label generation and evaluation only (never the agent)"),
     Subject(keys.ground_truth_eval, s.GroundTruthQuery, "request/reply", "sim",
             "evaluation only (demo report, benchmarks)", reply=s.GroundTruthReport),
+    Subject(keys.robot_description, s.RobotDescription, "state", "sim", "pose_solver",
+            note="1 Hz: base, reach and working heights of the gripper"),
     Subject(keys.sim_action, s.Action, "request/reply", "reasoning", "sim", reply=s.ActionResult),
     Subject(keys.queries, s.QuerySet, "stream", "reasoning", "perception",
             note="a new set replaces the previous one"),

@@ -197,3 +197,33 @@ def test_core_is_pure():
         mods |= {n.module.split(".")[0] for n in ast.walk(tree)
                  if isinstance(n, ast.ImportFrom) and n.module}
         assert not mods & {"zenoh", "msgpack", "sapien"}, (name, mods)
+
+
+def test_poses_the_robot_cannot_reach_are_left_out(hook_clouds, synth, hook_scene):
+    from hanging.schema import RobotDescription
+    far_away = RobotDescription((50.0, 0.0, 0.0), 1.8)
+    reply = _solve(hook_clouds, synth, hook_scene, goal="hang", mode="part", time_limit_s=20.0,
+                   robot=far_away)
+    assert not reply.ok and reply.failing_constraint == "reach", reply.reason
+    near = RobotDescription(tuple(float(v) for v in hook_clouds.supporter_points.mean(0)), 1.5)
+    reply = _solve(hook_clouds, synth, hook_scene, goal="hang", mode="part", time_limit_s=20.0,
+                   robot=near)
+    assert reply.ok and all(
+        np.linalg.norm(np.subtract(c.pose.position, near.base)) < 1.5 for c in reply.candidates)
+
+
+def test_a_table_out_of_reach_gives_no_place_to_set_down(synth):
+    from hanging.schema import RobotDescription
+    mug = synth.make_mug()
+    lift = np.eye(4)
+    lift[:3, 3] = [0.0, 0.0, 1.2]
+    mug_pts = trimesh.sample.sample_surface(mug.mesh, 3000, seed=3)[0] + lift[:3, 3]
+    g = np.arange(-0.3, 0.3, 0.004)
+    top = np.stack(np.meshgrid(g, g, [0.75]), -1).reshape(-1, 3)
+    handle = trimesh.sample.sample_surface(mug.handle, 300, seed=3)[0] + lift[:3, 3]
+    kw = dict(object_points=mug_pts, part_points=handle, supporter_points=top, obstacles={},
+              object_pose=synth.pose_of(lift), goal="set_down", time_limit_s=5.0)
+    assert solve(**kw).ok
+    # the robot reaches the mug up there but not down to the table
+    reply = solve(**kw, robot=RobotDescription((0.0, 0.0, 1.6), 0.5))
+    assert not reply.ok and reply.failing_constraint == "reach", reply.reason

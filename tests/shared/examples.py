@@ -40,6 +40,7 @@ def examples():
         "Action": s.Action("a1", "place", "mug_1", POSE, (("settle_s", 1.0),)),
         "ActionResult": s.ActionResult("a1", True, "", 1.5),
         "SolveRequest": s.SolveRequest("r1", "hang", "mug_1", "hook_1", "part", (FRAME,), (), 4, 1.0),
+        "RobotDescription": s.RobotDescription((0.0, 0.0, 0.0), 1.8, 0.0, 2.5),
         "PoseCandidate": s.PoseCandidate(POSE, 0.8, (("contact", 0.002),), (POSE,)),
         "SolveReply": s.SolveReply("r1", True, (s.PoseCandidate(POSE, 0.8),), "", "", 12, 0.3),
         "ModelAnnouncement": s.ModelAnnouncement(2, "var/models/seg-v0002", ("Mug", "Hook"),

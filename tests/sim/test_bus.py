@@ -6,7 +6,7 @@ import pytest
 
 from hanging import keys
 from hanging.bus import RequestError, Runtime
-from hanging.schema import Action, ActionResult, Frame, Pose
+from hanging.schema import Action, ActionResult, Frame, Pose, RobotDescription
 from services.sim.config import SimConfig
 from services.sim.core import rendering_available
 
@@ -27,10 +27,14 @@ def test_frames_and_action_round_trip(peer_factory):
     sim_rt = Runtime(peer_factory(), "sim_0", "sim")
     node = SimNode(sim_rt, SimConfig(rate_hz=10.0))
     client = Runtime(peer_factory(), "sim_0", "reasoning")
-    frames = []
+    frames, robots = [], []
+    client.subscribe(keys.robot_description("sim_0"), RobotDescription, lambda r, e: robots.append(r))
     client.subscribe(keys.frames("sim_0"), Frame, lambda f, e: frames.append((time.monotonic(), f)),
                      latest_only=True)
     assert wait_until(lambda: len(frames) >= 6, timeout=30)
+    # the robot description, for the pose solver: the limits the place action enforces
+    assert wait_until(lambda: robots, timeout=5)
+    assert robots[-1] == node.world.robot_description() and robots[-1].reach_m > 0
     span = frames[-1][0] - frames[1][0]
     rate = (len(frames) - 2) / span
     assert 5.0 < rate < 15.0, f"frames at {rate:.1f} Hz, configured 10 Hz"
