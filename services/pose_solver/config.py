@@ -31,8 +31,8 @@ class PoseSolverConfig:
     max_candidates: int = 8
     # set_down
     lift_m: float = 0.02  # first lift off the hook before sliding out along it
-    # the object's centre is kept this much inside the robot's reach (the sim's robot
-    # description): the gripper holds a mug a few cm from its centre
-    reach_margin_m: float = 0.06
+    # every point of the moved object is kept this much inside the robot's reach (the sim's
+    # robot description): the gripper holds it somewhere on its surface
+    reach_margin_m: float = 0.01
     exit_margin_m: float = 0.03  # how far past the hook's free end the part must travel
     table_edge_margin_m: float = 0.02

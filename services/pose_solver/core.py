@@ -222,14 +222,19 @@ class _Search:
         self.raw_obstacles = {k: np.asarray(p, float) for k, p in obstacles.items() if len(p)}
         self.sup_tree = cKDTree(sup)
 
-    def out_of_reach(self, centres) -> bool:
-        """Whether the object, its centre at any of ``centres`` (world), would be farther from
-        the robot's base than its reach (less ``reach_margin_m``: the gripper holds the object
-        a few cm from its centre) or outside its working heights. Unknown robot: never."""
+    def out_of_reach(self, rot, centres) -> bool:
+        """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),
+        would have a point farther from the robot's base than its reach (less
+        ``reach_margin_m``) or its centre outside the working heights. The gripper holds the
+        object somewhere on its surface, so all of it must be within reach (live, a carry
+        with the mug's centre 6 cm inside the reach was refused for the gripper: 1.80 m).
+        Unknown robot: never."""
         if self.robot is None:
             return False
         c = np.atleast_2d(np.asarray(centres, float))
-        far = np.linalg.norm(c - np.asarray(self.robot.base, float), axis=1) > \
+        shape = (self.obj[:: max(1, len(self.obj) // 300)] - self.pivot) @ rot.T
+        pts = c[:, None, :] + shape[None, :, :]
+        far = np.linalg.norm(pts - np.asarray(self.robot.base, float), axis=2).max(axis=1) > \
             self.robot.reach_m - self.cfg.reach_margin_m
         return bool(far.any() or (c[:, 2] < self.robot.min_z).any() or (c[:, 2] > self.robot.max_z).any())
 
@@ -511,7 +516,7 @@ class _Search:
         slide = float(s_end - along.min() + self.cfg.exit_margin_m)
         up = UP * self.cfg.lift_m
         waypoints = [trans + tip * slide + up, trans + up, trans]
-        if self.out_of_reach(waypoints):
+        if self.out_of_reach(rot, waypoints):
             return None
         blocked = sum(self._blocked(rot, w) for w in np.linspace(waypoints[0], waypoints[1], 8))
         margins = dict(margins, approach_clear=self.vox if blocked == 0 else -self.vox * blocked)
@@ -627,9 +632,9 @@ class _Search:
                     break
             blocked, up = best
             lift_path = [up, up + tip * slide, up + tip * slide + UP * 0.05]
-            if self.out_of_reach(self.pivot + lift_path[-1]):
+            if self.out_of_reach(eye, self.pivot + lift_path[-1]):
                 lift_path = lift_path[:-1]  # clear of the hook already: no extra rise (live: 1.81 m)
-            if self.out_of_reach(self.pivot + np.array(lift_path)):
+            if self.out_of_reach(eye, self.pivot + np.array(lift_path)):
                 return SolveReply("", False, failing_constraint="reach",
                                   reason="the path off the hook leaves the robot's reach")
             lift_margin = vox if blocked == 0 else -vox * blocked
@@ -695,7 +700,7 @@ class _Search:
             if len(out) >= n_out or late:
                 break
             checked["reach"] += 1
-            if self.out_of_reach([trans, trans + UP * 0.1]):
+            if self.out_of_reach(rot, [trans, trans + UP * 0.1]):
                 failures["reach"] += 1
                 continue
             clear = self.fcl.clearance_at(rot, trans)
