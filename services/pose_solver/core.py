@@ -226,7 +226,7 @@ class _Search:
         """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),
         would have a point farther from the robot's base than its reach (less
         ``reach_margin_m``) or its centre outside the working heights. The gripper holds the
-        object somewhere on its surface, so all of it must be within reach (live, a carry
+        object somewhere on its surface, so (nearly) all of it must be within reach (live, a carry
         with the mug's centre 6 cm inside the reach was refused for the gripper: 1.80 m).
         Unknown robot: never."""
         if self.robot is None:
@@ -234,8 +234,10 @@ class _Search:
         c = np.atleast_2d(np.asarray(centres, float))
         shape = (self.obj[:: max(1, len(self.obj) // 300)] - self.pivot) @ rot.T
         pts = c[:, None, :] + shape[None, :, :]
-        far = np.linalg.norm(pts - np.asarray(self.robot.base, float), axis=2).max(axis=1) > \
-            self.robot.reach_m - self.cfg.reach_margin_m
+        # the 90th percentile, not the farthest point: a perceived cloud has stray points (a
+        # wall pixel taken for the mug put a hanging mug's lift path out of reach)
+        far = np.percentile(np.linalg.norm(pts - np.asarray(self.robot.base, float), axis=2), 90,
+                            axis=1) > self.robot.reach_m - self.cfg.reach_margin_m
         return bool(far.any() or (c[:, 2] < self.robot.min_z).any() or (c[:, 2] > self.robot.max_z).any())
 
     def use_region(self, lo, hi, extra=()) -> None:
