@@ -51,8 +51,10 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
         pass
     from services.perception.train import TrainConfig, run_training
     console.rule("phase 0: training the whole-object segmentation network (once)")
-    # 600 steps and half the lift scenes keep the first run's base training within ~4 minutes
-    cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), steps=600, lift_scenes=6)
+    # Half the lift scenes; 1600 steps (the default) since steps run in bfloat16 and a new
+    # world's first picture no longer costs 4-6 s: rendering 70 s + training ~400 s measured
+    # (600 steps had taken 417 s in all; bench Mug / Hook IoU 0.77 / 0.64 -> 0.87 / 0.73)
+    cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), lift_scenes=6)
     if quick:
         cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=400)
     manifest = run_training(cfg, console)

@@ -54,6 +54,7 @@ class FinetuneConfig:
     thresholds: tuple[float, ...] = (0.3, 0.4, 0.5)
     threads: int = 2
     seed: int = 0
+    precision: str = "auto"  # perception/precision.py
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -123,10 +124,10 @@ def fit_head(net: PartNet, examples: list[PartExample], cfg: FinetuneConfig, on_
         share = (target * known).sum() / known.sum().clamp(min=1.0)
         share = share.clamp(1e-3, 1 - 1e-3)
         weight = known * torch.where(target > 0, 0.5 / share, 0.5 / (1 - share))
-        loss = F.binary_cross_entropy_with_logits(net(x), target, reduction="none")
+        loss = F.binary_cross_entropy_with_logits(net(x).float(), target, reduction="none")
         return (loss * weight).sum() / known.sum().clamp(min=1.0)
 
-    losses = optimise(list(net.parameters()), cfg.steps, cfg.lr, step_loss, on_step)
+    losses = optimise(list(net.parameters()), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision)
     net.eval()
     return losses
 

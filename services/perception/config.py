@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from .contact import ContactParams
 from .flow import FlowParams
+from .precision import check_precision
 from .tracker import TrackerParams
 
 
@@ -17,6 +18,9 @@ class PerceptionConfig:
     # the loop at 6.7 / 7.5 Hz (first / last third) with the default 2 and 8.5 / 8.9 Hz with
     # 1 (network median 55 -> 39-52 ms). A perception host with cores to spare: set 0.
     threads: int = 1
+    # the network's arithmetic: "auto" = bfloat16 where the CPU has it natively (precision.py;
+    # network 20 -> 8 ms, same class on 99.9 % of pixels), else float32
+    precision: str = "auto"
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
     # a piece of these classes whose mean network probability is under min_confidence is
@@ -74,6 +78,7 @@ class PerceptionConfig:
     track_min_hits: int = 3  # frames running before a new object gets an id (tracker.py)
 
     def __post_init__(self) -> None:
+        check_precision(self.precision)
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")

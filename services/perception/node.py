@@ -28,7 +28,7 @@ class PerceptionNode:
             model, manifest, skipped = load_latest(cfg.model_root)
             for problem in skipped:
                 rt.log.error("skipped a model version: %s", problem)
-            self.core = Perception(model, cfg)
+            self.core = Perception(model.at_precision(cfg.precision), cfg)
             self.model_version = manifest.version
             rt.log.info("serving model v%d (%s)", manifest.version, ", ".join(manifest.classes))
         except ModelStoreError as exc:
@@ -58,10 +58,10 @@ class PerceptionNode:
                               self.model_version, exc)
             return
         if self.core is None:
-            self.core = Perception(model, self.cfg)
+            self.core = Perception(model.at_precision(self.cfg.precision), self.cfg)
             self.core.set_queries(self.pending_queries)
         else:
-            self.core.swap_model(model)
+            self.core.swap_model(model.at_precision(self.cfg.precision))
         self.model_version = manifest.version
         self.rt.counters.extra["model_version"] = manifest.version
         self.rt.log.info("now serving model v%d (%s)", manifest.version, ", ".join(manifest.classes))

@@ -10,6 +10,7 @@ one object until they separate (documented in README.md).
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import cv2
@@ -19,6 +20,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .part_head import PartHead
+from .precision import check_precision, compute
 
 DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
 STUFF_CLASSES = frozenset({"Floor", "Wall"})
@@ -153,6 +155,7 @@ class SegModel:
     input_size: tuple[int, int]  # (width, height) the network was trained for
     version: int = 0
     parts: tuple[PartHead, ...] = ()  # learned functional parts, each found inside its whole
+    precision: str = "auto"  # of the network's arithmetic (precision.py)
     _cache: dict = field(default_factory=dict, init=False, repr=False)  # the folded inference network
 
     @property
@@ -174,7 +177,12 @@ class SegModel:
             raise ValueError(f"part {head.concept!r} is already a whole-object class")
         parts = tuple(h for h in self.parts if h.concept != head.concept) + (head,)
         return SegModel(self.net, self.net_classes + tuple(h.concept for h in parts),
-                        self.input_size, self.version, parts)
+                        self.input_size, self.version, parts, self.precision)
+
+    def at_precision(self, precision: str) -> "SegModel":
+        """This model computing at ``precision`` (the weights are shared)."""
+        check_precision(precision)
+        return self if precision == self.precision else dataclasses.replace(self, precision=precision)
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None) -> np.ndarray:
@@ -212,8 +220,8 @@ class SegModel:
         else:
             rgb_in, depth_in = rgb, depth
         x = to_input(rgb_in, depth_in).contiguous(memory_format=torch.channels_last)
-        with torch.inference_mode():
-            return self._inference_net()(x)
+        with torch.inference_mode(), compute(self.precision):
+            return self._inference_net()(x).float()
 
     def _inference_net(self) -> nn.Module:
         """The network with each batch norm folded into the convolution before it, in

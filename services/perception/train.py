@@ -20,6 +20,7 @@ from torch.nn import functional as F
 
 from .dataset import CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
 from .model_store import Manifest, save_model
+from .precision import check_precision, compute
 from .segmentation import ARCHITECTURES, DEFAULT_ARCH, SegModel, build_net, to_input
 
 
@@ -48,11 +49,13 @@ class TrainConfig:
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
     dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
+    precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (2.5x faster steps)
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
             raise ValueError(f"TrainConfig.arch {self.arch!r} unknown; known: {sorted(ARCHITECTURES)}")
         w, h = self.resolution
+        check_precision(self.precision)
         if self.crop > min(w, h):
             raise ValueError(f"crop {self.crop} is larger than the {w}x{h} frames")
 
@@ -111,15 +114,18 @@ def soft_dice_loss(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return 1.0 - dice[present].mean()
 
 
-def optimise(params, steps: int, lr: float, step_loss, on_step=None) -> list[float]:
+def optimise(params, steps: int, lr: float, step_loss, on_step=None,
+             precision: str = "auto") -> list[float]:
     """AdamW with a one-cycle schedule over ``steps``; ``step_loss()`` gives each step's loss
-    (it draws its own batch). ``on_step(step, loss)`` after each step. Returns the losses."""
+    (it draws its own batch), computed at ``precision`` (precision.py; the weights and the
+    optimiser stay float32). ``on_step(step, loss)`` after each step. Returns the losses."""
     opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(steps, 1),
                                                 pct_start=0.15)
     losses = []
     for step in range(steps):
-        loss = step_loss()
+        with compute(precision):
+            loss = step_loss()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -136,16 +142,17 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     rng = np.random.default_rng(cfg.seed)
     focus_idx = [ds.classes.index(c) for c in FOCUS_CLASSES if c in ds.classes]
     weights = class_weights(ds)
-    net = model.net
+    # channels_last: oneDNN's convolutions run faster on NHWC (fp32 step 0.37 -> 0.22 s)
+    net = model.net.to(memory_format=torch.channels_last)
     net.train()
 
     def step_loss():
         x, y = _batch(ds, rng, cfg, focus_idx)
-        logits = net(x)
+        logits = net(x.contiguous(memory_format=torch.channels_last)).float()
         loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
         return loss + cfg.dice_weight * soft_dice_loss(logits, y)
 
-    losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step)
+    losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision)
     net.eval()
     model.forget_inference_net()  # the folded copy holds the old weights
     return losses

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 COACD_CACHE_DIR = REPO_ROOT / "assets" / "coacd_cache"
@@ -79,7 +80,8 @@ class Geometry:
 
     @property
     def volume(self) -> float:
-        return float(sum(trimesh.convex.convex_hull(p).volume for p in self.pieces))
+        # qhull's own volume: trimesh's hull repairs and re-checks each piece (0.04 s a mug)
+        return float(sum(_hull_volume(p) for p in self.pieces))
 
     @property
     def bounds(self) -> np.ndarray:
@@ -92,6 +94,13 @@ class Geometry:
 
 
 # ----------------------------------------------------------------------------- helpers
+
+
+def _hull_volume(points: np.ndarray) -> float:
+    try:
+        return float(ConvexHull(points).volume)
+    except QhullError:  # flat or too few points
+        return 0.0
 
 
 def _hull(points: np.ndarray) -> trimesh.Trimesh:

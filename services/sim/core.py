@@ -51,6 +51,22 @@ def rendering_available() -> tuple[bool, str]:
     return True, ""
 
 
+_KEPT_RENDER_SYSTEM: list = []  # one idle RenderSystem for the process's lifetime (_render_system)
+
+
+def _render_system():
+    """A new RenderSystem, and SAPIEN's render engine kept alive between worlds.
+
+    The engine lives while any RenderSystem does, and with it the BRDF lookup table it
+    computes on a scene's first picture: 92 % of that picture's 4-6 s on software Vulkan
+    (measured with py-spy). Without one kept, each new world of a process (dataset rendering,
+    the benches, the tests) paid it again; with it a new world's first picture takes 0.03 s."""
+    system = sapien.render.RenderSystem()
+    if not _KEPT_RENDER_SYSTEM:
+        _KEPT_RENDER_SYSTEM.append(sapien.render.RenderSystem())
+    return system
+
+
 def _sp(pose: Pose) -> sapien.Pose:
     return sapien.Pose(p=list(pose.position), q=list(pose.orientation))
 
@@ -119,7 +135,7 @@ class SimWorld:
         systems = [sapien.physx.PhysxCpuSystem()]
         if self.render_enabled:
             try:
-                systems.append(sapien.render.RenderSystem())
+                systems.append(_render_system())
             except Exception as exc:
                 raise RenderUnavailable(
                     f"SAPIEN rendering unavailable ({exc}); use render=False"

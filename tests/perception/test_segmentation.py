@@ -113,7 +113,8 @@ def test_folded_inference_matches_the_network_and_follows_training():
     import torch
     from services.perception.segmentation import SegModel, build_net, DEFAULT_ARCH, to_input
     torch.manual_seed(0)
-    model = SegModel(build_net(DEFAULT_ARCH, 3, 4), ("background", "Mug", "Hook"), (32, 32))
+    model = SegModel(build_net(DEFAULT_ARCH, 3, 4), ("background", "Mug", "Hook"), (32, 32),
+                     precision="float32")  # folding is exact; bfloat16 rounding is another test's
     for m in model.net.modules():  # non-trivial batch-norm statistics
         if isinstance(m, torch.nn.BatchNorm2d):
             m.running_mean.uniform_(-0.5, 0.5)
