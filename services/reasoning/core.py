@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import clingo
 
 from hanging.schema import Action, ActionResult, BeliefState, ConceptEvent, Goal, \
-    GoalStatus, Query, QuerySet, Situation, SolveReply, SolveRequest, TripleBatch
+    GoalStatus, Query, QuerySet, RobotDescription, Situation, SolveReply, SolveRequest, TripleBatch
 from services.reasoning import vocab as V
 from services.reasoning.concepts import manchester_definition
 from services.reasoning.config import ReasoningConfig
@@ -141,6 +141,10 @@ class Reasoner:
 
     def on_solve_reply(self, reply: SolveReply) -> None:
         self.goals.on_solve_reply(reply)
+
+    def on_robot(self, robot: RobotDescription) -> None:
+        if robot.gripper_closed is not None:
+            self.goals.on_proprioception(robot.gripper_closed)
 
     # --- one iteration ------------------------------------------------------------------
     def step(self, batch: TripleBatch, now: float) -> ReasoningOutput:

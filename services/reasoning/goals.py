@@ -153,6 +153,18 @@ class GoalMachine:
         # (someone else may drive the gripper)
         self.gripper_closed: bool | None = None
 
+    def on_proprioception(self, gripper_closed: bool) -> None:
+        """The gripper's state as the robot senses it. Taken while none of our goals holds
+        the object or waits for a pick or release: our own results are newer there (a report
+        sent just before our release can arrive after its result). Before, the state was
+        unknown until a goal's first release, so in the demo's first phase the network's
+        misreadings of hook pieces as grippers were candidates for holding the mugs up:
+        Support by the hooks ended and collection stalled at 8 exemplars (README)."""
+        busy = any(r.state == ACTIVE and (r.holding or r.phase in ("pick", "release"))
+                   for r in self.runs.values())
+        if not busy:
+            self.gripper_closed = gripper_closed
+
     def add(self, goal: Goal, iteration: int) -> None:
         validate_goal(goal)
         self.runs[goal.goal_id] = GoalRun(goal, started=iteration, phase_since=iteration)

@@ -19,7 +19,8 @@ from dataclasses import replace
 from hanging import keys
 from hanging.bus import RequestError, Runtime
 from hanging.schema import (Action, ActionResult, BeliefState, Goal, GoalStatus, MaskSet,
-                            SolveReply, SolveRequest, TripleBatch, WhyQuery, WhyReply)
+                            RobotDescription, SolveReply, SolveRequest, TripleBatch, WhyQuery,
+                            WhyReply)
 
 from .config import ReasoningConfig
 from .core import Reasoner
@@ -65,6 +66,9 @@ class ReasoningNode:
         self.decisions: queue.Queue = queue.Queue()
         rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
         rt.subscribe(keys.triples(rt.robot), TripleBatch, self.on_batch)
+        # proprioception: whether the gripper is closed (an open one holds nothing up)
+        rt.subscribe(keys.robot_description(rt.robot), RobotDescription,
+                     lambda robot, _env: self.core.on_robot(robot))
         rt.queryable(keys.goals(rt.robot), Goal, self.on_goal)
         rt.queryable(keys.beliefs(rt.robot), None, lambda _r, _e: self.last_belief)
         rt.queryable(keys.why(rt.robot), WhyQuery,

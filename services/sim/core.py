@@ -518,9 +518,11 @@ class SimWorld:
             )
 
     def robot_description(self) -> RobotDescription:
-        """What the robot can reach: the same limits ``_check_reachable`` enforces."""
+        """What the robot can reach (the same limits ``_check_reachable`` enforces) and
+        whether its gripper is closed (it is while it holds something)."""
         r = self.scene.robot
-        return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z)
+        return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z,
+                                gripper_closed=self._held is not None)
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:

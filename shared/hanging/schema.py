@@ -214,13 +214,16 @@ class SolveRequest:
 
 @dataclass(frozen=True, slots=True)
 class RobotDescription:
-    """Where the robot's gripper can go (the simulation publishes its robot's): the pose
-    solver keeps candidates and their paths inside it instead of leaving the robot to refuse."""
+    """Where the robot's gripper can go, and whether it is closed now (the simulation
+    publishes its robot's, 1 Hz): the pose solver keeps candidates and their paths inside the
+    reach instead of leaving the robot to refuse; the reasoner knows its gripper is open
+    without seeing it (proprioception, not a fact about the world)."""
 
     base: Vec3  # world position the reach is measured from
     reach_m: float  # the gripper (and what it holds) within this distance of the base
     min_z: float = 0.0  # world heights the gripper can work at
     max_z: float = 2.5
+    gripper_closed: bool | None = None  # None: not reported
 
 
 @dataclass(frozen=True, slots=True)

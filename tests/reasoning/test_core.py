@@ -684,3 +684,28 @@ def test_after_a_look_only_a_new_object_where_the_head_looked_is_the_goals_objec
         if out.decisions:
             break
     assert "mug_1 now seen as mug_8" in out.goals[0].detail
+
+
+def test_a_gripper_the_robot_feels_open_holds_no_hanging_mug_up(reasoner):
+    """Before any goal used the gripper its state was unknown, and a hook piece misread as a
+    gripper beside a hanging mug kept Support by the hook from being believed."""
+    from hanging.schema import RobotDescription
+    hung = ("contacts mug_1 hook_1", "contacts mug_1 gripper_1", "-moves_down mug_1")
+    supported = lambda out: "support(mug_1,hook_1)" in schemas(out)  # noqa: E731
+    assert not supported(reasoner.step(batch(*hung), 0.0))
+    robot = RobotDescription((0.0, 0.0, 0.0), 1.8, gripper_closed=False)
+    reasoner.on_robot(robot)
+    assert supported(reasoner.step(batch(*hung, iteration=1), 0.1))
+
+
+def test_proprioception_does_not_overrule_a_goal_that_holds_the_object(reasoner):
+    from hanging.schema import RobotDescription
+    g = reasoner.goals
+    g.gripper_closed = True
+    reasoner.add_goal(Goal("g1", "hang", ("mug_1", "hook_1")))
+    g.runs["g1"].holding = True
+    reasoner.on_robot(RobotDescription((0.0, 0.0, 0.0), 1.8, gripper_closed=False))  # stale
+    assert g.gripper_closed is True
+    g.runs["g1"].holding = False
+    reasoner.on_robot(RobotDescription((0.0, 0.0, 0.0), 1.8, gripper_closed=False))
+    assert g.gripper_closed is False

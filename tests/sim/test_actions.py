@@ -57,7 +57,7 @@ def test_bad_actions_are_refused_with_a_reason(world, action, words):
 def test_pick_carry_release_moves_visibly_over_steps(world):
     start = np.array(world.object_pose("mug_3").position)
     assert world.apply(Action("p", "pick", "mug_3")).ok
-    assert world.held_object == "mug_3"
+    assert world.held_object == "mug_3" and world.robot_description().gripper_closed
     target = Pose((0.5, -0.2, 1.1), (1.0, 0.0, 0.0, 0.0))
     r = world.apply(Action("c", "carry", pose=target, params=(("speed", 0.5),)))
     assert r.ok and world.busy
@@ -71,6 +71,7 @@ def test_pick_carry_release_moves_visibly_over_steps(world):
     world.step(1)
     assert np.allclose(world.object_pose("mug_3").position, target.position, atol=1e-3)
     assert world.apply(Action("r", "release")).ok and world.held_object is None
+    assert world.robot_description().gripper_closed is False
     world.settle(2.0)
     assert world.is_on_floor("mug_3")  # dropped from 1.1 m above the floor
 

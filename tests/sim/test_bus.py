@@ -35,6 +35,7 @@ def test_frames_and_action_round_trip(peer_factory):
     # the robot description, for the pose solver: the limits the place action enforces
     assert wait_until(lambda: robots, timeout=5)
     assert robots[-1] == node.world.robot_description() and robots[-1].reach_m > 0
+    assert robots[-1].gripper_closed is False  # holding nothing
     span = frames[-1][0] - frames[1][0]
     rate = (len(frames) - 2) / span
     assert 5.0 < rate < 15.0, f"frames at {rate:.1f} Hz, configured 10 Hz"
