@@ -1,7 +1,8 @@
 """Part-learning bus adapter: watch beliefs, masks and frames; store exemplars; retrain; announce.
 
-Training runs on its own thread of this process (never under the node lock), reports Progress
-on the bus, writes the new model version atomically, then announces it; perception switches.
+Training runs in a process of its own (training_process.py), watched from a thread of this
+one; it reports Progress on the bus, writes the new model version atomically, then announces
+it; perception switches.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet, ModelAnnou
 from .config import PartLearningConfig
 from .core import PartLearner
 from .store import ExemplarStore
-from .trainer import FinetuneConfig, TooFewExemplars, finetune
+from .training_process import TrainJob, train_in_process
 
 
 class PartLearningNode:
@@ -85,48 +86,36 @@ class PartLearningNode:
             self.training.start()
 
     def _train(self, ev: ConceptEvent) -> None:
-        from services.perception.model_store import load_latest, save_model, version_dir
         task = f"train:{ev.concept}"
         t0 = time.time()
-        try:
-            base, manifest, _ = load_latest(self.cfg.model_root)
-            total = self.cfg.finetune_steps
-            self.rt.log.info("training %s on %d exemplars (%d steps, base model v%d)", ev.concept,
-                             self.store.count(ev.concept), total, manifest.version)
+        total = self.cfg.finetune_steps
+        self.rt.log.info("training %s on %d exemplars (%d steps) in a process of its own",
+                         ev.concept, self.store.count(ev.concept), total)
 
-            def on_step(step, loss):
-                if step % 10 == 0 or step == total:
-                    self.progress.put(Progress(task, step, total, f"loss {loss:.3f}",
-                                               (("loss", float(loss)),)))
-                if step % 100 == 0:
-                    self.rt.log.info("training %s: step %d/%d, loss %.3f, %.0f s", ev.concept,
-                                     step, total, loss, time.time() - t0)
+        def on_step(step, loss):
+            if step % 10 == 0 or step == total:
+                self.progress.put(Progress(task, step, total, f"loss {loss:.3f}",
+                                           (("loss", float(loss)),)))
+            if step % 100 == 0:
+                self.rt.log.info("training %s: step %d/%d, loss %.3f, %.0f s", ev.concept,
+                                 step, total, loss, time.time() - t0)
 
-            model, metrics = finetune(self.store, ev.concept, ev.supportee_class, base,
-                                      FinetuneConfig(min_exemplars=self.cfg.least_exemplars,
-                                                     steps=total), on_step)
-            metrics["seconds_from_trigger"] = round(time.time() - t0, 1)
-            saved = save_model(self.cfg.model_root, model, train_data_hash=_exemplar_hash(self.store, ev.concept),
-                               metrics=metrics, parent_version=manifest.version, created_unix=time.time())
-            path = str(version_dir(self.cfg.model_root, saved.version).resolve())
-            self.models.put(ModelAnnouncement(saved.version, path, saved.classes,
+        job = TrainJob(str(self.cfg.store_dir), str(self.cfg.model_root), ev.concept,
+                       ev.supportee_class, self.cfg.least_exemplars, total)
+        result = train_in_process(job, on_step)
+        if result.too_few:
+            self.rt.log.warning("not training: %s", result.error)
+        elif not result.ok:  # a failed training must not kill the service
+            self.rt.counters.last_error = f"{task}: {result.error}"[:300]
+            self.rt.log.error("training %s failed: %s", ev.concept, result.error)
+        else:
+            metrics = result.metrics
+            self.models.put(ModelAnnouncement(result.version, result.path, result.classes,
                                               (("part_iou", metrics["val_part"]["iou"]),
                                                ("train_seconds", metrics["train_seconds"]))))
-            self.progress.put(Progress(task, total, total, f"model v{saved.version} live"))
-            self.rt.log.info("trained %s: model v%d %s", ev.concept, saved.version, metrics["val_part"])
-        except TooFewExemplars as exc:
-            self.rt.log.warning("not training: %s", exc)
-        except Exception as exc:  # noqa: BLE001 - a failed training must not kill the service
-            self.rt.counters.last_error = f"{task}: {type(exc).__name__}: {exc}"[:300]
-            self.rt.log.exception("training %s failed", ev.concept)
+            self.progress.put(Progress(task, total, total, f"model v{result.version} live"))
+            self.rt.log.info("trained %s: model v%d %s", ev.concept, result.version, metrics["val_part"])
 
     def close(self) -> None:
         self.store.close()
 
-
-def _exemplar_hash(store: ExemplarStore, concept: str) -> str:
-    import hashlib
-    h = hashlib.sha256()
-    for item in store.list(concept):
-        h.update(item.sha256.encode())
-    return h.hexdigest()

@@ -91,7 +91,8 @@ def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.nda
 
 
 class ExemplarStore:
-    def __init__(self, root: str | os.PathLike, dedup_bits: int = 12):
+    def __init__(self, root: str | os.PathLike, dedup_bits: int = 12, recover: bool = True):
+        """``recover=False`` for a second process that only reads (training_process.py)."""
         self.root = Path(root)
         self.files = self.root / "exemplars"
         self.files.mkdir(parents=True, exist_ok=True)
@@ -101,7 +102,7 @@ class ExemplarStore:
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")
         self.db.executescript(SCHEMA)
-        self.recovered = self._recover()
+        self.recovered = self._recover() if recover else 0
 
     def close(self) -> None:
         self.db.close()

@@ -201,3 +201,12 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "parent_version": base.version,
     }
     return model, metrics
+
+
+def exemplar_hash(store: ExemplarStore, concept: str) -> str:
+    """What a model was trained from: the hash of its concept's exemplar files' hashes."""
+    import hashlib
+    h = hashlib.sha256()
+    for item in store.list(concept):
+        h.update(item.sha256.encode())
+    return h.hexdigest()

@@ -64,3 +64,26 @@ def test_too_few_exemplars_is_a_clear_refusal(tmp_path):
     base = SegModel(UNet(len(CLASSES), base=4), CLASSES, (160, 120))
     with pytest.raises(TooFewExemplars, match="2 exemplars, need at least 5"):
         finetune(store, "MugSuppByHook", "Mug", base, FinetuneConfig(min_exemplars=5))
+
+
+def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
+    """The service's path: a spawned process trains from the store (opened without recovery,
+    beside the service's own handle) and writes the next model version."""
+    from services.part_learning.training_process import TrainJob, train_in_process
+    from services.perception.model_store import load_model, save_model
+    store = make_store(tmp_path, 6)
+    save_model(tmp_path / "models", SegModel(UNet(len(CLASSES), base=4), CLASSES, (160, 120)),
+               train_data_hash="base", metrics={})
+    steps = []
+    job = TrainJob(str(tmp_path / "exemplars"), str(tmp_path / "models"), "MugSuppByHook", "Mug",
+                   min_exemplars=5, steps=12, threads=1)
+    result = train_in_process(job, lambda step, loss: steps.append(step))
+    assert result.ok, result.error
+    assert steps == list(range(1, 13)) and result.version == 2
+    model, manifest = load_model(result.path)
+    assert "MugSuppByHook" in model.classes and manifest.metrics["exemplars"] == 6
+    assert store.count("MugSuppByHook") == 6  # the service's handle still works
+
+    too_few = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
+                                        min_exemplars=50, steps=12, threads=1))
+    assert not too_few.ok and too_few.too_few and "6 exemplars, need at least 50" in too_few.error
