@@ -20,6 +20,11 @@ class PartLearningConfig:
     bearing_cone_deg: float = 50.0  # ...and within this cone below a contact pixel
     min_part_px: int = 8  # smaller grown parts are not worth storing
     finetune_steps: int = 400  # part-head training steps (batch 16: 0.2 s each on an idle 2-core machine)
+    # torch threads of the training process. One: beside the running services (perception,
+    # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on
+    # two, alternated in one process (OpenMP's threads wait for each other when one is
+    # descheduled); live, 400 steps took 395 s on two. A machine with cores to spare: raise it.
+    train_threads: int = 1
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one

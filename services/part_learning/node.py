@@ -101,7 +101,8 @@ class PartLearningNode:
                                  step, total, loss, time.time() - t0)
 
         job = TrainJob(str(self.cfg.store_dir), str(self.cfg.model_root), ev.concept,
-                       ev.supportee_class, self.cfg.least_exemplars, total)
+                       ev.supportee_class, self.cfg.least_exemplars, total,
+                       threads=self.cfg.train_threads)
         result = train_in_process(job, on_step)
         if result.too_few:
             self.rt.log.warning("not training: %s", result.error)
