@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         # way to the next view (before: 24-30 in the first 10 s)
         "HANGING_PART_LEARNING_QUIET_S": "60",
         "HANGING_PART_LEARNING_TRAIN_CONCEPTS": "MugSuppByHook",  # the paper's concept
-        # 0.2 s a step on an idle machine, 0.6-0.9 s beside the running services
+        # 0.2 s a step on an idle machine, 0.22-0.29 s beside the running services on the
+        # training's one thread (part_learning README)
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "400",
         # One training in the demo: retraining again while the trials run took the loop
         # from ~9 to 3.8 Hz and swapped the model in mid-trial (service default: each time
@@ -142,8 +143,9 @@ def main(argv: list[str] | None = None) -> int:
             obs.on_change = lambda c: console.print(
                 f"  [cyan]belief[/] {c.change}{c.schema} {c.situation} (iteration {c.iteration})")
             obs.start()
-            # The full demo's 400 training steps ran 0.6-0.9 s each beside the services: give
-            # them 10 minutes. The quick demo's 300 keep the limit that fault tests rely on.
+            # The full demo's 400 training steps have run up to 1.1 s each beside the services
+            # (two threads; one now: ~0.25 s): 10 minutes. The quick demo's 300 keep the limit
+            # that fault tests rely on.
             cfg = ScenarioConfig(min_exemplars=min_ex, trials=args.trials or (3 if args.quick else 5),
                                  seed=args.seed, train_timeout_s=420.0 if args.quick else 600.0,
                                  survey_s=10.0 if args.quick else 20.0)

@@ -107,10 +107,17 @@ class Scenario:
         the last time it was seen)."""
         return self.obs.sim_of.get(perceived, "")
 
-    def truth(self, obj: str, supporter: str, fallback: tuple[str, str] = ("", "")) -> dict:
+    def truth(self, obj: str, supporter: str, before: tuple[str, str] = ("", "")) -> dict:
         """Simulation ground truth about a perceived object (scoring only, never the agent).
-        ``fallback``: the simulation objects they were matched to before (out of view now)."""
-        sim_obj, sim_sup = self.sim_id(obj) or fallback[0], self.sim_id(supporter) or fallback[1]
+
+        Scored on ``before``, the simulation objects the goal's arguments were matched to
+        when the goal was given (both in view, nothing moved yet): the mug asked for and the
+        supporter asked for. Matched afterwards instead, the gripper hovering over the hook
+        or in front of the released mug could own most of their pixels (one run: 3 of 5 hang
+        trials were scored against the gripper, one of them a mug that hung). The later
+        match (``obj`` / ``supporter`` as seen last) is kept as ``perceived_as``."""
+        after = (self.sim_id(obj), self.sim_id(supporter))
+        sim_obj, sim_sup = before[0] or after[0], before[1] or after[1]
         if not sim_obj or not sim_sup:
             return {"error": f"cannot match {obj}/{supporter} to simulation objects"}
         try:
@@ -119,7 +126,7 @@ class Scenario:
         except RequestError as exc:
             return {"error": str(exc)}
         latest = self.obs.latest_truth()
-        return {"sim_ids": [sim_obj, sim_sup], "known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
+        return {"sim_ids": [sim_obj, sim_sup], "perceived_as": list(after), "known": r.known, "on_floor": r.on_floor, "at_rest": r.at_rest,
                 "touching": r.touching, "hooked": r.hooked, "reason": r.reason,
                 # on some hook, in the last frame's ground truth (a mug that missed its hook
                 # may hang on the next one: a diagnosis, not a success)

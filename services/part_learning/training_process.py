@@ -1,14 +1,14 @@
 """Training a part head in a process of its own (spawned), reporting back over a pipe.
 
 Why a process and not a thread of the service: the service keeps collecting while it trains
-(frames at 15 Hz, every MaskSet perception sends), and on a thread the training shared one
-interpreter lock with that work. Live, with perception answering faster (bfloat16), a
-400-step training beside the running demo took 493 s (1.1 s a step; 0.2 s on an idle machine)
-while the service used 0.7 of a core (README). In its own process the scheduler gives it its
-share, and a crash in training (out of memory, a torch error) cannot take the service with it.
+(frames at 15 Hz, every MaskSet perception sends) and need not share an interpreter lock with
+it, and a crash in training (out of memory, a torch error) cannot take the service with it.
+What made live training slow, though, was its thread count (config ``train_threads``, README).
 
 The child opens the exemplar store without recovery: the service may be between writing an
-exemplar's file and indexing it, and recovery would delete that file as half-written.
+exemplar's file and indexing it, and recovery would delete that file as half-written. If the
+service dies (SIGKILL), the child's next step report finds the pipe closed and the child
+ends; a restarted service trains anew from the store.
 """
 
 from __future__ import annotations
