@@ -221,12 +221,19 @@ class _Search:
         self.extent = float(np.linalg.norm(obj.max(0) - obj.min(0)))
         self.raw_obstacles = {k: np.asarray(p, float) for k, p in obstacles.items() if len(p)}
         self.sup_tree = cKDTree(sup)
+        # where the gripper will hold the object (the robot takes it from above its centre):
+        # reach is the gripper's. Checking the object's points alone let carries through whose
+        # gripper was 1.81-1.82 m from the base (reach 1.80; 2 of 4 unhook trials in a run)
+        top = float(np.percentile(obj[:, 2], 98)) if len(obj) else 0.0
+        self.grip = np.array([*obj[:, :2].mean(0), top + (robot.grasp_above_m if robot else 0.0)]) \
+            if len(obj) else self.pivot
 
     def out_of_reach(self, rot, centres) -> bool:
         """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),
         would have a point farther from the robot's base than its reach (less
-        ``reach_margin_m``) or its centre outside the working heights. The gripper holds the
-        object somewhere on its surface, so (nearly) all of it must be within reach (live, a carry
+        ``reach_margin_m``), or its grip point would, or its centre is outside the working
+        heights. The gripper holds the object above its top, so it and (nearly) all of the
+        object must be within reach (live, a carry
         with the mug's centre 6 cm inside the reach was refused for the gripper: 1.80 m).
         Unknown robot: never."""
         if self.robot is None:
@@ -236,8 +243,11 @@ class _Search:
         pts = c[:, None, :] + shape[None, :, :]
         # the 90th percentile, not the farthest point: a perceived cloud has stray points (a
         # wall pixel taken for the mug put a hanging mug's lift path out of reach)
-        far = np.percentile(np.linalg.norm(pts - np.asarray(self.robot.base, float), axis=2), 90,
-                            axis=1) > self.robot.reach_m - self.cfg.reach_margin_m
+        base = np.asarray(self.robot.base, float)
+        limit = self.robot.reach_m - self.cfg.reach_margin_m
+        far = np.percentile(np.linalg.norm(pts - base, axis=2), 90, axis=1) > limit
+        grip = c + (self.grip - self.pivot) @ rot.T
+        far |= np.linalg.norm(grip - base, axis=1) > limit
         return bool(far.any() or (c[:, 2] < self.robot.min_z).any() or (c[:, 2] > self.robot.max_z).any())
 
     def use_region(self, lo, hi, extra=()) -> None:

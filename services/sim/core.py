@@ -522,7 +522,8 @@ class SimWorld:
         whether its gripper is closed (it is while it holds something)."""
         r = self.scene.robot
         return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z,
-                                gripper_closed=self._held is not None)
+                                gripper_closed=self._held is not None,
+                                grasp_above_m=float(r.gripper_size[2]) / 2)  # as pick does
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:

@@ -224,6 +224,9 @@ class RobotDescription:
     min_z: float = 0.0  # world heights the gripper can work at
     max_z: float = 2.5
     gripper_closed: bool | None = None  # None: not reported
+    # how the robot grasps: from above, its gripper's centre this far above the object's top,
+    # over the object's centre (where reach is checked in the sim)
+    grasp_above_m: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -227,3 +227,21 @@ def test_a_table_out_of_reach_gives_no_place_to_set_down(synth):
     # the robot reaches the mug up there but not down to the table
     reply = solve(**kw, robot=RobotDescription((0.0, 0.0, 1.6), 0.5))
     assert not reply.ok and reply.failing_constraint == "reach", reply.reason
+
+
+def test_reach_is_the_grip_points_too_not_only_the_objects(synth):
+    """The robot takes an object from above its centre: a carry whose object points were all
+    within reach went through with the gripper 1.81 m from the base (reach 1.80)."""
+    from hanging.schema import RobotDescription
+    from services.pose_solver.config import PoseSolverConfig
+    from services.pose_solver.core import _Search
+    mug = synth.make_mug()
+    pts = trimesh.sample.sample_surface(mug.mesh, 2000, seed=3)[0]
+    handle = trimesh.sample.sample_surface(mug.handle, 200, seed=3)[0]
+    base = np.array([0.0, 0.0, -1.0])
+    cfg = PoseSolverConfig()
+    reach = float(np.linalg.norm(pts - base, axis=1).max()) + cfg.reach_margin_m + 0.005
+    for above, out in ((0.0, False), (0.1, True)):
+        robot = RobotDescription(tuple(base), reach, min_z=-2.0, grasp_above_m=above)
+        s = _Search(pts, handle, pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)), "part", cfg, robot)
+        assert s.out_of_reach(np.eye(3), [s.pivot]) is out
