@@ -2,7 +2,9 @@
 
 ``run(out_path)`` writes JSON with render ms (RGB + depth + segmentation, i.e. one
 ``SimWorld.render`` call) at 320x240 and 640x480 and physics ms per step with 10 dynamic mugs,
-both while they are moving (falling and tumbling) and once they have settled.
+both while they are moving (falling and tumbling) and once they have settled. Each
+resolution renders in a new world: ``first_render_s`` of the first is the process's first
+picture (SAPIEN's BRDF table, 4-6 s on software Vulkan), of the second a later world's.
 """
 
 from __future__ import annotations
