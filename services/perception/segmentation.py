@@ -10,8 +10,7 @@ one object until they separate (documented in README.md).
 from __future__ import annotations
 
 import copy
-import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -182,7 +181,7 @@ class SegModel:
     def at_precision(self, precision: str) -> "SegModel":
         """This model computing at ``precision`` (the weights are shared)."""
         check_precision(precision)
-        return self if precision == self.precision else dataclasses.replace(self, precision=precision)
+        return self if precision == self.precision else replace(self, precision=precision)
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None) -> np.ndarray:
