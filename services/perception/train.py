@@ -49,7 +49,7 @@ class TrainConfig:
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
     dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
-    precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (2.5x faster steps)
+    precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (step 0.28 -> 0.21 s)
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -142,7 +142,7 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     rng = np.random.default_rng(cfg.seed)
     focus_idx = [ds.classes.index(c) for c in FOCUS_CLASSES if c in ds.classes]
     weights = class_weights(ds)
-    # channels_last: oneDNN's convolutions run faster on NHWC (fp32 step 0.37 -> 0.22 s)
+    # channels_last: oneDNN's convolutions run faster on NHWC (about 18 % a step, session 9)
     net = model.net.to(memory_format=torch.channels_last)
     net.train()
 

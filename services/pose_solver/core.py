@@ -224,9 +224,9 @@ class _Search:
         # where the gripper will hold the object (the robot takes it from above its centre):
         # reach is the gripper's. Checking the object's points alone let carries through whose
         # gripper was 1.81-1.82 m from the base (reach 1.80; 2 of 4 unhook trials in a run)
-        top = float(np.percentile(obj[:, 2], 98)) if len(obj) else 0.0
-        self.grip = np.array([*obj[:, :2].mean(0), top + (robot.grasp_above_m if robot else 0.0)]) \
-            if len(obj) else self.pivot
+        # (solve() has refused empty clouds before a search is made)
+        above = robot.grasp_above_m if robot else 0.0
+        self.grip = np.array([*obj[:, :2].mean(0), np.percentile(obj[:, 2], 98) + above])
 
     def out_of_reach(self, rot, centres) -> bool:
         """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),
