@@ -92,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         "HANGING_PART_LEARNING_MODEL_ROOT": str(models),
         "HANGING_PART_LEARNING_STORE_DIR": str(var / "exemplars"),
         "HANGING_PART_LEARNING_MIN_EXEMPLARS": str(train_from),
+        # views of three mugs on hooks at least (part_learning config says why); the quick
+        # demo trains on whatever few it gets
+        "HANGING_PART_LEARNING_MIN_SITUATIONS": "1" if args.quick else "3",
         # a run whose collection stalled one short of 24 (23 exemplars) never trained: train
         # on what there is once nothing new has come for 60 s (at least 12). With 20 s, two
         # runs trained on the first 12, 26 s after the start, while the camera was on its

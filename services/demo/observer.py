@@ -62,6 +62,8 @@ class Observer:
     # evaluation only: the simulation object each perceived object last overlapped most (a
     # mug out of view at the end of a goal is still scored; "cannot match" lost 5 trials)
     sim_of: dict[str, str] = field(default_factory=dict)
+    # every answered frame's and reasoning iteration's cost: "perception.network" -> [(when, ms)]
+    stage_times: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     cond: threading.Condition = field(default_factory=threading.Condition)
 
     def start(self) -> None:
@@ -128,6 +130,12 @@ class Observer:
         self.batches += 1
         self.batch_times.append(time.monotonic())
         self._keep(self.triples, batch.frame_id, batch)
+        self._record_stages("perception", batch.stage_ms)
+
+    def _record_stages(self, service: str, stage_ms) -> None:
+        now = time.monotonic()
+        for name, ms in stage_ms:
+            self.stage_times.setdefault(f"{service}.{name}", []).append((now, float(ms)))
 
     def _on_beliefs(self, b: BeliefState, _env) -> None:
         with self.cond:
@@ -139,6 +147,7 @@ class Observer:
             for sid in old.keys() - new.keys():
                 self._change(BeliefChange(now, b.iteration, "-", sid, old[sid].schema))
             self.beliefs = b
+            self._record_stages("reasoning", b.stage_ms)
             self.cond.notify_all()
 
     def _change(self, c: BeliefChange) -> None:
@@ -198,6 +207,17 @@ class Observer:
         """Perception answers per second between two monotonic times."""
         n = sum(1 for t in self.batch_times if start <= t <= end)
         return n / (end - start) if end > start else 0.0
+
+    def stage_summary(self, start: float = float("-inf"), end: float = float("inf")) -> dict:
+        """p50 / p99 ms per stage over the frames (iterations) between two monotonic times;
+        a stage a frame skipped (no contact asked, no part model yet) is not counted as 0."""
+        out = {}
+        for stage, samples in sorted(self.stage_times.items()):
+            ms = [v for t, v in list(samples) if start <= t <= end]
+            if ms:
+                out[stage] = {"p50_ms": round(float(np.percentile(ms, 50)), 2),
+                              "p99_ms": round(float(np.percentile(ms, 99)), 2), "n": len(ms)}
+        return out
 
     def loop_hz(self, window_s: float = 10.0) -> float:
         now = time.monotonic()

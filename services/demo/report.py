@@ -77,11 +77,6 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
                  "supporter": c.supporter_class, "ontology": c.ontology_path,
                  "exemplars": obs.progress.get(f"collect:{c.concept}").done
                  if obs.progress.get(f"collect:{c.concept}") else 0} for c in obs.concepts]
-    stages = {}
-    for key, st in obs.statuses.items():
-        for name, value in st.counters:
-            if name.startswith("ms_"):
-                stages[f"{st.service}.{name[3:]}"] = value
     report = {
         "completed": result.get("completed", False),
         "phases": result.get("phases", {}),
@@ -91,7 +86,9 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(30.0), 2),
                  "hz_by_phase": {name: round(obs.hz_between(*span), 2)
                                  for name, span in result.get("spans", {}).items()},
-                 "last_ms_per_stage": stages,
+                 "ms_per_stage": obs.stage_summary(),
+                 "ms_per_stage_by_phase": {name: obs.stage_summary(*span)
+                                           for name, span in result.get("spans", {}).items()},
                  "reasoner_iterations": obs.beliefs.iteration if obs.beliefs else 0},
         "timings": result.get("timings", {}),
         "models": [{"version": m.version, "classes": list(m.classes), "metrics": dict(m.metrics)}
@@ -185,6 +182,8 @@ def summary_table(report: dict, console) -> None:
     for k in ("hanging", "unhooking"):
         h = report[k]
         t.add_row(k, f"{h['successes']}/{h['trials']} (agent believed {h['agent_believed_success']})")
-    t.add_row("loop", f"{report['loop']['hz']} Hz")
+    total = report["loop"]["ms_per_stage"].get("perception.total")
+    t.add_row("loop", f"{report['loop']['hz']} Hz" + (
+        f", perception p50 {total['p50_ms']} ms / p99 {total['p99_ms']} ms" if total else ""))
     t.add_row("total time", f"{report['timings'].get('total')} s")
     console.print(t)

@@ -174,19 +174,16 @@ class Scenario:
         t0 = time.monotonic()
         self.say("phase 2b: collecting exemplars while the camera moves")
         task = f"collect:{self.cfg.concept}"
-        targets = sorted({r for e, r in self.obs.supports() if self._class(r) == "Hook"})
         i = 0
         while time.monotonic() - t0 < self.cfg.collect_timeout_s:
-            p = self.obs.progress.get(task)
-            # enough exemplars, and from several viewpoints (not one view of a swaying mug)
-            if p is not None and p.done >= self.cfg.min_exemplars and i >= self.cfg.min_views:
-                break
             if f"train:{self.cfg.concept}" in self.obs.progress and i >= self.cfg.min_views:
-                # part learning has begun training on what there is (its quiet trigger): more
-                # views now would not reach this model (live: 3 more minutes of looks for 2)
+                # Part learning decides when it has enough (exemplars, from several mugs on
+                # hooks); more views after that would not reach this model (live: 3 more
+                # minutes of looks for 2)
                 break
-            if targets:  # go close to each supporting hook in turn, from new angles and
-                # distances each round (a view seen before gives only duplicate exemplars)
+            targets = self._collect_targets()
+            if targets:  # go close to each hook in turn, from new angles and distances each
+                # round (a view seen before gives only duplicate exemplars)
                 n = len(targets)
                 azimuth = COLLECT_AZIMUTHS_DEG[(i // n) % len(COLLECT_AZIMUTHS_DEG)]
                 dist = self.cfg.close_m + COLLECT_DISTANCES_M[
@@ -200,6 +197,14 @@ class Scenario:
         p = self.obs.progress.get(task)
         return p is not None and (p.done >= self.cfg.min_exemplars
                                   or f"train:{self.cfg.concept}" in self.obs.progress)
+
+    def _collect_targets(self, others: int = 3) -> list[str]:
+        """Hooks to go and look at: those believed to hold a mug up, and a few more seen
+        lately, where mugs not yet watched may hang (the views of two mugs teach a poor
+        part head: part_learning config ``min_situations``)."""
+        supporting = sorted({r for _e, r in self.obs.recent_supports(60.0) if self._class(r) == "Hook"})
+        more = [h for h in self.obs.seen_lately("Hook", 120.0) if h not in supporting]
+        return supporting + more[:others]
 
     def retrain(self) -> bool:
         t0 = time.monotonic()

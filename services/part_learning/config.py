@@ -9,6 +9,11 @@ class PartLearningConfig:
     model_root: str = "var/models"
     camera: str = "head_cam"
     min_exemplars: int = 12  # train when a concept has this many
+    # ... from at least this many situations (mugs watched on hooks). Five live demo runs:
+    # heads trained on two situations' views marked 7-29 % of the mugs they saw, 7-33 % of
+    # it on the true handle; on three or four, 5-7 %, 21-69 % on the handle. Three also lets
+    # validation hold whole situations out.
+    min_situations: int = 3
     retrain_growth: float = 2.0  # retrain again when the count has grown by this factor
     # ... or first train with this many once no new one came for quiet_s (0: never)
     quiet_min_exemplars: int = 12

@@ -114,10 +114,11 @@ class PartLearner:
         return stored
 
     def due_for_training(self, now: float) -> list[ConceptEvent]:
-        """Concepts with enough exemplars that have not been trained on this many yet; or,
-        for a first training, with ``quiet_min_exemplars`` and none new for ``quiet_s``
-        seconds (``now``: a monotonic clock): collection has settled short of the target,
-        and waiting longer would only wait for views that are not coming."""
+        """Concepts with enough exemplars, from enough situations, that have not been trained
+        on this many yet; or, for a first training, with ``quiet_min_exemplars`` (from any
+        number of situations) and none new for ``quiet_s`` seconds (``now``: a monotonic
+        clock): collection has settled short of the target, and waiting longer would only
+        wait for views that are not coming."""
         due = []
         for ev in self.concepts.values():
             if self.cfg.train_concepts and ev.concept not in self.cfg.train_concepts:
@@ -126,7 +127,8 @@ class PartLearner:
             if self._count_since.get(ev.concept, (None,))[0] != n:
                 self._count_since[ev.concept] = (n, now)
             last = self.trained_at.get(ev.concept)
-            if n >= self.cfg.min_exemplars and (last is None or n >= last * self.cfg.retrain_growth):
+            varied = last is not None or self.store.situations(ev.concept) >= self.cfg.min_situations
+            if n >= self.cfg.min_exemplars and varied and (last is None or n >= last * self.cfg.retrain_growth):
                 due.append(ev)
             elif last is None and self.cfg.quiet_s > 0 and n >= self.cfg.quiet_min_exemplars \
                     and now - self._count_since[ev.concept][1] >= self.cfg.quiet_s:

@@ -151,6 +151,12 @@ class ExemplarStore:
             return self.db.execute("SELECT COUNT(*) FROM exemplars").fetchone()[0]
         return self.db.execute("SELECT COUNT(*) FROM exemplars WHERE concept=?", (concept,)).fetchone()[0]
 
+    def situations(self, concept: str) -> int:
+        """How many distinct situations (a mug on a hook, watched) the concept's exemplars
+        come from."""
+        return self.db.execute("SELECT COUNT(DISTINCT situation_id) FROM exemplars WHERE concept=?",
+                               (concept,)).fetchone()[0]
+
     def list(self, concept: str | None = None) -> list[StoredExemplar]:
         q = "SELECT id, concept, object_id, situation_id, frame_id, file, sha256 FROM exemplars"
         rows = self.db.execute(q + (" WHERE concept=? ORDER BY id" if concept else " ORDER BY id"),

@@ -12,8 +12,9 @@ hanging mug. Training crops are therefore turned by any angle (a standing mug's 
 its side), flipped, zoomed and shifted, and the object mask is eroded or dilated by a pixel
 (the mask at run time is the segmentation network's, never quite the same).
 
-Exemplars are split by situation into train and validation, so frames of one hanging episode
-never sit on both sides; the decision threshold is the one with the best IoU on validation,
+Exemplars are split into train and validation by situation, so frames of one hanging episode
+never sit on both sides (by time within each, when fewer than three situations were
+watched: ``split_exemplars``); the decision threshold is the one with the best IoU on validation,
 at most 0.5 (FinetuneConfig.thresholds says why).
 """
 
@@ -29,7 +30,7 @@ from services.perception.part_head import (PAD, PartHead, PartNet, crop_input, c
                                            object_depth, warp_crop)
 from services.perception.segmentation import SegModel
 
-from .store import ExemplarStore
+from .store import ExemplarStore, StoredExemplar
 
 
 class TooFewExemplars(ValueError):
@@ -64,28 +65,45 @@ class PartExample:
     depth: np.ndarray  # (H, W) float32 metres
     object_mask: np.ndarray  # (H, W) bool: the whole object, part included
     part_mask: np.ndarray  # (H, W) bool
+    situation: str = ""  # where it was watched (training draws situations evenly)
 
 
-def load_examples(store: ExemplarStore, concept: str,
-                  situations: set[str] | None = None) -> list[PartExample]:
+def load_examples(store: ExemplarStore, items: list[StoredExemplar]) -> list[PartExample]:
     out = []
-    for item in store.list(concept):
-        if situations is not None and item.situation_id not in situations:
-            continue
+    for item in items:
         d = store.load(item)
         obj = d["object_mask"] | d["part_mask"]
         if obj.any():
-            out.append(PartExample(d["depth"], obj, d["part_mask"] & obj))
+            out.append(PartExample(d["depth"], obj, d["part_mask"] & obj, item.situation_id))
     return out
 
 
-def split_situations(store: ExemplarStore, concept: str, val_share: float,
-                     seed: int) -> tuple[set[str], set[str]]:
-    sits = sorted({i.situation_id for i in store.list(concept)})
-    rng = np.random.default_rng(seed)
-    rng.shuffle(sits)
-    n_val = int(round(len(sits) * val_share)) if len(sits) >= 3 else 0
-    return set(sits[n_val:]), set(sits[:n_val])
+def split_exemplars(items: list[StoredExemplar], val_share: float, seed: int
+                    ) -> tuple[list[StoredExemplar], list[StoredExemplar], str]:
+    """(train, validation, what validation is). Whole situations are held out when there are
+    three or more, so frames of one hanging episode never sit on both sides. With fewer (one
+    mug watched on one hook is common), each situation's latest exemplars are held out: the
+    camera had moved on by then, so they are other views, though of the same mug. Validation
+    on the training frames themselves (which cannot fail) only when there are too few."""
+    sits = sorted({i.situation_id for i in items})
+    if len(sits) >= 3:
+        rng = np.random.default_rng(seed)
+        rng.shuffle(sits)
+        held = set(sits[:int(round(len(sits) * val_share))])
+        return ([i for i in items if i.situation_id not in held],
+                [i for i in items if i.situation_id in held], "held-out situations")
+    train, val = [], []
+    for sit in sits:
+        mine = sorted((i for i in items if i.situation_id == sit), key=lambda i: i.id)
+        n_val = int(round(len(mine) * val_share))
+        if n_val < 2 or len(mine) - n_val < 2:
+            train.extend(mine)
+            continue
+        train.extend(mine[:-n_val])
+        val.extend(mine[-n_val:])
+    if not val:
+        return train, train, "training frames (too few exemplars to hold any out)"
+    return train, val, "later views of the same situations (fewer than 3 situations)"
 
 
 def training_crop(ex: PartExample, rng: np.random.Generator, cfg: FinetuneConfig):
@@ -106,7 +124,9 @@ def training_crop(ex: PartExample, rng: np.random.Generator, cfg: FinetuneConfig
 
 def fit_head(net: PartNet, examples: list[PartExample], cfg: FinetuneConfig, on_step=None) -> list[float]:
     """Train ``net`` in place: per-pixel part-or-not on the object's pixels, the two sides
-    weighted equally (a handle is a tenth of a mug: unweighted, "never the part" wins)."""
+    weighted equally (a handle is a tenth of a mug: unweighted, "never the part" wins).
+    Each crop comes from a situation drawn evenly, then one of its exemplars: a mug watched
+    for 95 of 200 frames must not teach the head that mugs look like it."""
     import torch
     from torch.nn import functional as F
 
@@ -115,9 +135,17 @@ def fit_head(net: PartNet, examples: list[PartExample], cfg: FinetuneConfig, on_
     rng = np.random.default_rng(cfg.seed)
     net.train()
 
+    groups: dict[str, list[PartExample]] = {}
+    for ex in examples:
+        groups.setdefault(ex.situation, []).append(ex)
+    members = list(groups.values())
+
+    def draw() -> PartExample:
+        group = members[int(rng.integers(len(members)))]
+        return group[int(rng.integers(len(group)))]
+
     def step_loss():
-        crops = [training_crop(examples[int(rng.integers(len(examples)))], rng, cfg)
-                 for _ in range(cfg.batch)]
+        crops = [training_crop(draw(), rng, cfg) for _ in range(cfg.batch)]
         x = torch.from_numpy(np.stack([c[0] for c in crops]))
         target = torch.from_numpy(np.stack([c[1] for c in crops])).float()
         known = torch.from_numpy(np.stack([c[2] for c in crops])).float()
@@ -177,9 +205,9 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         raise TooFewExemplars(f"{concept}: {n} exemplars, need at least {cfg.min_exemplars}")
     torch.set_num_threads(cfg.threads)
     t0 = time.time()
-    train_sits, val_sits = split_situations(store, concept, cfg.val_share, cfg.seed)
-    train = load_examples(store, concept, train_sits)
-    val = load_examples(store, concept, val_sits) if val_sits else train
+    train_items, val_items, val_on = split_exemplars(store.list(concept), cfg.val_share, cfg.seed)
+    train = load_examples(store, train_items)
+    val = train if val_items is train_items else load_examples(store, val_items)
     net = PartNet(cfg.base_channels)
     losses = fit_head(net, train, cfg, on_step)
     head = PartHead(concept, whole_class, net)
@@ -194,7 +222,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "exemplars": n,
         "train_frames": len(train),
         "val_frames": len(val),
-        "val_on": "held-out situations" if val_sits else "training frames (too few situations)",
+        "val_on": val_on,
         "val_part": {k: round(v, 4) for k, v in scores_at(head, val).items()},
         "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
         "train_seconds": round(time.time() - t0, 1),

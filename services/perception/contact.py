@@ -41,7 +41,7 @@ from scipy.spatial import cKDTree
 
 from hanging.schema import CameraIntrinsics
 
-from .geometry import backproject, mask_points
+from .geometry import backproject, evenly, mask_points
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,13 +125,6 @@ def _near_box(points: np.ndarray, other: Prepared, margin: float) -> np.ndarray:
     return np.all((points >= other.lo - margin) & (points <= other.hi + margin), axis=1)
 
 
-def _subsample(idx: np.ndarray, cap: int) -> np.ndarray:
-    if len(idx) <= cap:
-        return idx
-    # even stride: deterministic and spread over the whole region
-    return idx[np.linspace(0, len(idx) - 1, cap).astype(np.int64)]
-
-
 @dataclass(frozen=True, slots=True, eq=False)
 class Prepared:
     """What contact needs of one object's mask, once per frame however many pairs it is in."""
@@ -204,8 +197,8 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     sel_b = np.flatnonzero(_near_box(pb, a, margin))
     if len(sel_b) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
-    sel_a = _subsample(sel_a, params.max_points)
-    sel_b = _subsample(sel_b, params.max_points)
+    sel_a = evenly(sel_a, params.max_points)
+    sel_b = evenly(sel_b, params.max_points)
 
     fa = footprints(flat_a[sel_a], depth, intrinsics, params.max_footprint_px)
     fb = footprints(flat_b[sel_b], depth, intrinsics, params.max_footprint_px)

@@ -159,7 +159,7 @@ class Perception:
             answer.add(q)
         self._prev = cur
         self.stage_s["total"] = time.perf_counter() - t0
-        return answer.result(self.queries.iteration)
+        return answer.result(self.queries.iteration, self.stage_s)
 
     def see_all(self, frame: Frame) -> MaskSet:
         """Every object (and learned part) segmented in ``frame``, unasked: for benchmarks and
@@ -238,11 +238,13 @@ class _Answer:
         self._prepared: dict = {}  # object id -> contact.Prepared (eroded mask, its points)
         self._motion_cache: dict[str, ObjectMotion | None] = {}
 
-    def result(self, iteration: int) -> tuple[TripleBatch, MaskSet]:
+    def result(self, iteration: int, stage_s: dict[str, float]) -> tuple[TripleBatch, MaskSet]:
         f = self.frame
         # one answer per distinct triple, in query order
         triples = tuple(dict.fromkeys(self.triples))
-        batch = TripleBatch(f.frame_id, f.stamp, iteration, triples, tuple(dict.fromkeys(self.notes)))
+        stage_ms = tuple((k, round(v * 1000, 2)) for k, v in sorted(stage_s.items()))
+        batch = TripleBatch(f.frame_id, f.stamp, iteration, triples,
+                            tuple(dict.fromkeys(self.notes)), stage_ms)
         masks = MaskSet(f.frame_id, f.stamp, tuple(self.masks.values()), tuple(self.contacts.values()))
         return batch, masks
 

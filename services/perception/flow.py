@@ -17,7 +17,7 @@ import numpy as np
 from hanging.schema import CameraIntrinsics, Pose
 
 from .contact import erode
-from .geometry import backproject, camera_to_world
+from .geometry import backproject, camera_to_world, evenly
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,9 +87,7 @@ def world_sample(mask: np.ndarray, view: FlowView, most: int = CENTROID_MAX_PIXE
     vs, us = np.nonzero(mask & (view.depth > 0))
     if len(us) == 0:
         return None
-    if len(us) > most:
-        pick = np.linspace(0, len(us) - 1, most).astype(np.int64)
-        vs, us = vs[pick], us[pick]
+    vs, us = evenly(vs, most), evenly(us, most)
     pts = np.stack([us, vs], axis=1).astype(np.float64)
     return world_points(pts, view.depth[vs, us].astype(np.float64), view)
 

@@ -17,17 +17,30 @@ is farther, so they stay apart.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from hanging.schema import CameraIntrinsics
 
-from .geometry import backproject, mask_points
+from .geometry import backproject, evenly, mask_points
 from .segmentation import Segment
 
 SAMPLE_POINTS = 400  # per piece: nearest-point distances to within a few millimetres
 BOUNDARY_SAMPLES = 300  # per piece: pixels searched for the nearest pixel pair
 OCCLUDER_MARGIN_M = 0.01  # an occluder is nearer than both ends by at least this
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Piece:
+    """What the pair tests need of one piece, computed once however many pairs it is in."""
+
+    tree: cKDTree  # of up to SAMPLE_POINTS of its 3D points
+    lo: np.ndarray  # 3D bounding box of all its points
+    hi: np.ndarray
+    pixels: np.ndarray  # (K, 2) rows, columns: up to BOUNDARY_SAMPLES of its pixels with depth
+    pixel_tree: cKDTree
 
 
 def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsics,
@@ -40,7 +53,7 @@ def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsi
         if len(pieces) < 2:
             out.extend(pieces)
             continue
-        trees = [point_tree(s.mask, depth, intr) for s in pieces]
+        prepared = [_piece(s.mask, depth, intr) for s in pieces]
         parent = list(range(len(pieces)))
 
         def root(i: int) -> int:
@@ -51,11 +64,17 @@ def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsi
 
         for i in range(len(pieces)):
             for j in range(i + 1, len(pieces)):
-                if trees[i] is None or trees[j] is None or root(i) == root(j):
+                a, b = prepared[i], prepared[j]
+                if a is None or b is None or root(i) == root(j):
                     continue
-                d, _ = trees[j].query(trees[i].data, distance_upper_bound=gap_m)
+                # No two points are nearer than the boxes: pieces whose boxes are farther
+                # apart than either test allows are skipped exactly (a hook wall has many).
+                box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(a.lo - b.hi, b.lo - a.hi)))
+                if box_gap > max(gap_m, bridge_m):
+                    continue
+                d, _ = b.tree.query(a.tree.data, distance_upper_bound=gap_m)
                 if np.isfinite(d).any() or (bridge_m > 0 and _occluded_between(
-                        pieces[i].mask, pieces[j].mask, depth, intr, bridge_m)):
+                        pieces[i].mask, pieces[j].mask, a, b, depth, intr, bridge_m)):
                     parent[root(j)] = root(i)
         groups: dict[int, list[Segment]] = {}
         for i, s in enumerate(pieces):
@@ -69,39 +88,36 @@ def merge_fragments(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsi
     return out
 
 
-def point_tree(mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics) -> cKDTree | None:
-    pts, _ = mask_points(mask, depth, intr)
+def _piece(mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics) -> _Piece | None:
+    pts, flat = mask_points(mask, depth, intr)
     if len(pts) == 0:
         return None
-    if len(pts) > SAMPLE_POINTS:
-        pts = pts[np.linspace(0, len(pts) - 1, SAMPLE_POINTS).astype(np.int64)]
-    return cKDTree(pts)
+    # the pixels with depth are the ones mask_points back-projected, in raster order
+    pixels = np.stack(np.divmod(evenly(flat, BOUNDARY_SAMPLES), mask.shape[1]), axis=1)
+    return _Piece(cKDTree(evenly(pts, SAMPLE_POINTS)), pts.min(axis=0), pts.max(axis=0),
+                  pixels, cKDTree(pixels))
 
 
-def _pixels(mask: np.ndarray) -> np.ndarray:
-    vs, us = np.nonzero(mask)
-    pick = np.linspace(0, len(vs) - 1, min(len(vs), BOUNDARY_SAMPLES)).astype(np.int64)
-    return np.stack([vs[pick], us[pick]], axis=1)
+def point_tree(mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics) -> cKDTree | None:
+    pts, _ = mask_points(mask, depth, intr)
+    return cKDTree(evenly(pts, SAMPLE_POINTS)) if len(pts) else None
 
 
-def _occluded_between(a: np.ndarray, b: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics,
-                      bridge_m: float) -> bool:
+def _occluded_between(a_mask: np.ndarray, b_mask: np.ndarray, a: _Piece, b: _Piece,
+                      depth: np.ndarray, intr: CameraIntrinsics, bridge_m: float) -> bool:
     """Whether the image gap between pieces ``a`` and ``b`` is covered by a nearer surface and
     their nearest pixels are at most ``bridge_m`` apart in 3D."""
-    pa, pb = _pixels(a & (depth > 0)), _pixels(b & (depth > 0))
-    if len(pa) == 0 or len(pb) == 0:
-        return False
-    d2 = ((pa[:, None, :] - pb[None, :, :]) ** 2).sum(-1)
-    i, j = np.unravel_index(int(d2.argmin()), d2.shape)
-    (va, ua), (vb, ub) = pa[i], pb[j]
+    dist, nearest = b.pixel_tree.query(a.pixels)
+    i = int(dist.argmin())
+    (va, ua), (vb, ub) = a.pixels[i], b.pixels[nearest[i]]
     za, zb = float(depth[va, ua]), float(depth[vb, ub])
     ends = backproject(np.array([ua, ub]), np.array([va, vb]), np.array([za, zb]), intr)
     if np.linalg.norm(ends[0] - ends[1]) > bridge_m:
         return False
-    n = int(np.ceil(np.sqrt(d2[i, j]))) + 1
+    n = int(np.ceil(dist[i])) + 1
     vs = np.rint(np.linspace(va, vb, n)).astype(np.int64)
     us = np.rint(np.linspace(ua, ub, n)).astype(np.int64)
-    gap = ~(a[vs, us] | b[vs, us])
+    gap = ~(a_mask[vs, us] | b_mask[vs, us])
     if not gap.any():
         return False  # touching in the image yet apart in 3D: one in front of the other
     z = depth[vs[gap], us[gap]]

@@ -12,6 +12,14 @@ import numpy as np
 from hanging.schema import CameraIntrinsics, Pose
 
 
+def evenly(items: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` of ``items``, evenly spaced in their order: deterministic, and spread
+    over the whole set (a raster-order pixel list keeps its extent)."""
+    if len(items) <= most:
+        return items
+    return items[np.linspace(0, len(items) - 1, most).astype(np.int64)]
+
+
 def quat_wxyz_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
     w, x, y, z = q
     n = w * w + x * x + y * y + z * z

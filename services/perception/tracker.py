@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
+from .geometry import evenly
 from .segmentation import STUFF_CLASSES, Segment
 
 _INFEASIBLE = 1e6
@@ -247,9 +248,7 @@ class Tracker:
             if t.points is not None and t.distance_to(pts, 25.0) <= self.params.static_m:
                 # a quarter of this view lies on what was seen: the same thing, still (or
                 # seen from elsewhere); remember all of it that any view showed
-                both = np.concatenate([t.points, pts])
-                keep = np.linspace(0, len(both) - 1, min(len(both), self.params.max_points))
-                t.points = both[keep.astype(np.int64)]
+                t.points = evenly(np.concatenate([t.points, pts]), self.params.max_points)
             else:
                 t.points = pts  # new, or it moved: what is seen now
             t._tree = None

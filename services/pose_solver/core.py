@@ -224,9 +224,12 @@ class _Search:
         # where the gripper will hold the object (the robot takes it from above its centre):
         # reach is the gripper's. Checking the object's points alone let carries through whose
         # gripper was 1.81-1.82 m from the base (reach 1.80; 2 of 4 unhook trials in a run)
-        # (solve() has refused empty clouds before a search is made)
+        # (solve() has refused empty clouds before a search is made). Over the body's axis
+        # (through the centre of mass), not the seen points' mean: a view shows one side, and
+        # the robot grips the middle of all of it (the seen side's mean lies up to 0.64 radii
+        # towards the camera; live, 3 of 4 unhook carries had the gripper 1.81-1.82 m out)
         above = robot.grasp_above_m if robot else 0.0
-        self.grip = np.array([*obj[:, :2].mean(0), np.percentile(obj[:, 2], 98) + above])
+        self.grip = np.array([*self.com[:2], np.percentile(obj[:, 2], 98) + above])
 
     def out_of_reach(self, rot, centres) -> bool:
         """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),

@@ -58,7 +58,6 @@ class ReasoningNode:
         self.core.positions = self.positions
         self.last_belief = BeliefState(0, 0.0)
         self.last_goals: dict[str, GoalStatus] = {}
-        self.stage_ms: list[float] = []
         self.queries = rt.publisher(keys.queries(rt.robot))
         self.beliefs = rt.publisher(keys.beliefs(rt.robot))
         self.goal_status = rt.publisher(keys.goal_status(rt.robot))
@@ -121,6 +120,7 @@ class ReasoningNode:
     def iterate(self, batch: TripleBatch) -> None:
         t0 = time.perf_counter()
         out = self.core.step(batch, time.time())
+        step_ms = round((time.perf_counter() - t0) * 1000, 2)
         if self.core.rejected:
             self.rt.counters.extra["rejected"] = (self.rt.counters.extra.get("rejected", 0)
                                                   + len(self.core.rejected))
@@ -130,8 +130,8 @@ class ReasoningNode:
         while len(self.positions) > KEEP_POSITIONS:
             self.positions.popitem(last=False)
         self.queries.put(out.queries)
-        self.last_belief = out.belief
-        self.beliefs.put(out.belief)
+        self.last_belief = replace(out.belief, stage_ms=(("step", step_ms),))
+        self.beliefs.put(self.last_belief)
         for ev in out.concepts:
             path = self.ontology.add_concept(ev.concept, ev.supportee_class, ev.supporter_class)
             self.rt.log.info("new concept %s (%s); ontology saved as %s", ev.concept,

@@ -13,7 +13,10 @@ Units and conventions, stated once for the whole project:
 * object ids are snake_case ``<class>_<n>`` strings (``mug_1``); ``""`` means "blank".
 
 Nothing else in the project defines wire types. ``hanging.codec`` encodes and decodes them;
-adding a type here and to ``MESSAGE_TYPES`` registers it.
+adding a type here and to ``MESSAGE_TYPES`` registers it. A field added with a default is
+read from older senders (it takes the default); an older build refuses messages that carry
+it (unknown fields are malformed), so one deployment runs one build, and a change that old
+builds must read is a new ``SCHEMA_VERSION``.
 """
 
 from __future__ import annotations
@@ -110,6 +113,9 @@ class TripleBatch:
     iteration: int  # the QuerySet iteration these triples answer
     triples: tuple[Triple, ...] = ()
     notes: tuple[str, ...] = ()
+    # what this frame cost perception, ms per stage ("network", "flow", "contact", "parts",
+    # "total"): timing travels with the data, so any listener gets every frame's, not a sample
+    stage_ms: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -155,6 +161,7 @@ class BeliefState:
     stamp: float
     situations: tuple[Situation, ...] = ()
     facts: tuple[str, ...] = ()  # other believed atoms, in their rule syntax
+    stage_ms: tuple[tuple[str, float], ...] = ()  # what this iteration cost, ms ("step")
 
 
 @dataclass(frozen=True, slots=True)

@@ -108,3 +108,20 @@ def test_a_perceived_object_keeps_the_simulation_object_it_was_last_seen_as():
     assert obs.sim_of["mug_9"] == "mug_2"  # its own class wins
     obs._on_masks(MaskSet(6, 0.0, ()))  # out of view since: still known
     assert obs.sim_of["mug_9"] == "mug_2"
+
+
+def test_stage_timings_travel_with_each_answer_and_are_summarised_per_span():
+    import time
+
+    from hanging.schema import BeliefState, TripleBatch
+
+    obs = Observer(rt=None)
+    for k in range(100):  # network 10..109 ms; contact only on every other frame
+        stages = (("network", 10.0 + k),) + ((("contact", 5.0),) if k % 2 else ())
+        obs._on_triples(TripleBatch(k, 0.0, k, stage_ms=stages))
+    obs._on_beliefs(BeliefState(1, 0.0, stage_ms=(("step", 3.0),)), None)
+    summary = obs.stage_summary()
+    assert summary["perception.network"] == {"p50_ms": 59.5, "p99_ms": 108.01, "n": 100}
+    assert summary["perception.contact"]["n"] == 50  # skipped stages are not zeros
+    assert summary["reasoning.step"]["p50_ms"] == 3.0
+    assert obs.stage_summary(time.monotonic() + 1.0) == {}  # nothing after now

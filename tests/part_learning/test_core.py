@@ -94,3 +94,25 @@ def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp
     assert PartLearningConfig(min_exemplars=24, quiet_min_exemplars=12).least_exemplars == 24
     learner.mark_trained("MugSuppByHook", 2)
     assert learner.due_for_training(100.0) == []
+
+
+def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
+    from services.part_learning.store import Exemplar
+
+    cfg = PartLearningConfig(min_exemplars=3, min_situations=2)
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    frame, masks = _observation(1, contact_row=29)
+    mug, contact = masks.objects[0].mask, masks.contacts[0].subject_mask
+
+    def add(k, situation):
+        rgb = np.random.default_rng(k).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+        learner.store.add(Exemplar("MugSuppByHook", "mug_1", "hook_1", situation, k, float(k),
+                                   rgb, frame.depth, mug, contact, contact))
+    for k in range(4):  # one mug on one hook, watched at length
+        add(k, "support(mug_1,hook_1)")
+    assert learner.store.situations("MugSuppByHook") == 1
+    assert learner.due_for_training(0.0) == []
+    add(9, "support(mug_2,hook_3)")
+    (due,) = learner.due_for_training(1.0)
+    assert due.concept == "MugSuppByHook"

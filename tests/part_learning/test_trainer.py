@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from services.part_learning.store import Exemplar, ExemplarStore
+from services.part_learning.store import Exemplar, ExemplarStore, StoredExemplar
 from services.part_learning.trainer import (FinetuneConfig, PartExample, TooFewExemplars,
-                                            finetune, scores_at)
+                                            finetune, scores_at, split_exemplars)
 from services.perception.part_head import PartHead
 from services.perception.segmentation import SegModel, UNet
 
@@ -57,6 +57,26 @@ def test_head_learns_the_handle_and_finds_it_on_new_views(tmp_path):
     untrained = scores_at(PartHead("MugSuppByHook", "Mug", type(head.net)(8), head.threshold), views)
     assert learnt["iou"] > 0.5, learnt
     assert learnt["iou"] > untrained["iou"] + 0.3
+
+
+def items(*situations):
+    return [StoredExemplar(k, "MugSuppByHook", "mug_1", sit, k, None, "")
+            for k, sit in enumerate(situations)]
+
+
+def test_validation_holds_out_whole_situations_when_there_are_enough():
+    train, val, how = split_exemplars(items(*"aabbccddee" * 2), 0.2, seed=0)
+    assert how == "held-out situations" and len({i.situation_id for i in val}) == 1
+    assert not {i.situation_id for i in val} & {i.situation_id for i in train}
+
+
+def test_one_watched_situation_is_validated_on_its_latest_views_not_on_training_frames():
+    train, val, how = split_exemplars(items(*"a" * 20 + "b" * 10), 0.2, seed=0)
+    assert how.startswith("later views")
+    assert [i.id for i in val] == [16, 17, 18, 19, 28, 29]  # each situation's last fifth
+    assert not {i.id for i in val} & {i.id for i in train} and len(train) + len(val) == 30
+    train, val, how = split_exemplars(items(*"aaa"), 0.2, seed=0)
+    assert val is train and how.startswith("training frames")  # said, not hidden
 
 
 def test_too_few_exemplars_is_a_clear_refusal(tmp_path):

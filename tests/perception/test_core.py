@@ -160,6 +160,8 @@ def test_swap_model_takes_effect_on_the_next_frame(rig, caster):
     batch, _ = perception.process(other.feed(frame, labels))
     assert other.calls == 1 and seg.calls == 1
     assert "is_a mug_1 Mug" in texts(batch)  # ids survive the swap
+    stages = dict(batch.stage_ms)  # what the frame cost travels with its answer
+    assert {"network", "total"} <= stages.keys() and stages["total"] > 0 and stages["total"] >= stages["network"] >= 0
 
 
 def test_core_modules_never_import_the_bus():

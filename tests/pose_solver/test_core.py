@@ -245,3 +245,19 @@ def test_reach_is_the_grip_points_too_not_only_the_objects(synth):
         robot = RobotDescription(tuple(base), reach, min_z=-2.0, grasp_above_m=above)
         s = _Search(pts, handle, pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)), "part", cfg, robot)
         assert s.out_of_reach(np.eye(3), [s.pivot]) is out
+
+
+def test_the_grip_point_is_over_the_whole_body_not_the_side_the_camera_saw(synth):
+    from hanging.schema import RobotDescription
+    from services.pose_solver.config import PoseSolverConfig
+    from services.pose_solver.core import _Search
+    mug = synth.make_mug()
+    pts = trimesh.sample.sample_surface(mug.mesh, 3000, seed=4)[0]
+    handle = trimesh.sample.sample_surface(mug.handle, 200, seed=4)[0]
+    centre = pts.mean(0)  # on the body's axis
+    seen = np.concatenate([pts[pts[:, 0] < centre[0]], handle])  # a camera on the -x side
+    robot = RobotDescription((0.0, 0.0, -1.0), 5.0, min_z=-2.0)
+    s = _Search(seen, handle, seen + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)), "part",
+                PoseSolverConfig(), robot)
+    assert np.linalg.norm(seen[:, :2].mean(0) - centre[:2]) > 0.015  # what the view's mean says
+    assert np.linalg.norm(s.grip[:2] - centre[:2]) < 0.01
