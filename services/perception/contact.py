@@ -120,9 +120,21 @@ def _needed(eroded: np.ndarray, have: int, params: ContactParams) -> int:
     return max(params.thin_min_points, min(params.min_points, round(eroded_width_px(eroded))))
 
 
-def _near_box(points: np.ndarray, other: Prepared, margin: float) -> np.ndarray:
-    """Boolean selector of ``points`` inside ``other``'s bounding box grown by ``margin``."""
-    return np.all((points >= other.lo - margin) & (points <= other.hi + margin), axis=1)
+def _near(p: Prepared, other: Prepared, margin: float, intr: CameraIntrinsics,
+          shape: tuple[int, int]) -> np.ndarray:
+    """Indices of ``p``'s points that can be within ``margin`` of ``other``: in the image rows
+    around ``other``'s (a slice, since points are in raster order: a wall's 50k points cost a
+    window, not a pass), and inside ``other``'s 3D bounding box grown by ``margin``.
+
+    The rows are exact: two points ``margin`` apart, the nearer at depth ``z``, project at
+    most ``fy * margin * (1 + tan)`` / z rows apart, ``tan`` the largest y/z in the image."""
+    h, w = shape
+    tan = max(intr.cy, h - intr.cy) / intr.fy
+    rows = int(np.ceil(intr.fy * margin * (1.0 + tan) / max(float(other.lo[2]), 1e-3))) + 1
+    lo, hi = np.searchsorted(p.flat, [(other.box[0] - rows) * w, (other.box[1] + rows + 1) * w])
+    pts = p.points[lo:hi]
+    inside = np.all((pts >= other.lo - margin) & (pts <= other.hi + margin), axis=1)
+    return lo + np.flatnonzero(inside)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -191,10 +203,10 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     margin = d + 2 * reach * params.max_footprint_px * z_max / min(intrinsics.fx, intrinsics.fy)
     if np.any(a.lo > b.hi + margin) or np.any(b.lo > a.hi + margin):
         return ContactResult(False, empty, empty.copy(), 0, 0)  # boxes apart: no point is near
-    sel_a = np.flatnonzero(_near_box(pa, b, margin))
+    sel_a = _near(a, b, margin, intrinsics, shape)
     if len(sel_a) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
-    sel_b = np.flatnonzero(_near_box(pb, a, margin))
+    sel_b = _near(b, a, margin, intrinsics, shape)
     if len(sel_b) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
     sel_a = evenly(sel_a, params.max_points)

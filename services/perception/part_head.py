@@ -128,7 +128,9 @@ class PartHead:
             xs.append(crop_input(d, mc, object_depth(depth, mask)))
             maps.append(m)
         with torch.inference_mode():
-            probs = torch.sigmoid(self._inference_net()(torch.from_numpy(np.stack(xs)))).numpy()
+            # .float(): under the caller's bfloat16 autocast (SegModel.predict) the logits are
+            # bfloat16, which numpy has no type for
+            probs = torch.sigmoid(self._inference_net()(torch.from_numpy(np.stack(xs))).float()).numpy()
         h, w = depth.shape
         out = []
         corners = np.array([[0, 0, 1], [CROP, 0, 1], [0, CROP, 1], [CROP, CROP, 1]], float).T

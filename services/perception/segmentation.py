@@ -205,7 +205,9 @@ class SegModel:
             whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
             is_whole = (labels == whole_idx).astype(np.uint8)  # 1 = the whole's class
             objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
-            for found in head.find(depth, objects):
+            with compute(self.precision):  # the heads' arithmetic too (precision.py)
+                found_parts = head.find(depth, objects)
+            for found in found_parts:
                 labels[found] = part_idx
         return labels
 

@@ -98,6 +98,7 @@ def test_hook_wall_scene_hangs_what_it_says():
     world = SimWorld(load_scene(SCENES / "hook_wall.json"), render=False)
     world.settle(2.0)
     assert world.is_hooked("mug_1", "hook_1") and world.is_hooked("mug_2", "hook_2")
+    assert world.is_hooked("mug_6", "hook_3")  # three mugs to watch: part_learning min_situations
     assert frozenset(("mug_3", "table_1")) in world.true_contacts()
     assert frozenset(("mug_4", "table_1")) in world.true_contacts()
     assert world.is_on_floor("mug_5")

@@ -79,7 +79,7 @@ def _base():
             lambda d: d["objects"].append(
                 {"id": "mesh_1", "class": "Thing", "geometry": {"mesh": "nope.obj"}}
             ),
-            "objects[11].geometry.mesh: file not found",
+            "objects[12].geometry.mesh: file not found",
         ),
     ],
 )
