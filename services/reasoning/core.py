@@ -145,6 +145,7 @@ class Reasoner:
     def on_robot(self, robot: RobotDescription) -> None:
         if robot.gripper_closed is not None:
             self.goals.on_proprioception(robot.gripper_closed)
+        self.goals.gripper_home = robot.home
 
     # --- one iteration ------------------------------------------------------------------
     def step(self, batch: TripleBatch, now: float) -> ReasoningOutput:

@@ -8,7 +8,8 @@ rules derive, so the physics stays in ontology/rules/.
 Phases of "hang" and "unhook" (both put an object onto a supporter):
     look --ActionResult ok--> solve --SolveReply ok--> pick --ok--> carry (each approach
     waypoint, then the target; the robot moves the object, so perception sees it move with
-    the gripper: Transportation) --> release --ok--> verify
+    the gripper: Transportation) --> release --ok--> retreat (the empty gripper back to its
+    home pose, when the robot says where that is) --> verify
     verify --Support(e, r) believed--> succeeded
     verify: the first ``settle_iterations`` are not judged (a released mug drops onto the hook
     and swings); then an expectation failure seen ``BAD_STREAK`` iterations running, or no
@@ -152,6 +153,10 @@ class GoalMachine:
         # True after a pick that succeeded, False after a release; None: no goal has used it
         # (someone else may drive the gripper)
         self.gripper_closed: bool | None = None
+        # Where the empty gripper goes after letting go (RobotDescription.home; None: it stays).
+        # Left beside what it placed, the network read it as a mug touching the hook: goals
+        # verified Support of the gripper and the next unhook picked it (live, 3 of 10 trials)
+        self.gripper_home: Pose | None = None
 
     def on_proprioception(self, gripper_closed: bool) -> None:
         """The gripper's state as the robot senses it. Taken while none of our goals holds
@@ -175,6 +180,10 @@ class GoalMachine:
         if run is None:
             return
         run.waiting_for = ""
+        if not result.ok and run.phase == "retreat":  # the placing is done: judge it anyway
+            run.phase, run.phase_since = "verify", -1
+            run.detail = f"verify (the gripper stayed: {result.reason})"
+            return
         if not result.ok:
             if run.phase == "carry" and run.holding and len(run.candidates) > 1:
                 # e.g. out of the arm's reach: the next candidate, from the same grasp (its
@@ -226,11 +235,12 @@ class GoalMachine:
         if run.phase == "verify_look":
             run.phase, run.phase_since = "verify", -1  # judged afresh from the new view
             return
-        if run.phase == "carry":
-            run.phase = "carrying"  # the motion runs on; step() waits until ``until``
+        if run.phase in ("carry", "retreat"):
+            run.phase += "ing"  # the motion runs on; step() waits until ``until``
             return
+        after_release = "verify" if self.gripper_home is None else "retreat"
         run.phase = {"look": "look2", "look2": "solve", "pick": "carry",
-                     "release": "verify"}.get(run.phase, run.phase)
+                     "release": after_release}.get(run.phase, run.phase)
         run.detail = f"{run.phase}"
 
     def on_solve_reply(self, reply: SolveReply) -> None:
@@ -384,6 +394,15 @@ class GoalMachine:
             run.waiting_for = f"{g.goal_id}/release{run.attempt}"
             run.phase_since = view.iteration
             return [Action(run.waiting_for, "release", e)]
+        if run.phase == "retreat":
+            run.waiting_for = f"{g.goal_id}/retreat{run.attempt}"
+            run.until = view.now + self.carry_s + 0.3
+            return [Action(run.waiting_for, "carry", pose=self.gripper_home,
+                           params=(("duration", self.carry_s),))]
+        if run.phase == "retreating":
+            if view.now < run.until:
+                return []
+            run.phase, run.phase_since = "verify", -1
         if run.phase == "verify":
             return self._step_verify(run, view, e, r)
         return []
@@ -439,7 +458,8 @@ class GoalMachine:
         the object comes back under a new track id. Once the picked id has not been reported
         for a few iterations, the one new object of its class, first seen after the pick and
         in contact with the gripper or the supporter, is taken to be it."""
-        if run.phase not in ("carry", "carrying", "release", "verify", "verify_look") or \
+        if run.phase not in ("carry", "carrying", "release", "retreat", "retreating", "verify",
+                             "verify_look") or \
                 not run.known_at_pick:
             return
         current = run.seen_as or run.goal.args[0]

@@ -523,7 +523,8 @@ class SimWorld:
         r = self.scene.robot
         return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z,
                                 gripper_closed=self._held is not None,
-                                grasp_above_m=float(r.gripper_size[2]) / 2)  # as pick does
+                                grasp_above_m=float(r.gripper_size[2]) / 2,  # as pick does
+                                home=r.gripper_pose)
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:

@@ -234,6 +234,7 @@ class RobotDescription:
     # how the robot grasps: from above, its gripper's centre this far above the object's top,
     # over the object's centre (where reach is checked in the sim)
     grasp_above_m: float = 0.0
+    home: Pose | None = None  # where the gripper rests when it has nothing to do
 
 
 @dataclass(frozen=True, slots=True)

@@ -709,3 +709,49 @@ def test_proprioception_does_not_overrule_a_goal_that_holds_the_object(reasoner)
     g.runs["g1"].holding = False
     reasoner.on_robot(RobotDescription((0.0, 0.0, 0.0), 1.8, gripper_closed=False))
     assert g.gripper_closed is False
+
+
+def _released_with_home(r, home):
+    """A hang goal carried out up to its release, the robot saying where its gripper's home
+    is; the output of the iteration after the release, and the time."""
+    from hanging.schema import RobotDescription
+    r.on_robot(RobotDescription((0.0, 0.0, 0.0), 1.8, gripper_closed=False, home=home))
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (d,) = r.step(batch(), 0.2).decisions
+    t = 0.2
+    while True:
+        r.on_action_result(ActionResult(d.action_id, True))
+        t += 5.0  # a carry's motion finishes meanwhile
+        out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t)
+        if d.kind == "release":
+            return out, t
+        (d,) = out.decisions
+
+
+def test_after_letting_go_the_gripper_goes_home_then_the_support_is_verified(reasoner):
+    """Left beside the mug it had hung, the gripper was read as a mug touching the hook: the
+    goal verified Support of the gripper. Told where home is, the robot goes back first."""
+    r = reasoner
+    home = Pose((0.45, 0.45, 1.05))
+    out, t = _released_with_home(r, home)
+    (retreat,) = out.decisions
+    assert (retreat.kind, retreat.object_id, retreat.pose) == ("carry", "", home)
+    assert "relative" not in dict(retreat.params)  # home is a place, not a transform
+    assert out.goals[0].state == "active"  # not judged while the gripper moves away
+    r.on_action_result(ActionResult(retreat.action_id, True))
+    out = r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 0.2)
+    assert out.goals[0].state == "active" and not out.decisions  # still on its way
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 5.0)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+
+
+def test_a_refused_way_home_does_not_fail_a_placing_that_worked(reasoner):
+    r = reasoner
+    out, t = _released_with_home(r, Pose((9.0, 0.0, 1.0)))
+    (retreat,) = out.decisions
+    r.on_action_result(ActionResult(retreat.action_id, False, "carry: beyond its reach"))
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 0.2)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
