@@ -53,6 +53,10 @@ class FinetuneConfig:
     # (precision 0.53 -> 0.36; hanging bench with perceived masks 2/12 -> 4/12 hooked). The
     # head is for seeing the part where it was never shown it, so no threshold above 0.5.
     thresholds: tuple[float, ...] = (0.3, 0.4, 0.5)
+    # The part may cover at most this many times the 95th percentile of its labels' share of
+    # their objects (PartHead.max_share; 0: no limit). Labels are grown from contacts (2-5 %
+    # of a mug, the handle 4-6 % of what is seen of it); live heads marked 16-50 % of mugs.
+    max_share_factor: float = 1.0
     threads: int = 2
     seed: int = 0
     precision: str = "auto"  # perception/precision.py
@@ -210,7 +214,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     val = train if val_items is train_items else load_examples(store, val_items)
     net = PartNet(cfg.base_channels)
     losses = fit_head(net, train, cfg, on_step)
-    head = PartHead(concept, whole_class, net)
+    head = PartHead(concept, whole_class, net, max_share=label_share_limit(train, cfg.max_share_factor))
     threshold, _ = calibrate_threshold(head, val, cfg.thresholds)
     head = replace(head, threshold=threshold)
     model = base.with_part(head)
@@ -218,6 +222,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "concept": concept,
         "part_of": {concept: whole_class},
         "part_threshold": {concept: threshold},
+        "part_max_share": {concept: round(head.max_share, 4)},
         "crop_pad": PAD,
         "exemplars": n,
         "train_frames": len(train),
@@ -229,6 +234,15 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "parent_version": base.version,
     }
     return model, metrics
+
+
+def label_share_limit(examples: list[PartExample], factor: float) -> float:
+    """``factor`` times the 95th percentile of the labels' shares of their objects (at most 1;
+    1 when ``factor`` is 0 or there are no labels)."""
+    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in examples if ex.object_mask.any()]
+    if factor <= 0 or not shares:
+        return 1.0
+    return float(min(1.0, factor * np.percentile(shares, 95)))
 
 
 def exemplar_hash(store: ExemplarStore, concept: str) -> str:

@@ -97,7 +97,8 @@ def _part_entry(h: dict) -> dict:
     missing = [k for k in keys if k not in h]
     if missing:
         raise KeyError(f"part head without {', '.join(missing)}")
-    return {k: h[k] for k in keys}
+    # max_share came later (session 11): older heads find parts of any size
+    return {**{k: h[k] for k in keys}, "max_share": float(h.get("max_share", 1.0))}
 
 
 def version_dir(root: Path | str, version: int) -> Path:
@@ -158,6 +159,7 @@ def save_model(
             _fsync_file(hw)
             heads.append({"concept": head.concept, "whole": head.whole, "arch": PART_ARCH,
                           "base_channels": head.net.base, "threshold": float(head.threshold),
+                          "max_share": float(head.max_share),
                           "file": hw.name, "sha256": _sha256(hw), "bytes": hw.stat().st_size})
         manifest = Manifest(
             version=version,
@@ -221,7 +223,8 @@ def load_model(path: Path | str) -> tuple[SegModel, Manifest]:
         head_net = PartNet(int(h["base_channels"]))
         _load_state(head_net, path / h["file"])
         try:
-            model = model.with_part(PartHead(h["concept"], h["whole"], head_net, float(h["threshold"])))
+            model = model.with_part(PartHead(h["concept"], h["whole"], head_net,
+                                             float(h["threshold"]), h["max_share"]))
         except ValueError as e:
             raise ModelStoreError(f"{path}: {e}") from e
     if model.classes != manifest.classes:

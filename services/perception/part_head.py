@@ -110,11 +110,26 @@ class PartHead:
     whole: str  # the class it is part of (e.g. Mug)
     net: PartNet
     threshold: float = 0.5
+    # The largest share of its whole the part may take (1: any). A part is as large as it was
+    # seen to be: where the head marks more, its most probable pixels up to this share stay.
+    max_share: float = 1.0
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def find(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
         """For each object mask (bool, frame-sized), the part's pixels on it (bool)."""
-        return [(p > self.threshold) & mask for p, mask in zip(self.probabilities(depth, masks), masks)]
+        return [self._cap((p > self.threshold) & mask, p, mask)
+                for p, mask in zip(self.probabilities(depth, masks), masks)]
+
+    def _cap(self, found: np.ndarray, prob: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        most = int(self.max_share * np.count_nonzero(mask))
+        n = int(np.count_nonzero(found))
+        if n <= most:
+            return found
+        idx = np.flatnonzero(found)
+        keep = idx[np.argpartition(prob.ravel()[idx], n - most)[n - most:]] if most > 0 else idx[:0]
+        out = np.zeros_like(found)
+        out.ravel()[keep] = True
+        return out
 
     def probabilities(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
         """For each object mask, the frame-sized map of part probability (all objects in one

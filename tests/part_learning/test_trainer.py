@@ -7,7 +7,8 @@ import torch
 
 from services.part_learning.store import Exemplar, ExemplarStore, StoredExemplar
 from services.part_learning.trainer import (FinetuneConfig, PartExample, TooFewExemplars,
-                                            finetune, scores_at, split_exemplars)
+                                            finetune, label_share_limit, scores_at,
+                                            split_exemplars)
 from services.perception.part_head import PartHead
 from services.perception.segmentation import SegModel, UNet
 
@@ -107,3 +108,16 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
     too_few = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
                                         min_exemplars=50, steps=12, threads=1))
     assert not too_few.ok and too_few.too_few and "6 exemplars, need at least 50" in too_few.error
+
+
+def test_the_part_may_be_as_large_as_its_labels_were():
+    obj = np.zeros((20, 20), bool)
+    obj[:10] = True  # 200 pixels
+    labels = []
+    for px in list(range(5, 15)) + [40]:  # shares 2.5-7 %, one outlier of 20 %
+        part = np.zeros_like(obj)
+        part.ravel()[:px] = True
+        labels.append(PartExample(np.ones((20, 20), np.float32), obj, part))
+    limit = label_share_limit(labels, 1.0)
+    assert 0.07 < limit < 0.2  # the 95th percentile: the outlier does not set it
+    assert label_share_limit(labels, 0.0) == 1.0 and label_share_limit([], 1.0) == 1.0

@@ -61,11 +61,12 @@ def test_heads_save_load_and_a_second_concept_adds_a_head(tmp_path):
     base = SegModel(UNet(len(CLASSES), base=4), CLASSES, (32, 24))
     model = base.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), 0.6))
     model = model.with_part(PartHead("HookSuppByFloor", "Hook", PartNet(4), 0.7))
-    model = model.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), 0.4))  # retrained: replaced
+    model = model.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), 0.4, 0.12))  # retrained: replaced
     assert model.classes == CLASSES + ("HookSuppByFloor", "MugSuppByHook")
     save_model(tmp_path, model, train_data_hash="x", metrics={"part_of": {"MugSuppByHook": "Mug"}})
     loaded, manifest = load_model(version_dir(tmp_path, 1))
     assert loaded.classes == model.classes and [h.threshold for h in loaded.parts] == [0.7, 0.4]
+    assert [h.max_share for h in loaded.parts] == [1.0, 0.12]
     rgb, depth = frame(32, 24)
     np.testing.assert_array_equal(loaded.predict(rgb, depth), model.predict(rgb, depth))
     with pytest.raises(ValueError, match="not a class"):
@@ -85,3 +86,16 @@ def test_a_part_in_the_network_head_from_an_older_learner_is_refused(tmp_path):
         load_model(version_dir(tmp_path, 1))
     mpath = version_dir(tmp_path, 1) / "manifest.json"
     assert json.loads(mpath.read_text())["part_heads"] == []
+
+
+def test_a_part_marked_larger_than_it_was_ever_seen_keeps_its_most_probable_pixels():
+    head = PartHead("MugSuppByHook", "Mug", PartNet(4), threshold=0.5, max_share=0.25)
+    mask = np.zeros((10, 10), bool)
+    mask[2:8, 2:8] = True  # 36 pixels: at most 9 may be the part
+    prob = np.zeros((10, 10), np.float32)
+    prob[2:8, 2:8] = np.linspace(0.51, 0.99, 36).reshape(6, 6)  # all above the threshold
+    kept = head._cap((prob > 0.5) & mask, prob, mask)
+    assert kept.sum() == 9 and prob[kept].min() > np.sort(prob[mask])[-10]  # the 9 most probable
+    small = np.zeros_like(mask)
+    small[2, 2:6] = True
+    assert (head._cap(small, prob, mask) == small).all()  # within the share: untouched
