@@ -168,10 +168,12 @@ def _probabilities(head: PartHead, examples: list[PartExample]) -> list[np.ndarr
     return [head.probabilities(ex.depth, [ex.object_mask])[0] for ex in examples]
 
 
-def _scores(probs: list[np.ndarray], examples: list[PartExample], threshold: float) -> dict[str, float]:
+def _scores(head: PartHead, probs: list[np.ndarray], examples: list[PartExample],
+            threshold: float) -> dict[str, float]:
+    """Scores of the head's answers at ``threshold``, its size limit applied as in use."""
     inter = pred_n = true_n = 0
     for p, ex in zip(probs, examples):
-        found = (p > threshold) & ex.object_mask
+        found = head.limit((p > threshold) & ex.object_mask, p, ex.object_mask)
         inter += int(np.count_nonzero(found & ex.part_mask))
         pred_n += int(found.sum())
         true_n += int(ex.part_mask.sum())
@@ -183,7 +185,7 @@ def _scores(probs: list[np.ndarray], examples: list[PartExample], threshold: flo
 
 def scores_at(head: PartHead, examples: list[PartExample]) -> dict[str, float]:
     """Part IoU / precision / recall of ``head`` against the examples' own part labels."""
-    return _scores(_probabilities(head, examples), examples, head.threshold)
+    return _scores(head, _probabilities(head, examples), examples, head.threshold)
 
 
 def calibrate_threshold(head: PartHead, examples: list[PartExample],
@@ -192,7 +194,7 @@ def calibrate_threshold(head: PartHead, examples: list[PartExample],
     probs = _probabilities(head, examples)
     best = (head.threshold, -1.0)
     for th in thresholds:
-        iou = _scores(probs, examples, th)["iou"]
+        iou = _scores(head, probs, examples, th)["iou"]
         if iou > best[1]:
             best = (th, iou)
     return best

@@ -117,10 +117,11 @@ class PartHead:
 
     def find(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
         """For each object mask (bool, frame-sized), the part's pixels on it (bool)."""
-        return [self._cap((p > self.threshold) & mask, p, mask)
+        return [self.limit((p > self.threshold) & mask, p, mask)
                 for p, mask in zip(self.probabilities(depth, masks), masks)]
 
-    def _cap(self, found: np.ndarray, prob: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def limit(self, found: np.ndarray, prob: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``found`` (part pixels on ``mask``), kept to the most probable ``max_share`` of it."""
         most = int(self.max_share * np.count_nonzero(mask))
         n = int(np.count_nonzero(found))
         if n <= most:

@@ -94,8 +94,8 @@ def test_a_part_marked_larger_than_it_was_ever_seen_keeps_its_most_probable_pixe
     mask[2:8, 2:8] = True  # 36 pixels: at most 9 may be the part
     prob = np.zeros((10, 10), np.float32)
     prob[2:8, 2:8] = np.linspace(0.51, 0.99, 36).reshape(6, 6)  # all above the threshold
-    kept = head._cap((prob > 0.5) & mask, prob, mask)
+    kept = head.limit((prob > 0.5) & mask, prob, mask)
     assert kept.sum() == 9 and prob[kept].min() > np.sort(prob[mask])[-10]  # the 9 most probable
     small = np.zeros_like(mask)
     small[2, 2:6] = True
-    assert (head._cap(small, prob, mask) == small).all()  # within the share: untouched
+    assert (head.limit(small, prob, mask) == small).all()  # within the share: untouched
