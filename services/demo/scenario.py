@@ -61,8 +61,9 @@ class TrialResult:
     @property
     def success(self) -> bool:
         t = self.truth
-        if self.goal == "hang":
-            return bool(t.get("hooked") and t.get("touching") and not t.get("on_floor"))
+        if self.goal == "hang":  # and it was not hanging there already when asked
+            return bool(t.get("hooked") and t.get("touching") and not t.get("on_floor")
+                        and not t.get("hooked_at_start"))
         return bool(t.get("touching") and not t.get("on_floor") and not t.get("hooked_before_still"))
 
 
@@ -285,13 +286,17 @@ class Scenario:
             return None
         mug, hook = mugs[0], hooks[0]
         before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
+        # A mug the agent took to be standing may be one the simulation has hanging there
+        # already (one run: 2 of 5 "hooked" trials, the agent never moved it): no success
+        hooked_at_start = self.truth(mug, hook, before).get("hooked", False)
         t0 = time.monotonic()
         gid = self.goal("hang", mug, hook)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
         self.obs.wait(lambda: False, 2.0)
         acted_on = st.object_id or mug  # a mug carried out of view comes back under a new id
+        truth = {**self.truth(acted_on, hook, before), "hooked_at_start": hooked_at_start}
         res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,
-                          round(time.monotonic() - t0, 2), self.truth(acted_on, hook, before), acted_on)
+                          round(time.monotonic() - t0, 2), truth, acted_on)
         self.trials.append(res)
         self.snapshot(f"hang_{len(self.trials)}")
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "

@@ -125,3 +125,12 @@ def test_stage_timings_travel_with_each_answer_and_are_summarised_per_span():
     assert summary["perception.contact"]["n"] == 50  # skipped stages are not zeros
     assert summary["reasoning.step"]["p50_ms"] == 3.0
     assert obs.stage_summary(time.monotonic() + 1.0) == {}  # nothing after now
+
+
+def test_a_hang_trial_on_a_mug_already_hanging_there_is_no_success():
+    from services.demo.scenario import TrialResult
+
+    hung = {"hooked": True, "touching": True, "on_floor": False}
+    assert TrialResult("hang", "part", "mug_1", "hook_1", "failed", "", 1.0, hung).success
+    already = {**hung, "hooked_at_start": True}  # the agent never moved it
+    assert not TrialResult("hang", "part", "mug_1", "hook_1", "failed", "", 1.0, already).success
