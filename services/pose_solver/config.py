@@ -34,5 +34,8 @@ class PoseSolverConfig:
     # every point of the moved object is kept this much inside the robot's reach (the sim's
     # robot description): the gripper holds it somewhere on its surface
     reach_margin_m: float = 0.01
+    # ... and the grip point this much: it is estimated from what was seen (perceived masks
+    # that missed a hanging mug's handle top put it 2-3 cm low in 2 of 6 offline trials)
+    grip_margin_m: float = 0.025
     exit_margin_m: float = 0.03  # how far past the hook's free end the part must travel
     table_edge_margin_m: float = 0.02

@@ -52,7 +52,7 @@ from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, So
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
 from services.pose_solver.geometry import (GeometryError, clouds_from_views, mass_centre,
-                                           matrix_pose, pose_matrix)
+                                           matrix_pose, pose_matrix, top_height)
 
 GOALS = ("hang", "set_down")
 MODES = ("part", "whole")
@@ -227,9 +227,10 @@ class _Search:
         # (solve() has refused empty clouds before a search is made). Over the body's axis
         # (through the centre of mass), not the seen points' mean: a view shows one side, and
         # the robot grips the middle of all of it (the seen side's mean lies up to 0.64 radii
-        # towards the camera; live, 3 of 4 unhook carries had the gripper 1.81-1.82 m out)
+        # towards the camera; live, 3 of 4 unhook carries had the gripper 1.81-1.82 m out),
+        # above the object's top (the robot puts the gripper there)
         above = robot.grasp_above_m if robot else 0.0
-        self.grip = np.array([*self.com[:2], np.percentile(obj[:, 2], 98) + above])
+        self.grip = np.array([*self.com[:2], top_height(obj, self.vox) + above])
 
     def out_of_reach(self, rot, centres) -> bool:
         """Whether the object, turned by ``rot`` with its centre at any of ``centres`` (world),
@@ -250,7 +251,7 @@ class _Search:
         limit = self.robot.reach_m - self.cfg.reach_margin_m
         far = np.percentile(np.linalg.norm(pts - base, axis=2), 90, axis=1) > limit
         grip = c + (self.grip - self.pivot) @ rot.T
-        far |= np.linalg.norm(grip - base, axis=1) > limit
+        far |= np.linalg.norm(grip - base, axis=1) > self.robot.reach_m - self.cfg.grip_margin_m
         return bool(far.any() or (c[:, 2] < self.robot.min_z).any() or (c[:, 2] > self.robot.max_z).any())
 
     def use_region(self, lo, hi, extra=()) -> None:

@@ -366,6 +366,20 @@ def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float =
     return np.concatenate(copies)
 
 
+def top_height(points: np.ndarray, voxel_m: float, min_neighbours: int = 3) -> float:
+    """Height of the highest point that has ``min_neighbours`` others within 2 voxels.
+
+    The plain maximum follows a stray pixel; a high percentile misses a thin top: a hanging
+    mug's highest part is its handle, and the 98th percentile lay 3-4 cm below it (so the
+    gripper, which the robot puts above the top, was planned that much too low)."""
+    order = np.argsort(points[:, 2])[::-1]
+    tree = cKDTree(points)
+    for i in order[: max(1, len(points) // 20)]:
+        if len(tree.query_ball_point(points[i], 2 * voxel_m)) > min_neighbours:
+            return float(points[i, 2])
+    return float(np.percentile(points[:, 2], 95))
+
+
 def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | None = None,
                 rod_thickness_m: float = 0.008) -> np.ndarray:
     """Centre of mass of a thin-walled body of revolution (a mug), from its surface samples.

@@ -681,14 +681,12 @@ class SimWorld:
         obj = self._object(action.object_id, movable=True)
         if self._held is not None:
             raise _Refused(f"the gripper already holds {self._held}")
-        pts = self._world_points(action.object_id)
-        top = np.array(
-            [
-                pts[:, 0].mean(),
-                pts[:, 1].mean(),
-                pts[:, 2].max() + self.scene.robot.gripper_size[2] / 2,
-            ]
-        )
+        # the gripper holds the object from above its centre of mass (so it hangs level);
+        # the mean of its hull vertices was pulled towards the finely tessellated handle
+        com = (obj.entity.get_pose() * obj.body.cmass_local_pose).p
+        top = np.array([com[0], com[1],
+                        self._world_points(action.object_id)[:, 2].max()
+                        + self.scene.robot.gripper_size[2] / 2])
         grip = self._check_reachable(
             Pose(tuple(top), (1.0, 0.0, 0.0, 0.0)), f"pick {action.object_id}"
         )

@@ -240,7 +240,7 @@ def test_reach_is_the_grip_points_too_not_only_the_objects(synth):
     handle = trimesh.sample.sample_surface(mug.handle, 200, seed=3)[0]
     base = np.array([0.0, 0.0, -1.0])
     cfg = PoseSolverConfig()
-    reach = float(np.linalg.norm(pts - base, axis=1).max()) + cfg.reach_margin_m + 0.005
+    reach = float(np.linalg.norm(pts - base, axis=1).max()) + max(cfg.reach_margin_m, cfg.grip_margin_m) + 0.005
     for above, out in ((0.0, False), (0.1, True)):
         robot = RobotDescription(tuple(base), reach, min_z=-2.0, grasp_above_m=above)
         s = _Search(pts, handle, pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)), "part", cfg, robot)
@@ -261,3 +261,19 @@ def test_the_grip_point_is_over_the_whole_body_not_the_side_the_camera_saw(synth
                 PoseSolverConfig(), robot)
     assert np.linalg.norm(seen[:, :2].mean(0) - centre[:2]) > 0.015  # what the view's mean says
     assert np.linalg.norm(s.grip[:2] - centre[:2]) < 0.01
+
+
+def test_the_grip_height_is_the_objects_top_even_where_the_top_is_thin(synth):
+    """A hanging mug's highest part is its handle: few points. The grip goes above it (a
+    high percentile of the heights lay 3-4 cm lower), and a lone stray point does not count."""
+    from services.pose_solver.geometry import top_height
+    mug = synth.make_mug()
+    body = trimesh.sample.sample_surface(mug.mesh, 3000, seed=5)[0]
+    handle = trimesh.sample.sample_surface(mug.handle, 100, seed=5)[0]
+    # turn the mug so that the handle is on top (as when it hangs by it)
+    turn = trimesh.transformations.rotation_matrix(-np.pi / 2, [0, 1, 0])[:3, :3]
+    pts = np.concatenate([body, handle]) @ turn.T
+    top = float(pts[:, 2].max())
+    assert top - np.percentile(pts[:, 2], 98) > 0.008  # the thin top the percentile misses
+    stray = np.concatenate([pts, [[0.0, 0.0, top + 0.2]]])
+    assert top_height(stray, 0.003) == pytest.approx(top, abs=0.003)

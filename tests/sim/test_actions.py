@@ -54,6 +54,15 @@ def test_bad_actions_are_refused_with_a_reason(world, action, words):
     assert world.time == pytest.approx(5 * world.timestep)
 
 
+def test_pick_holds_a_standing_mug_over_its_body_not_towards_its_handle(world):
+    """The gripper goes above the centre of mass (the mean of the hull vertices lay 3 cm
+    towards the finely tessellated handle, where no agent could know to expect it)."""
+    axis = np.array(world.object_pose("mug_3").position)  # a standing mug's frame: its axis
+    assert world.apply(Action("p", "pick", "mug_3")).ok
+    grip = np.array(world.object_pose("gripper").position)
+    assert np.linalg.norm(grip[:2] - axis[:2]) < 0.006
+
+
 def test_pick_carry_release_moves_visibly_over_steps(world):
     start = np.array(world.object_pose("mug_3").position)
     assert world.apply(Action("p", "pick", "mug_3")).ok
