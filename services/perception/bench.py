@@ -106,7 +106,7 @@ class _Scores:
         return out
 
     def times(self, stage_s: dict) -> None:
-        for k in ("network", "flow", "contact", "total"):
+        for k in ("network", "segments", "flow", "contact", "total"):
             self.stages[k].append(stage_s.get(k, 0.0) * 1000)
 
     def summary(self) -> dict:

@@ -184,7 +184,8 @@ class Perception:
     def _see(self, frame: Frame) -> _Seen:
         t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence)
-        self.stage_s["network"] = self.stage_s.get("network", 0.0) + time.perf_counter() - t0
+        t1 = time.perf_counter()
+        self.stage_s["network"] = self.stage_s.get("network", 0.0) + t1 - t0
         view = FlowView(
             to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
         )
@@ -207,6 +208,8 @@ class Perception:
             x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
         t0 = time.perf_counter()
+        # instances, depth splits, fragment merging, world samples and tracking
+        self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t1
         cfg = self.config
         # each whole's fitted body, kept while it stays put (parts.cut_to_protrusion)
         axes = {k: v for k, v in self._body_axes.items() if k in objects}
