@@ -64,7 +64,10 @@ class TrialResult:
         if self.goal == "hang":  # and it was not hanging there already when asked
             return bool(t.get("hooked") and t.get("touching") and not t.get("on_floor")
                         and not t.get("hooked_at_start"))
-        return bool(t.get("touching") and not t.get("on_floor") and not t.get("hooked_before_still"))
+        # unhook: it hung when asked (one run scored a mug that had never been hooked, which
+        # the agent could not even find, as taken off), and now rests on the table, unhooked
+        return bool(t.get("hooked_at_start") and t.get("touching") and not t.get("on_floor")
+                    and not t.get("hooked_before_still") and not t.get("hooked_anywhere"))
 
 
 FIXTURE_WINDOW_S = 300.0
@@ -311,6 +314,7 @@ class Scenario:
             return None
         (mug, hook), table = hanging[0], tables[0]
         before = (self.sim_id(mug), self.sim_id(table), self.sim_id(hook))
+        at_start = self.truth(mug, hook, (before[0], before[2]))
         t0 = time.monotonic()
         gid = self.goal("unhook", mug, table)
         st = self.wait_goal(gid, self.cfg.goal_timeout_s)
@@ -318,6 +322,7 @@ class Scenario:
         acted_on = st.object_id or mug
         truth = self.truth(acted_on, table, before[:2])
         truth["hooked_before_still"] = self.truth(acted_on, hook, (before[0], before[2])).get("hooked", False)
+        truth["hooked_at_start"] = bool(at_start.get("hooked") or at_start.get("hooked_anywhere"))
         res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
                           round(time.monotonic() - t0, 2), truth, acted_on)
         self.trials.append(res)

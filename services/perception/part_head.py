@@ -20,6 +20,7 @@ within the object's mask. Three choices, each measured (part_learning/README.md)
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import cv2
@@ -137,34 +138,48 @@ class PartHead:
         batch: a few milliseconds for the mugs of a frame)."""
         if not masks:
             return []
-        maps, xs = [], []
+        maps, xs, keys = [], [], []
         for mask in masks:
             m = crop_transform(mask)
             d, (mc,) = warp_crop(m, depth, [mask])
             xs.append(crop_input(d, mc, object_depth(depth, mask)))
             maps.append(m)
-        with torch.inference_mode():
-            # .float(): under the caller's bfloat16 autocast (SegModel.predict) the logits are
-            # bfloat16, which numpy has no type for
-            probs = torch.sigmoid(self._inference_net()(torch.from_numpy(np.stack(xs))).float()).numpy()
-        h, w = depth.shape
-        out = []
-        corners = np.array([[0, 0, 1], [CROP, 0, 1], [0, CROP, 1], [CROP, CROP, 1]], float).T
-        for m, p in zip(maps, probs):
-            # Back into the frame over the crop's footprint only (the rest stays 0): frame
-            # pixel (x0 + u, y0 + v) is crop point m @ (x0 + u, y0 + v, 1).
-            foot = cv2.invertAffineTransform(m) @ corners
-            x0, y0 = np.clip(np.floor(foot.min(1)).astype(int), 0, [w, h])
-            x1, y1 = np.clip(np.ceil(foot.max(1)).astype(int) + 1, 0, [w, h])
-            full = np.zeros((h, w), np.float32)
-            if x1 > x0 and y1 > y0:
-                to_crop = m.copy()
-                to_crop[:, 2] += m[:, :2] @ np.array([x0, y0], float)
-                full[y0:y1, x0:x1] = cv2.warpAffine(p, to_crop, (int(x1 - x0), int(y1 - y0)),
-                                                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                                    borderValue=0.0)
-            out.append(full)
+            keys.append(hashlib.blake2b(xs[-1].tobytes() + m.tobytes() + bytes(depth.shape),
+                                        digest_size=16).digest())
+        # An object that has not moved in a still view gives the very same crop as in the
+        # last frame: that frame's map for it is reused (the network is not run again).
+        last = self._cache.get("last_maps", {})
+        todo = [i for i, k in enumerate(keys) if k not in last]
+        if todo:
+            with torch.inference_mode():
+                # .float(): under the caller's bfloat16 autocast (SegModel.predict) the logits
+                # are bfloat16, which numpy has no type for
+                x = torch.from_numpy(np.stack([xs[i] for i in todo]))
+                probs = torch.sigmoid(self._inference_net()(x).float()).numpy()
+        fresh = {keys[i]: self._to_frame(maps[i], p, depth.shape)
+                 for i, p in zip(todo, probs if todo else ())}
+        out = [fresh[k] if k in fresh else last[k] for k in keys]
+        self._cache["last_maps"] = dict(zip(keys, out))
         return out
+
+    @staticmethod
+    def _to_frame(m: np.ndarray, p: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """The crop's probabilities ``p`` as a frame-sized map (0 off the crop's footprint)."""
+        h, w = shape
+        corners = np.array([[0, 0, 1], [CROP, 0, 1], [0, CROP, 1], [CROP, CROP, 1]], float).T
+        # Back into the frame over the crop's footprint only (the rest stays 0): frame
+        # pixel (x0 + u, y0 + v) is crop point m @ (x0 + u, y0 + v, 1).
+        foot = cv2.invertAffineTransform(m) @ corners
+        x0, y0 = np.clip(np.floor(foot.min(1)).astype(int), 0, [w, h])
+        x1, y1 = np.clip(np.ceil(foot.max(1)).astype(int) + 1, 0, [w, h])
+        full = np.zeros((h, w), np.float32)
+        if x1 > x0 and y1 > y0:
+            to_crop = m.copy()
+            to_crop[:, 2] += m[:, :2] @ np.array([x0, y0], float)
+            full[y0:y1, x0:x1] = cv2.warpAffine(p, to_crop, (int(x1 - x0), int(y1 - y0)),
+                                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                                borderValue=0.0)
+        return full
 
     def _inference_net(self) -> nn.Module:
         """Batch norms folded into the convolutions (11 -> 7 ms for five mugs, measured)."""

@@ -127,10 +127,17 @@ def test_stage_timings_travel_with_each_answer_and_are_summarised_per_span():
     assert obs.stage_summary(time.monotonic() + 1.0) == {}  # nothing after now
 
 
-def test_a_hang_trial_on_a_mug_already_hanging_there_is_no_success():
+def test_a_trial_on_a_mug_that_already_was_where_the_goal_wants_it_is_no_success():
     from services.demo.scenario import TrialResult
 
     hung = {"hooked": True, "touching": True, "on_floor": False}
     assert TrialResult("hang", "part", "mug_1", "hook_1", "failed", "", 1.0, hung).success
     already = {**hung, "hooked_at_start": True}  # the agent never moved it
     assert not TrialResult("hang", "part", "mug_1", "hook_1", "failed", "", 1.0, already).success
+    off = {"touching": True, "on_floor": False, "hooked_before_still": False,
+           "hooked_anywhere": False, "hooked_at_start": True}
+    assert TrialResult("unhook", "part", "mug_1", "table_1", "failed", "", 1.0, off).success
+    never = {**off, "hooked_at_start": False}  # it stood on the table all along
+    assert not TrialResult("unhook", "part", "mug_1", "table_1", "succeeded", "", 1.0, never).success
+    elsewhere = {**off, "hooked_anywhere": True}  # moved onto another hook
+    assert not TrialResult("unhook", "part", "mug_1", "table_1", "succeeded", "", 1.0, elsewhere).success

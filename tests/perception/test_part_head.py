@@ -99,3 +99,27 @@ def test_a_part_marked_larger_than_it_was_ever_seen_keeps_its_most_probable_pixe
     small = np.zeros_like(mask)
     small[2, 2:6] = True
     assert (head.limit(small, prob, mask) == small).all()  # within the share: untouched
+
+
+def test_an_object_that_did_not_move_is_not_run_through_the_head_again():
+    """A still view of a still mug gives the same crop each frame: its last map is reused;
+    a mug that moved, and one that appeared, are computed."""
+    torch.manual_seed(0)
+    head = PartHead("MugSuppByHook", "Mug", PartNet(4))
+    runs = []
+    net = head._inference_net()
+    head._cache["fused"] = lambda x: runs.append(len(x)) or net(x)
+    _, depth = frame()
+    a = np.zeros((48, 64), bool)
+    a[10:30, 20:44] = True
+    b = np.zeros((48, 64), bool)
+    b[5:20, 2:14] = True
+    first = head.probabilities(depth, [a])
+    again = head.probabilities(depth, [a, b])
+    assert runs == [1, 1]  # only the new mug
+    assert np.array_equal(first[0], again[0])
+    moved = np.roll(a, 2, axis=1)
+    head.probabilities(depth, [moved, b])
+    assert runs == [1, 1, 1]  # b was reused, the moved mug computed
+    fresh = PartHead("MugSuppByHook", "Mug", head.net).probabilities(depth, [moved, b])
+    assert np.allclose(head.probabilities(depth, [moved, b])[0], fresh[0], atol=1e-5)
