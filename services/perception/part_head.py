@@ -144,8 +144,8 @@ class PartHead:
             d, (mc,) = warp_crop(m, depth, [mask])
             xs.append(crop_input(d, mc, object_depth(depth, mask)))
             maps.append(m)
-            keys.append(hashlib.blake2b(xs[-1].tobytes() + m.tobytes() + bytes(depth.shape),
-                                        digest_size=16).digest())
+            key = xs[-1].tobytes() + m.tobytes() + np.int64(depth.shape).tobytes()
+            keys.append(hashlib.blake2b(key, digest_size=16).digest())
         # An object that has not moved in a still view gives the very same crop as in the
         # last frame: that frame's map for it is reused (the network is not run again).
         last = self._cache.get("last_maps", {})

@@ -109,10 +109,10 @@ def test_an_object_that_did_not_move_is_not_run_through_the_head_again():
     runs = []
     net = head._inference_net()
     head._cache["fused"] = lambda x: runs.append(len(x)) or net(x)
-    _, depth = frame()
-    a = np.zeros((48, 64), bool)
+    _, depth = frame(320, 240)
+    a = np.zeros((240, 320), bool)
     a[10:30, 20:44] = True
-    b = np.zeros((48, 64), bool)
+    b = np.zeros((240, 320), bool)
     b[5:20, 2:14] = True
     first = head.probabilities(depth, [a])
     again = head.probabilities(depth, [a, b])
