@@ -176,13 +176,20 @@ class Observer:
 
     def recent_supports(self, window_s: float = 20.0) -> list[tuple[str, str]]:
         """Supports believed now or within the last ``window_s`` (beliefs can flicker)."""
+        return self.recent_pairs("Support", window_s)
+
+    def recent_pairs(self, schema: str, window_s: float = 20.0) -> list[tuple[str, str]]:
+        """The two participants of each situation of ``schema`` (Support: supportee then
+        supporter; Contact: as the reasoner orders them) believed now or within ``window_s``."""
         now = time.monotonic()
-        out = set(self.supports())
+        term = schema.lower() + "("
+        current = {s.situation_id for s in self.beliefs.situations} if self.beliefs else set()
         ended = {c.situation for c in self.changes if c.change == "-" and now - c.t <= window_s}
-        for sid in ended:
-            if sid.startswith("support(") and sid.endswith(")"):
-                e, _, r = sid[len("support("):-1].partition(",")
-                out.add((e, r))
+        out = set()
+        for sid in current | ended:
+            if sid.startswith(term) and sid.endswith(")") and sid.count(",") == 1:
+                a, _, b = sid[len(term):-1].partition(",")
+                out.add((a, b))
         return sorted(out)
 
     def latest_objects(self) -> dict[str, str]:

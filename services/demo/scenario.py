@@ -264,7 +264,12 @@ class Scenario:
     def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
         objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
-        busy_hooks = {r for _, r in on_hooks}
+        # a hook a mug touched lately is taken too: a Contact is believed before a Support,
+        # and soon after a reset a hook can hold a mug whose Support is not believed yet (one
+        # run hung a second mug on such a hook; touching each other, neither was seen held)
+        touched = {x for pair in self.obs.recent_pairs("Contact") for x in pair
+                   if {objects.get(p) for p in pair} == {"Mug", "Hook"} and objects.get(x) == "Hook"}
+        busy_hooks = {r for _, r in on_hooks} | touched
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
         # hooks and tables stay where they are: seen in the last few minutes is seen (the

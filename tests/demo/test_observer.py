@@ -1,6 +1,7 @@
 """The demo's observer ranks what the agent saw: steady, large sightings first (pure)."""
 
 import numpy as np
+import pytest
 
 from hanging.schema import MaskSet, ObjectMask
 from services.demo.observer import Observer
@@ -13,6 +14,45 @@ def masks(frame_id, **sizes):
         m.ravel()[:px] = True
         objs.append(ObjectMask(oid, "Hook", m))
     return MaskSet(frame_id, 0.0, tuple(objs), ())
+
+
+class GoalGiven(Exception):
+    pass
+
+
+def beliefs(iteration, support=(), contact=()):
+    from hanging.schema import BeliefState, Situation
+    sits = [Situation(f"support({e},{r})", "Support", (("Supportee", e), ("Supporter", r)))
+            for e, r in support]
+    sits += [Situation(f"contact({a},{b})", "Contact",
+                       (("ContactParticipant", a), ("ContactParticipant", b))) for a, b in contact]
+    return BeliefState(iteration, 0.0, tuple(sits))
+
+
+def test_a_hook_a_mug_touched_lately_is_not_free_for_a_hang_trial():
+    """Soon after a reset a hook may hold a mug whose Contact is believed but not yet its
+    Support (one run hung a second mug on such a hook)."""
+    from services.demo.scenario import Scenario, ScenarioConfig
+
+    obs = Observer(rt=None)
+    sc = Scenario(None, obs, ScenarioConfig(), say=lambda *_: None)
+    for k in range(10):
+        obs._on_masks(MaskSet(k, 0.0, tuple(ObjectMask(o, c, np.ones((20, 40), bool)) for o, c in (
+            ("mug_1", "Mug"), ("mug_2", "Mug"), ("hook_1", "Hook"), ("hook_2", "Hook"),
+            ("table_1", "Table"))), ()))
+    obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1")], contact=[("hook_2", "mug_2")]), None)
+    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")]), None)  # the contact flickered off
+    assert obs.recent_pairs("Contact") == [("hook_2", "mug_2")]
+    goals = []
+
+    def give(kind, *args):  # the trial stops once its goal is given
+        goals.append((kind, *args))
+        raise GoalGiven
+
+    sc.goal, sc.truth, sc.sim_id = give, (lambda *_: {}), (lambda o: o)
+    with pytest.raises(GoalGiven):
+        sc.hang_trial()
+    assert goals == [("hang", "mug_1", "hook_1")]
 
 
 def test_a_hook_seen_in_many_frames_beats_one_that_was_larger_once():
@@ -87,7 +127,7 @@ def test_the_reverse_goal_takes_off_the_mug_the_agent_has_just_hung():
         obs._on_masks(MaskSet(k, 0.0, tuple(
             ObjectMask(o, c, np.ones((20, 40), bool) if o == "mug_47" else np.eye(20, 40, dtype=bool))
             for o, c in (("mug_47", "Mug"), ("mug_58", "Mug"), ("hook_1", "Hook"), ("hook_5", "Hook"))), ()))
-    obs.supports = lambda: [("mug_47", "hook_5"), ("mug_58", "hook_1")]
+    obs._on_beliefs(beliefs(1, support=[("mug_47", "hook_5"), ("mug_58", "hook_1")]), None)
     assert sc._hanging_to_take_off()[0] == ("mug_47", "hook_5")  # the most clearly seen
     sc.trials.append(TrialResult("hang", "part", "mug_44", "hook_1", "succeeded", "", 1.0, {}, "mug_58"))
     assert sc._hanging_to_take_off() == [("mug_58", "hook_1"), ("mug_47", "hook_5")]
