@@ -37,7 +37,9 @@ def test_a_hook_a_mug_touched_lately_is_not_free_for_a_hang_trial():
     obs = Observer(rt=None)
     sc = Scenario(None, obs, ScenarioConfig(), say=lambda *_: None)
     for k in range(10):
-        obs._on_masks(MaskSet(k, 0.0, tuple(ObjectMask(o, c, np.ones((20, 40), bool)) for o, c in (
+        # hook_2, the one a mug touched, is the most clearly seen hook
+        obs._on_masks(MaskSet(k, 0.0, tuple(ObjectMask(o, c, np.eye(20, 40, dtype=bool) if o == "hook_1"
+                                                       else np.ones((20, 40), bool)) for o, c in (
             ("mug_1", "Mug"), ("mug_2", "Mug"), ("hook_1", "Hook"), ("hook_2", "Hook"),
             ("table_1", "Table"))), ()))
     obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1")], contact=[("hook_2", "mug_2")]), None)
