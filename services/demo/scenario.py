@@ -259,16 +259,19 @@ class Scenario:
     def _believed(self, supporter_class: str) -> list[tuple[str, str]]:
         """(supportee, supporter) pairs the agent has believed lately, supporter of a class."""
         objects = self.obs.latest_objects()
-        return [(e, r) for e, r in self.obs.recent_supports() if objects.get(r) == supporter_class]
+        return [(e, r) for e, r in self.obs.recent_supports(self._window(20.0))
+                if objects.get(r) == supporter_class]
 
     def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
         objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
-        # a hook a mug touched lately is taken too: a Contact is believed before a Support,
-        # and soon after a reset a hook can hold a mug whose Support is not believed yet (one
-        # run hung a second mug on such a hook; touching each other, neither was seen held)
-        touched = {x for pair in self.obs.recent_pairs("Contact") for x in pair
-                   if {objects.get(p) for p in pair} == {"Mug", "Hook"} and objects.get(x) == "Hook"}
+        seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
+        # A hook a mug seen since the reset touched lately is taken too: a Contact is believed
+        # before a Support, and soon after a reset a hook can hold a mug whose Support is not
+        # believed yet (one run hung a second mug on such a hook; touching each other, neither
+        # was seen held). Since the reset only: hooks keep their ids across resets.
+        touched = {h for a, b in self.obs.recent_pairs("Contact", self._window(20.0))
+                   for h, m in ((a, b), (b, a)) if objects.get(h) == "Hook" and m in seen}
         busy_hooks = {r for _, r in on_hooks} | touched
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
@@ -279,7 +282,6 @@ class Scenario:
             return [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
                     if o not in busy_hooks]
         hooks = free_hooks()
-        seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         mugs = [m for m in mugs if m in seen]
         for busy in sorted(busy_hooks)[:2] if mugs and not hooks else ():
             # every hook seen since the reset holds a mug (live: three trials skipped so):

@@ -43,8 +43,10 @@ def test_a_hook_a_mug_touched_lately_is_not_free_for_a_hang_trial():
             ("mug_1", "Mug"), ("mug_2", "Mug"), ("hook_1", "Hook"), ("hook_2", "Hook"),
             ("table_1", "Table"))), ()))
     obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1")], contact=[("hook_2", "mug_2")]), None)
-    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")]), None)  # the contact flickered off
-    assert obs.recent_pairs("Contact") == [("hook_2", "mug_2")]
+    # the contact flickered off; hook_1 is believed touched by a mug of the last scene
+    obs.classes["mug_9"] = "Mug"
+    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")], contact=[("hook_1", "mug_9")]), None)
+    assert obs.recent_pairs("Contact") == [("hook_1", "mug_9"), ("hook_2", "mug_2")]
     goals = []
 
     def give(kind, *args):  # the trial stops once its goal is given
