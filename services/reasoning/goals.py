@@ -425,7 +425,7 @@ class GoalMachine:
         if run.bad_streak < BAD_STREAK and waited < self.verify_iterations:
             return []
         why = view.failed_supports.get((e, r)) or (
-            "moves down" if e in view.moving_down else "support not seen")
+            "moves down" if e in view.moving_down else f"support not seen ({_unseen_support(view, e, r)})")
         if run.bad_streak < BAD_STREAK and run.verify_looks < len(VERIFY_LOOK_DEG):
             # nothing contradicts Support, it is just not seen: the contact may be hidden
             angle = VERIFY_LOOK_DEG[run.verify_looks]
@@ -594,3 +594,17 @@ def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], sinc
     """Objects of class ``cls`` not in ``known`` and reported at iteration ``since`` or later."""
     return [x for x, c in view.classes.items()
             if c == cls and x not in known and view.reported_at.get(x, -1) >= since]
+
+
+def _unseen_support(view: BeliefView, e: str, r: str) -> str:
+    """What of Support(e, r) the last iteration lacked, in words (for the goal's detail)."""
+    if view.iteration - view.reported_at.get(e, -(10 ** 9)) > REBIND_AFTER_ITERATIONS:
+        return f"{e} not in view"
+    touching = sorted(x for pair in view.contacts if e in pair for x in pair if x != e)
+    if r not in touching:
+        return f"{e} not seen touching {r}" + (f"; touching {', '.join(touching)}" if touching else "")
+    others = [x for x in touching if x != r]
+    if others:
+        return f"{e} touches {r} and {', '.join(others)}: which holds it up is not seen"
+    return f"{e} touches {r}; not seen still, or {r} not seen below it"
+

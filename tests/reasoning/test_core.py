@@ -325,6 +325,22 @@ def test_support_not_seen_makes_the_agent_verify_from_another_side(reasoner):
     assert out.goals[0].state == "succeeded", out.goals[0].detail
 
 
+def test_a_support_never_seen_fails_saying_what_was_missing(reasoner):
+    """Two things touch the placed mug and neither is seen below it: which one holds it up
+    cannot be told, and the goal says so (not just "not seen")."""
+    r = reasoner
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    seen = batch("contacts mug_1 hook_1", "contacts mug_1 mug_2", "stillness mug_1 floor")
+    for k in range(400):
+        out = r.step(seen, t + k / 100)
+        for d in out.decisions:
+            r.on_action_result(ActionResult(d.action_id, True))
+        if out.goals[0].state != "active" or "attempt" in out.goals[0].detail:
+            break
+    detail = out.goals[0].detail
+    assert "support not seen" in detail and "touches hook_1 and mug_2" in detail, detail
+
+
 def test_hang_goal_state_machine(reasoner):
     r = reasoner
     r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
