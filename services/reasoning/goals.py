@@ -538,7 +538,9 @@ class GoalMachine:
         if here is not None:
             near = [x for x in new if _within(view.positions.get(x), here, SAME_PLACE_M)]
             if near or target == e:
-                new = near
+                # several new ones there (a piece of a hook beside a mug can be taken for
+                # another mug): the nearest, rather than none and a goal without its object
+                new = sorted(near, key=lambda x: _distance(view.positions[x], here))[:1]
         if len(new) != 1:
             return
         if target == r:
@@ -583,6 +585,10 @@ def transform_point(pose: Pose, p) -> tuple[float, float, float]:
     ddx, ddy, ddz = qy * cz - qz * cy, qz * cx - qx * cz, qx * cy - qy * cx
     t = pose.position
     return (x + 2 * (w * cx + ddx) + t[0], y + 2 * (w * cy + ddy) + t[1], z + 2 * (w * cz + ddz) + t[2])
+
+
+def _distance(a, b) -> float:
+    return sum((float(p) - float(q)) ** 2 for p, q in zip(a, b)) ** 0.5
 
 
 def _within(a, b, radius_m: float) -> bool:

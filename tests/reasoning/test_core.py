@@ -694,8 +694,9 @@ def test_after_a_look_only_a_new_object_where_the_head_looked_is_the_goals_objec
         out = r.step(batch(), 0.01 + k / 1000)
     assert "now seen as" not in out.goals[0].detail
     r.positions["mug_8"] = (0.55, 0.04, 0.74)  # the mug, its other side
+    r.positions["mug_7"] = (0.59, -0.06, 0.82)  # a piece of something beside it, taken for a mug
     for k in range(8):
-        r.register_objects({"mug_9": "mug", "mug_8": "mug"})
+        r.register_objects({"mug_9": "mug", "mug_7": "mug", "mug_8": "mug"})
         out = r.step(batch(), 0.02 + k / 1000)
         if out.decisions:
             break
