@@ -260,7 +260,11 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
     if not pairs:
         return {**out, "ok": False, "error": "no mug hangs in this scene", "success": False,
                 "first_success": False, "solve_s": 0.0, "evaluated": 0, "skipped": True}
-    mug, hook = pairs[0]
+    # the hanging mug nearest the robot: random scenes hang some beyond its reach (a bench of
+    # the solver, not of the scene), and the solver is told the reach (robot), as live
+    robot = world.robot_description()
+    mug, hook = min(pairs, key=lambda p: float(np.linalg.norm(
+        np.subtract(world.object_pose(p[0]).position, robot.base))))
     table = next(o.id for o in scene.objects if o.cls == "Table")
     start = world.object_pose(mug)
     hook_pos = np.asarray(world.object_pose(hook).position)
@@ -277,7 +281,7 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
                 "solve_s": 0.0, "evaluated": 0}
     reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
                   supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
-                  object_pose=start, goal="set_down", mode="part", config=cfg)
+                  object_pose=start, goal="set_down", mode="part", config=cfg, robot=robot)
     out.update(ok=reply.ok, solve_s=reply.solve_s, evaluated=reply.evaluated,
                candidates=len(reply.candidates), failing=reply.failing_constraint,
                reason=reply.reason[:200])
@@ -296,7 +300,8 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
                     break
                 world.step(10)
         # did the lift path alone take the handle off the hook? (if the gripper could not
-        # follow it - out of reach - the mug is placed directly: a teleport, as in `hang`)
+        # follow it - out of reach - the mug is placed directly, a teleport as in `hang`, and
+        # the trial is no success: the robot did not take it off)
         freed = not world.is_hooked(mug, hook) if path_ok else None
         r = world.apply(Action("place", "place", object_id=mug, pose=cand.pose))
         if not r.ok:
@@ -311,7 +316,7 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
                         "path_refused": "" if path_ok else refused[:120], **motion,
                         "on_table": on_table, "hooked": hooked,
                         "on_floor": world.is_on_floor(mug),
-                        "success": rest and on_table and not hooked})
+                        "success": rest and on_table and not hooked and path_ok})
         if results[-1]["success"]:
             break
         world.apply(Action("back", "place", object_id=mug, pose=start, params=(("settle", 0.5),)))

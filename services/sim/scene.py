@@ -94,6 +94,9 @@ class CameraSpec:
         return fx, fy, self.cx or self.width / 2, self.cy or self.height / 2
 
 
+ROBOT_BASE = (0.3, 0.0, 0.4)  # random scenes' robot base (random_scene says why)
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     base: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -652,7 +655,11 @@ def random_scene(seed: int, **options) -> Scene:
     w, h = opts["resolution"]
     camera = CameraSpec(width=int(w), height=int(h), pose=poses.look_at(eye, target))
     gripper = Pose((0.3, float(np.sign(table_y)) * 0.5, 1.25))
-    robot = RobotSpec(gripper_pose=gripper, cameras=(camera,))
+    # The robot stands where it reaches every hook, mug and table spot of the scene (its
+    # base 0.3 m towards the wall, on a 0.4 m pedestal: at most 1.52 m to any hook or mug
+    # top over 70 scenes). At the origin half of them were beyond 1.65 m and hanging mugs
+    # out of its reach (a lift path off such a hook cannot be followed).
+    robot = RobotSpec(base=ROBOT_BASE, gripper_pose=gripper, cameras=(camera,))
     return Scene(
         f"random_{seed}",
         tuple(objects),
