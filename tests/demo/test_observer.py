@@ -40,13 +40,17 @@ def test_a_hook_a_mug_touched_lately_is_not_free_for_a_hang_trial():
         # hook_2, the one a mug touched, is the most clearly seen hook
         obs._on_masks(MaskSet(k, 0.0, tuple(ObjectMask(o, c, np.eye(20, 40, dtype=bool) if o == "hook_1"
                                                        else np.ones((20, 40), bool)) for o, c in (
-            ("mug_1", "Mug"), ("mug_2", "Mug"), ("hook_1", "Hook"), ("hook_2", "Hook"),
-            ("table_1", "Table"))), ()))
-    obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1")], contact=[("hook_2", "mug_2")]), None)
-    # the contact flickered off; hook_1 is believed touched by a mug of the last scene
-    obs.classes["mug_9"] = "Mug"
-    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")], contact=[("hook_1", "mug_9")]), None)
-    assert obs.recent_pairs("Contact") == [("hook_1", "mug_9"), ("hook_2", "mug_2")]
+            ("mug_1", "Mug"), ("mug_2", "Mug"), ("mug_5", "Mug"), ("hook_1", "Hook"),
+            ("hook_2", "Hook"), ("table_1", "Table"))), ()))
+    # hook_2: a mug in view touches it, its Support not believed yet; hook_1: touched by a mug
+    # of the last scene (not seen since) and by one that hangs on hook_3 (hook_2 and hook_3
+    # are seen more clearly: without the rule, hook_2 would be taken)
+    obs.classes.update({"mug_9": "Mug", "hook_3": "Hook"})
+    touching = [("hook_2", "mug_2"), ("hook_1", "mug_9"), ("hook_1", "mug_5")]
+    obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1"), ("mug_5", "hook_3")], contact=touching), None)
+    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")], contact=touching), None)
+    assert obs.recent_pairs("Contact", 0.0) == sorted(touching)
+    assert obs.recent_pairs("Support") == [("mug_1", "table_1"), ("mug_5", "hook_3")]  # flickered
     goals = []
 
     def give(kind, *args):  # the trial stops once its goal is given
