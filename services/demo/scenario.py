@@ -266,17 +266,7 @@ class Scenario:
         objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
-        # A hook a mug in view touches is taken too, unless that mug hangs on another hook: a
-        # Contact is believed before a Support, and soon after a reset a hook can hold a mug
-        # whose Support is not believed yet (one run hung a second mug on such a hook;
-        # touching each other, neither was seen held). Current beliefs of mugs seen in the
-        # last 10 s only: contacts persist, and hooks keep their ids across resets.
-        in_view = set(self.obs.seen_lately("Mug", window_s=self._window(10.0)))
-        hung = {m for m, _ in on_hooks}
-        touched = {h for a, b in self.obs.recent_pairs("Contact", 0.0)
-                   for h, m in ((a, b), (b, a))
-                   if objects.get(h) == "Hook" and m in in_view and m not in hung}
-        busy_hooks = {r for _, r in on_hooks} | touched
+        busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
         # hooks and tables stay where they are: seen in the last few minutes is seen (the
@@ -297,8 +287,7 @@ class Scenario:
                 break
         if not mugs or not hooks:
             self.notes.append(f"hang trial skipped: standing mugs {sorted(set(mugs))}, free hooks "
-                              f"{hooks}; hooks holding a mug {sorted({r for _, r in on_hooks})}, "
-                              f"touched by a mug {sorted(touched)}")
+                              f"{hooks}; hooks holding a mug {sorted(busy_hooks)}")
             return None
         mug, hook = mugs[0], hooks[0]
         before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now

@@ -1,7 +1,6 @@
 """The demo's observer ranks what the agent saw: steady, large sightings first (pure)."""
 
 import numpy as np
-import pytest
 
 from hanging.schema import MaskSet, ObjectMask
 from services.demo.observer import Observer
@@ -16,10 +15,6 @@ def masks(frame_id, **sizes):
     return MaskSet(frame_id, 0.0, tuple(objs), ())
 
 
-class GoalGiven(Exception):
-    pass
-
-
 def beliefs(iteration, support=(), contact=()):
     from hanging.schema import BeliefState, Situation
     sits = [Situation(f"support({e},{r})", "Support", (("Supportee", e), ("Supporter", r)))
@@ -29,38 +24,14 @@ def beliefs(iteration, support=(), contact=()):
     return BeliefState(iteration, 0.0, tuple(sits))
 
 
-def test_a_hook_a_mug_touched_lately_is_not_free_for_a_hang_trial():
-    """Soon after a reset a hook may hold a mug whose Contact is believed but not yet its
-    Support (one run hung a second mug on such a hook)."""
-    from services.demo.scenario import Scenario, ScenarioConfig
-
+def test_supports_and_contacts_believed_lately_count_though_they_flickered_off():
     obs = Observer(rt=None)
-    sc = Scenario(None, obs, ScenarioConfig(), say=lambda *_: None)
-    for k in range(10):
-        # hook_2, the one a mug touched, is the most clearly seen hook
-        obs._on_masks(MaskSet(k, 0.0, tuple(ObjectMask(o, c, np.eye(20, 40, dtype=bool) if o == "hook_1"
-                                                       else np.ones((20, 40), bool)) for o, c in (
-            ("mug_1", "Mug"), ("mug_2", "Mug"), ("mug_5", "Mug"), ("hook_1", "Hook"),
-            ("hook_2", "Hook"), ("table_1", "Table"))), ()))
-    # hook_2: a mug in view touches it, its Support not believed yet; hook_1: touched by a mug
-    # of the last scene (not seen since) and by one that hangs on hook_3 (hook_2 and hook_3
-    # are seen more clearly: without the rule, hook_2 would be taken)
-    obs.classes.update({"mug_9": "Mug", "hook_3": "Hook"})
-    touching = [("hook_2", "mug_2"), ("hook_1", "mug_9"), ("hook_1", "mug_5")]
+    touching = [("hook_2", "mug_2"), ("hook_1", "mug_5")]
     obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1"), ("mug_5", "hook_3")], contact=touching), None)
-    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")], contact=touching), None)
-    assert obs.recent_pairs("Contact", 0.0) == sorted(touching)
-    assert obs.recent_pairs("Support") == [("mug_1", "table_1"), ("mug_5", "hook_3")]  # flickered
-    goals = []
-
-    def give(kind, *args):  # the trial stops once its goal is given
-        goals.append((kind, *args))
-        raise GoalGiven
-
-    sc.goal, sc.truth, sc.sim_id = give, (lambda *_: {}), (lambda o: o)
-    with pytest.raises(GoalGiven):
-        sc.hang_trial()
-    assert goals == [("hang", "mug_1", "hook_1")]
+    obs._on_beliefs(beliefs(2, support=[("mug_1", "table_1")], contact=touching[:1]), None)
+    assert obs.recent_pairs("Contact", 0.0) == [("hook_2", "mug_2")]  # believed now
+    assert obs.recent_pairs("Contact") == sorted(touching)
+    assert obs.recent_supports() == [("mug_1", "table_1"), ("mug_5", "hook_3")]
 
 
 def test_a_hook_seen_in_many_frames_beats_one_that_was_larger_once():
