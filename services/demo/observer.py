@@ -51,7 +51,6 @@ class Observer:
     classes: dict[str, str] = field(default_factory=dict)  # every perceived object -> class
     last_seen: dict[str, tuple[float, int]] = field(default_factory=dict)  # id -> (when, pixels)
     sightings: dict[str, deque] = field(default_factory=dict)  # id -> recent (when, pixels)
-    positions: dict[str, tuple] = field(default_factory=dict)  # id -> where last seen (world m)
     on_change: object = None  # callable(BeliefChange) for live display
     # Part recognition is scored on every frame perception answers once ``part_concept`` is
     # set (the scenario sets it when the retrained model is live), against the simulation's
@@ -120,8 +119,6 @@ class Observer:
         now = time.monotonic()
         for m in ms.objects:
             self.classes[m.object_id] = m.class_name
-            if m.position is not None:
-                self.positions[m.object_id] = m.position
             self.last_seen[m.object_id] = (now, int(m.mask.sum()))
             self.sightings.setdefault(m.object_id, deque(maxlen=600)).append(self.last_seen[m.object_id])
 

@@ -12,8 +12,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from hanging import keys
 from hanging.bus import NoReply, RequestError, Runtime
 from hanging.ids import whole_of
@@ -73,9 +71,6 @@ class TrialResult:
 
 
 FIXTURE_WINDOW_S = 300.0
-# A mug seen this close to a hook (the medians of their pixels) hangs on it: 0.12-0.20 m
-# between a hanging mug's frame and its hook's in hook_wall.json, 0.28 m and more to the next
-HOOK_TAKEN_M = 0.2
 
 
 class Scenario:
@@ -271,16 +266,7 @@ class Scenario:
         objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
-        # A hook with a mug seen beside it lately holds one, believed or not: soon after a
-        # reset a hook's Support may not be believed yet (one run hung a second mug on such
-        # a hook). By place, not by Contact beliefs: hooks get duplicate tracks, and every
-        # one of them touched by some mug left no hook free (two runs).
-        near = [self.obs.positions[m] for m in self.obs.seen_lately("Mug", window_s=self._window(10.0))
-                if m in self.obs.positions]
-        busy_hooks = {r for _, r in on_hooks} | {
-            h for h in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
-            if h in self.obs.positions and any(
-                np.linalg.norm(np.subtract(p, self.obs.positions[h])) <= HOOK_TAKEN_M for p in near)}
+        busy_hooks = {r for _, r in on_hooks}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
         # hooks and tables stay where they are: seen in the last few minutes is seen (the

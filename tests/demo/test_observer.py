@@ -1,7 +1,6 @@
 """The demo's observer ranks what the agent saw: steady, large sightings first (pure)."""
 
 import numpy as np
-import pytest
 
 from hanging.schema import MaskSet, ObjectMask
 from services.demo.observer import Observer
@@ -23,38 +22,6 @@ def beliefs(iteration, support=(), contact=()):
     sits += [Situation(f"contact({a},{b})", "Contact",
                        (("ContactParticipant", a), ("ContactParticipant", b))) for a, b in contact]
     return BeliefState(iteration, 0.0, tuple(sits))
-
-
-class GoalGiven(Exception):
-    pass
-
-
-def test_a_hook_with_a_mug_beside_it_is_not_free_for_a_hang_trial():
-    """Soon after a reset a hook can hold a mug whose Support is not believed yet (one run
-    hung a second mug on such a hook): a mug seen beside a hook takes it."""
-    from services.demo.scenario import Scenario, ScenarioConfig
-
-    obs = Observer(rt=None)
-    sc = Scenario(None, obs, ScenarioConfig(), say=lambda *_: None)
-    where = {"mug_1": (0.6, -0.5, 0.78), "mug_5": (0.98, 0.02, 1.1), "hook_1": (1.0, 0.0, 1.2),
-             "hook_2": (1.0, 0.3, 1.2), "table_1": (0.6, -0.5, 0.7)}
-    for k in range(10):  # hook_1, the taken one, is the most clearly seen hook
-        obs._on_masks(MaskSet(k, 0.0, tuple(
-            ObjectMask(o, c, np.eye(20, 40, dtype=bool) if o == "hook_2" else np.ones((20, 40), bool),
-                       position=where[o]) for o, c in (
-                ("mug_1", "Mug"), ("mug_5", "Mug"), ("hook_1", "Hook"), ("hook_2", "Hook"),
-                ("table_1", "Table"))), ()))
-    obs._on_beliefs(beliefs(1, support=[("mug_1", "table_1")]), None)
-    goals = []
-
-    def give(kind, *args):  # the trial stops once its goal is given
-        goals.append((kind, *args))
-        raise GoalGiven
-
-    sc.goal, sc.truth, sc.sim_id = give, (lambda *_: {}), (lambda o: o)
-    with pytest.raises(GoalGiven):
-        sc.hang_trial()
-    assert goals == [("hang", "mug_1", "hook_2")]
 
 
 def test_supports_and_contacts_believed_lately_count_though_they_flickered_off():
