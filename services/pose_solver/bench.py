@@ -260,8 +260,8 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
     if not pairs:
         return {**out, "ok": False, "error": "no mug hangs in this scene", "success": False,
                 "first_success": False, "solve_s": 0.0, "evaluated": 0, "skipped": True}
-    # the hanging mug nearest the robot: random scenes hang some beyond its reach (a bench of
-    # the solver, not of the scene), and the solver is told the reach (robot), as live
+    # the hanging mug nearest the robot (a bench of the solver, not of the scene's layout),
+    # and the solver is told the robot's reach, as live
     robot = world.robot_description()
     mug, hook = min(pairs, key=lambda p: float(np.linalg.norm(
         np.subtract(world.object_pose(p[0]).position, robot.base))))
