@@ -111,7 +111,11 @@ def render_scene_views(
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
-    scene = random_scene(seed, resolution=tuple(resolution))
+    # The training scenes keep the robot at the origin, as the base models were trained: from
+    # there its lifts take mugs off the table and floor; from the scenes' nearer base
+    # (random_scene) they also pulled hanging mugs through their hooks, and the quick demo's
+    # base model then took hanging mugs to be held by the wall (no MugSuppByHook exemplar)
+    scene = random_scene(seed, resolution=tuple(resolution), robot_base=(0.0, 0.0, 0.0))
     world = SimWorld(scene, render=True)
     try:
         world.step(settle_steps)

@@ -509,7 +509,7 @@ def random_scene(seed: int, **options) -> Scene:
     """A randomised hook scene: a wall with hooks (or a coat rack), hanging mugs, a table.
 
     Options (defaults): hooks=3, hanging=2, on_table=2, on_floor=1, support="wall" | "rack",
-    resolution=(320, 240). Hook kinds, heights and lengths, mug sizes, handle shapes and colours
+    resolution=(320, 240), robot_base=ROBOT_BASE. Hook kinds, heights and lengths, mug sizes, handle shapes and colours
     and the camera placement are drawn from ``numpy.random.default_rng(seed)``.
     """
     opts = {
@@ -519,6 +519,7 @@ def random_scene(seed: int, **options) -> Scene:
         "on_floor": 1,
         "support": "wall",
         "resolution": (320, 240),
+        "robot_base": ROBOT_BASE,
     }
     unknown = set(options) - set(opts)
     if unknown:
@@ -659,7 +660,8 @@ def random_scene(seed: int, **options) -> Scene:
     # base 0.3 m towards the wall, on a 0.4 m pedestal: at most 1.52 m to any hook or mug
     # top over 70 scenes). At the origin half of them were beyond 1.65 m and hanging mugs
     # out of its reach (a lift path off such a hook cannot be followed).
-    robot = RobotSpec(base=ROBOT_BASE, gripper_pose=gripper, cameras=(camera,))
+    robot = RobotSpec(base=tuple(float(v) for v in opts["robot_base"]), gripper_pose=gripper,
+                      cameras=(camera,))
     return Scene(
         f"random_{seed}",
         tuple(objects),
