@@ -112,9 +112,10 @@ def render_scene_views(
     from services.sim.scene import random_scene
 
     # The training scenes keep the robot at the origin, as the base models were trained: from
-    # there its lifts take mugs off the table and floor; from the scenes' nearer base
-    # (random_scene) they also pulled hanging mugs through their hooks, and the quick demo's
-    # base model then took hanging mugs to be held by the wall (no MugSuppByHook exemplar)
+    # there its lifts take mugs off the table and floor. Trained with the scenes' nearer base
+    # (random_scene), whose lifts can also reach the hanging mugs and pull them through their
+    # hooks, the quick demo's base model took hanging mugs to be held by the wall (no
+    # MugSuppByHook exemplar in three CI runs; one run with the origin: 52)
     scene = random_scene(seed, resolution=tuple(resolution), robot_base=(0.0, 0.0, 0.0))
     world = SimWorld(scene, render=True)
     try:
