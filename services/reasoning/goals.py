@@ -592,8 +592,7 @@ def _distance(a, b) -> float:
 
 
 def _within(a, b, radius_m: float) -> bool:
-    return a is not None and b is not None and \
-        sum((float(p) - float(q)) ** 2 for p, q in zip(a, b)) <= radius_m ** 2
+    return a is not None and b is not None and _distance(a, b) <= radius_m
 
 
 def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], since: int) -> list[str]:

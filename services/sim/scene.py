@@ -509,8 +509,9 @@ def random_scene(seed: int, **options) -> Scene:
     """A randomised hook scene: a wall with hooks (or a coat rack), hanging mugs, a table.
 
     Options (defaults): hooks=3, hanging=2, on_table=2, on_floor=1, support="wall" | "rack",
-    resolution=(320, 240), robot_base=ROBOT_BASE. Hook kinds, heights and lengths, mug sizes, handle shapes and colours
-    and the camera placement are drawn from ``numpy.random.default_rng(seed)``.
+    resolution=(320, 240), robot_base=ROBOT_BASE. Hook kinds, heights and lengths, mug sizes,
+    handle shapes and colours and the camera placement are drawn from
+    ``numpy.random.default_rng(seed)``.
     """
     opts = {
         "hooks": 3,
