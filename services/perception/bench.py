@@ -11,11 +11,11 @@ Every frame is rendered in lock-step with the simulation and answered by the rea
   dropped, everything static while the camera moves): perception's triple vs the label the
   sim's own object velocities give with the same thresholds (truth speeds within 50 % of a
   threshold are counted as ambiguous and not scored);
-* object identity over a tour (the head looks at each mug and hook in turn, twice, in a
-  random order, with one Perception throughout): perception ids per sim object (ideal 1),
+* object identity over a tour (the head looks at each mug, hook and table in turn, twice, in
+  a random order, with one Perception throughout): perception ids per sim object (ideal 1),
   share of objects that kept their id from the first round to the second, ids that were
-  matched to more than one sim object (swaps), and ids never matched to a sim mug or hook
-  (spurious: mislabelled blobs);
+  matched to more than one sim object (swaps), and ids never matched to a sim mug, hook or
+  table (spurious: mislabelled blobs);
 * per-frame latency by stage (network, flow, contact, total) p50 / p99.
 """
 
@@ -43,6 +43,9 @@ SETTLE_S = 1.5  # physics before the first frame, so hanging mugs have stopped s
 # origins, perception the visible surface, so their projections differ slightly
 AMBIGUOUS = 0.5
 TOUR_FRAMES_PER_STOP = 10  # frames the head dwells on each object of the identity tour (1 s)
+# what the identity tour looks at: tables too, which are seen a part at a time (the agent's
+# goals name the table to set a mug down on)
+TOUR_CLASSES = ("Mug", "Hook", "Table")
 
 
 def _match_ids(masks, gt) -> dict[str, str]:
@@ -141,7 +144,7 @@ class _Scores:
         if not prefix:
             out["swapped_ids"] = i["swaps"]
             out["spurious_ids"] = i["spurious"]
-            out["by_class"] = {c: self._identity(c + "_") for c in ("Mug", "Hook")
+            out["by_class"] = {c: self._identity(c + "_") for c in TOUR_CLASSES
                                if self.identity[c + "_objects"]}
         return out
 
@@ -317,7 +320,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
 
 def _identity_tour(w, model, cfg: PerceptionConfig, scores: _Scores, rng) -> None:
     """Look at every mug and hook in turn, twice; score the ids perception gave them."""
-    targets = [i for i in w.object_ids if w.object_class(i) in ("Mug", "Hook")]
+    targets = [i for i in w.object_ids if w.object_class(i) in TOUR_CLASSES]
     p = Perception(model, cfg)
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
     seen: list[dict[str, set[str]]] = [defaultdict(set), defaultdict(set)]  # sim id -> ids
@@ -334,14 +337,16 @@ def _identity_tour(w, model, cfg: PerceptionConfig, scores: _Scores, rng) -> Non
                 out = p.process(frame)
                 if out is None:
                     continue
-                objs = [m for m in out[1].objects if m.class_name in ("Mug", "Hook")]
+                objs = [m for m in out[1].objects if m.class_name in TOUR_CLASSES]
                 reported.update(m.object_id for m in objs)
                 cls = {m.object_id: m.class_name for m in objs}
                 for pid, sid in _match_ids(objs, gt).items():
                     if w.object_class(sid) == cls[pid]:
                         seen[rnd][sid].add(pid)
                         owners[pid].add(sid)
-    all_ids = {sid: seen[0][sid] | seen[1][sid] for sid in set(seen[0]) | set(seen[1])}
+    # (.get: indexing the defaultdicts here would enter every object as seen in both rounds)
+    all_ids = {sid: seen[0].get(sid, set()) | seen[1].get(sid, set())
+               for sid in set(seen[0]) | set(seen[1])}
     for sid, pids in all_ids.items():
         for key in ("", w.object_class(sid) + "_"):
             scores.identity[key + "objects"] += 1

@@ -18,7 +18,11 @@ recognised where it was when the head turns back; a mug the robot took away is d
 
 Pieces: a segment that finds no track of its own but lies on the kept points of an object
 matched in the same frame is another piece of that object (seen either side of something in
-front of it): its mask joins that object's, under its id.
+front of it): its mask joins that object's, under its id, and its points join the object's.
+
+The kept points are a voxel sample (``memory_voxel_m``, coarsened for large objects to at most
+``max_points``): spread evenly over everything seen of the object, so that a table seen one
+end at a time is still one table.
 
 Confirmation: a new segment becomes an object (gets an id, is reported) only once it has
 been matched in ``min_hits`` frames running; a blob the network mislabels for a frame or two
@@ -35,7 +39,6 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from .geometry import evenly
 from .segmentation import STUFF_CLASSES, Segment
 
 _INFEASIBLE = 1e6
@@ -56,12 +59,23 @@ class TrackerParams:
     # is off the object's, by up to half its size.
     border_gate: float = 1.5
     min_hits: int = 1  # frames running a new track must be matched before it gets an id
-    max_points: int = 300  # world points a track keeps of its object
+    max_points: int = 1200  # world points a track keeps of its object
+    memory_voxel_m: float = 0.01  # spacing of the kept points (coarser for large objects)
     static_m: float = 0.015  # a view this close to the kept points: the object did not move
-    # a second segment whose points lie this close (median) to the kept points of an object
-    # matched in the same frame is a piece of it (the hook seen either side of a mug on it
-    # was two ids, and the agent's verification looked for Support by the other one)
-    piece_m: float = 0.01
+    # a second segment with this share of its points within ``piece_m`` of the kept points of
+    # an object matched in the same frame is a piece of it (the hook seen either side of a
+    # mug on it was two ids, and the agent's verification looked for Support by the other
+    # one). A median distance of 1 cm missed pieces 1.1-1.3 cm off (depth noise on a thin
+    # hook seen from a new side), which then became hooks of their own
+    piece_m: float = 0.02
+    piece_share: float = 0.5
+    # Objects of these classes are large and seen a part at a time: a table looked at end by
+    # end shows parts whose centroids are 30-40 cm apart and that share only a strip. A view
+    # of one that continues a track's kept points (5 % of it within ``piece_m`` of them) is
+    # that object (or a piece of it), and is remembered with it. By class, not by the size
+    # of a view: one wrongly merged view of four hooks on a wall spanned 1.07 m, and a hook
+    # track that took it in would go on taking in its neighbours.
+    large_classes: tuple[str, ...] = ("Table", "Rack")
 
 
 @dataclass(slots=True, eq=False)
@@ -77,11 +91,24 @@ class Track:
     hits: int = 1  # frames matched, up to confirmation ("" object_id until then)
     _tree: cKDTree | None = None
 
-    def distance_to(self, pts: np.ndarray, q: float = 50.0) -> float:
-        """The ``q``-th percentile of the distances of ``pts`` to the kept points."""
+    def _distances(self, pts: np.ndarray) -> np.ndarray:
         if self._tree is None:
             self._tree = cKDTree(self.points)
-        return float(np.percentile(self._tree.query(pts, k=1)[0], q))
+        return self._tree.query(pts, k=1)[0]
+
+    def distance_to(self, pts: np.ndarray, q: float = 50.0) -> float:
+        """The ``q``-th percentile of the distances of ``pts`` to the kept points."""
+        return float(np.percentile(self._distances(pts), q))
+
+    def share_near(self, pts: np.ndarray, near_m: float) -> float:
+        """The share of ``pts`` within ``near_m`` of the kept points."""
+        return float(np.mean(self._distances(pts) <= near_m))
+
+    def remember(self, pts: np.ndarray, params: "TrackerParams") -> None:
+        """Add ``pts`` to the kept points (a voxel sample of all of them)."""
+        both = pts if self.points is None else np.concatenate([self.points, pts])
+        self.points = voxel_sample(both, params.memory_voxel_m, params.max_points)
+        self._tree = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -89,6 +116,20 @@ class TrackedObject:
     object_id: str
     class_name: str
     mask: np.ndarray
+
+
+def voxel_sample(pts: np.ndarray, voxel_m: float, most: int) -> np.ndarray:
+    """One point per occupied voxel of ``voxel_m`` (the first of each), the voxel grown by
+    half until at most ``most`` remain: a sample spread over the whole extent seen, however
+    often each side was seen."""
+    while True:
+        cells = np.floor((pts - pts.min(axis=0)) / voxel_m).astype(np.int64)
+        # one integer per cell (a 1-D unique is several times faster than rows)
+        key = (cells[:, 0] * (cells[:, 1].max() + 1) + cells[:, 1]) * (cells[:, 2].max() + 1) + cells[:, 2]
+        _, first = np.unique(key, return_index=True)
+        if len(first) <= most:
+            return pts[np.sort(first)]
+        voxel_m *= 1.5
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -135,6 +176,8 @@ class Tracker:
             if d > gate and t.points is not None and pts is not None and \
                     _box_gap(t.points, pts) <= gate:  # (else every point is farther: exact)
                 d = min(d, t.distance_to(pts))
+                if d > gate and self._continues_large(t, pts):
+                    d = gate
             if d > gate:
                 return _INFEASIBLE  # decided without the (full-frame) mask overlap
             iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
@@ -205,6 +248,7 @@ class Tracker:
                     # the mug hanging on it): one object, one id, one mask
                     k = seg_of[whole]
                     out[k] = TrackedObject(out[k].object_id, cls, out[k].mask | segments[i].mask)
+                    self.tracks[whole].remember(pts[i], self.params)  # seen while still
                     continue
                 confirmed = self.params.min_hits <= 1
                 t = Track(self._new_id(cls) if confirmed else "", cls, segments[i].mask,
@@ -225,18 +269,25 @@ class Tracker:
 
     def _whole_of_piece(self, pts: np.ndarray | None, seg_of: dict[int, int]) -> int | None:
         """The track, matched this frame, whose kept points this segment's points lie on
-        (median distance within ``piece_m``), if any."""
+        (``piece_share`` of them within ``piece_m``), if any."""
         if pts is None or not len(pts):
             return None
         best = None
+        p = self.params
         for j in seg_of:
             t = self.tracks[j]
-            if t.points is None or not t.object_id or _box_gap(t.points, pts) > self.params.piece_m:
+            if t.points is None or not t.object_id or _box_gap(t.points, pts) > p.piece_m:
                 continue
-            d = t.distance_to(pts)
-            if d <= self.params.piece_m and (best is None or d < best[0]):
-                best = (d, j)
+            share = t.share_near(pts, p.piece_m)
+            if self._continues_large(t, pts):
+                share = max(share, p.piece_share)
+            if share >= p.piece_share and (best is None or share > best[0]):
+                best = (share, j)
         return None if best is None else best[1]
+
+    def _continues_large(self, t: Track, pts: np.ndarray) -> bool:
+        p = self.params
+        return t.class_name in p.large_classes and t.distance_to(pts, 5.0) <= p.piece_m
 
     def _refresh(self, j: int, s: Segment, c: np.ndarray | None,
                  pts: np.ndarray | None = None) -> None:
@@ -245,13 +296,14 @@ class Tracker:
         if c is not None:
             t.centroid = c
         if pts is not None:
-            if t.points is not None and t.distance_to(pts, 25.0) <= self.params.static_m:
+            if t.points is not None and (t.distance_to(pts, 25.0) <= self.params.static_m
+                                         or self._continues_large(t, pts)):
                 # a quarter of this view lies on what was seen: the same thing, still (or
                 # seen from elsewhere); remember all of it that any view showed
-                t.points = evenly(np.concatenate([t.points, pts]), self.params.max_points)
+                t.remember(pts, self.params)
             else:
-                t.points = pts  # new, or it moved: what is seen now
-            t._tree = None
+                t.points, t._tree = None, None  # new, or it moved: what is seen now
+                t.remember(pts, self.params)
         t.missed = t.unseen = 0
         t.at_border = touches_border(s.mask)
 

@@ -126,3 +126,52 @@ def test_two_pieces_of_one_object_in_a_frame_are_one_object():
     out = t.update([seg(square(10, 10), "Hook"), seg(square(30, 10), "Hook")],
                    [np.median(bar, axis=0), np.median(other, axis=0)], points=[bar, other])
     assert sorted(o.object_id for o in out) == ["hook_1", "hook_2"]
+
+
+def _patch(x0, x1, y0, y1, step=0.01, z=0.72):
+    """World points of a horizontal patch (a piece of a table top)."""
+    xs, ys = np.meshgrid(np.arange(x0, x1, step), np.arange(y0, y1, step))
+    return np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, z)], axis=1)
+
+
+def test_a_piece_a_little_off_the_kept_points_is_still_a_piece():
+    """Depth noise puts a hook seen from a new side 1-2 cm off what was seen: still the hook."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.16, 60), np.zeros(60), np.full(60, 1.0)], axis=1)
+    t.update([seg(square(10, 10), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    left, right = bar[:25], bar[-25:] + [0.0, 0.0, 0.013]
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(10, 40), "Hook")],
+                   [np.median(left, axis=0), np.median(right, axis=0)], points=[left, right])
+    assert [o.object_id for o in out] == ["hook_1"]
+    # the piece's points are kept: seen alone next, that end is the hook too
+    out = t.update([seg(square(10, 40), "Hook")], [np.median(right, axis=0)], points=[right])
+    assert [o.object_id for o in out] == ["hook_1"]
+
+
+def test_a_table_seen_end_by_end_keeps_its_id_but_a_mug_beside_another_does_not():
+    t = Tracker()
+    near_end, far_end = _patch(0.0, 0.35, 0.0, 0.5), _patch(0.33, 0.6, 0.0, 0.5)
+    for pts in (near_end, far_end, near_end):  # centroids 30 cm apart, a 2 cm strip shared
+        out = t.update([seg(square(10, 10), "Table")], [np.median(pts, axis=0)], points=[pts])
+        assert [o.object_id for o in out] == ["table_1"]
+    # everything seen of it is kept, evenly (a voxel sample), not only the last view
+    kept = t.tracks[0].points
+    assert kept[:, 0].min() < 0.01 and kept[:, 0].max() > 0.58
+    assert len(kept) <= t.params.max_points
+    # two mugs side by side: the second continues the first's points, and is another mug,
+    # not a piece of it (continuation is for large things)
+    mug_a, mug_b = _patch(0.0, 0.08, 0.0, 0.08, z=0.8), _patch(0.085, 0.165, 0.0, 0.08, z=0.8)
+    t.update([seg(square(30, 10))], [np.median(mug_a, axis=0)], points=[mug_a])
+    out = t.update([seg(square(30, 10)), seg(square(30, 50))],
+                   [np.median(mug_a, axis=0), np.median(mug_b, axis=0)], points=[mug_a, mug_b])
+    assert [o.object_id for o in out] == ["mug_1", "mug_2"]
+
+
+def test_voxel_sample_keeps_the_extent_and_at_most_the_limit():
+    from services.perception.tracker import voxel_sample
+    pts = _patch(0.0, 1.0, 0.0, 1.0, step=0.005)  # 40 000 points
+    kept = voxel_sample(pts, 0.01, 500)
+    assert len(kept) <= 500
+    assert np.ptp(kept[:, 0]) > 0.9 and np.ptp(kept[:, 1]) > 0.9
+    few = pts[:10]
+    assert len(voxel_sample(few, 0.01, 500)) == len(np.unique(np.floor(few / 0.01), axis=0))
