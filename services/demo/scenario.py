@@ -71,6 +71,7 @@ class TrialResult:
 
 
 FIXTURE_WINDOW_S = 300.0
+HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is hung on it
 
 
 class Scenario:
@@ -285,11 +286,12 @@ class Scenario:
             hooks = free_hooks()
             if hooks:
                 break
-        if not mugs or not hooks:
+        hook = next((h for h in hooks if mugs and self._free_on_look(h)), None)
+        if not mugs or hook is None:
             self.notes.append(f"hang trial skipped: standing mugs {sorted(set(mugs))}, free hooks "
                               f"{hooks}; hooks holding a mug {sorted(busy_hooks)}")
             return None
-        mug, hook = mugs[0], hooks[0]
+        mug = mugs[0]
         before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
         # A mug the agent took to be standing may be one the simulation has hanging there
         # already (one run: 2 of 5 "hooked" trials, the agent never moved it): no success
@@ -307,6 +309,24 @@ class Scenario:
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
                  f"truth: hooked={res.truth.get('hooked')} on_floor={res.truth.get('on_floor')}")
         return res
+
+    def _free_on_look(self, hook: str) -> bool:
+        """Look at a hook the agent has not believed to hold a mug since the reset, and watch:
+        a mug seen touching it, or held up by it, makes it taken. (Live, 3 of 5 hang goals in
+        one run went to the hook whose mug the agent had not yet noticed: no mug can hang
+        there.) A duplicate track of another hook is no longer the problem it was when a rule
+        like this skipped most trials: the tracker keeps pieces of a hook as one."""
+        t0 = time.monotonic()
+        self.wait_goal(self.goal("look", hook, f"{self.cfg.close_m:.2f}"), 15.0)
+        self.obs.wait(lambda: False, HOOK_CHECK_S)
+        window = time.monotonic() - t0
+        objects = self.obs.latest_objects()
+        mugs_on = [e for e, r in self.obs.recent_supports(window) if r == hook and objects.get(e) == "Mug"]
+        mugs_on += [x for pair in self.obs.recent_pairs("Contact", window) if hook in pair
+                    for x in pair if x != hook and objects.get(x) == "Mug"]
+        if mugs_on:
+            self.say(f"  {hook} is taken: {', '.join(sorted(set(mugs_on)))} on it")
+        return not mugs_on
 
     def unhook_trial(self) -> TrialResult | None:
         hanging = self._hanging_to_take_off()
