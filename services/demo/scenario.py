@@ -267,7 +267,12 @@ class Scenario:
         objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
-        busy_hooks = {r for _, r in on_hooks}
+        # a hook is taken by a mug believed on it and seen lately: the reasoner keeps beliefs
+        # about objects it no longer sees (a mug carried off comes back under a new id, and
+        # its old id's Support by the hook stays); a hook with only such a belief is looked at
+        # (``_free_on_look``). Live, with hook ids kept across resets, every trial after the
+        # first found all hooks taken so
+        busy_hooks = {r for e, r in on_hooks if e in seen}
         mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
                 and e not in {m for m, _ in on_hooks}]
         # hooks and tables stay where they are: seen in the last few minutes is seen (the
@@ -276,20 +281,30 @@ class Scenario:
         def free_hooks():
             return [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
                     if o not in busy_hooks]
-        hooks = free_hooks()
         mugs = [m for m in mugs if m in seen]
-        for busy in sorted(busy_hooks)[:2] if mugs and not hooks else ():
+        checked: set[str] = set()
+
+        def first_free() -> str | None:  # of the hooks believed free, one seen free on a look
+            for h in free_hooks():
+                if mugs and h not in checked:
+                    checked.add(h)
+                    if self._free_on_look(h):
+                        return h
+            return None
+        hook = first_free()
+        hooks = sorted(checked)
+        for near in sorted(busy_hooks | checked)[:2] if mugs and hook is None else ():
             # every hook seen since the reset holds a mug (live: three trials skipped so):
             # step back from one to see the hooks beside it
-            self.wait_goal(self.goal("look", busy, f"{WIDE_LOOK_M:.2f}"), 15.0)
+            self.wait_goal(self.goal("look", near, f"{WIDE_LOOK_M:.2f}"), 15.0)
             self.obs.wait(lambda: False, 2.0)
-            hooks = free_hooks()
-            if hooks:
+            hook = first_free()
+            hooks = sorted(checked)
+            if hook is not None:
                 break
-        hook = next((h for h in hooks if mugs and self._free_on_look(h)), None)
         if not mugs or hook is None:
-            self.notes.append(f"hang trial skipped: standing mugs {sorted(set(mugs))}, free hooks "
-                              f"{hooks}; hooks holding a mug {sorted(busy_hooks)}")
+            self.notes.append(f"hang trial skipped: standing mugs {sorted(set(mugs))}, hooks "
+                              f"looked at and taken {hooks}; hooks holding a mug {sorted(busy_hooks)}")
             return None
         mug = mugs[0]
         before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
@@ -320,10 +335,11 @@ class Scenario:
         self.wait_goal(self.goal("look", hook, f"{self.cfg.close_m:.2f}"), 15.0)
         self.obs.wait(lambda: False, HOOK_CHECK_S)
         window = time.monotonic() - t0
-        objects = self.obs.latest_objects()
-        mugs_on = [e for e, r in self.obs.recent_supports(window) if r == hook and objects.get(e) == "Mug"]
+        # mugs seen while watching: beliefs about mugs not seen then are old (they persist)
+        watched = set(self.obs.seen_lately("Mug", window))
+        mugs_on = [e for e, r in self.obs.recent_supports(window) if r == hook and e in watched]
         mugs_on += [x for pair in self.obs.recent_pairs("Contact", window) if hook in pair
-                    for x in pair if x != hook and objects.get(x) == "Mug"]
+                    for x in pair if x != hook and x in watched]
         if mugs_on:
             self.say(f"  {hook} is taken: {', '.join(sorted(set(mugs_on)))} on it")
         return not mugs_on
