@@ -51,6 +51,7 @@ class Observer:
     classes: dict[str, str] = field(default_factory=dict)  # every perceived object -> class
     last_seen: dict[str, tuple[float, int]] = field(default_factory=dict)  # id -> (when, pixels)
     sightings: dict[str, deque] = field(default_factory=dict)  # id -> recent (when, pixels)
+    positions: dict[str, tuple] = field(default_factory=dict)  # id -> last reported world xyz
     on_change: object = None  # callable(BeliefChange) for live display
     # Part recognition is scored on every frame perception answers once ``part_concept`` is
     # set (the scenario sets it when the retrained model is live), against the simulation's
@@ -121,6 +122,8 @@ class Observer:
             self.classes[m.object_id] = m.class_name
             self.last_seen[m.object_id] = (now, int(m.mask.sum()))
             self.sightings.setdefault(m.object_id, deque(maxlen=600)).append(self.last_seen[m.object_id])
+            if m.position is not None:
+                self.positions[m.object_id] = m.position
 
     def part_scores(self) -> dict:
         return {**{k: part_summary(a) for k, a in self.part_acc.items()},

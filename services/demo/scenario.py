@@ -72,6 +72,26 @@ class TrialResult:
 
 FIXTURE_WINDOW_S = 300.0
 HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is hung on it
+# A mug seen this close to a hook (perceived positions) hangs on it: on the demo scene, from
+# 0.55 m and three azimuths, a mug on a hook was 0.11-0.18 m from it, any other >= 0.29 m
+HOOK_TAKEN_M = 0.22
+
+
+def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: dict) -> list[str]:
+    """The mugs of ``watched`` (seen while the hook was watched) that the agent saw on
+    ``hook``: believed held up by it, touching it, or seen where a mug on it hangs (within
+    HOOK_TAKEN_M: the contact inside a handle is often hidden; live, a look passed the hook
+    whose mug had been seen touching it on the look before)."""
+    on = {e for e, r in supports if r == hook and e in watched}
+    on |= {x for pair in contacts if hook in pair for x in pair if x != hook and x in watched}
+    at = positions.get(hook)
+    if at is not None:
+        on |= {m for m in watched if m in positions and _distance(positions[m], at) <= HOOK_TAKEN_M}
+    return sorted(on)
+
+
+def _distance(a, b) -> float:
+    return sum((float(p) - float(q)) ** 2 for p, q in zip(a, b)) ** 0.5
 
 
 class Scenario:
@@ -336,12 +356,11 @@ class Scenario:
         self.obs.wait(lambda: False, HOOK_CHECK_S)
         window = time.monotonic() - t0
         # mugs seen while watching: beliefs about mugs not seen then are old (they persist)
-        watched = set(self.obs.seen_lately("Mug", window))
-        mugs_on = [e for e, r in self.obs.recent_supports(window) if r == hook and e in watched]
-        mugs_on += [x for pair in self.obs.recent_pairs("Contact", window) if hook in pair
-                    for x in pair if x != hook and x in watched]
+        mugs_on = mugs_on_hook(hook, set(self.obs.seen_lately("Mug", window)),
+                               self.obs.recent_supports(window),
+                               self.obs.recent_pairs("Contact", window), self.obs.positions)
         if mugs_on:
-            self.say(f"  {hook} is taken: {', '.join(sorted(set(mugs_on)))} on it")
+            self.say(f"  {hook} is taken: {', '.join(mugs_on)} on it")
         return not mugs_on
 
     def unhook_trial(self) -> TrialResult | None:
