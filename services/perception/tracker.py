@@ -90,25 +90,35 @@ class Track:
     points: np.ndarray | None = None  # (N, 3) world sample of the object, views while still
     hits: int = 1  # frames matched, up to confirmation ("" object_id until then)
     _tree: cKDTree | None = None
+    _box: tuple[np.ndarray, np.ndarray] | None = None
 
-    def _distances(self, pts: np.ndarray) -> np.ndarray:
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bounding box of the kept points (cached until they change)."""
+        if self._box is None:
+            self._box = box_of(self.points)
+        return self._box
+
+    def _distances(self, pts: np.ndarray, bound: float = np.inf) -> np.ndarray:
+        """Distances of ``pts`` to the nearest kept point; ``inf`` beyond ``bound`` (a search
+        that may stop there is faster, and every caller only compares with a threshold)."""
         if self._tree is None:
             self._tree = cKDTree(self.points)
-        return self._tree.query(pts, k=1)[0]
+        return self._tree.query(pts, k=1, distance_upper_bound=bound)[0]
 
-    def distance_to(self, pts: np.ndarray, q: float = 50.0) -> float:
-        """The ``q``-th percentile of the distances of ``pts`` to the kept points."""
-        return float(np.percentile(self._distances(pts), q))
+    def distance_to(self, pts: np.ndarray, q: float = 50.0, bound: float = np.inf) -> float:
+        """The ``q``-th percentile of the distances of ``pts`` to the kept points (``inf``
+        if beyond ``bound``)."""
+        return _percentile(self._distances(pts, bound), q)
 
     def share_near(self, pts: np.ndarray, near_m: float) -> float:
         """The share of ``pts`` within ``near_m`` of the kept points."""
-        return float(np.mean(self._distances(pts) <= near_m))
+        return float(np.mean(self._distances(pts, near_m) <= near_m))
 
     def remember(self, pts: np.ndarray, params: "TrackerParams") -> None:
         """Add ``pts`` to the kept points (a voxel sample of all of them)."""
         both = pts if self.points is None else np.concatenate([self.points, pts])
         self.points = voxel_sample(both, params.memory_voxel_m, params.max_points)
-        self._tree = None
+        self._tree = self._box = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -139,10 +149,20 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return inter / np.count_nonzero(a | b)
 
 
-def _box_gap(a: np.ndarray, b: np.ndarray) -> float:
-    """Distance between the axis-aligned bounding boxes of two point sets (0 if they meet):
-    a lower bound on the distance of any point of one to the other."""
-    gap = np.maximum(0.0, np.maximum(a.min(axis=0) - b.max(axis=0), b.min(axis=0) - a.max(axis=0)))
+def _percentile(d: np.ndarray, q: float) -> float:
+    """A percentile that is one of the values (no interpolation: between two ``inf`` of a
+    bounded search it would be NaN)."""
+    return float(np.percentile(d, q, method="higher"))
+
+
+def box_of(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def _box_gap(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> float:
+    """Distance between two axis-aligned boxes (lo, hi) of point sets (0 if they meet): a
+    lower bound on the distance of any point of one to the other."""
+    gap = np.maximum(0.0, np.maximum(a[0] - b[1], b[0] - a[1]))
     return float(np.linalg.norm(gap))
 
 
@@ -164,7 +184,8 @@ class Tracker:
         self._counters[base] = n
         return f"{base}_{n}"
 
-    def _cost(self, t: Track, s: Segment, c: np.ndarray | None, pts: np.ndarray | None) -> float:
+    def _cost(self, t: Track, s: Segment, c: np.ndarray | None, pts: np.ndarray | None,
+              box: tuple | None) -> float:
         """Identity is where a thing is in the world, not where it is in the picture: the
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
@@ -174,8 +195,8 @@ class Tracker:
                 gate *= self.params.border_gate
             d = float(np.linalg.norm(t.centroid - c))
             if d > gate and t.points is not None and pts is not None and \
-                    _box_gap(t.points, pts) <= gate:  # (else every point is farther: exact)
-                d = min(d, t.distance_to(pts))
+                    _box_gap(t.box(), box) <= gate:  # (else every point is farther: exact)
+                d = min(d, t.distance_to(pts, bound=gate))
                 if d > gate and self._continues_large(t, pts):
                     d = gate
             if d > gate:
@@ -198,6 +219,7 @@ class Tracker:
         it (or without a centroid) every unmatched track counts as missed. ``points[i]`` is
         an (N, 3) world sample of segment i (optional)."""
         pts = points if points is not None else [None] * len(segments)
+        boxes = [None if p is None or not len(p) else box_of(p) for p in pts]
         out: list[TrackedObject | None] = [None] * len(segments)
         matched: set[int] = set()
         for cls in {s.class_name for s in segments} | {t.class_name for t in self.tracks}:
@@ -218,7 +240,8 @@ class Tracker:
             pairs: list[tuple[int, int]] = []
             if seg_idx and trk_idx:
                 cost = np.array(
-                    [[self._cost(self.tracks[j], segments[i], centroids[i], pts[i]) for j in trk_idx]
+                    [[self._cost(self.tracks[j], segments[i], centroids[i], pts[i], boxes[i])
+                      for j in trk_idx]
                      for i in seg_idx]
                 )
                 rows, cols = linear_sum_assignment(cost)
@@ -242,7 +265,7 @@ class Tracker:
             for i in seg_idx:
                 if i in paired:
                     continue
-                whole = self._whole_of_piece(pts[i], seg_of)
+                whole = self._whole_of_piece(pts[i], boxes[i], seg_of)
                 if whole is not None and out[seg_of[whole]] is not None:
                     # another piece of an object matched in this frame (a hook cut in two by
                     # the mug hanging on it): one object, one id, one mask
@@ -267,7 +290,8 @@ class Tracker:
                        and (t.object_id or t.unseen == 0)]  # tentative: matched every frame
         return [o for o in out if o is not None]
 
-    def _whole_of_piece(self, pts: np.ndarray | None, seg_of: dict[int, int]) -> int | None:
+    def _whole_of_piece(self, pts: np.ndarray | None, box: tuple | None,
+                        seg_of: dict[int, int]) -> int | None:
         """The track, matched this frame, whose kept points this segment's points lie on
         (``piece_share`` of them within ``piece_m``), if any."""
         if pts is None or not len(pts):
@@ -276,7 +300,7 @@ class Tracker:
         p = self.params
         for j in seg_of:
             t = self.tracks[j]
-            if t.points is None or not t.object_id or _box_gap(t.points, pts) > p.piece_m:
+            if t.points is None or not t.object_id or _box_gap(t.box(), box) > p.piece_m:
                 continue
             share = t.share_near(pts, p.piece_m)
             if self._continues_large(t, pts):
@@ -285,9 +309,14 @@ class Tracker:
                 best = (share, j)
         return None if best is None else best[1]
 
-    def _continues_large(self, t: Track, pts: np.ndarray) -> bool:
+    def _continues_large(self, t: Track, pts: np.ndarray, d: np.ndarray | None = None) -> bool:
+        """Whether ``pts`` continue a large object's kept points (``d``: their distances to
+        them, if known)."""
         p = self.params
-        return t.class_name in p.large_classes and t.distance_to(pts, 5.0) <= p.piece_m
+        if t.class_name not in p.large_classes:
+            return False
+        near = _percentile(d, 5.0) if d is not None else t.distance_to(pts, 5.0, p.piece_m)
+        return bool(near <= p.piece_m)
 
     def _refresh(self, j: int, s: Segment, c: np.ndarray | None,
                  pts: np.ndarray | None = None) -> None:
@@ -295,12 +324,18 @@ class Tracker:
         t.mask = s.mask
         if c is not None:
             t.centroid = c
-        if pts is not None:
-            if t.points is not None and (t.distance_to(pts, 25.0) <= self.params.static_m
-                                         or self._continues_large(t, pts)):
+        if pts is not None and len(pts):
+            p = self.params  # (every test below compares with at most this)
+            d = t._distances(pts, max(p.static_m, p.piece_m, p.memory_voxel_m)) \
+                if t.points is not None else None
+            if d is not None and (_percentile(d, 25.0) <= self.params.static_m
+                                  or self._continues_large(t, pts, d)):
                 # a quarter of this view lies on what was seen: the same thing, still (or
-                # seen from elsewhere); remember all of it that any view showed
-                t.remember(pts, self.params)
+                # seen from elsewhere); remember all of it that any view showed (what is new
+                # of it: a still view adds nothing, and the kept points stay as they are)
+                new = pts[d > self.params.memory_voxel_m]
+                if len(new):
+                    t.remember(new, self.params)
             else:
                 t.points, t._tree = None, None  # new, or it moved: what is seen now
                 t.remember(pts, self.params)
