@@ -48,6 +48,9 @@ REBIND_AFTER_ITERATIONS = 3
 # position moves with the view by up to its arm's 12 cm; the shipped hooks are 30 cm apart)
 PLACED_M = 0.10
 SAME_PLACE_M = 0.15
+# Iterations since a supported object was last reported for it to count as hanging there
+# when a solve begins (the looks before a solve take a few seconds; 10 Hz).
+SEEN_AT_SOLVE_ITERATIONS = 100
 # After a look, wait until the object was seen this many iterations later (at most the timeout).
 SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # The sides the head looks at an object from, one after another while its part is not seen
@@ -369,8 +372,13 @@ class GoalMachine:
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             run.seen_at_solve = view.positions.get(e)
-            run.supported_at_solve = frozenset(x for x, y in view.supports
-                                               if view.classes.get(y) == view.classes.get(r))
+            # ... by things seen lately: the reasoner keeps believing a Support whose objects
+            # it no longer sees (a mug carried off hung there; perception, which recognises
+            # things by place, gives the next mug put there that mug's old id - live, the
+            # goal's own mug hung and was never verified, its id taken for a mug already there)
+            run.supported_at_solve = frozenset(
+                x for x, y in view.supports if view.classes.get(y) == view.classes.get(r)
+                and view.iteration - view.reported_at.get(x, -10 ** 9) <= SEEN_AT_SOLVE_ITERATIONS)
             # Solve for the functional part when its concept exists (paper section 5).
             pair = (view.classes.get(e, ""), view.classes.get(r, ""))
             mode = "part" if pair in view.concept_pairs else "whole"

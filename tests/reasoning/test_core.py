@@ -609,6 +609,29 @@ def test_a_mug_that_hung_beside_the_goals_hook_before_is_not_taken_for_the_one_p
     assert out.goals[0].detail == "Support(mug_9, hook_2) holds"
 
 
+def test_the_old_id_of_a_mug_long_gone_from_the_hook_can_be_the_one_put_there(reasoner):
+    """Live: a mug had hung on the goal's hook and been taken off, its Support still believed
+    (its old id unseen since); the goal's mug, hung there, came back under that old id (the
+    tracker knows things by place) and was not verified, being "already there"."""
+    r = reasoner
+    r.register_objects({"mug_5": "mug"})
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "mug_5": (0.1, -0.08, 0.71)}
+    hanging = ("contacts mug_5 hook_1", "stillness mug_5 floor")
+    until(r, lambda o: "support(mug_5,hook_1)" in schemas(o), batch(*hanging), 0.0)
+    from services.reasoning.goals import SEEN_AT_SOLVE_ITERATIONS
+    for k in range(SEEN_AT_SOLVE_ITERATIONS + 5):  # mug_5 is not seen again; the belief stays
+        out = r.step(batch(), 0.001 + k / 10000)
+    assert "support(mug_5,hook_1)" in schemas(out)
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    # mug_1 is not seen again; mug_5 is, where mug_1 was put, held up by the hook
+    r.register_objects({"mug_5": "mug"})
+    out = until(r, lambda o: o.goals[0].state != "active", batch(*hanging), t + 0.1)
+    assert out.goals[0].detail == "Support(mug_5, hook_1) holds"
+
+
 def test_after_its_own_release_a_lingering_gripper_contact_does_not_hide_the_hooks_support(reasoner):
     """Live: Contact(gripper_2, mug_11) lingered after the release (the gripper out of view,
     never seen apart), so the hook was one of two candidates and Support was never believed."""
