@@ -87,7 +87,10 @@ def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: di
     at = positions.get(hook)
     if at is not None:
         on |= {m for m in watched if m in positions and _distance(positions[m], at) <= HOOK_TAKEN_M}
-    return sorted(on)
+    # a mug on a hook is off the floor: a "mug" touching the floor as well is a patch of wall
+    # or floor the network mislabelled (live, twice the free hook was "taken" so)
+    grounded = {x for pair in contacts if "floor" in pair for x in pair}
+    return sorted(on - grounded)
 
 
 def _distance(a, b) -> float:
