@@ -28,6 +28,8 @@ COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 
 
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
+TABLE_LOOK_M = 0.8  # how far from a table the head looks for the mugs standing on it
+SURVEY_LOOKS = 6  # at most this many looks to see the room again after a reset
 
 
 @dataclass(frozen=True)
@@ -358,6 +360,10 @@ class Scenario:
         self.wait_goal(self.goal("look", hook, f"{self.cfg.close_m:.2f}"), 15.0)
         self.obs.wait(lambda: False, HOOK_CHECK_S)
         window = time.monotonic() - t0
+        if hook not in self.obs.seen_lately("Hook", window):
+            # an old track (a duplicate, a patch once taken for a hook) is no hook to hang on
+            self.say(f"  {hook} is not seen where it was")
+            return False
         # mugs seen while watching: beliefs about mugs not seen then are old (they persist)
         mugs_on = mugs_on_hook(hook, set(self.obs.seen_lately("Mug", window)),
                                self.obs.recent_supports(window),
@@ -409,7 +415,8 @@ class Scenario:
         self.say(f"reset the scene (seed {seed})")
         self.act("reset", seed=float(seed))
         self.reset_at = t0 = time.monotonic()
-        self.obs.wait(lambda: False, 3.0)
+        self.obs.wait(lambda: False, 1.0)
+        self.survey(t0)
 
         def surveyed() -> bool:
             fresh = {c.situation for c in self.obs.changes if c.change == "+" and c.t >= t0}
@@ -418,3 +425,26 @@ class Scenario:
             return {"Hook", "Table"} <= kinds
         if not self.obs.wait(surveyed, self.cfg.survey_s):
             self.say("  (the new scene's supports are not all believed yet; going on)")
+
+    def survey(self, since: float) -> list[str]:
+        """See every hook and table the agent has ever seen again (a reset moves only the
+        loose objects; what counts after it is what is seen since): step back from each one
+        not in view since ``since``, from the robot's side (bearing 0), the tables last and
+        closer (the mugs standing on them). Live, without this the trials after a reset saw
+        only the two hooks nearest the table, both holding mugs, and skipped every hang.
+        Returns the fixtures looked at."""
+        looked: list[str] = []
+        for cls, dist in (("Hook", WIDE_LOOK_M), ("Table", TABLE_LOOK_M)):
+            for _ in range(SURVEY_LOOKS - len(looked)):
+                in_view = set(self.obs.seen_lately(cls, time.monotonic() - since))
+                todo = [o for o in self.obs.seen_lately(cls, float("inf"))
+                        if o not in in_view and o not in looked and o in self.obs.positions]
+                if not todo:
+                    break
+                looked.append(todo[0])
+                self.wait_goal(self.goal("look", todo[0], f"{dist:.2f}", "0", "0"), 15.0)
+                self.obs.wait(lambda: False, 2.0)
+        seen = set(self.obs.seen_lately("Hook", time.monotonic() - since))
+        self.say(f"  surveyed: looked at {', '.join(looked) or 'nothing'}; "
+                 f"hooks in view since the reset: {', '.join(sorted(seen)) or 'none'}")
+        return looked

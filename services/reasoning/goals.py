@@ -127,12 +127,12 @@ def validate_goal(goal: Goal) -> None:
     need = 1 if goal.kind == "look" else 2
     if goal.kind == "learn_support" and not goal.args:
         return  # explore every movable object in view
-    if goal.kind == "look" and 1 <= len(goal.args) <= 3:
+    if goal.kind == "look" and 1 <= len(goal.args) <= 4:
         try:
             [float(a) for a in goal.args[1:]]
         except ValueError:
-            raise UnknownGoalError(f"look takes an object, then distance and azimuth numbers: "
-                                   f"{goal.args!r}") from None
+            raise UnknownGoalError(f"look takes an object, then distance, azimuth and bearing "
+                                   f"numbers: {goal.args!r}") from None
         return
     if len(goal.args) != need:
         raise UnknownGoalError(f"goal {goal.kind!r} takes {need} argument(s), got {goal.args!r}")
@@ -283,8 +283,10 @@ class GoalMachine:
                 continue
             g = run.goal
             if g.kind == "look":
-                # look [object] [distance m] [azimuth deg]: move the head for a closer/new view
-                params = tuple((k, float(v)) for k, v in zip(("distance", "azimuth"), g.args[1:]))
+                # look object [distance m] [azimuth deg] [bearing deg]: move the head for a
+                # closer/new view; with a bearing, from that side of the object (sim look_at)
+                params = tuple((k, float(v)) for k, v in
+                               zip(("distance", "azimuth", "bearing"), g.args[1:]))
                 queries.append(Query("objects", ""))
                 decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0], params=params))
                 self._finish(run, SUCCEEDED, "looked")

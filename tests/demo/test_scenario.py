@@ -1,4 +1,6 @@
-from services.demo.scenario import mugs_on_hook
+import time
+
+from services.demo.scenario import Scenario, ScenarioConfig, _distance, mugs_on_hook
 
 
 def test_a_hook_is_taken_by_a_mug_seen_on_it_and_not_by_beliefs_about_unseen_mugs():
@@ -13,3 +15,62 @@ def test_a_hook_is_taken_by_a_mug_seen_on_it_and_not_by_beliefs_about_unseen_mug
     assert mugs_on_hook("hook_1", {"mug_3"}, [], [("hook_1", "mug_3"), ("floor", "mug_3")], positions) == []
     # a mug on the next hook, 30 cm away, does not take this one
     assert mugs_on_hook("hook_2", {"mug_3"}, [], [], {**positions, "hook_2": (1.1, 0.45, 1.2)}) == []
+
+
+class _Room:
+    """Stands in for the Observer: a look at a fixture from ``view_m`` sees everything within
+    ``view_m`` of it (a wide look at one hook of a wall takes in its neighbours)."""
+
+    def __init__(self, objects: dict, view_m: float):
+        self.classes = {o: c for o, (c, _p) in objects.items()}
+        self.positions = {o: p for o, (_c, p) in objects.items()}
+        self.sightings = {o: [] for o in objects}
+        self.view_m = view_m
+
+    def see(self, *objects):
+        for o in objects:
+            self.sightings[o].append(time.monotonic())
+
+    def look_at(self, target):
+        at = self.positions[target]
+        self.see(*[o for o, p in self.positions.items() if _distance(p, at) <= self.view_m])
+
+    def seen_lately(self, cls, window_s):
+        now = time.monotonic()
+        return [o for o, ts in self.sightings.items()
+                if self.classes[o] == cls and any(now - t <= window_s for t in ts)]
+
+    def wait(self, predicate, _timeout):
+        return predicate()
+
+
+class _LookingScenario(Scenario):
+    def __init__(self, room):
+        super().__init__(None, room, ScenarioConfig(), say=lambda _m: None)
+        self.looks = []
+
+    def goal(self, kind, *args):
+        self.looks.append(args)
+        self.obs.look_at(args[0])
+        return f"g{len(self.looks)}"
+
+    def wait_goal(self, gid, timeout):
+        return None
+
+
+def test_after_a_reset_the_survey_sees_every_hook_and_table_again():
+    wall = {f"hook_{i}": ("Hook", (1.1, y, 1.3)) for i, y in enumerate((-0.45, -0.15, 0.15, 0.45), 1)}
+    room = _Room({**wall, "table_1": ("Table", (0.75, -0.55, 0.72)), "mug_1": ("Mug", (1.0, -0.45, 1.2))},
+                 view_m=0.5)
+    room.see(*room.positions)  # all seen before the reset
+    time.sleep(0.01)
+    since = time.monotonic()
+    room.see("hook_1", "hook_2")  # in view after it: the two nearest the table
+    sc = _LookingScenario(room)
+    looked = sc.survey(since)
+    assert set(room.seen_lately("Hook", time.monotonic() - since)) == set(wall)
+    assert "table_1" in looked and looked[-1] == "table_1"  # the table was not in view
+    assert len(looked) <= 3  # hook_1, hook_2 were in view; one wide look took in hook_3, hook_4
+    dist = {"Hook": "1.00", "Table": "0.80"}  # from the robot's side (bearing 0)
+    assert all(args[1:] == (dist[room.classes[args[0]]], "0", "0") for args in sc.looks)
+    assert sc.survey(time.monotonic() - 1.0) == []  # all in view: nothing to look at

@@ -458,6 +458,15 @@ def test_bad_goals_are_rejected(reasoner):
         reasoner.add_goal(Goal("x", "hang", ("mug_1", "cloud_1")))
 
 
+def test_a_look_goal_takes_distance_azimuth_and_bearing(reasoner):
+    reasoner.add_goal(Goal("l", "look", ("mug_1", "1.0", "0", "90")))
+    (look,) = reasoner.step(batch(), 0.0).decisions
+    assert (look.kind, look.object_id) == ("look_at", "mug_1")
+    assert dict(look.params) == {"distance": 1.0, "azimuth": 0.0, "bearing": 90.0}
+    with pytest.raises(UnknownGoalError, match="bearing"):
+        reasoner.add_goal(Goal("x", "look", ("mug_1", "1.0", "0", "front")))
+
+
 def test_objects_query_is_always_asked(reasoner):
     out = reasoner.step(batch(), 0.0)
     assert Query("objects", "") in out.queries.queries
