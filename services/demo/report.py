@@ -15,7 +15,7 @@ import numpy as np
 
 from hanging.files import write_atomic, write_json_atomic
 
-from .observer import Observer
+from .observer import SCORED_CLASSES, Observer
 from .scenario import Scenario
 
 PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
@@ -71,6 +71,20 @@ def versions() -> dict:
     return out
 
 
+def perceived_objects(obs: Observer) -> dict:
+    """Every id the agent gave a mug, hook or table: its class, where it was last seen, how
+    often, and (evaluation only) the simulation object it matched last. A diagnosis: one sim
+    object under several ids, or an id that matched none, shows where the agent was misled."""
+    out = {}
+    for oid, cls in sorted(obs.classes.items()):
+        if cls in SCORED_CLASSES:
+            pos = obs.positions.get(oid)
+            out[oid] = {"class": cls, "sim": obs.sim_of.get(oid, ""),
+                        "frames": len(obs.sightings.get(oid, ())),
+                        "position": [round(float(v), 3) for v in pos] if pos is not None else None}
+    return out
+
+
 def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) -> dict:
     concept = sc.cfg.concept
     concepts = [{"name": c.concept, "definition": c.definition, "supportee": c.supportee_class,
@@ -95,6 +109,7 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
                    for m in obs.models],
         "belief_changes": [c.__dict__ for c in obs.changes[-200:]],
         "notes": sc.notes,
+        "objects": perceived_objects(obs),
         "versions": versions(),
     }
     write_json_atomic(out / "report.json", report)

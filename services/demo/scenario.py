@@ -30,6 +30,10 @@ COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
 TABLE_LOOK_M = 0.8  # how far from a table the head looks for the mugs standing on it
 SURVEY_LOOKS = 6  # at most this many looks to see the room again after a reset
+# ... at fixtures seen in this many frames at least (live, the gripper was taken for a hook
+# in 1-34 frames at a time), and not within this of one in view (a duplicate track of it)
+SURVEY_MIN_FRAMES = 5
+SURVEY_NEAR_M = 0.15
 
 
 @dataclass(frozen=True)
@@ -372,6 +376,10 @@ class Scenario:
             self.say(f"  {hook} is taken: {', '.join(mugs_on)} on it")
         return not mugs_on
 
+    def _near_any(self, obj: str, others, within_m: float) -> bool:
+        at, pos = self.obs.positions[obj], self.obs.positions
+        return any(o in pos and _distance(pos[o], at) <= within_m for o in others)
+
     def unhook_trial(self) -> TrialResult | None:
         hanging = self._hanging_to_take_off()
         tables = self.obs.seen_lately("Table", window_s=self._window(FIXTURE_WINDOW_S))
@@ -438,7 +446,9 @@ class Scenario:
             for _ in range(SURVEY_LOOKS - len(looked)):
                 in_view = set(self.obs.seen_lately(cls, time.monotonic() - since))
                 todo = [o for o in self.obs.seen_lately(cls, float("inf"))
-                        if o not in in_view and o not in looked and o in self.obs.positions]
+                        if o not in in_view and o not in looked and o in self.obs.positions
+                        and len(self.obs.sightings.get(o, ())) >= SURVEY_MIN_FRAMES
+                        and not self._near_any(o, in_view, SURVEY_NEAR_M)]
                 if not todo:
                     break
                 looked.append(todo[0])

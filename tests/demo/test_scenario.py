@@ -27,9 +27,9 @@ class _Room:
         self.sightings = {o: [] for o in objects}
         self.view_m = view_m
 
-    def see(self, *objects):
+    def see(self, *objects, frames: int = 5):
         for o in objects:
-            self.sightings[o].append(time.monotonic())
+            self.sightings[o].extend([time.monotonic()] * frames)
 
     def look_at(self, target):
         at = self.positions[target]
@@ -60,15 +60,19 @@ class _LookingScenario(Scenario):
 
 def test_after_a_reset_the_survey_sees_every_hook_and_table_again():
     wall = {f"hook_{i}": ("Hook", (1.1, y, 1.3)) for i, y in enumerate((-0.45, -0.15, 0.15, 0.45), 1)}
-    room = _Room({**wall, "table_1": ("Table", (0.75, -0.55, 0.72)), "mug_1": ("Mug", (1.0, -0.45, 1.2))},
+    room = _Room({**wall, "table_1": ("Table", (0.75, -0.55, 0.72)), "mug_1": ("Mug", (1.0, -0.45, 1.2)),
+                  "hook_5": ("Hook", (1.0, -0.43, 1.3)),  # a duplicate track of hook_1
+                  "hook_6": ("Hook", (0.8, 0.3, 1.1))},  # the gripper, taken for a hook twice
                  view_m=0.5)
     room.see(*room.positions)  # all seen before the reset
+    room.sightings["hook_6"] = room.sightings["hook_6"][:2]
     time.sleep(0.01)
     since = time.monotonic()
     room.see("hook_1", "hook_2")  # in view after it: the two nearest the table
     sc = _LookingScenario(room)
     looked = sc.survey(since)
-    assert set(room.seen_lately("Hook", time.monotonic() - since)) == set(wall)
+    assert set(wall) <= set(room.seen_lately("Hook", time.monotonic() - since))
+    assert "hook_5" not in looked and "hook_6" not in looked
     assert "table_1" in looked and looked[-1] == "table_1"  # the table was not in view
     assert len(looked) <= 3  # hook_1, hook_2 were in view; one wide look took in hook_3, hook_4
     dist = {"Hook": "1.00", "Table": "0.80"}  # from the robot's side (bearing 0)
