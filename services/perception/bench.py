@@ -3,7 +3,9 @@
 Every frame is rendered in lock-step with the simulation and answered by the real
 ``Perception`` core (trained network, flow, contact); ground truth is used only to score:
 
-* mask IoU per class (network output vs the sim's instance labels);
+* mask IoU per class (network output vs the sim's instance labels), also by kind of view:
+  random views, the agent's own goal looks (at one object, then another from 0.45-0.55 m),
+  a moving camera, carries;
 * contact precision / recall over the queried pairs: each mug perception sees is queried
   with ("contact", mug, ""); a perception id is matched to the sim object that covers most of
   its mask; truth is the sim's contact set (touching collision shapes);
@@ -263,6 +265,22 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
         _learn_ids(p, f0)
         _frame(w, p, scores, classes,
                lambda p: [Query("contact", m) for m in _mug_ids(p)], "static", positions())
+
+    # 1b. the agent's own looks: a goal looks at one object, then at another from 0.45-0.55 m
+    # (from the side facing the robot or keeping the elevation it came from). Live, the wall
+    # behind a hook seen so had been floor and a hook's plate a mug, never in the views above.
+    focus = [o.id for o in scene.objects if o.cls in ("Mug", "Hook", "Table")]
+    for k in range(views // 2 if len(focus) >= 2 else 0):
+        first, then = rng.choice(focus, 2, replace=False)
+        w.apply(Action("v", "look_at", str(first), params=(("distance", float(rng.uniform(0.45, 0.8))),)))
+        params = (("distance", float(rng.uniform(0.45, 0.55))),) + ((("bearing", 0.0),) if k % 2 else ())
+        if not w.apply(Action("v", "look_at", str(then), params=params)).ok:
+            continue
+        p = Perception(model, cfg)
+        p.set_queries(QuerySet(0, (Query("objects", ""),)))
+        _learn_ids(p, w.render("head_cam")[0])
+        _frame(w, p, scores, classes,
+               lambda p: [Query("contact", m) for m in _mug_ids(p)], "goal_looks", positions())
 
     # 2. camera moves, the world is still: everything must read still and not moving down
     p = Perception(model, cfg)
