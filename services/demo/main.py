@@ -56,7 +56,10 @@ def ensure_base_model(console: Console, quick: bool) -> Path:
     # (600 steps had taken 417 s in all; bench Mug / Hook IoU 0.77 / 0.64 -> 0.87 / 0.73)
     cfg = replace(TrainConfig(model_root=str(BASE_MODELS)), lift_scenes=6)
     if quick:
-        cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=400)
+        # 800 steps: on a CPU without bfloat16 (session 14) the 400-step model, trained in
+        # float32, took the hanging mugs to be held by the wall (MugSuppByHook 1-2 exemplars
+        # against 96-109 by the wall in two quick demos; with 800 steps: 44 by hooks, 1 by it)
+        cfg = replace(cfg, train_scenes=12, lift_scenes=3, val_scenes=3, views_per_scene=6, steps=800)
     manifest = run_training(cfg, console)
     return BASE_MODELS / f"seg-v{manifest.version:04d}"
 

@@ -31,6 +31,11 @@ WORKSPACE_Z = (0.0, 2.5)  # m: heights the gripper can reach
 # look_at: when the asked viewpoint is out of reach, closer ones (shares of the distance),
 # then ones swung round by a little (degrees; not far: a hook's far side is inside the wall)
 LOOK_SCALES = (1.0, 0.85, 0.7)
+# A look that moves the head sees its target from at least this far above its level: the
+# head does not crouch below what it looks at. (Coming from a mug on the table to a wall hook
+# the head had kept the table's height and looked up at the hook: the base model, trained on
+# views from 10-50 degrees above, took the wall for floor and a hook's plate for a mug.)
+MIN_LOOK_ELEVATION_DEG = 10.0
 LOOK_SWINGS_DEG = (0, 15, -15, 30, -30, 45, -45)
 
 
@@ -636,6 +641,7 @@ class SimWorld:
             offset = eye - target
             if "bearing" in params:
                 offset = self._bearing_offset(target, offset, float(params["bearing"]))
+            offset = _at_least_elevation(offset, MIN_LOOK_ELEVATION_DEG)
             eye = self._reachable_eye(target, offset, float(params.get("azimuth", 0.0)), dist)
         self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
@@ -820,3 +826,15 @@ def segment_through_polygon(p0: np.ndarray, p1: np.ndarray, polygon: np.ndarray)
         if (ya > y) != (yb > y) and x < xa + (y - ya) * (xb - xa) / (yb - ya):
             inside = not inside
     return inside
+
+
+def _at_least_elevation(offset: np.ndarray, min_deg: float) -> np.ndarray:
+    """``offset`` (target to eye) raised, keeping its length and compass direction, so that the
+    eye is at least ``min_deg`` above the target's horizontal."""
+    horizontal = float(np.linalg.norm(offset[:2]))
+    length = float(np.linalg.norm(offset))
+    if length < 1e-9 or np.degrees(np.arctan2(offset[2], horizontal)) >= min_deg:
+        return offset
+    direction = offset[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
+    el = np.radians(min_deg)
+    return np.array([*(direction * np.cos(el) * length), np.sin(el) * length])

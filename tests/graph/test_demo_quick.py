@@ -8,7 +8,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = [pytest.mark.graph, pytest.mark.slow]
+# A guard, not a speed test: on a CPU without bfloat16 (session 14) the quick demo, base
+# model included, ran past the 600 s default
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1200)]
 
 
 def test_quick_demo_runs_the_whole_story(tmp_path):

@@ -196,6 +196,26 @@ def test_look_at_bearing_picks_a_side_of_the_target_whatever_the_head_did_before
     assert abs(sides[0.0][0] - sides[0.0][1]) < 1e-6
 
 
+def test_a_look_from_below_is_raised_to_see_the_target_from_a_little_above(world):
+    """The head coming from something low does not look up at what is high: the base network
+    is trained on views from above, and took a wall seen from below for floor."""
+    target = np.asarray(world.object_pose("mug_3").position) + [0.0, 0.0, 0.3]
+    low = target + [-0.5, 0.0, -0.3]
+    assert world.apply(Action("m", "move_camera", pose=poses.look_at(low, target))).ok
+    xyz = tuple(zip(("x", "y", "z"), map(float, target)))
+    assert world.apply(Action("a", "look_at", params=xyz + (("distance", 0.5),))).ok
+    offset = np.asarray(world.camera_pose().position) - target
+    elevation = math.degrees(math.atan2(offset[2], np.linalg.norm(offset[:2])))
+    assert 10.0 - 1e-6 <= elevation < 11.0
+    assert np.linalg.norm(offset) == pytest.approx(0.5, abs=0.16)  # (or closer, to stay in reach)
+    # from above, the elevation is kept
+    high = target + [-0.3, 0.0, 0.4]
+    assert world.apply(Action("m2", "move_camera", pose=poses.look_at(high, target))).ok
+    assert world.apply(Action("b", "look_at", params=xyz + (("distance", 0.5),))).ok
+    offset = np.asarray(world.camera_pose().position) - target
+    assert math.degrees(math.atan2(offset[2], np.linalg.norm(offset[:2]))) == pytest.approx(53.13, abs=0.5)
+
+
 def test_a_seeded_reset_of_a_scene_file_puts_the_resting_mugs_down_anew(world):
     """Hanging mugs stay on their hooks; mugs on the table and the floor get new places and
     headings (still standing where they were put); the same seed gives the same room and a
