@@ -63,6 +63,9 @@ class Observer:
     # evaluation only: the simulation object each perceived object last overlapped most (a
     # mug out of view at the end of a goal is still scored; "cannot match" lost 5 trials)
     sim_of: dict[str, str] = field(default_factory=dict)
+    # evaluation only: each simulation mug/hook/table, how often it was in view and under
+    # which perceived ids (``sim_views``): an object lost live shows as frames seen as none
+    sim_seen: dict[str, dict] = field(default_factory=dict)
     # every answered frame's and reasoning iteration's cost: "perception.network" -> [(when, ms)]
     stage_times: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     cond: threading.Condition = field(default_factory=threading.Condition)
@@ -114,6 +117,8 @@ class Observer:
                     sim = sim_object(m, gt)
                     if sim:
                         self.sim_of[m.object_id] = sim
+        if gt is not None:
+            count_sim_views(self.sim_seen, ms, gt)
         if self.part_concept and gt is not None:
             self.part_views.extend(score_parts(self.part_acc, ms, gt, self.part_concept))
             self.part_frames += 1
@@ -205,12 +210,13 @@ class Observer:
         gripper that looked like a hook in a few frames, is no object to act on)."""
         now = time.monotonic()
         ranked = []
-        for o, seen in self.sightings.items():
-            if self.classes.get(o) != class_name:
-                continue
-            px = [p for t, p in seen if now - t <= window_s]
-            if px:
-                ranked.append((-len(px) * sorted(px)[len(px) // 2], o))
+        with self.cond:  # the bus thread adds sightings meanwhile (one run ended so)
+            for o, seen in self.sightings.items():
+                if self.classes.get(o) != class_name:
+                    continue
+                px = [p for t, p in seen if now - t <= window_s]
+                if px:
+                    ranked.append((-len(px) * sorted(px)[len(px) // 2], o))
         return [o for _score, o in sorted(ranked)]
 
     def hz_between(self, start: float, end: float) -> float:
@@ -249,6 +255,28 @@ def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> str:
     if (counts * same).any():
         counts = counts * same
     return gt.object_ids[int(counts.argmax()) - 1] if counts.any() else ""
+
+
+SIM_VIEW_MIN_PX = 150  # a simulation object this large in a frame should be perceived
+SIM_VIEW_COVER = 0.2  # a perceived mask on this share of its pixels sees it
+
+
+def count_sim_views(seen: dict, ms: MaskSet, gt: GroundTruthFrame) -> None:
+    """Evaluation only: for each simulation mug, hook and table in view (``SIM_VIEW_MIN_PX``),
+    count the frame, and the perceived ids whose masks cover ``SIM_VIEW_COVER`` of it (or
+    ``"(none)"``): a diagnosis of objects the agent loses, or sees as something else."""
+    n = len(gt.object_ids) + 1
+    counts = np.bincount(gt.instance.ravel(), minlength=n)
+    # each mask's pixels per simulation object: cheaper than a full-frame test per pair
+    over = {m.object_id: np.bincount(gt.instance[m.mask].ravel(), minlength=n) for m in ms.objects}
+    for k, (sim, cls) in enumerate(zip(gt.object_ids, gt.object_classes), start=1):
+        if cls not in SCORED_CLASSES or counts[k] < SIM_VIEW_MIN_PX:
+            continue
+        entry = seen.setdefault(sim, {"class": cls, "frames": 0, "seen_as": {}})
+        entry["frames"] += 1
+        by = [oid for oid, c in over.items() if c[k] >= SIM_VIEW_COVER * counts[k]]
+        for oid in by or ["(none)"]:
+            entry["seen_as"][oid] = entry["seen_as"].get(oid, 0) + 1
 
 
 def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> list[dict]:

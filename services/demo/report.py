@@ -110,6 +110,7 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "belief_changes": [c.__dict__ for c in obs.changes[-200:]],
         "notes": sc.notes,
         "objects": perceived_objects(obs),
+        "sim_objects": obs.sim_seen,
         "versions": versions(),
     }
     write_json_atomic(out / "report.json", report)
@@ -164,7 +165,7 @@ def record_rerun(path: Path, obs: Observer, concept: str) -> None:
     import rerun as rr
     rec = rr.RecordingStream("hanging_around_demo")
     rec.save(str(path))
-    for fid, frame in obs.frames.items():
+    for fid, frame in list(obs.frames.items()):
         rec.set_time("frame", sequence=fid)
         rec.log("camera/rgb", rr.Image(frame.rgb))
         rec.log("camera/depth", rr.DepthImage(frame.depth, meter=1.0))

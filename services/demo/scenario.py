@@ -249,7 +249,7 @@ class Scenario:
             version = max(m.version for m in self.obs.models if self.cfg.concept in m.classes)
             ok = self.obs.wait(lambda: any(
                 dict(s.counters).get("model_version", 0) >= version
-                for k, s in self.obs.statuses.items() if k.startswith("perception/")), 30.0)
+                for k, s in list(self.obs.statuses.items()) if k.startswith("perception/")), 30.0)
         if ok:
             self.obs.part_concept = self.cfg.concept  # from now on, score what it sees
         self._phase("retrain", t0)
@@ -270,7 +270,7 @@ class Scenario:
         return "recognise" in self.snapshots
 
     def _parts_on(self, wholes: set[str]) -> bool:
-        for ms in reversed(self.obs.masks.values()):
+        for ms in reversed(list(self.obs.masks.values())):  # (a copy: the bus thread adds)
             for m in ms.objects:
                 if m.class_name == self.cfg.concept and whole_of(m.object_id, self.cfg.concept) in wholes:
                     return True

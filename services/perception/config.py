@@ -60,6 +60,9 @@ class PerceptionConfig:
     contact_max_points: int = 3000
     contact_max_footprint_px: float = 3.0
     contact_occluded_gap_m: float = 0.04  # hidden contact behind a silhouette (contact.py)
+    # ... not with these: a floor or wall is seen wherever a thing meets it (a wall behind a
+    # hanging mug is a few cm behind its silhouette: 14 of 16 false contacts on the bench)
+    contact_no_hidden_with: tuple[str, ...] = ("Floor", "Wall")
     # movement (metres per second, from frame stamps)
     approach_mps: float = 0.03
     moves_down_mps: float = 0.03

@@ -20,7 +20,7 @@ queries, ``process`` returns None and runs nothing (not even the network).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -117,6 +117,7 @@ class Perception:
         self.queries = QuerySet(iteration=0)
         self.tracker = Tracker(config.tracker_params())
         self._contact_params = config.contact_params()
+        self._contact_params_seen = replace(self._contact_params, occluded_gap_m=0.0)
         self._confidence = config.confidence_floors()
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
@@ -306,6 +307,8 @@ class _Answer:
         if key not in self._contact_cache:
             t0 = time.perf_counter()
             f, params = self.frame, self.p._contact_params
+            if {s.class_name, o.class_name} & set(self.p.config.contact_no_hidden_with):
+                params = self.p._contact_params_seen  # (a visible contact only)
             for obj in (s, o):
                 if obj.object_id not in self._prepared:
                     self._prepared[obj.object_id] = prepare(obj.mask, f.depth, f.intrinsics, params)

@@ -76,6 +76,20 @@ class TrackerParams:
     # of a view: one wrongly merged view of four hooks on a wall spanned 1.07 m, and a hook
     # track that took it in would go on taking in its neighbours.
     large_classes: tuple[str, ...] = ("Table", "Rack")
+    # Kept points of any other object stay within this of where its points were (their
+    # median). A view that merged two hooks 30 cm apart (or a hook and a wall patch taken for
+    # hook) otherwise grew one hook's points over its neighbour; that hook's views then
+    # matched the first track (a kept point at distance 0 beats a centroid 1 cm off), and,
+    # live, the free hook of the demo scene was never seen under its own id again.
+    max_thing_radius_m: float = 0.15
+    # Objects of these classes never move (the ontology's Fixed things, less the gripper,
+    # which its motors move). Their tracks stay where their points were: a view is theirs
+    # only if it lies on their kept points (median distance within ``static_gate_m``), never
+    # because it is near the last view's centroid. Live, a hook track matched the gripper
+    # (often taken for a hook) as it passed, followed it 30 cm along the wall and took the
+    # free hook there as its own: the agent then never saw that hook free.
+    static_classes: tuple[str, ...] = ("Hook", "Peg", "Rack", "Table")
+    static_gate_m: float = 0.05
 
 
 @dataclass(slots=True, eq=False)
@@ -115,8 +129,13 @@ class Track:
         return float(np.mean(self._distances(pts, near_m) <= near_m))
 
     def remember(self, pts: np.ndarray, params: "TrackerParams") -> None:
-        """Add ``pts`` to the kept points (a voxel sample of all of them)."""
+        """Add ``pts`` to the kept points (a voxel sample of all of them); of a thing (not a
+        large class), only those within ``max_thing_radius_m`` of the kept points' median."""
         both = pts if self.points is None else np.concatenate([self.points, pts])
+        if self.class_name not in params.large_classes:
+            at = np.median(pts if self.points is None else self.points, axis=0)
+            near = np.einsum("ij,ij->i", both - at, both - at) <= params.max_thing_radius_m ** 2
+            both = both[near] if near.any() else pts
         self.points = voxel_sample(both, params.memory_voxel_m, params.max_points)
         self._tree = self._box = None
 
@@ -189,6 +208,8 @@ class Tracker:
         """Identity is where a thing is in the world, not where it is in the picture: the
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
+        if t.class_name in self.params.static_classes and t.points is not None and pts is not None:
+            return self._static_cost(t, s, pts, box)
         if t.centroid is not None and c is not None:
             gate = self.params.max_centroid_m
             if t.at_border or touches_border(s.mask):
@@ -207,6 +228,20 @@ class Tracker:
         if iou >= self.params.min_iou:
             return 1.0 - iou
         return _INFEASIBLE
+
+    def _static_cost(self, t: Track, s: Segment, pts: np.ndarray, box: tuple) -> float:
+        """The cost of a view for a track of a class that never moves: how far its points lie
+        from the kept points (a large object's view may also continue them)."""
+        gate = self.params.static_gate_m
+        if _box_gap(t.box(), box) > gate:
+            return _INFEASIBLE  # every point is farther
+        d = t.distance_to(pts, bound=gate)
+        if d > gate and self._continues_large(t, pts):
+            d = gate
+        if d > gate:
+            return _INFEASIBLE
+        iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
+        return d / gate - 0.5 * iou
 
     def update(
         self, segments: list[Segment], centroids: list[np.ndarray | None],
@@ -328,8 +363,15 @@ class Tracker:
             p = self.params  # (every test below compares with at most this)
             d = t._distances(pts, max(p.static_m, p.piece_m, p.memory_voxel_m)) \
                 if t.points is not None else None
-            if d is not None and (_percentile(d, 25.0) <= self.params.static_m
-                                  or self._continues_large(t, pts, d)):
+            fixed = t.class_name in p.static_classes and t.points is not None
+            if fixed and not self._continues_large(t, pts, d):
+                # a thing that never moves grows only along what was seen of it: a view 4 cm
+                # off that matched would otherwise take the kept points along, step by step
+                new = pts[(d > p.memory_voxel_m) & (d <= p.piece_m)]
+                if len(new):
+                    t.remember(new, p)
+            elif d is not None and (_percentile(d, 25.0) <= self.params.static_m
+                                    or self._continues_large(t, pts, d) or fixed):
                 # a quarter of this view lies on what was seen: the same thing, still (or
                 # seen from elsewhere); remember all of it that any view showed (what is new
                 # of it: a still view adds nothing, and the kept points stay as they are)

@@ -167,6 +167,41 @@ def test_a_table_seen_end_by_end_keeps_its_id_but_a_mug_beside_another_does_not(
     assert [o.object_id for o in out] == ["mug_1", "mug_2"]
 
 
+def test_a_view_that_merged_two_hooks_does_not_take_the_second_hooks_id():
+    """Live: one view merged two hooks 30 cm apart; the first hook's track kept all of its
+    points, and from then on the second hook's views matched the first track."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.12, 50), np.zeros(50), np.full(50, 1.3)], axis=1)
+    first, second = bar, bar + [0.0, 0.3, 0.0]
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(10, 50), "Hook")],
+                   [np.median(first, axis=0), np.median(second, axis=0)], points=[first, second])
+    assert [o.object_id for o in out] == ["hook_1", "hook_2"]
+    # one frame: both hooks in one segment, centroid nearer the first hook
+    both = np.concatenate([first, first, first, second])
+    out = t.update([seg(square(10, 10), "Hook")], [np.median(first, axis=0)], points=[both])
+    assert [o.object_id for o in out] == ["hook_1"]
+    assert np.abs(t.tracks[0].points[:, 1]).max() < 0.05  # the second hook's points left out
+    # the second hook alone again: its own id, not the first's
+    out = t.update([seg(square(10, 50), "Hook")], [np.median(second, axis=0)], points=[second])
+    assert [o.object_id for o in out] == ["hook_2"]
+
+
+def test_a_hook_track_does_not_follow_something_moving_past_it():
+    """Hooks never move: a gripper taken for a hook, moving away from one in 4 cm steps, is
+    not that hook (a mug's track follows the same steps), and the hook is its own id after."""
+    bar = np.stack([np.linspace(0.0, 0.12, 50), np.zeros(50), np.full(50, 1.3)], axis=1)
+    for cls, follows in (("Hook", False), ("Mug", True)):
+        t = Tracker()
+        t.update([seg(square(10, 10), cls)], [np.median(bar, axis=0)], points=[bar])
+        for step in range(1, 8):
+            moved = bar + [0.0, 0.04 * step, 0.0]
+            out = t.update([seg(square(10, 10 + 5 * step), cls)], [np.median(moved, axis=0)],
+                           points=[moved])
+        assert (out[0].object_id == f"{snake(cls)}_1") == follows
+        out = t.update([seg(square(10, 10), cls)], [np.median(bar, axis=0)], points=[bar])
+        assert (out[0].object_id == f"{snake(cls)}_1") != follows
+
+
 def test_voxel_sample_keeps_the_extent_and_at_most_the_limit():
     from services.perception.tracker import voxel_sample
     pts = _patch(0.0, 1.0, 0.0, 1.0, step=0.005)  # 40 000 points
