@@ -81,6 +81,10 @@ HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is h
 # A mug seen this close to a hook (perceived positions) hangs on it: on the demo scene, from
 # 0.55 m and three azimuths, a mug on a hook was 0.11-0.18 m from it, any other >= 0.29 m
 HOOK_TAKEN_M = 0.22
+# ... and not higher than this above it: a mug hangs below what holds it (on the demo scene
+# 4-15 cm below the hook's median point). Live, twice, a "mug" 7 cm above the free hook (its
+# knob, mislabelled) took it
+HOOK_TAKEN_ABOVE_M = 0.02
 
 
 def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: dict) -> list[str]:
@@ -92,7 +96,8 @@ def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: di
     on |= {x for pair in contacts if hook in pair for x in pair if x != hook and x in watched}
     at = positions.get(hook)
     if at is not None:
-        on |= {m for m in watched if m in positions and _distance(positions[m], at) <= HOOK_TAKEN_M}
+        on |= {m for m in watched if m in positions and _distance(positions[m], at) <= HOOK_TAKEN_M
+               and float(positions[m][2]) <= float(at[2]) + HOOK_TAKEN_ABOVE_M}
     # a mug on a hook is off the floor: a "mug" touching the floor as well is a patch of wall
     # or floor the network mislabelled (live, twice the free hook was "taken" so)
     grounded = {x for pair in contacts if "floor" in pair for x in pair}

@@ -47,11 +47,14 @@ class PerceptionConfig:
     merge_gap_m: float = 0.02
     merge_bridge_m: float = 0.15  # ... or this far apart with only something nearer between
     # one piece of these classes is split where depth jumps by this much (depth_split.py): two
-    # mugs overlapping in the picture; pieces still this close in 3D stay one object
-    split_classes: tuple[str, ...] = ("Mug",)
+    # mugs overlapping in the picture; pieces still this close in 3D stay one object. Hooks
+    # too: looking along the wall, the next hook's arm 30 cm behind touched the nearer hook in
+    # the picture, and live one hook track took both (the farther one, free, was never seen)
+    split_classes: tuple[str, ...] = ("Mug", "Hook")
     split_jump_m: float = 0.03
     split_rejoin_m: float = 0.025
     split_object_px: int = 120  # a smaller piece is not an object of its own
+    split_drop_m: float = 0.1  # ... and if this far from every object, not part of one either
     # contact (metres)
     contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4

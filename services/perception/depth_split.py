@@ -14,7 +14,9 @@ nearly touch in 3D (within ``rejoin_m``) stay one object. A piece becomes an obj
 own only with ``object_px`` pixels: the small ones are mostly wall or table the network
 called mug, or a bit of the mug seen past its own edge (measured on held-out scenes: making
 them objects added spurious ids), so they and the pixels without depth go to the nearest
-object, and every pixel of the original mask stays in exactly one of the results.
+object. Only a small piece farther than ``drop_m`` in 3D from every object is left out (the
+tip of a hook 30 cm behind the one in front, touching it in the picture, is no part of it);
+every other pixel of the original mask stays in exactly one of the results.
 """
 
 from __future__ import annotations
@@ -32,11 +34,11 @@ from .segmentation import Segment
 
 def split_at_depth_jumps(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsics,
                          classes: tuple[str, ...], jump_m: float, rejoin_m: float,
-                         min_area: int, object_px: int) -> list[Segment]:
+                         min_area: int, object_px: int, drop_m: float = np.inf) -> list[Segment]:
     """``segs`` with each segment of a listed class split into the objects its depth shows."""
     out = []
     for s in segs:
-        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area, object_px)
+        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area, object_px, drop_m)
                    if s.class_name in classes else [s])
     return out
 
@@ -65,7 +67,7 @@ def depth_components(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> tupl
 
 
 def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: float,
-           rejoin_m: float, min_area: int, object_px: int) -> list[Segment]:
+           rejoin_m: float, min_area: int, object_px: int, drop_m: float) -> list[Segment]:
     ys, xs = np.nonzero(seg.mask)
     y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
     mask, d = seg.mask[y0:y1, x0:x1], depth[y0:y1, x0:x1]
@@ -88,15 +90,25 @@ def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: floa
                 group = [new if g == old else g for g in group]
     sizes = {g: sum(int(areas[c]) for c, h in zip(big, group) if h == g) for g in set(group)}
     keep = {g for g, a in sizes.items() if a >= object_px} | {max(sizes, key=sizes.get)}
-    if len(keep) < 2:
+    kept_trees = [t for t, g in zip(trees, group) if g in keep and t is not None]
+
+    def near_kept(t) -> bool:
+        return t is None or any(np.isfinite(k.query(t.data, distance_upper_bound=drop_m)[0]).any()
+                                for k in kept_trees)
+    near_groups = {g for t, g in zip(trees, group) if g in keep or near_kept(t)}
+    far = [c for c, g in zip(big, group) if g not in near_groups]
+    if len(keep) < 2 and not far:
         return [seg]
     labels = np.zeros(mask.shape, np.int32)
     for c, g in zip(big, group):
         if g in keep:
             labels[comp == c] = g + 1
-    # every other pixel of the mask (small pieces, no depth) to the nearest piece
+    # every other pixel of the mask (small pieces, no depth) to the nearest piece; small
+    # pieces far from every object out
     _, (iy, ix) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
     labels = np.where(mask, labels[iy, ix], 0)
+    for c in far:
+        labels[comp == c] = 0
     out = []
     for g in sorted(keep):
         m = np.zeros(seg.mask.shape, bool)

@@ -77,17 +77,20 @@ class TrackerParams:
     # track that took it in would go on taking in its neighbours.
     large_classes: tuple[str, ...] = ("Table", "Rack")
     # Kept points of any other object stay within this of where its points were (their
-    # median). A view that merged two hooks 30 cm apart (or a hook and a wall patch taken for
-    # hook) otherwise grew one hook's points over its neighbour; that hook's views then
-    # matched the first track (a kept point at distance 0 beats a centroid 1 cm off), and,
-    # live, the free hook of the demo scene was never seen under its own id again.
-    max_thing_radius_m: float = 0.15
+    # median; for a thing that never moves, the median of its first view, fixed: points
+    # added on one side move a median along). A view that merged two hooks 30 cm apart (or
+    # a hook and a wall patch taken for hook) otherwise grew one hook's points over its
+    # neighbour; that hook's views then matched the first track (a kept point at distance 0
+    # beats a centroid 1 cm off), and, live, the free hook of the demo scene was never seen
+    # under its own id again.
+    max_thing_radius_m: float = 0.12
     # Objects of these classes never move (the ontology's Fixed things, less the gripper,
-    # which its motors move). Their tracks stay where their points were: a view is theirs
-    # only if it lies on their kept points (median distance within ``static_gate_m``), never
-    # because it is near the last view's centroid. Live, a hook track matched the gripper
-    # (often taken for a hook) as it passed, followed it 30 cm along the wall and took the
-    # free hook there as its own: the agent then never saw that hook free.
+    # which its motors move). Their tracks stay where their points were: a view is theirs if
+    # it lies on their kept points (median distance within ``static_gate_m``) or its centroid
+    # is near their home (the kept points' median; ``max_centroid_m``), never because it is
+    # near the last view's centroid. Live, a hook track matched the gripper (often taken for
+    # a hook) as it passed, followed it 30 cm along the wall and took the free hook there as
+    # its own: the agent then never saw that hook free.
     static_classes: tuple[str, ...] = ("Hook", "Peg", "Rack", "Table")
     static_gate_m: float = 0.05
 
@@ -105,6 +108,14 @@ class Track:
     hits: int = 1  # frames matched, up to confirmation ("" object_id until then)
     _tree: cKDTree | None = None
     _box: tuple[np.ndarray, np.ndarray] | None = None
+    _home: np.ndarray | None = None
+    anchor: np.ndarray | None = None  # a fixed thing's first median: its points stay near
+
+    def home(self) -> np.ndarray:
+        """The median of the kept points (cached until they change)."""
+        if self._home is None:
+            self._home = np.median(self.points, axis=0)
+        return self._home
 
     def box(self) -> tuple[np.ndarray, np.ndarray]:
         """The bounding box of the kept points (cached until they change)."""
@@ -128,16 +139,29 @@ class Track:
         """The share of ``pts`` within ``near_m`` of the kept points."""
         return float(np.mean(self._distances(pts, near_m) <= near_m))
 
+    def grow(self, pts: np.ndarray, params: "TrackerParams") -> None:
+        """Remember a piece of this object seen beside its whole: all of it, but of a thing
+        that never moves only what continues the kept points (within ``piece_m``: a piece
+        half on it would otherwise carry the kept points along, frame by frame)."""
+        if self.class_name in params.static_classes and self.points is not None:
+            pts = pts[self._distances(pts, params.piece_m) <= params.piece_m]
+        if len(pts):
+            self.remember(pts, params)
+
     def remember(self, pts: np.ndarray, params: "TrackerParams") -> None:
         """Add ``pts`` to the kept points (a voxel sample of all of them); of a thing (not a
         large class), only those within ``max_thing_radius_m`` of the kept points' median."""
         both = pts if self.points is None else np.concatenate([self.points, pts])
         if self.class_name not in params.large_classes:
             at = np.median(pts if self.points is None else self.points, axis=0)
+            if self.class_name in params.static_classes:
+                if self.anchor is None or self.points is None:
+                    self.anchor = at
+                at = self.anchor
             near = np.einsum("ij,ij->i", both - at, both - at) <= params.max_thing_radius_m ** 2
             both = both[near] if near.any() else pts
         self.points = voxel_sample(both, params.memory_voxel_m, params.max_points)
-        self._tree = self._box = None
+        self._tree = self._box = self._home = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -209,7 +233,7 @@ class Tracker:
         camera moves, so image overlap only breaks ties between nearby 3D candidates, and is
         the whole criterion only when depth gives no position."""
         if t.class_name in self.params.static_classes and t.points is not None and pts is not None:
-            return self._static_cost(t, s, pts, box)
+            return self._static_cost(t, s, c, pts, box)
         if t.centroid is not None and c is not None:
             gate = self.params.max_centroid_m
             if t.at_border or touches_border(s.mask):
@@ -229,19 +253,27 @@ class Tracker:
             return 1.0 - iou
         return _INFEASIBLE
 
-    def _static_cost(self, t: Track, s: Segment, pts: np.ndarray, box: tuple) -> float:
+    def _static_cost(self, t: Track, s: Segment, c: np.ndarray | None, pts: np.ndarray,
+                     box: tuple) -> float:
         """The cost of a view for a track of a class that never moves: how far its points lie
-        from the kept points (a large object's view may also continue them)."""
-        gate = self.params.static_gate_m
-        if _box_gap(t.box(), box) > gate:
-            return _INFEASIBLE  # every point is farther
-        d = t.distance_to(pts, bound=gate)
-        if d > gate and self._continues_large(t, pts):
-            d = gate
-        if d > gate:
+        from the kept points (a large object's view may also continue them), or its centroid
+        from the track's home, each in units of its gate."""
+        p = self.params
+        gate, home_gate = p.static_gate_m, p.max_centroid_m
+        if t.at_border or touches_border(s.mask):
+            home_gate *= p.border_gate
+        cost = np.inf
+        if c is not None:
+            cost = float(np.linalg.norm(c - t.home())) / home_gate
+        if cost > 1.0 and _box_gap(t.box(), box) <= gate:  # (else every point is farther)
+            d = t.distance_to(pts, bound=gate)
+            if d > gate and self._continues_large(t, pts):
+                d = gate
+            cost = min(cost, d / gate)
+        if cost > 1.0:
             return _INFEASIBLE
         iou = _iou(t.mask, s.mask) if t.unseen == 0 else 0.0
-        return d / gate - 0.5 * iou
+        return cost - 0.5 * iou
 
     def update(
         self, segments: list[Segment], centroids: list[np.ndarray | None],
@@ -306,11 +338,13 @@ class Tracker:
                     # the mug hanging on it): one object, one id, one mask
                     k = seg_of[whole]
                     out[k] = TrackedObject(out[k].object_id, cls, out[k].mask | segments[i].mask)
-                    self.tracks[whole].remember(pts[i], self.params)  # seen while still
+                    self.tracks[whole].grow(pts[i], self.params)  # seen while still
                     continue
                 confirmed = self.params.min_hits <= 1
                 t = Track(self._new_id(cls) if confirmed else "", cls, segments[i].mask,
-                          centroids[i], points=pts[i])
+                          centroids[i])
+                if pts[i] is not None and len(pts[i]):
+                    t.remember(pts[i], self.params)  # (a thing's first view: within a radius)
                 self.tracks.append(t)
                 matched.add(len(self.tracks) - 1)
                 if confirmed:

@@ -69,3 +69,22 @@ def test_a_small_piece_apart_in_depth_stays_with_its_neighbour():
     m[20:25, 40:47] = True  # 35 px of wall, 1 m behind
     out = split([seg(m)], depth)
     assert len(out) == 1 and np.array_equal(out[0].mask, m)
+
+
+def test_a_small_piece_far_behind_is_left_out_but_a_near_one_stays():
+    """The tip of a hook 30 cm behind another, touching it in the picture: no part of it. A
+    small piece within ``drop_m`` (a bit of the object past its own edge) still is."""
+    depth = np.full((60, 80), 2.0, np.float32)
+    m = np.zeros((60, 80), bool)
+    m[20:40, 20:40] = True
+    depth[m] = 1.0
+    tip = np.zeros_like(m)
+    tip[20:25, 40:47] = True  # 35 px, 30 cm behind
+    depth[tip] = 1.3
+    out = split_at_depth_jumps([seg(m | tip)], depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015,
+                               min_area=20, object_px=120, drop_m=0.1)
+    assert len(out) == 1 and np.array_equal(out[0].mask, m)
+    depth[tip] = 1.05  # 5 cm behind: kept with its neighbour
+    out = split_at_depth_jumps([seg(m | tip)], depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015,
+                               min_area=20, object_px=120, drop_m=0.1)
+    assert len(out) == 1 and np.array_equal(out[0].mask, m | tip)

@@ -200,6 +200,28 @@ def test_a_hook_track_does_not_follow_something_moving_past_it():
         assert (out[0].object_id == f"{snake(cls)}_1") == follows
         out = t.update([seg(square(10, 10), cls)], [np.median(bar, axis=0)], points=[bar])
         assert (out[0].object_id == f"{snake(cls)}_1") != follows
+    # a hook seen from a side not seen before (its points 6 cm off the kept ones, its centroid
+    # near where the hook is): the same hook
+    t = Tracker()
+    t.update([seg(square(10, 10), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    side = bar[:25] + [0.0, 0.0, 0.06]
+    out = t.update([seg(square(10, 10), "Hook")], [np.median(side, axis=0)], points=[side])
+    assert [o.object_id for o in out] == ["hook_1"]
+
+
+def test_pieces_do_not_carry_a_hooks_points_along():
+    """A piece half on a hook and half beyond it, further each frame (a strip of wall taken
+    for hook, growing): the hook keeps only what continues it, near where it first was."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.12, 50), np.zeros(50), np.full(50, 1.3)], axis=1)
+    t.update([seg(square(10, 10), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    for step in range(1, 12):
+        strip = np.stack([np.full(20, 0.06), np.linspace(0.0, 0.04 * step, 20), np.full(20, 1.3)], axis=1)
+        piece = np.concatenate([bar[5:45], strip])
+        out = t.update([seg(square(10, 10), "Hook"), seg(square(30, 10), "Hook")],
+                       [np.median(bar, axis=0), np.median(piece, axis=0)], points=[bar, piece])
+        assert [o.object_id for o in out] == ["hook_1"]  # a piece of it
+    assert t.tracks[0].points[:, 1].max() <= t.params.max_thing_radius_m + 1e-6
 
 
 def test_voxel_sample_keeps_the_extent_and_at_most_the_limit():
