@@ -82,8 +82,8 @@ HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is h
 # 0.55 m and three azimuths, a mug on a hook was 0.11-0.18 m from it, any other >= 0.29 m
 HOOK_TAKEN_M = 0.22
 # ... and not higher than this above it: a mug hangs below what holds it (on the demo scene
-# 4-15 cm below the hook's median point). Live, twice, a "mug" 7 cm above the free hook (its
-# knob, mislabelled) took it
+# 4-15 cm below the hook's median point). Live (run full69), a "mug" 7 cm above the free hook
+# (its knob, mislabelled) took it
 HOOK_TAKEN_ABOVE_M = 0.02
 
 
