@@ -401,9 +401,7 @@ class Tracker:
             if fixed and not self._continues_large(t, pts, d):
                 # a thing that never moves grows only along what was seen of it: a view 4 cm
                 # off that matched would otherwise take the kept points along, step by step
-                new = pts[(d > p.memory_voxel_m) & (d <= p.piece_m)]
-                if len(new):
-                    t.remember(new, p)
+                t.grow(pts[d > p.memory_voxel_m], p)
             elif d is not None and (_percentile(d, 25.0) <= self.params.static_m
                                     or self._continues_large(t, pts, d) or fixed):
                 # a quarter of this view lies on what was seen: the same thing, still (or
