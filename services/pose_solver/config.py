@@ -39,3 +39,6 @@ class PoseSolverConfig:
     grip_margin_m: float = 0.025
     exit_margin_m: float = 0.03  # how far past the hook's free end the part must travel
     table_edge_margin_m: float = 0.02
+    # Each solve's request (with the views it merged) and reply are written here, for replay
+    # offline (wire format: ``hanging.codec.decode``); "" writes nothing.
+    dump_dir: str = ""

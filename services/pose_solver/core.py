@@ -61,6 +61,8 @@ HANG_CONSTRAINTS = {"part": ("contact", "above", "through_opening", "no_overlap"
 UP = np.array([0.0, 0.0, 1.0])
 
 
+# A supporter's top surface faces up within 60 degrees (a 35-degree coat-rack arm's: 0.82).
+TOP_NORMAL_Z = 0.5
 MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
 
 
@@ -85,9 +87,12 @@ def solve(
     time_limit_s: float | None = None,
     clock: Callable[[], float] = time.perf_counter,
     robot: RobotDescription | None = None,
+    supporter_normals: np.ndarray | None = None,
 ) -> SolveReply:
     """Ranked poses for ``goal`` ("hang" on the supporter, or "set_down" on it as a table).
-    With ``robot``, poses and paths the gripper cannot reach are left out ("reach")."""
+    With ``robot``, poses and paths the gripper cannot reach are left out ("reach"). With
+    ``supporter_normals`` (outward, one per supporter point), only surface facing up is
+    rested on."""
     start = clock()
     if goal not in GOALS:
         return error_reply(request_id, "unknown_goal", f"{goal!r}, expected one of {GOALS}")
@@ -107,7 +112,8 @@ def solve(
     deadline = start + (config.time_limit_s if time_limit_s is None else time_limit_s)
     n_out = config.max_candidates if max_candidates is None else max_candidates
     search = _Search(np.asarray(object_points, float), np.asarray(part_points, float),
-                     np.asarray(supporter_points, float), obstacles, object_pose, mode, config, robot)
+                     np.asarray(supporter_points, float), obstacles, object_pose, mode, config, robot,
+                     supporter_normals)
     if goal == "hang":
         reply = search.hang(n_out, deadline, clock)
     else:
@@ -155,6 +161,7 @@ class PoseSolver:
         remaining = request.time_limit_s - (self.clock() - start)
         reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
                       supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                      supporter_normals=clouds.supporter_normals,
                       object_pose=pose, goal=request.goal, mode=request.mode, config=cfg,
                       request_id=request.request_id, max_candidates=request.max_candidates,
                       time_limit_s=max(remaining, 0.05), clock=self.clock, robot=self.robot)
@@ -208,10 +215,12 @@ def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float,
 
 class _Search:
     def __init__(self, obj, part, sup, obstacles, object_pose, mode, cfg: PoseSolverConfig,
-                 robot: RobotDescription | None = None):
+                 robot: RobotDescription | None = None, sup_normals: np.ndarray | None = None):
         self.cfg, self.mode, self.vox = cfg, mode, cfg.voxel_m
         self.robot = robot
         self.obj, self.part, self.sup = obj, part, sup
+        self.sup_normals = sup_normals if sup_normals is not None and len(sup_normals) == len(sup) \
+            else None
         self.geom = part if mode == "part" else obj
         self.pivot = obj.mean(0)
         # centre of mass from a thin-walled body-of-revolution model of the cloud (the plain
@@ -285,6 +294,11 @@ class _Search:
         idx = self.grid.index(self.sup)
         keys = set(map(tuple, idx))
         top = np.array([(i, j, k + 1) not in keys for i, j, k in idx])
+        if self.sup_normals is not None:
+            # seen facing up: a rod seen from below is a shell whose underside has the empty
+            # inside above it (live, handles were rested there, inside a coat-rack arm sloping
+            # up towards the head; the physics pushed them out and the mugs fell)
+            top &= self.sup_normals[:, 2] >= TOP_NORMAL_Z  # and known: NaN is not a top
         cand = self.sup[top]
         tops = []
         for i in _fps(cand, self.cfg.supporter_points * 6):

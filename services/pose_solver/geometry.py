@@ -61,6 +61,8 @@ class SceneClouds:
     supporter_points: np.ndarray
     obstacles: dict[str, np.ndarray] = field(default_factory=dict)
     views: int = 0
+    # unit outward normals of supporter_points (each faces a camera that saw it), or None
+    supporter_normals: np.ndarray | None = None
 
 
 def pose_matrix(pose: Pose) -> np.ndarray:
@@ -167,7 +169,7 @@ def clouds_from_views(
     """
     if len(frames) == 0 or len(frames) != len(masks):
         raise GeometryError("no_views", f"{len(frames)} frames and {len(masks)} mask sets")
-    obj, part, sup, other = [], [], [], {}
+    obj, part, sup, sup_normals, other = [], [], [], [], {}
     seen_obj = seen_sup = seen_part = False
     for frame, mset in zip(frames, masks):
         om = _object_mask(mset, object_id, part_class)
@@ -186,6 +188,7 @@ def clouds_from_views(
         if sm is not None:
             seen_sup = True
             sup.append(back_project(frame, sm.mask))
+            sup_normals.append(facing_normals(frame, sm.mask))
             used |= sm.mask
         for m in mset.objects:
             if m.object_id in (object_id, supporter_id) or m.class_name == part_class:
@@ -255,7 +258,56 @@ def clouds_from_views(
             pts = pts[own.query(pts)[0] > OWN_SURFACE_VOXELS * voxel_m]
         if len(pts):
             obstacles[oid] = pts
-    return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames))
+    return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames),
+                       supporter_normals=cloud_normals(sup_pts, np.concatenate(sup),
+                                                       np.concatenate(sup_normals), voxel_m))
+
+
+def cloud_normals(points: np.ndarray, seen: np.ndarray, seen_normals: np.ndarray,
+                  voxel_m: float) -> np.ndarray:
+    """Each of ``points`` gets the normal of the nearest seen point whose normal is known
+    (NaN where none lies within two voxels: an edge pixel's neighbours were off the surface)."""
+    known = ~np.isnan(seen_normals[:, 0])
+    out = np.full((len(points), 3), np.nan)
+    if not known.any() or not len(points):
+        return out
+    d, i = cKDTree(seen[known]).query(points, distance_upper_bound=2 * voxel_m)
+    near = np.isfinite(d)
+    out[near] = seen_normals[known][i[near]]
+    return out
+
+
+def facing_normals(frame: Frame, mask: np.ndarray, same_surface_m: float = 0.01) -> np.ndarray:
+    """Unit surface normals of ``back_project(frame, mask)``'s points, in the same order, from
+    the depth image (central differences of the back-projected neighbours), each turned to
+    face the camera: a seen surface faces its camera. So which side of a thin thing is its
+    top is known - a rod seen from below shows its underside, whose normals point down. NaN
+    where a neighbour lies off the surface (a depth jump at an edge) or has no depth."""
+    depth = np.asarray(frame.depth, dtype=np.float64)
+    h, w = depth.shape
+    k = frame.intrinsics
+    vv, uu = np.mgrid[0:h, 0:w]
+    m = pose_matrix(frame.camera_pose)
+    cam = np.stack([(uu - k.cx) / k.fx * depth, (vv - k.cy) / k.fy * depth, depth], axis=-1)
+    world = cam @ m[:3, :3].T + m[:3, 3]
+    v, u = np.nonzero(mask & (depth > 0) & np.isfinite(depth))
+    out = np.full((len(v), 3), np.nan)
+    inner = (u > 0) & (u < w - 1) & (v > 0) & (v < h - 1)
+    v, u, idx = v[inner], u[inner], np.nonzero(inner)[0]
+    d0 = depth[v, u]
+    near = np.ones(len(v), dtype=bool)
+    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        dn = depth[v + dv, u + du]
+        near &= np.isfinite(dn) & (dn > 0) & (np.abs(dn - d0) < same_surface_m)
+    v, u, idx = v[near], u[near], idx[near]
+    n = np.cross(world[v, u + 1] - world[v, u - 1], world[v + 1, u] - world[v - 1, u])
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 0
+    n = n[ok] / length[ok, None]
+    towards = m[:3, 3] - world[v[ok], u[ok]]
+    n[np.einsum("ij,ij->i", n, towards) < 0] *= -1
+    out[idx[ok]] = n
+    return out
 
 
 def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: float,

@@ -12,8 +12,12 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import replace
 
+from pathlib import Path
+
 from hanging import keys
 from hanging.bus import Runtime
+from hanging.codec import encode
+from hanging.files import write_atomic
 from hanging.schema import Frame, MaskSet, Pose, RobotDescription, SolveReply, SolveRequest
 
 from .config import PoseSolverConfig
@@ -99,7 +103,18 @@ class PoseSolverNode:
         reply = self.solver.handle(replace(req, time_limit_s=min(req.time_limit_s, self.cfg.time_limit_s)))
         self.rt.counters.extra.update(last_solve_s=round(reply.solve_s, 3),
                                       last_evaluated=reply.evaluated)
+        if self.cfg.dump_dir:
+            self._dump(req, reply)
         return reply
+
+    def _dump(self, req: SolveRequest, reply: SolveReply) -> None:
+        name = "".join(c if c.isalnum() or c in "-_" else "_" for c in req.request_id)
+        Path(self.cfg.dump_dir).mkdir(parents=True, exist_ok=True)
+        try:
+            for what, message in (("request", req), ("reply", reply)):
+                write_atomic(Path(self.cfg.dump_dir) / f"{name}.{what}.msgpack", encode(message))
+        except OSError as exc:  # a full disk must not stop the solver
+            self.rt.log.warning("solve dump to %s failed: %s", self.cfg.dump_dir, exc)
 
 
 def _apart(a: Pose, b: Pose, min_m: float = 0.05) -> bool:

@@ -73,7 +73,16 @@ class SimNode:
         self.rt.counters.extra["sim_time_s"] = round(self.world.time, 3)
 
     def on_action(self, action: Action, _env) -> ActionResult:
+        held = self.world.held_object
         result = self.world.apply(action)
+        if action.kind == "release" and result.ok and held is not None:
+            # evaluation: was the pose the agent chose hooked before physics acted on it?
+            # (a mug that falls later fell from a hooked pose, or was never hooked)
+            pose = self.world.object_pose(held)
+            self.rt.log.info("released %s at %s %s: %s (ground truth)", held,
+                             tuple(round(v, 4) for v in pose.position),
+                             tuple(round(v, 4) for v in pose.orientation),
+                             "hooked" if held in self.world.hooked_mugs() else "not hooked")
         if action.kind == "step" and result.ok and self.cfg.clock == "lockstep":
             self.publish_frame()  # lock-step: a frame after every step request
         return result
