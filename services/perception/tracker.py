@@ -357,7 +357,41 @@ class Tracker:
         p = self.params
         self.tracks = [t for t in self.tracks if t.missed <= p.max_missed and t.unseen <= p.max_unseen
                        and (t.object_id or t.unseen == 0)]  # tentative: matched every frame
-        return [o for o in out if o is not None]
+        return self._merge_fixed_duplicates([o for o in out if o is not None])
+
+    def _merge_fixed_duplicates(self, out: list[TrackedObject]) -> list[TrackedObject]:
+        """Two tracks of a thing that never moves whose kept points lie on each other (half
+        of the newer one's within ``piece_m`` of the older one's) are one thing: the newer is
+        folded into the older, and this frame's objects speak of the older id. (Live, the
+        demo's free hook was seen under three ids - 964, 903 and 484 frames in one run - and
+        a mug hung on it touched "hooks" hook_7, hook_16 and hook_17: the agent could not
+        tell which held it up and never believed the Support.)"""
+        p = self.params
+        into: dict[str, str] = {}
+        for cls in p.static_classes:
+            fixed = [t for t in self.tracks if t.class_name == cls and t.object_id
+                     and t.points is not None]
+            for k, newer in enumerate(fixed):
+                for older in fixed[:k]:
+                    if older.object_id in into or _box_gap(older.box(), newer.box()) > p.piece_m:
+                        continue
+                    if older.share_near(newer.points, p.piece_m) >= p.piece_share:
+                        older.grow(newer.points, p)
+                        older.missed = min(older.missed, newer.missed)
+                        older.unseen = min(older.unseen, newer.unseen)
+                        into[newer.object_id] = older.object_id
+                        break
+        if not into:
+            return out
+        self.tracks = [t for t in self.tracks if t.object_id not in into]
+        merged: dict[str, TrackedObject] = {}
+        for o in out:
+            oid = into.get(o.object_id, o.object_id)
+            if oid in merged:
+                merged[oid] = TrackedObject(oid, o.class_name, merged[oid].mask | o.mask)
+            else:
+                merged[oid] = TrackedObject(oid, o.class_name, o.mask)
+        return list(merged.values())
 
     def _whole_of_piece(self, pts: np.ndarray | None, box: tuple | None,
                         seg_of: dict[int, int]) -> int | None:

@@ -57,6 +57,12 @@ SIGHT_ITERATIONS, SIGHT_TIMEOUT_ITERATIONS = 3, 30
 # (sim ``bearing``: 0 faces the robot's base). Absolute, so that the four looks see four
 # sides: swings relative to the head would be relative to the supporter's view in between.
 LOOK_SIDES_DEG = (0.0, 90.0, -90.0, 180.0)
+# How high (sim ``elevation``, degrees) the head looks at a hook from before a hang: a handle
+# rests on a hook's top, and the pose solver uses only surface seen facing up. From the head's
+# usual height (13 degrees) the demo's coat-rack arm, sloping up 35 degrees towards it, showed
+# its underside alone: no pose (live, 2 of 4 hang trials; offline the same look, and from 50
+# degrees a pose that hung the mug).
+SUPPORTER_LOOK_ELEVATION_DEG = 50.0
 # Sides (sim ``bearing``) a placed object whose Support was not seen is looked at from (the
 # contact may be hidden from the first view).
 VERIFY_LOOK_DEG = (60.0, -60.0)
@@ -368,9 +374,12 @@ class GoalMachine:
             # fills the picture past its edges and the solver found no free stable place on
             # the top it saw; from 0.8 m it did (offline, hook_wall.json, both mugs the
             # agent hung, looking where perception had seen the table, as live)
-            dist = self.look_m if g.kind == "hang" else self.set_down_look_m
-            return [Action(run.waiting_for, "look_at", r,
-                           params=(("distance", dist), ("bearing", 0.0)))]
+            if g.kind == "hang":
+                params = (("distance", self.look_m), ("bearing", 0.0),
+                          ("elevation", SUPPORTER_LOOK_ELEVATION_DEG))
+            else:
+                params = (("distance", self.set_down_look_m), ("bearing", 0.0))
+            return [Action(run.waiting_for, "look_at", r, params=params)]
         if run.phase == "solve":
             run.waiting_for = f"{g.goal_id}/solve{run.attempt}"
             run.seen_at_solve = view.positions.get(e)

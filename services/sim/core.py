@@ -618,8 +618,10 @@ class SimWorld:
         around the vertical through the target (new views of the same thing). ``bearing``
         (degrees) picks the side absolutely instead: 0 is the side of the target that faces
         the robot's base, 90 a quarter turn counter-clockwise seen from above (a body-centred
-        direction the robot knows without seeing anything)."""
-        self._check_params(params, {"x", "y", "z", "distance", "azimuth", "bearing"})
+        direction the robot knows without seeing anything). ``elevation`` (degrees above the
+        target's horizontal) sets the height of the viewpoint (from above, the top of a hook
+        that slopes up towards the robot shows)."""
+        self._check_params(params, {"x", "y", "z", "distance", "azimuth", "bearing", "elevation"})
         if action.object_id:
             obj = self._object(action.object_id)
             target = (
@@ -634,14 +636,21 @@ class SimWorld:
         eye = np.asarray(self.camera_pose("head_cam").position, dtype=float)
         if np.linalg.norm(target - eye) < 1e-3:
             raise _Refused("look_at: target is at the camera position")
-        if {"distance", "azimuth", "bearing"} & set(params):
+        if {"distance", "azimuth", "bearing", "elevation"} & set(params):
             dist = float(params.get("distance", np.linalg.norm(eye - target)))
             if not 0.15 <= dist <= 5.0:
                 raise _Refused(f"look_at: distance must be in [0.15, 5] m, got {dist}")
             offset = eye - target
             if "bearing" in params:
                 offset = self._bearing_offset(target, offset, float(params["bearing"]))
-            offset = _at_least_elevation(offset, MIN_LOOK_ELEVATION_DEG)
+            if "elevation" in params:
+                elevation = float(params["elevation"])
+                if not MIN_LOOK_ELEVATION_DEG <= elevation <= 85.0:
+                    raise _Refused(f"look_at: elevation must be in [{MIN_LOOK_ELEVATION_DEG:g}, 85] "
+                                   f"degrees, got {elevation}")
+                offset = _at_least_elevation(offset, elevation, exactly=True)
+            else:
+                offset = _at_least_elevation(offset, MIN_LOOK_ELEVATION_DEG)
             eye = self._reachable_eye(target, offset, float(params.get("azimuth", 0.0)), dist)
         self._camera_motions.pop("head_cam", None)
         self._set_camera_pose("head_cam", poses.look_at(eye, target))
@@ -828,12 +837,12 @@ def segment_through_polygon(p0: np.ndarray, p1: np.ndarray, polygon: np.ndarray)
     return inside
 
 
-def _at_least_elevation(offset: np.ndarray, min_deg: float) -> np.ndarray:
+def _at_least_elevation(offset: np.ndarray, min_deg: float, exactly: bool = False) -> np.ndarray:
     """``offset`` (target to eye) raised, keeping its length and compass direction, so that the
-    eye is at least ``min_deg`` above the target's horizontal."""
+    eye is at least (``exactly``: just) ``min_deg`` above the target's horizontal."""
     horizontal = float(np.linalg.norm(offset[:2]))
     length = float(np.linalg.norm(offset))
-    if length < 1e-9 or np.degrees(np.arctan2(offset[2], horizontal)) >= min_deg:
+    if length < 1e-9 or (not exactly and np.degrees(np.arctan2(offset[2], horizontal)) >= min_deg):
         return offset
     direction = offset[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
     el = np.radians(min_deg)

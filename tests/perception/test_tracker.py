@@ -232,3 +232,27 @@ def test_voxel_sample_keeps_the_extent_and_at_most_the_limit():
     assert np.ptp(kept[:, 0]) > 0.9 and np.ptp(kept[:, 1]) > 0.9
     few = pts[:10]
     assert len(voxel_sample(few, 0.01, 500)) == len(np.unique(np.floor(few / 0.01), axis=0))
+
+
+def test_two_tracks_of_one_hook_become_one():
+    """A hook first seen half hidden, then its other half beside it (too little of it on the
+    first half's points to be a piece: a new track), then whole: once the first track's kept
+    points have grown over the second's, the two are one hook, under the first id."""
+    t = Tracker()
+    bar = np.stack([np.linspace(0.0, 0.12, 50), np.zeros(50), np.full(50, 1.3)], axis=1)
+    left, right = bar[:25], bar[25:]
+    t.update([seg(square(10, 10), "Hook")], [np.median(left, axis=0)], points=[left])
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(10, 40), "Hook")],
+                   [np.median(left, axis=0), np.median(right, axis=0)], points=[left, right])
+    assert sorted(o.object_id for o in out) == ["hook_1", "hook_2"]
+    for _ in range(8):
+        out = t.update([seg(square(10, 10, size=20), "Hook")], [np.median(bar, axis=0)], points=[bar])
+    assert t.known_ids() == {"hook_1"}
+    out = t.update([seg(square(10, 10), "Hook"), seg(square(10, 40), "Hook")],
+                   [np.median(left, axis=0), np.median(right, axis=0)], points=[left, right])
+    assert [o.object_id for o in out] == ["hook_1"]
+    # two hooks 30 cm apart stay two
+    other = bar + [0.0, 0.3, 0.0]
+    out = t.update([seg(square(10, 10, size=20), "Hook"), seg(square(40, 10, size=20), "Hook")],
+                   [np.median(bar, axis=0), np.median(other, axis=0)], points=[bar, other])
+    assert sorted(o.object_id for o in out) == ["hook_1", "hook_3"]

@@ -6,7 +6,7 @@ from hanging.schema import ActionResult, Goal, PoseCandidate, Pose, Query, Solve
     SolveRequest, Triple, TripleBatch
 from services.reasoning.core import Reasoner, UnknownClassError, UnknownObjectError, \
     UnknownPredicateError
-from services.reasoning.goals import UnknownGoalError
+from services.reasoning.goals import SUPPORTER_LOOK_ELEVATION_DEG, UnknownGoalError
 
 OBJECTS = {"mug_1": "mug", "hook_1": "hook", "gripper_1": "gripper"}
 
@@ -351,6 +351,7 @@ def test_hang_goal_state_machine(reasoner):
     (look2,) = looked(r, look, 0.15)
     assert (look2.kind, look2.object_id) == ("look_at", "hook_1")  # then the supporter
     assert dict(look2.params)["distance"] == dict(look.params)["distance"]  # a hook: close
+    assert dict(look2.params)["elevation"] == SUPPORTER_LOOK_ELEVATION_DEG  # its top shows
     (solve,) = looked(r, look2, 0.2)
     assert isinstance(solve, SolveRequest)
     assert (solve.goal, solve.object_id, solve.supporter_id, solve.mode) == \

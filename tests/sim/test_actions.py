@@ -216,6 +216,20 @@ def test_a_look_from_below_is_raised_to_see_the_target_from_a_little_above(world
     assert math.degrees(math.atan2(offset[2], np.linalg.norm(offset[:2]))) == pytest.approx(53.13, abs=0.5)
 
 
+def test_look_at_elevation_sets_how_high_the_head_looks_from(world):
+    target = np.asarray(world.object_pose("mug_3").position)
+    xyz = tuple(zip(("x", "y", "z"), map(float, target)))
+    for elevation in (50.0, 20.0):
+        r = world.apply(Action("a", "look_at", params=xyz + (("distance", 0.45), ("bearing", 0.0),
+                                                             ("elevation", elevation))))
+        assert r.ok, r.reason
+        offset = np.asarray(world.camera_pose().position) - target
+        assert math.degrees(math.atan2(offset[2], np.linalg.norm(offset[:2]))) == \
+            pytest.approx(elevation, abs=0.5)
+    r = world.apply(Action("b", "look_at", params=xyz + (("elevation", 95.0),)))
+    assert not r.ok and "elevation" in r.reason
+
+
 def test_a_seeded_reset_of_a_scene_file_puts_the_resting_mugs_down_anew(world):
     """Hanging mugs stay on their hooks; mugs on the table and the floor get new places and
     headings (still standing where they were put); the same seed gives the same room and a
