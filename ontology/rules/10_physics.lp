@@ -51,6 +51,11 @@ exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
 exerts(R,react(O,up)) :- up_from_top(R,O), #count{ R2 : up_from_top(R2,O) } = 1.
+% Among several candidates, the one the robot itself put the object on (fact placed_on(O,R),
+% known to the robot without seeing it, while its goal judges the placing) is taken to exert
+% it: live, a mug hung on a hook also touched pieces of that hook seen as other hooks and hook
+% parts taken for grippers, no candidate was the sole one, and the goal undid a hang that held.
+exerts(R,react(O,up)) :- up_candidate(R,O), placed_on(O,R).
 exerted(react(O,D)) :- exerts(X,react(O,D)).
 unexplained(react(O,up)) :- force(react(O,up)), not exerted(react(O,up)).
 

@@ -214,6 +214,9 @@ class Reasoner:
         lines += [f"prev({term})." for term in self._prev]
         if self.goals.gripper_closed is False:  # the robot knows it opened its gripper
             lines += [f"open_gripper({o})." for o, c in self.objects.items() if c == V.GRIPPER]
+        # ... and where it let go of what it carried (until the goal is judged)
+        lines += [f"placed_on({e},{r})." for e, r in self.goals.placed()
+                  if e in self.objects and r in self.objects]
         lines += obs
         return "\n".join(lines)
 

@@ -66,6 +66,8 @@ SUPPORTER_LOOK_ELEVATION_DEG = 50.0
 # Sides (sim ``bearing``) a placed object whose Support was not seen is looked at from (the
 # contact may be hidden from the first view).
 VERIFY_LOOK_DEG = (60.0, -60.0)
+# Phases after the object was let go on its supporter, until the goal is judged.
+AFTER_RELEASE = ("retreat", "retreating", "verify", "verify_look")
 # Iterations running that must show an expectation failure before verification believes it.
 BAD_STREAK = 3
 
@@ -178,6 +180,16 @@ class GoalMachine:
                    for r in self.runs.values())
         if not busy:
             self.gripper_closed = gripper_closed
+
+    def placed(self) -> list[tuple[str, str]]:
+        """(object, supporter) for each goal that has let go of the object on the supporter
+        and not yet judged it (the ids they have now): what the robot itself did, which the
+        rules may use to tell which of several things touching the object holds it up
+        (``placed_on``, ontology/rules/10_physics.lp), as they use the gripper it opened."""
+        return [(run.seen_as or run.goal.args[0], run.supporter_as or run.goal.args[1])
+                for run in self.runs.values()
+                if run.state == ACTIVE and run.goal.kind in ("hang", "unhook")
+                and run.phase in AFTER_RELEASE and not run.holding and not run.putting_back]
 
     def add(self, goal: Goal, iteration: int) -> None:
         validate_goal(goal)

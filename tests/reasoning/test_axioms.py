@@ -199,3 +199,23 @@ def test_an_open_gripper_still_touching_what_it_let_go_holds_nothing_up(program)
     released = model(program, objs, hung + "open_gripper(gripper_1).")
     assert "holds(support(mug_1,hook_1))" in released
     assert "holds(support(mug_1,gripper_1))" not in released
+
+
+def test_of_several_things_touching_a_mug_the_one_the_robot_put_it_on_holds_it_up(program):
+    """A mug just hung on hook_1 also touches a piece of it seen as another hook and a hook
+    part taken for a gripper (live): no sole candidate, no Support. The robot knows where it
+    let go of the mug (placed_on): that one holds it up, and only while the mug is still."""
+    objs = {"mug_1": "Mug", "hook_1": "Hook", "hook_2": "Hook", "gripper_1": "Gripper"}
+    hung = "obs(contacts,mug_1,hook_1).obs(contacts,mug_1,hook_2).obs(contacts,mug_1,gripper_1)."
+    still = hung + "obs(nmoves_down,mug_1)."
+    assert "holds(support(mug_1,hook_1))" not in model(program, objs, still)
+    placed = model(program, objs, still + "placed_on(mug_1,hook_1).")
+    assert "holds(support(mug_1,hook_1))" in placed
+    assert not {"holds(support(mug_1,hook_2))", "holds(support(mug_1,gripper_1))"} & placed
+    # falling: no support, wherever it was put
+    falling = model(program, objs, hung + "obs(moves_down,mug_1).placed_on(mug_1,hook_1).")
+    assert "holds(support(mug_1,hook_1))" not in falling
+    # not touching what it was put on: that does not hold it up
+    apart = model(program, objs, "obs(contacts,mug_1,hook_2).obs(contacts,mug_1,gripper_1)."
+                                 "obs(nmoves_down,mug_1).placed_on(mug_1,hook_1).")
+    assert "holds(support(mug_1,hook_1))" not in apart

@@ -326,11 +326,11 @@ def test_support_not_seen_makes_the_agent_verify_from_another_side(reasoner):
 
 
 def test_a_support_never_seen_fails_saying_what_was_missing(reasoner):
-    """Two things touch the placed mug and neither is seen below it: which one holds it up
-    cannot be told, and the goal says so (not just "not seen")."""
+    """The placed mug is still but seen touching only another mug, not the hook it was put
+    on: the goal says what was seen (not just "not seen")."""
     r = reasoner
     t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    seen = batch("contacts mug_1 hook_1", "contacts mug_1 mug_2", "stillness mug_1 floor")
+    seen = batch("-contacts mug_1 hook_1", "contacts mug_1 mug_2", "stillness mug_1 floor")
     for k in range(400):
         out = r.step(seen, t + k / 100)
         for d in out.decisions:
@@ -338,7 +338,22 @@ def test_a_support_never_seen_fails_saying_what_was_missing(reasoner):
         if out.goals[0].state != "active" or "attempt" in out.goals[0].detail:
             break
     detail = out.goals[0].detail
-    assert "support not seen" in detail and "touches hook_1 and mug_2" in detail, detail
+    assert "support not seen" in detail and "not seen touching hook_1; touching mug_2" in detail, \
+        detail
+
+
+def test_of_several_things_touching_a_placed_mug_the_one_it_was_put_on_holds_it(reasoner):
+    """A mug just hung also touches another thing, neither seen below it: the rules alone
+    cannot tell which holds it up (live: pieces of the hook seen as other hooks); the robot
+    knows where it let go of it, so Support by that hook is believed and the goal succeeds.
+    Once the goal is judged, that knowledge is no longer given."""
+    r = reasoner
+    t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    assert r.goals.placed() == [("mug_1", "hook_1")]
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_1 hook_1", "contacts mug_1 mug_2", "stillness mug_1 floor"), t)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert r.goals.placed() == []
 
 
 def test_hang_goal_state_machine(reasoner):
