@@ -286,10 +286,13 @@ def facing_normals(frame: Frame, mask: np.ndarray, same_surface_m: float = 0.01)
     depth = np.asarray(frame.depth, dtype=np.float64)
     h, w = depth.shape
     k = frame.intrinsics
-    vv, uu = np.mgrid[0:h, 0:w]
     m = pose_matrix(frame.camera_pose)
-    cam = np.stack([(uu - k.cx) / k.fx * depth, (vv - k.cy) / k.fy * depth, depth], axis=-1)
-    world = cam @ m[:3, :3].T + m[:3, 3]
+
+    def world(v, u):  # the back-projection of pixels (v, u)
+        z = depth[v, u]
+        cam = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
+        return cam @ m[:3, :3].T + m[:3, 3]
+
     v, u = np.nonzero(mask & (depth > 0) & np.isfinite(depth))
     out = np.full((len(v), 3), np.nan)
     inner = (u > 0) & (u < w - 1) & (v > 0) & (v < h - 1)
@@ -300,11 +303,11 @@ def facing_normals(frame: Frame, mask: np.ndarray, same_surface_m: float = 0.01)
         dn = depth[v + dv, u + du]
         near &= np.isfinite(dn) & (dn > 0) & (np.abs(dn - d0) < same_surface_m)
     v, u, idx = v[near], u[near], idx[near]
-    n = np.cross(world[v, u + 1] - world[v, u - 1], world[v + 1, u] - world[v - 1, u])
+    n = np.cross(world(v, u + 1) - world(v, u - 1), world(v + 1, u) - world(v - 1, u))
     length = np.linalg.norm(n, axis=1)
     ok = length > 0
     n = n[ok] / length[ok, None]
-    towards = m[:3, 3] - world[v[ok], u[ok]]
+    towards = m[:3, 3] - world(v[ok], u[ok])
     n[np.einsum("ij,ij->i", n, towards) < 0] *= -1
     out[idx[ok]] = n
     return out

@@ -34,6 +34,7 @@ class PoseSolverNode:
         self.sightings = Sightings(cfg.part_class)
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
+        self.dumped = 0  # solves written to cfg.dump_dir
         rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
         rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
         rt.subscribe(keys.robot_description(rt.robot), RobotDescription, self.on_robot)
@@ -108,7 +109,10 @@ class PoseSolverNode:
         return reply
 
     def _dump(self, req: SolveRequest, reply: SolveReply) -> None:
-        name = "".join(c if c.isalnum() or c in "-_" else "_" for c in req.request_id)
+        # numbered: a goal that looks from another side asks again under the same id
+        self.dumped += 1
+        name = f"{self.dumped:04d}-" + "".join(c if c.isalnum() or c in "-_" else "_"
+                                                for c in req.request_id)
         Path(self.cfg.dump_dir).mkdir(parents=True, exist_ok=True)
         try:
             for what, message in (("request", req), ("reply", reply)):

@@ -35,10 +35,10 @@ def test_a_solve_from_the_views_on_the_bus_is_dumped_for_replay(peer_factory, ho
                            SolveReply, timeout_s=30.0)
     assert reply.ok, reply.reason
     dumped = sorted(p.name for p in Path(tmp_path / "solves").iterdir())
-    assert dumped == ["g1_solve0.reply.msgpack", "g1_solve0.request.msgpack"]
-    req = codec.decode((tmp_path / "solves" / "g1_solve0.request.msgpack").read_bytes(), SolveRequest)
+    assert dumped == ["0001-g1_solve0.reply.msgpack", "0001-g1_solve0.request.msgpack"]
+    req = codec.decode((tmp_path / "solves" / "0001-g1_solve0.request.msgpack").read_bytes(), SolveRequest)
     assert req.object_id == "mug_1" and len(req.frames) == len(frames)  # the merged views
-    again = codec.decode((tmp_path / "solves" / "g1_solve0.reply.msgpack").read_bytes(), SolveReply)
+    again = codec.decode((tmp_path / "solves" / "0001-g1_solve0.reply.msgpack").read_bytes(), SolveReply)
     assert again.candidates == reply.candidates
     node_rt.close()
     client.close()
