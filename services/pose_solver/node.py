@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import replace
-
 from pathlib import Path
 
 from hanging import keys
@@ -113,8 +112,8 @@ class PoseSolverNode:
         self.dumped += 1
         name = f"{self.dumped:04d}-" + "".join(c if c.isalnum() or c in "-_" else "_"
                                                 for c in req.request_id)
-        Path(self.cfg.dump_dir).mkdir(parents=True, exist_ok=True)
         try:
+            Path(self.cfg.dump_dir).mkdir(parents=True, exist_ok=True)
             for what, message in (("request", req), ("reply", reply)):
                 write_atomic(Path(self.cfg.dump_dir) / f"{name}.{what}.msgpack", encode(message))
         except OSError as exc:  # a full disk must not stop the solver

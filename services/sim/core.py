@@ -648,7 +648,7 @@ class SimWorld:
                 if not MIN_LOOK_ELEVATION_DEG <= elevation <= 85.0:
                     raise _Refused(f"look_at: elevation must be in [{MIN_LOOK_ELEVATION_DEG:g}, 85] "
                                    f"degrees, got {elevation}")
-                offset = _at_least_elevation(offset, elevation, exactly=True)
+                offset = _at_elevation(offset, elevation)
             else:
                 offset = _at_least_elevation(offset, MIN_LOOK_ELEVATION_DEG)
             eye = self._reachable_eye(target, offset, float(params.get("azimuth", 0.0)), dist)
@@ -837,13 +837,21 @@ def segment_through_polygon(p0: np.ndarray, p1: np.ndarray, polygon: np.ndarray)
     return inside
 
 
-def _at_least_elevation(offset: np.ndarray, min_deg: float, exactly: bool = False) -> np.ndarray:
+def _at_least_elevation(offset: np.ndarray, min_deg: float) -> np.ndarray:
     """``offset`` (target to eye) raised, keeping its length and compass direction, so that the
-    eye is at least (``exactly``: just) ``min_deg`` above the target's horizontal."""
+    eye is at least ``min_deg`` above the target's horizontal."""
+    if np.degrees(np.arctan2(offset[2], float(np.linalg.norm(offset[:2])))) >= min_deg:
+        return offset
+    return _at_elevation(offset, min_deg)
+
+
+def _at_elevation(offset: np.ndarray, deg: float) -> np.ndarray:
+    """``offset`` (target to eye) turned up or down, keeping its length and compass direction,
+    so that the eye is ``deg`` above the target's horizontal."""
     horizontal = float(np.linalg.norm(offset[:2]))
     length = float(np.linalg.norm(offset))
-    if length < 1e-9 or (not exactly and np.degrees(np.arctan2(offset[2], horizontal)) >= min_deg):
+    if length < 1e-9:
         return offset
     direction = offset[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
-    el = np.radians(min_deg)
+    el = np.radians(deg)
     return np.array([*(direction * np.cos(el) * length), np.sin(el) * length])
