@@ -77,6 +77,7 @@ class TrialResult:
 
 
 FIXTURE_WINDOW_S = 300.0
+TABLE_CHECK_S = 4.0  # how long, at most, a table is watched for the mugs standing on it
 HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is hung on it
 # A mug seen this close to a hook (perceived positions) hangs on it: on the demo scene, from
 # 0.55 m and three azimuths, a mug on a hook was 0.11-0.18 m from it, any other >= 0.29 m
@@ -263,8 +264,9 @@ class Scenario:
     def recognise(self) -> bool:
         t0 = time.monotonic()
         self.say("phase 3b: is the part seen on mugs that are not hanging?")
-        hanging = {e for e, _ in self._believed("Hook")}
-        standing = [o for o, c in self.obs.latest_objects().items() if c == "Mug" and o not in hanging]
+        # mugs believed standing on a table (any mug not believed on a hook lately was, in
+        # one run, a hanging mug whose Support had not been seen for the 3 minutes of training)
+        standing = self.standing_mugs(window_s=FIXTURE_WINDOW_S)
         for mug in standing[:2]:
             self.wait_goal(self.goal("look", mug, str(self.cfg.close_m)), 15.0)
             seen = self.obs.wait(lambda: self._parts_on({mug}), 10.0)
@@ -291,14 +293,13 @@ class Scenario:
     def _class(self, obj: str) -> str:
         return self.obs.latest_objects().get(obj, "")
 
-    def _believed(self, supporter_class: str) -> list[tuple[str, str]]:
+    def _believed(self, supporter_class: str, window_s: float = 20.0) -> list[tuple[str, str]]:
         """(supportee, supporter) pairs the agent has believed lately, supporter of a class."""
         objects = self.obs.latest_objects()
-        return [(e, r) for e, r in self.obs.recent_supports(self._window(20.0))
+        return [(e, r) for e, r in self.obs.recent_supports(self._window(window_s))
                 if objects.get(r) == supporter_class]
 
     def hang_trial(self, mode_note: str = "part") -> TrialResult | None:
-        objects = self.obs.latest_objects()
         on_hooks = self._believed("Hook")
         seen = set(self.obs.seen_lately("Mug", window_s=self._window(30.0)))
         # a hook is taken by a mug believed on it and seen lately: the reasoner keeps beliefs
@@ -307,15 +308,13 @@ class Scenario:
         # (``_free_on_look``). Live, with hook ids kept across resets, every trial after the
         # first found all hooks taken so
         busy_hooks = {r for e, r in on_hooks if e in seen}
-        mugs = [e for e, _ in self._believed("Table") if objects.get(e) == "Mug"
-                and e not in {m for m, _ in on_hooks}]
+        mugs = self.standing_mugs()
         # hooks and tables stay where they are: seen in the last few minutes is seen (the
         # first trial comes after minutes of training with the head on the table's mugs;
         # with a 60 s window it found no free hook and was skipped)
         def free_hooks():
             return [o for o in self.obs.seen_lately("Hook", window_s=self._window(FIXTURE_WINDOW_S))
                     if o not in busy_hooks]
-        mugs = [m for m in mugs if m in seen]
         checked: set[str] = set()
 
         def first_free() -> str | None:  # of the hooks believed free, one seen free on a look
@@ -358,6 +357,28 @@ class Scenario:
         self.say(f"  hang {mug} on {hook}: agent says {st.state} ({st.detail}); "
                  f"truth: hooked={res.truth.get('hooked')} on_floor={res.truth.get('on_floor')}")
         return res
+
+    def standing_mugs(self, window_s: float = 30.0) -> list[str]:
+        """Mugs the agent believes stand on a table (Support by a Table lately, none by a
+        Hook) and has seen within ``window_s``. None known: look at each table seen lately
+        and ask again. Live, the first hang trial of two runs was skipped so: the head had
+        watched the hooks for the minutes of training, and no mug had been believed on the
+        table for the last 20 s."""
+        def known() -> list[str]:
+            seen = set(self.obs.seen_lately("Mug", window_s=self._window(window_s)))
+            on_hooks = {e for e, _ in self._believed("Hook", window_s)}
+            objects = self.obs.latest_objects()
+            return [e for e, _ in self._believed("Table", window_s) if objects.get(e) == "Mug"
+                    and e not in on_hooks and e in seen]
+        mugs = known()
+        for table in ([] if mugs else
+                      self.obs.seen_lately("Table", window_s=self._window(FIXTURE_WINDOW_S))[:2]):
+            self.wait_goal(self.goal("look", table, f"{TABLE_LOOK_M:.2f}", "0", "0"), 15.0)
+            self.obs.wait(lambda: bool(known()), TABLE_CHECK_S)
+            mugs = known()
+            if mugs:
+                break
+        return mugs
 
     def _free_on_look(self, hook: str) -> bool:
         """Look at a hook the agent has not believed to hold a mug since the reset, and watch:

@@ -19,9 +19,15 @@ class ReasoningConfig:
     always_query_objects: bool = True  # ask perception for object detections every iteration
     # forget an object not reported for this many iterations (track ids are never reused)
     forget_after_iterations: int = 300
+    # a functional-part concept is made once a Support of its class pair has had its part
+    # classified (axiom 17) this many iterations running: live, a mug hanging by a wall was
+    # believed held up by the wall for one iteration, and MugSuppByWall (no exemplar) was made
+    concept_after_iterations: int = 3
 
     def __post_init__(self) -> None:
         if self.verify_iterations < 1 or self.check_iterations < 1:
             raise ValueError("verify_iterations and check_iterations must be >= 1")
+        if self.concept_after_iterations < 1:
+            raise ValueError("concept_after_iterations must be >= 1")
         if self.forget_after_iterations < 1:
             raise ValueError("forget_after_iterations must be >= 1")

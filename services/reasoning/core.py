@@ -101,6 +101,7 @@ class Reasoner:
         self.objects: dict[str, str] = {V.THE_FLOOR: V.FLOOR}
         self._reported_at: dict[str, int] = {}  # object id -> iteration it was last reported
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
+        self._pair_streak: dict[tuple[str, str], int] = {}  # (C, H) -> iterations running seen
         self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations,
                                  settle_iterations=self.config.settle_iterations)
         self.iteration = 0
@@ -340,10 +341,17 @@ class Reasoner:
         )
 
     def _concepts(self, instances, facts: list[str]):
-        """Axiom (17): classify parts; the first instance of a class pair creates the concept."""
+        """Axiom (17): classify parts; a class pair whose instances have been seen in
+        ``concept_after_iterations`` iterations running creates the concept (a belief of one
+        iteration is no observation to learn from)."""
         events: list[ConceptEvent] = []
         concept_of_pair: dict[tuple[str, str], str] = {}
+        pairs = {(c, h) for _part, c, h in instances}
+        self._pair_streak = {p: self._pair_streak.get(p, 0) + 1 for p in pairs}
         for part, c, h in instances:
+            if (c, h) not in self.concepts and \
+                    self._pair_streak[(c, h)] < self.config.concept_after_iterations:
+                continue
             name = V.concept_name(c, h)
             kind, part_args = split_atom(part)
             whole = part_args[0]

@@ -81,3 +81,37 @@ def test_after_a_reset_the_survey_sees_every_hook_and_table_again():
     dist = {"Hook": "1.00", "Table": "0.80"}  # from the robot's side (bearing 0)
     assert all(args[1:] == (dist[room.classes[args[0]]], "0", "0") for args in sc.looks)
     assert sc.survey(time.monotonic() - 1.0) == []  # all in view: nothing to look at
+
+
+class _RoomWithSupports(_Room):
+    """A room where looking at a table makes the agent believe the mugs on it stand there."""
+
+    def __init__(self, objects, view_m, on_table):
+        super().__init__(objects, view_m)
+        self.on_table, self.supports = on_table, []
+
+    def look_at(self, target):
+        super().look_at(target)
+        if self.classes[target] == "Table":
+            self.supports = [(m, target) for m in self.on_table]
+
+    def recent_supports(self, _window_s):
+        return self.supports
+
+    def latest_objects(self):
+        return dict(self.classes)
+
+
+def test_with_no_mug_believed_standing_the_tables_are_looked_at_first():
+    room = _RoomWithSupports({"hook_1": ("Hook", (1.1, 0.15, 1.3)), "mug_1": ("Mug", (1.05, 0.15, 1.2)),
+                              "table_1": ("Table", (0.75, -0.55, 0.72)),
+                              "mug_2": ("Mug", (0.75, -0.5, 0.78))}, view_m=0.4, on_table=["mug_2"])
+    room.see(*room.positions)
+    room.sightings["mug_2"] = []  # the head has watched the hooks since: mug_2 not seen lately
+    room.supports = [("mug_1", "hook_1")]
+    sc = _LookingScenario(room)
+    assert sc.standing_mugs() == ["mug_2"]
+    assert [a[0] for a in sc.looks] == ["table_1"]
+    assert sc.standing_mugs() == ["mug_2"] and len(sc.looks) == 1  # known now: no new look
+    room.on_table, room.supports = [], [("mug_1", "hook_1")]  # nothing on the table: none
+    assert sc.standing_mugs() == [] and len(sc.looks) == 2

@@ -4,6 +4,7 @@ import pytest
 
 from hanging.schema import ActionResult, Goal, PoseCandidate, Pose, Query, SolveReply, \
     SolveRequest, Triple, TripleBatch
+from services.reasoning.config import ReasoningConfig
 from services.reasoning.core import Reasoner, UnknownClassError, UnknownObjectError, \
     UnknownPredicateError
 from services.reasoning.goals import SUPPORTER_LOOK_ELEVATION_DEG, UnknownGoalError
@@ -49,7 +50,9 @@ def looked_and_solving(r, goal, seen=()):
 
 @pytest.fixture
 def reasoner():
-    r = Reasoner()
+    # a concept from the first iteration its Support is seen: these scripts are about what
+    # follows (test_a_concept_needs_its_support_seen_for_iterations_running: the default)
+    r = Reasoner(ReasoningConfig(concept_after_iterations=1))
     r.register_objects(OBJECTS)
     return r
 
@@ -820,3 +823,19 @@ def test_a_refused_way_home_does_not_fail_a_placing_that_worked(reasoner):
     out = until(r, lambda o: o.goals[0].state != "active",
                 batch("contacts mug_1 hook_1", "stillness mug_1 floor"), t + 0.2)
     assert out.goals[0].state == "succeeded", out.goals[0].detail
+
+
+def test_a_concept_needs_its_support_seen_for_iterations_running():
+    r = Reasoner()  # the default: three iterations running
+    r.register_objects({**OBJECTS, "wall_1": "wall"})
+    # a mug by the wall believed held up by it for one iteration (live: MugSuppByWall, with
+    # no exemplar), then seen apart from it: no concept
+    out = r.step(batch("contacts mug_1 wall_1", "stillness mug_1 floor"), 0.0)
+    assert "support(mug_1,wall_1)" in schemas(out) and out.concepts == ()
+    out = r.step(batch("-contacts mug_1 wall_1", "moves_down mug_1"), 0.1)
+    assert "support(mug_1,wall_1)" not in schemas(out) and out.concepts == ()
+    # a Support that lasts makes its concept on its third iteration, and once
+    made = [r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.2 + 0.1 * i).concepts
+            for i in range(4)]
+    assert [[c.concept for c in m] for m in made] == [[], [], ["MugSuppByHook"], []]
+    assert "MugSuppByWall" not in r.concepts.values()

@@ -11,9 +11,9 @@ from services.reasoning.ontology_store import OntologyStore, shipped_ontology_pa
 def test_concept_from_the_reasoner_is_saved_as_a_new_version(tmp_path):
     shipped_before = shipped_ontology_path().read_bytes()
     r = Reasoner()
-    out = r.step(TripleBatch(0, 0.0, 0, (Triple("contacts", "mug_1", "hook_1"),
-                                         Triple("stillness", "mug_1", "floor"))), 0.0)
-    (event,) = out.concepts
+    seen = (Triple("contacts", "mug_1", "hook_1"), Triple("stillness", "mug_1", "floor"))
+    outs = [r.step(TripleBatch(i, 0.1 * i, i, seen), 0.1 * i) for i in range(3)]
+    (event,) = outs[-1].concepts  # its Support seen three iterations running
     store = OntologyStore(tmp_path / "onto")
     path = store.add_concept(event.concept, event.supportee_class, event.supporter_class)
     assert path.name == "hanging-grown-v0001.owl"

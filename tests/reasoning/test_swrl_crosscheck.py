@@ -4,6 +4,7 @@ import pytest
 
 from hanging.schema import Triple, TripleBatch
 from services.reasoning import swrl_reference as S
+from services.reasoning.config import ReasoningConfig
 from services.reasoning.core import Reasoner
 
 pytestmark = pytest.mark.java
@@ -34,7 +35,7 @@ SCENES = [
 
 
 def clingo_side(triples):
-    r = Reasoner()
+    r = Reasoner(ReasoningConfig(concept_after_iterations=1))  # one step, as Pellet sees it
     r.register_objects(OBJECTS)
     out = r.step(TripleBatch(0, 0.0, 0, tuple(triples)), 0.0)
     return S.clingo_conclusions(out, OBJECTS)
