@@ -16,7 +16,9 @@ Phases of "hang" and "unhook" (both put an object onto a supporter):
     Support within ``verify_iterations``, sends the head to look from another side (a contact
     inside a handle can be hidden from one view: ``VERIFY_LOOK_DEG``) and verify again; after
     the last side, look again and re-solve from what is seen now (the object has moved, so old
-    candidates no longer apply), up to ``max_attempts``.
+    candidates no longer apply), up to ``max_attempts``. A placed object no longer in view
+    is first searched for on the floor below where it was put (search --look ok-->
+    searching): found there, the retry picks it up from the floor.
 
 Poses from the solver are rigid transforms of what was seen (the agent does not know an
 object's true pose), so carry actions say ``relative=1``: the simulation applies them to the
@@ -29,11 +31,13 @@ status says which functional-part concepts have been learned.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from hanging.schema import Action, ActionResult, Goal, GoalStatus, Pose, PoseCandidate, Query, \
     SolveReply, SolveRequest
+from services.reasoning.vocab import THE_FLOOR
 
 GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
 ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
@@ -66,8 +70,18 @@ SUPPORTER_LOOK_ELEVATION_DEG = 50.0
 # Sides (sim ``bearing``) a placed object whose Support was not seen is looked at from (the
 # contact may be hidden from the first view).
 VERIFY_LOOK_DEG = (60.0, -60.0)
-# Phases after the object was let go on its supporter, until the goal is judged.
+# Phases after the object was let go on its supporter, until the goal is judged (not while
+# it is searched for: it fell, so what it was put on does not hold it).
 AFTER_RELEASE = ("retreat", "retreating", "verify", "verify_look")
+# A placed object lost from view may have fallen: the head looks at the floor below where it
+# was put, from SEARCH_LOOK_M and SEARCH_LOOK_ELEVATION_DEG up (the floor at a wall's foot is
+# hidden from a low view), and an object of its class new since then, seen within
+# SEARCH_RADIUS_M (horizontally) of that point and FELL_M lower than it was put, is taken to
+# be it: the retry picks it up from there. Live, a mug that fell off its hook was looked for
+# where it had been put, not found, and the goal failed with "no mask for object 'mug_22'".
+SEARCH_LOOK_M, SEARCH_LOOK_ELEVATION_DEG = 0.8, 50.0
+SEARCH_RADIUS_M, FELL_M = 0.5, 0.15
+SEARCH_ITERATIONS = 15  # how long perception is given to report it after the look
 # Iterations running that must show an expectation failure before verification believes it.
 BAD_STREAK = 3
 
@@ -123,6 +137,8 @@ class GoalRun:
     placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts that point
     supported_at_solve: frozenset[str] = frozenset()  # supportees believed supported then
     putting_back: str = ""  # why the goal failed while the object was held: put it back first
+    searched_in: int = -1  # the attempt whose lost object was searched for on the floor
+    search_at: tuple[float, float, float] | None = None  # the floor point looked at then
 
     def status(self) -> GoalStatus:
         acted_on = self.seen_as or (self.goal.args[0] if self.goal.args else "")
@@ -237,7 +253,7 @@ class GoalMachine:
                 self._finish(run, FAILED, f"pose solver found no pose: {run.no_pose} "
                                           f"(the next side is out of reach)")
                 return
-            if run.phase == "verify_look":
+            if run.phase in ("verify_look", "search"):
                 run.phase, run.phase_since = "verify", -1  # that side cannot be reached
                 return
             self._finish(run, FAILED, f"{run.phase} failed: {result.reason}")
@@ -255,6 +271,9 @@ class GoalMachine:
             run.await_since = -1
         if run.phase == "verify_look":
             run.phase, run.phase_since = "verify", -1  # judged afresh from the new view
+            return
+        if run.phase == "search":
+            run.phase, run.phase_since = "searching", -1
             return
         if run.phase in ("carry", "retreat"):
             run.phase += "ing"  # the motion runs on; step() waits until ``until``
@@ -436,6 +455,8 @@ class GoalMachine:
             run.phase, run.phase_since = "verify", -1
         if run.phase == "verify":
             return self._step_verify(run, view, e, r)
+        if run.phase == "searching":
+            self._step_search(run, view, e)
         return []
 
     def _step_verify(self, run: GoalRun, view: BeliefView, e: str, r: str) -> list:
@@ -457,6 +478,8 @@ class GoalMachine:
             return []
         why = view.failed_supports.get((e, r)) or (
             "moves down" if e in view.moving_down else f"support not seen ({_unseen_support(view, e, r)})")
+        if _lost(view, e) and run.placed_at is not None and run.searched_in != run.attempt:
+            return self._search(run, view)
         if run.bad_streak < BAD_STREAK and run.verify_looks < len(VERIFY_LOOK_DEG):
             # nothing contradicts Support, it is just not seen: the contact may be hidden
             angle = VERIFY_LOOK_DEG[run.verify_looks]
@@ -470,6 +493,42 @@ class GoalMachine:
         if not self._retry(run, why):
             self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
         return []
+
+    def _search(self, run: GoalRun, view: BeliefView) -> list:
+        """Look at the floor below where the lost object was put (it may have fallen)."""
+        floor = view.positions.get(THE_FLOOR)
+        x, y, z = run.placed_at
+        run.search_at = (x, y, float(floor[2]) if floor is not None else z)
+        run.searched_in, run.phase = run.attempt, "search"
+        run.known_at_look = frozenset(view.classes)
+        run.detail = "verify: not in view; looking for it on the floor below where it was put"
+        run.waiting_for = f"{run.goal.goal_id}/search{run.attempt}"
+        at = tuple(zip(("x", "y", "z"), run.search_at))
+        return [Action(run.waiting_for, "look_at", "", params=at + (
+            ("distance", SEARCH_LOOK_M), ("bearing", 0.0), ("elevation", SEARCH_LOOK_ELEVATION_DEG)))]
+
+    def _step_search(self, run: GoalRun, view: BeliefView, e: str) -> None:
+        """After the look at the floor: the object found there is the goal's object, picked
+        up again by the retry; none found (in SEARCH_ITERATIONS), verification goes on."""
+        if run.phase_since < 0:
+            run.phase_since = view.iteration
+        cls = view.classes.get(run.goal.args[0])
+        candidates = set(_new_of_class(view, cls, run.known_at_look, run.phase_since))
+        if view.reported_at.get(e, -1) >= run.phase_since:
+            candidates.add(e)  # seen again under its own id
+        sx, sy, _sz = run.search_at
+        fell = sorted((math.hypot(p[0] - sx, p[1] - sy), x) for x in candidates
+                      if (p := view.positions.get(x)) is not None
+                      and math.hypot(p[0] - sx, p[1] - sy) <= SEARCH_RADIUS_M
+                      and p[2] <= run.placed_at[2] - FELL_M)
+        if fell:
+            run.seen_as = fell[0][1]
+            if not self._retry(run, f"{run.goal.args[0]} fell; found on the floor as {run.seen_as}"):
+                self._finish(run, FAILED, f"{run.goal.args[0]} fell to the floor (seen as "
+                                          f"{run.seen_as}); no attempt left")
+        elif view.iteration - run.phase_since >= SEARCH_ITERATIONS:
+            run.phase, run.phase_since = "verify", -1
+            run.detail = "verify: not found on the floor below where it was put"
 
     def _retry(self, run: GoalRun, why: str) -> bool:
         """Look again and re-solve from the object's new position (old poses are stale)."""
@@ -632,9 +691,13 @@ def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], sinc
             if c == cls and x not in known and view.reported_at.get(x, -1) >= since]
 
 
+def _lost(view: BeliefView, e: str) -> bool:
+    return view.iteration - view.reported_at.get(e, -(10 ** 9)) > REBIND_AFTER_ITERATIONS
+
+
 def _unseen_support(view: BeliefView, e: str, r: str) -> str:
     """What of Support(e, r) the last iteration lacked, in words (for the goal's detail)."""
-    if view.iteration - view.reported_at.get(e, -(10 ** 9)) > REBIND_AFTER_ITERATIONS:
+    if _lost(view, e):
         return f"{e} not in view"
     touching = sorted(x for pair in view.contacts if e in pair for x in pair if x != e)
     if r not in touching:

@@ -839,3 +839,50 @@ def test_a_concept_needs_its_support_seen_for_iterations_running():
             for i in range(4)]
     assert [[c.concept for c in m] for m in made] == [[], [], ["MugSuppByHook"], []]
     assert "MugSuppByWall" not in r.concepts.values()
+
+
+def test_a_placed_mug_lost_from_view_is_looked_for_on_the_floor_below_and_picked_up_again(reasoner):
+    """Live: a mug fell off its hook out of view; the retry looked for it under its old id
+    where it had been put, and failed with "no mask for object 'mug_22' in any view"."""
+    r = reasoner
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "floor": (0.3, 0.0, 0.01)}
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    # mug_1 is never seen again; mug_7, new and low but far off, is not it
+    r.register_objects({"mug_7": "mug"})
+    r.positions["mug_7"] = (1.5, 0.0, 0.05)
+    out = until(r, lambda o: o.decisions, batch("stillness mug_7 floor"), t + 0.1)
+    (look,) = out.decisions
+    p = dict(look.params)
+    assert look.kind == "look_at" and look.object_id == "" and "floor" in out.goals[0].detail
+    # the floor below where the pose put mug_1's seen point (0, -0.1, 0) -> (0.1, 0, 0.7)
+    assert (p["x"], p["y"], p["z"]) == pytest.approx((0.1, 0.0, 0.01))
+    assert p["elevation"] > 30 and p["distance"] > 0.5
+    r.on_action_result(ActionResult(look.action_id, True))
+    # seen from there: mug_9 on the floor 0.2 m from that point (and mug_7 again, unmoved)
+    r.register_objects({"mug_9": "mug"})
+    r.positions["mug_9"] = (0.25, 0.1, 0.05)
+    out = until(r, lambda o: o.decisions, batch("contacts mug_9 floor", "stillness mug_7 floor"), t + 1.0)
+    (again,) = out.decisions
+    assert again.kind == "look_at" and again.object_id == "mug_9"  # the retry, from the floor
+    assert out.goals[0].object_id == "mug_9" and "fell" in out.goals[0].detail
+
+
+def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
+    r = reasoner
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    (search,) = until(r, lambda o: o.decisions, batch(), t + 0.1).decisions
+    r.on_action_result(ActionResult(search.action_id, True))
+    # a new mug near where it was put, not lower: not one that fell
+    r.register_objects({"mug_9": "mug"})
+    r.positions["mug_9"] = (0.1, 0.2, 0.68)
+    out = until(r, lambda o: o.decisions, batch("stillness mug_9 floor"), t + 1.0)
+    assert out.goals[0].object_id == "mug_1"
+    (look,) = out.decisions  # back to verifying: the view from another side, once
+    assert look.object_id == "mug_1" and "another side" in out.goals[0].detail
