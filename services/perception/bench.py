@@ -34,7 +34,7 @@ import numpy as np
 from hanging.schema import Action, Pose, Query, QuerySet
 
 from .config import PerceptionConfig
-from .core import Perception
+from .core import NOT_DENIED, Perception
 from .dataset import class_labels
 from .model_store import load_latest
 
@@ -126,6 +126,11 @@ class _Scores:
             "mask_truth_predicted_as": self.confusions(),
             "contact": {"precision": round(tp / (tp + fp), 4) if tp + fp else None,
                         "recall": round(tp / (tp + fn), 4) if tp + fn else None,
+                        # undecided pairs (both cut off by the border: no answer) that touch
+                        # counted as misses, too
+                        "recall_with_undecided": round(tp / (tp + fn + c["undecided_touching"]), 4)
+                        if tp + fn + c["undecided_touching"] else None,
+                        "undecided": {"touching": c["undecided_touching"], "apart": c["undecided_apart"]},
                         "tp": tp, "fp": fp, "fn": fn, "tn": c["tn"], "unmatched": c["unmatched"],
                         "by_pair": {k: dict(v) for k, v in sorted(self.contact_by_pair.items())}},
             "movement": {"accuracy": round(m["right"] / (m["right"] + m["wrong"]), 4)
@@ -222,6 +227,12 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
             right = said == label
             scores.movement["right" if right else "wrong"] += 1
             scores.movement_by_kind[kind][f"{label}->{said}"] += 1
+    for n in batch.notes:  # pairs left undecided: both cut off by the image border
+        if n.startswith("contact ") and n.endswith(NOT_DENIED):
+            gs, go = (ids.get(x) for x in n[len("contact "):].split(":")[0].split())
+            if gs is not None and go is not None and gs != go:
+                touching = frozenset((gs, go)) in true_contacts
+                scores.contact["undecided_touching" if touching else "undecided_apart"] += 1
     if any("too few tracked" in n for n in batch.notes):
         scores.movement["unanswered"] += 1
     return batch, gt

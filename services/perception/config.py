@@ -66,6 +66,12 @@ class PerceptionConfig:
     # ... not with these: a floor or wall is seen wherever a thing meets it (a wall behind a
     # hanging mug is a few cm behind its silhouette: 14 of 16 false contacts on the bench)
     contact_no_hidden_with: tuple[str, ...] = ("Floor", "Wall")
+    # two objects both cut off by one side of the image (a mask within this many pixels of
+    # it), near each other along it, may touch just out of view: no contact seen is then no
+    # answer, not "-contacts" (on the
+    # perception bench, mugs on a table seen only down to their middle were denied a contact
+    # that holds; live, such a denial can end a believed Support). 0: always answer.
+    contact_cut_border_px: int = 2
     # movement (metres per second, from frame stamps)
     approach_mps: float = 0.03
     moves_down_mps: float = 0.03
@@ -88,6 +94,8 @@ class PerceptionConfig:
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.contact_cut_border_px < 0:
+            raise ValueError("PerceptionConfig.contact_cut_border_px must be >= 0 (0: always answer)")
         if self.contact_min_points < 1:
             raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
         if self.threads < 0:

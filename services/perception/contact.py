@@ -66,6 +66,25 @@ class ContactResult:
     points_b: int
 
 
+def _border_strips(mask: np.ndarray, px: int) -> tuple[np.ndarray, ...]:
+    """Per image side (top, bottom, left, right): which places along it ``mask`` reaches
+    within ``px`` pixels of."""
+    return (mask[:px].any(axis=0), mask[-px:].any(axis=0), mask[:, :px].any(axis=1),
+            mask[:, -px:].any(axis=1))
+
+
+def cut_off_together(mask_a: np.ndarray, mask_b: np.ndarray, px: int, near_px: int) -> bool:
+    """Whether both objects are cut off by the same side of the image, within ``near_px`` of
+    each other along it: where they would touch may lie just out of view (a mug on a table,
+    both cut off by the bottom edge)."""
+    for a, b in zip(_border_strips(mask_a, px), _border_strips(mask_b, px)):
+        if a.any() and b.any():
+            grown = cv2.dilate(a.astype(np.uint8)[None], np.ones((1, 2 * near_px + 1), np.uint8))[0]
+            if (grown.astype(bool) & b).any():
+                return True
+    return False
+
+
 def erode(mask: np.ndarray, px: int) -> np.ndarray:
     if px <= 0:
         return mask.astype(bool)

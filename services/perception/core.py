@@ -13,6 +13,9 @@ Queries (``hanging.schema.Query``):
 * ``("objects", c, "")`` -> ``is_a id Class`` for every visible object (of class ``c`` when
   given), with their masks.
 
+No contact seen between two objects that are both cut off by one side of the image, near
+each other along it, is no answer (they may touch just out of view), with a note ending in ``NOT_DENIED``.
+
 An id perception has never seen (or has forgotten) gives no triple and a note. With no
 queries, ``process`` returns None and runs nothing (not even the network).
 """
@@ -37,7 +40,7 @@ from hanging.schema import (
 )
 
 from .config import PerceptionConfig
-from .contact import contact_prepared, prepare
+from .contact import contact_prepared, cut_off_together, prepare
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
@@ -49,6 +52,8 @@ from .tracker import TrackedObject, Tracker
 from .vertical import vertical_order
 
 FLOOR = "floor"
+NOT_DENIED = "both cut off by the image border; not denied"  # the note of an undecided contact
+CUT_NEAR_PX = 8  # ... cut off by one side of the image within this many pixels of each other
 PREDICATES = ("contact", "relative_movement", "objects")
 TRACK_SAMPLE = 150  # world points per segment for the tracker
 
@@ -319,6 +324,10 @@ class _Answer:
             st["contact"] = st.get("contact", 0.0) + time.perf_counter() - t0
         first, r = self._contact_cache[key]
         mask_s, mask_o = (r.mask_a, r.mask_b) if first == s.object_id else (r.mask_b, r.mask_a)
+        px = self.p.config.contact_cut_border_px
+        if not r.in_contact and px > 0 and cut_off_together(s.mask, o.mask, px, CUT_NEAR_PX):
+            self.notes.append(f"contact {s.object_id} {o.object_id}: {NOT_DENIED}")
+            return
         self.triples.append(Triple("contacts", s.object_id, o.object_id, negated=not r.in_contact))
         self._show(s)
         self._show(o)

@@ -135,3 +135,18 @@ def test_one_preparation_per_object_serves_all_its_pairs():
         fresh = contact(masks[x], masks[y], depth, K, params)
         assert once.in_contact == fresh.in_contact == ((x, y) == ("a", "b"))
         assert (once.mask_a == fresh.mask_a).all() and (once.mask_b == fresh.mask_b).all()
+
+
+def test_cut_off_together_means_the_same_side_of_the_image_near_each_other():
+    from services.perception.contact import cut_off_together
+    h, w = 60, 80
+    mug, table, wall = (np.zeros((h, w), bool) for _ in range(3))
+    mug[40:, 30:40] = True  # cut off by the bottom edge
+    table[50:, 45:80] = True  # ... beside it, 5 px away along that edge
+    wall[:20, :] = True  # cut off by the top and both sides, not the bottom
+    assert cut_off_together(mug, table, 2, 8)
+    assert not cut_off_together(mug, table, 2, 4)  # farther apart along the edge than that
+    assert not cut_off_together(mug, wall, 2, 8)  # different sides: seen apart
+    inside = np.zeros((h, w), bool)
+    inside[20:30, 20:30] = True
+    assert not cut_off_together(inside, table, 2, 8)

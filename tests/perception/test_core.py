@@ -177,3 +177,27 @@ def test_core_modules_never_import_the_bus():
         names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {(n.module or "").split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         assert not names & {"zenoh", "msgpack"}, path.name
+
+
+def test_no_contact_seen_between_two_objects_both_cut_off_by_the_border_is_no_answer(rig, caster):
+    perception, seg, shoot = rig
+    s = 0.12
+    cut = [caster.Box(np.array([-0.8, 0.0, 0.05]), np.array([-0.8 + s, s, 0.05 + s]), 1),  # floats
+           caster.Box(np.array([0.15, 0.0, 0.05]), np.array([0.15 + s, s, 0.05 + s]), 2)]
+    ask(perception, ("objects", "", ""))
+    batch, masks = shoot(cut, 0.0)
+    edge = {m.object_id: m.mask for m in masks.objects}
+    assert edge["mug_1"][:, 0].any() and not edge["mug_2"][:, :3].any()  # mug_1 is cut off
+    ask(perception, ("contact", "mug_1", "floor"), ("contact", "mug_2", "floor"), iteration=2)
+    batch, _ = shoot(cut, 0.1)
+    # the floor is cut off by the border too: mug_1 may touch it out of view; mug_2 is all in view
+    assert texts(batch) == ["-contacts mug_2 floor"]
+    assert any(n.startswith("contact mug_1 floor:") and "not denied" in n for n in batch.notes)
+    # resting on the floor, the contact is seen, cut off or not
+    on_floor = [dataclasses.replace(cut[0], lo=cut[0].lo - [0, 0, 0.05], hi=cut[0].hi - [0, 0, 0.05]), cut[1]]
+    batch, _ = shoot(on_floor, 0.2)
+    assert "contacts mug_1 floor" in texts(batch)
+    # and with the rule off (0 px), every queried pair is answered
+    perception.config = dataclasses.replace(perception.config, contact_cut_border_px=0)
+    batch, _ = shoot(cut, 0.3)
+    assert texts(batch) == ["-contacts mug_1 floor", "-contacts mug_2 floor"]
