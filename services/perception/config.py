@@ -55,6 +55,10 @@ class PerceptionConfig:
     split_rejoin_m: float = 0.025
     split_object_px: int = 120  # a smaller piece is not an object of its own
     split_drop_m: float = 0.1  # ... and if this far from every object, not part of one either
+    # a crumb (a piece under min_segment_px) this much deeper or nearer than the object pixel
+    # next to it is no part of it (wall seen past a mug's edge; at 10 cm, crumbs of hooks
+    # seen end-on went too, and 3 of 23 hook-mug contacts on the bench)
+    split_crumb_drop_m: float = 0.2
     # contact (metres)
     contact_distance_m: float = 0.01  # physical gap; pixel allowance is added (README: measured)
     contact_min_points: int = 4

@@ -202,7 +202,7 @@ class Perception:
         segs = split_at_depth_jumps(segs, frame.depth, frame.intrinsics, self.config.split_classes,
                                     self.config.split_jump_m, self.config.split_rejoin_m,
                                     self.config.min_segment_px, self.config.split_object_px,
-                                    self.config.split_drop_m)
+                                    self.config.split_drop_m, self.config.split_crumb_drop_m)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
                                self.config.merge_gap_m, self.config.merge_bridge_m)
         segs = [s for s in segs if s.area >= self.config.min_object_px]

@@ -15,8 +15,10 @@ own only with ``object_px`` pixels: the small ones are mostly wall or table the 
 called mug, or a bit of the mug seen past its own edge (measured on held-out scenes: making
 them objects added spurious ids), so they and the pixels without depth go to the nearest
 object. Only a small piece farther than ``drop_m`` in 3D from every object is left out (the
-tip of a hook 30 cm behind the one in front, touching it in the picture, is no part of it);
-every other pixel of the original mask stays in exactly one of the results.
+tip of a hook 30 cm behind the one in front, touching it in the picture, is no part of it),
+and so is a crumb (a piece under ``min_area``, also beside a single object) whose depth
+differs from its nearest object pixel's by more than ``crumb_drop_m``; every other pixel of the
+original mask stays in exactly one of the results.
 """
 
 from __future__ import annotations
@@ -34,11 +36,12 @@ from .segmentation import Segment
 
 def split_at_depth_jumps(segs: list[Segment], depth: np.ndarray, intr: CameraIntrinsics,
                          classes: tuple[str, ...], jump_m: float, rejoin_m: float,
-                         min_area: int, object_px: int, drop_m: float = np.inf) -> list[Segment]:
+                         min_area: int, object_px: int, drop_m: float = np.inf,
+                         crumb_drop_m: float = np.inf) -> list[Segment]:
     """``segs`` with each segment of a listed class split into the objects its depth shows."""
     out = []
     for s in segs:
-        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area, object_px, drop_m)
+        out.extend(_split(s, depth, intr, jump_m, rejoin_m, min_area, object_px, drop_m, crumb_drop_m)
                    if s.class_name in classes else [s])
     return out
 
@@ -67,7 +70,8 @@ def depth_components(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> tupl
 
 
 def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: float,
-           rejoin_m: float, min_area: int, object_px: int, drop_m: float) -> list[Segment]:
+           rejoin_m: float, min_area: int, object_px: int, drop_m: float,
+           crumb_drop_m: float) -> list[Segment]:
     ys, xs = np.nonzero(seg.mask)
     y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
     mask, d = seg.mask[y0:y1, x0:x1], depth[y0:y1, x0:x1]
@@ -75,7 +79,16 @@ def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: floa
     areas = np.bincount(comp.ravel(), minlength=n + 1)
     big = [c for c in range(1, n + 1) if areas[c] >= min_area]
     if len(big) < 2:
-        return [seg]
+        if n < 2 or not big:
+            return [seg]
+        # one object and crumbs: crumbs far behind or before it in depth are no part of it
+        labels = np.where(comp == big[0], 1, 0)
+        kept = _without_far_crumbs(mask, labels, d, crumb_drop_m)
+        if kept.sum() == mask.sum():
+            return [seg]
+        m = np.zeros(seg.mask.shape, bool)
+        m[y0:y1, x0:x1] = kept > 0
+        return [Segment(seg.class_name, m, int(m.sum()))]
     # join pieces that nearly touch in 3D (union-find over the big pieces)
     full = lambda m: np.pad(m, ((y0, depth.shape[0] - y1), (x0, depth.shape[1] - x1)))  # noqa: E731
     trees = [point_tree(full(comp == c), depth, intr) for c in big]
@@ -105,8 +118,7 @@ def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: floa
             labels[comp == c] = g + 1
     # every other pixel of the mask (small pieces, no depth) to the nearest piece; small
     # pieces far from every object out
-    _, (iy, ix) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-    labels = np.where(mask, labels[iy, ix], 0)
+    labels = _without_far_crumbs(mask, labels, d, crumb_drop_m)
     for c in far:
         labels[comp == c] = 0
     out = []
@@ -115,3 +127,15 @@ def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: floa
         m[y0:y1, x0:x1] = labels == g + 1
         out.append(Segment(seg.class_name, m, int(m.sum())))
     return out
+
+
+def _without_far_crumbs(mask: np.ndarray, labels: np.ndarray, d: np.ndarray,
+                        drop_m: float) -> np.ndarray:
+    """``labels`` (objects > 0) with every other pixel of ``mask`` given the label of the
+    nearest object pixel, unless its depth differs from that pixel's by more than ``drop_m``
+    (then it is at least that far from it in 3D: 0, left out). Pixels without depth join.
+    On the perception bench, crumbs of wall 30-40 cm behind a mug, left in its mask, made
+    false contacts of the mug with the wall."""
+    _, (iy, ix) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+    far = (d > 0) & (np.abs(d - d[iy, ix]) > drop_m) & (labels == 0)
+    return np.where(mask & ~far, labels[iy, ix], 0)

@@ -88,3 +88,21 @@ def test_a_small_piece_far_behind_is_left_out_but_a_near_one_stays():
     out = split_at_depth_jumps([seg(m | tip)], depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015,
                                min_area=20, object_px=120, drop_m=0.1)
     assert len(out) == 1 and np.array_equal(out[0].mask, m | tip)
+
+
+def test_crumbs_of_wall_far_behind_a_mug_are_left_out_of_it_and_near_ones_kept():
+    depth = np.full((60, 80), 1.4, np.float32)  # the wall, 40 cm behind the mug
+    mug = np.zeros((60, 80), bool)
+    mug[20:40, 20:35] = True
+    depth[mug] = 1.0
+    crumb_far, crumb_near = np.zeros((60, 80), bool), np.zeros((60, 80), bool)
+    crumb_far[25:28, 35:37] = True  # 6 px of wall the network called mug, beside its edge
+    crumb_near[32:35, 35:37] = True  # 6 px of a hook tip seen end-on, 12 cm nearer
+    depth[crumb_near] = 0.88
+    labelled = mug | crumb_far | crumb_near
+    out = split_at_depth_jumps([seg(labelled)], depth, K, ("Mug",), jump_m=0.03, rejoin_m=0.015,
+                               min_area=20, object_px=60, drop_m=0.1, crumb_drop_m=0.2)
+    assert len(out) == 1 and np.array_equal(out[0].mask, mug | crumb_near)
+    # with no limit (the default) every pixel stays, as before
+    (kept,) = split([seg(labelled)], depth)
+    assert np.array_equal(kept.mask, labelled)
