@@ -49,7 +49,11 @@ up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R), not o
 up_from_top(R,O) :- up_candidate(R,O), not ev(nbelow,R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
-exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1.
+% A sole candidate seen touching only at its side does not push up unless it grips (friction
+% needs a squeeze): live, a mug whose hook contact was hidden touched the wall at its back,
+% and Support(mug, wall) was believed for 100 s (and made a concept MugSuppByWall).
+side_only(R,O) :- up_candidate(R,O), ev(nbelow,R,O), not isa(R,"Gripper").
+exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1, not side_only(R,O).
 exerts(R,react(O,up)) :- up_from_top(R,O), #count{ R2 : up_from_top(R2,O) } = 1.
 % Among several candidates, the one the robot itself put the object on (fact placed_on(O,R),
 % known to the robot without seeing it, while its goal judges the placing) is taken to exert

@@ -886,3 +886,15 @@ def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
     assert out.goals[0].object_id == "mug_1"
     (look,) = out.decisions  # back to verifying: the view from another side, once
     assert look.object_id == "mug_1" and "another side" in out.goals[0].detail
+
+
+def test_a_wall_touched_only_at_its_side_holds_nothing_up_on_its_own(reasoner):
+    """Live: a hanging mug's contact with its hook was hidden, it was seen touching the wall
+    at its back, and Support(mug, wall) was believed for 100 s."""
+    reasoner.register_objects({"wall": "Wall"})
+    out = reasoner.step(batch("contacts mug_1 wall", "-below wall mug_1", "stillness mug_1 floor"), now=0.1)
+    assert "support(mug_1,wall)" not in schemas(out)
+    assert "unexplained(react(mug_1,up))" in out.belief.facts
+    # without the evidence of where it touches, the sole candidate is still taken (axiom 1)
+    out = reasoner.step(batch("contacts mug_1 wall", "stillness mug_1 floor"), now=0.2)
+    assert "support(mug_1,wall)" in schemas(out)
