@@ -93,12 +93,18 @@ def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: di
     ``hook``: believed held up by it, touching it, or seen where a mug on it hangs (within
     HOOK_TAKEN_M: the contact inside a handle is often hidden; live, a look passed the hook
     whose mug had been seen touching it on the look before)."""
-    on = {e for e, r in supports if r == hook and e in watched}
-    on |= {x for pair in contacts if hook in pair for x in pair if x != hook and x in watched}
     at = positions.get(hook)
+
+    def not_above(m: str) -> bool:
+        # a mug hangs below what holds it (live, run full86: the coat-rack arm's head, taken
+        # for a mug touching the arm 5 cm above the arm's median, took the free hook)
+        return at is None or m not in positions or float(positions[m][2]) <= float(at[2]) + HOOK_TAKEN_ABOVE_M
+    on = {e for e, r in supports if r == hook and e in watched}
+    on |= {x for pair in contacts if hook in pair for x in pair
+           if x != hook and x in watched and not_above(x)}
     if at is not None:
         on |= {m for m in watched if m in positions and _distance(positions[m], at) <= HOOK_TAKEN_M
-               and float(positions[m][2]) <= float(at[2]) + HOOK_TAKEN_ABOVE_M}
+               and not_above(m)}
     # a mug on a hook is off the floor: a "mug" touching the floor as well is a patch of wall
     # or floor the network mislabelled (live, twice the free hook was "taken" so)
     grounded = {x for pair in contacts if "floor" in pair for x in pair}
