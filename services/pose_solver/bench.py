@@ -314,7 +314,7 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
         hooked = world.is_hooked(mug, hook)
         results.append({"placed": True, "path_followed": path_ok, "freed_by_path": freed,
                         "path_refused": "" if path_ok else refused[:120], **motion,
-                        "on_table": on_table, "hooked": hooked,
+                        "on_table": on_table, "hooked": hooked, **_upright(world, mug),
                         "on_floor": world.is_on_floor(mug),
                         "success": rest and on_table and not hooked and path_ok})
         if results[-1]["success"]:
@@ -339,6 +339,17 @@ def _model(root: str, part_class: str):
     return model, {"model_root": str(root), "model_version": manifest.version}
 
 
+UPRIGHT_DEG = 20.0  # a mug whose axis is within this of vertical stands (on its base or rim)
+
+
+def _upright(world, mug: str) -> dict:
+    """How the set-down mug stands (ground truth: its mesh's z axis is its symmetry axis)."""
+    w, x, y, _z = world.object_pose(mug).orientation
+    tilt = float(np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))))
+    return {"tilt_deg": round(tilt, 1), "upright": tilt <= UPRIGHT_DEG,
+            "upside_down": tilt >= 180.0 - UPRIGHT_DEG}
+
+
 def _summary(trials: list[dict]) -> dict:
     solve_s = [t["solve_s"] for t in trials if t.get("solve_s")]
     n = len(trials)
@@ -353,7 +364,20 @@ def _summary(trials: list[dict]) -> dict:
         "solve_s_p90": float(np.percentile(solve_s, 90)) if solve_s else None,
         "candidates_evaluated_median":
             float(np.median([t["evaluated"] for t in trials])) if n else 0,
+        **_standing(trials),
     }
+
+
+def _standing(trials: list[dict]) -> dict:
+    """Set-down trials: of the mugs set down with success, how many stand (base or rim down)."""
+    done = [next(o for o in t["outcomes"] if o["success"]) for t in trials
+            if t.get("goal") == "set_down" and t["success"]]
+    if not done:
+        return {}
+    return {"set_down_upright": sum(o["upright"] for o in done),
+            "set_down_upside_down": sum(o["upside_down"] for o in done),
+            "set_down_on_side": sum(not (o["upright"] or o["upside_down"]) for o in done),
+            "set_down_tilt_deg": [o["tilt_deg"] for o in done]}
 
 
 def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part", "whole"),

@@ -48,6 +48,7 @@ import trimesh
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
+from hanging.revolution import closed_end, symmetry_axis
 from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
@@ -63,6 +64,7 @@ UP = np.array([0.0, 0.0, 1.0])
 
 # A supporter's top surface faces up within 60 degrees (a 35-degree coat-rack arm's: 0.82).
 TOP_NORMAL_Z = 0.5
+STANDING_DEG = 20.0  # set_down: a body of revolution whose axis is this near vertical stands
 MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
 
 
@@ -603,24 +605,47 @@ class _Search:
         trimesh's stable poses of the cloud's convex hull, kept only where the centre of mass
         lies at least ``min_margin`` inside the support polygon (the hull of the points within
         4 mm of the resting plane) - a mug on its side rests on a line and would roll.
+        A body of revolution stands on an end: where its symmetry axis fits, the poses that
+        turn it within ``STANDING_DEG`` of vertical come first, the one with its closed end
+        (seen by points near the axis there: a base, not an opening) down first of those. A mug's side with the handle is a
+        stable tripod too, and trimesh ranked it first: with ground-truth masks, 6 of 10
+        set-downs of the bench laid the mug on its side.
         """
+        axis = self.body_axis()  # pointing to the closed end (the base) where that is seen
         out = []
         for tf, prob in zip(transforms[:6], probs[:6]):
             rot = tf[:3, :3]
             o = (self.obj - self.pivot) @ rot.T
             foot = o[o[:, 2] < o[:, 2].min() + 0.004, :2]
-            com = ((self.com - self.pivot) @ rot.T)[:2]
+            com = (self.com - self.pivot) @ rot.T
             if len(foot) < 3:
                 continue
             try:
                 eq = ConvexHull(foot).equations
             except Exception:  # degenerate (a line of points): no area to rest on
                 continue
-            margin = float(-(eq[:, :2] @ com + eq[:, 2]).max())
+            margin = float(-(eq[:, :2] @ com[:2] + eq[:, 2]).max())
             if margin >= min_margin:
-                out.append((float(prob) + margin, rot))
+                up = 0.0 if axis is None else float((rot @ axis)[2])
+                standing = abs(up) >= np.cos(np.radians(STANDING_DEG))
+                out.append(((standing, standing and up < 0, float(prob) + margin), rot))
         out.sort(key=lambda r: r[0], reverse=True)
-        return out
+        return [(key[2], rot) for key, rot in out]
+
+    def body_axis(self) -> np.ndarray | None:
+        """The object's symmetry axis (unit, world frame) where a body of revolution fits its
+        points off the part within two voxels, towards its closed end if one is seen; else
+        None."""
+        body = self.obj
+        if len(self.part):
+            body = self.obj[cKDTree(self.part).query(self.obj)[0] >= self.vox]
+        if len(body) < 30:
+            return None
+        origin, axis, residual = symmetry_axis(body, self.vox)
+        if not np.isfinite(residual) or residual > 2 * self.vox:
+            return None
+        return axis * closed_end(body, origin, axis, self.vox)
+
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox
@@ -722,10 +747,12 @@ class _Search:
                     t = self.grid.position(self.grid.index(trans[j][None])[0])
                     dist = float(np.linalg.norm(t[:2] - self.pivot[:2]))
                     good.append((float(prob) - 0.1 * dist + min(float(inset[j]), 0.1), rot, t,
-                                 float(inset[j])))
-        good.sort(key=lambda g: g[0], reverse=True)
+                                 float(inset[j]), n_face))
+        # the resting faces in their order of preference (a mug standing on its base first),
+        # then the best placements of each
+        good.sort(key=lambda g: (-g[4], g[0]), reverse=True)
         out = []
-        for n_checked, (score, rot, trans, inset_m) in enumerate(good):
+        for n_checked, (score, rot, trans, inset_m, _face) in enumerate(good):
             late = clock() > deadline and (out or n_checked >= MIN_CHECKS_PAST_DEADLINE)
             if len(out) >= n_out or late:
                 break

@@ -45,9 +45,10 @@ def _group_median(label: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float, with_heights: bool = False):
     """One circle per height slice of three voxels with at least 8 points: centres (S, 2) and
-    median residuals (S,; inf where under 6 points lie within three voxels of the circle).
+    median residuals (S,; inf where under 6 points lie within three voxels of the circle), and
+    with ``with_heights`` the slices' middle heights (S,).
 
     A slice of a mug has two walls (outer, inner) and maybe a handle: each circle is fitted
     again, twice, to the points on the outer side of the last one without far outliers (the
@@ -59,7 +60,7 @@ def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float) -> tuple[np.nda
     counts = np.bincount(label[inside], minlength=len(edges) - 1)
     full = np.nonzero(counts >= 8)[0]
     if len(full) == 0:
-        return np.zeros((0, 2)), np.zeros(0)
+        return (np.zeros((0, 2)), np.zeros(0)) + ((np.zeros(0),) if with_heights else ())
     slot = np.full(len(edges), -1)
     slot[full] = np.arange(len(full))
     lab = np.where(inside, slot[np.clip(label, 0, len(edges) - 1)], -1)
@@ -82,6 +83,8 @@ def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float) -> tuple[np.nda
     near = d < 3 * voxel_m
     residual = _group_median(lab[near], d[near], n)
     residual[np.bincount(lab[near], minlength=n) < 6] = np.inf
+    if with_heights:
+        return centre, residual, edges[full] + step / 2
     return centre, residual
 
 
@@ -89,28 +92,73 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
 
     Tries world up and the cloud's principal axes; for each, fits one circle per height slice
-    (``slice_circles``) and keeps the axis with the smallest median residual plus spread of the
-    slices' centres.
+    (``slice_circles``) and scores the median residual plus the spread of the slices' centres.
+    Where its slices fit circles (median residual within half a voxel), each candidate is then
+    turned towards the line through the slices' centres (the axis, if they are circles of one
+    body) and scored again, up to ``AXIS_REFINEMENTS`` times; the best score wins. Without the refinement a principal axis 10 degrees off a mug lying on its side
+    (seen on a hook) lost to world up by its centres' spread: horizontal slices of the lying
+    mug fit circles to 3 mm, and the mug's hidden side was revolved about the vertical.
     """
     c = points.mean(0)
     _, _, vt = np.linalg.svd(points - c, full_matrices=False)
     best = (c, np.array([0.0, 0.0, 1.0]), np.inf)
     for axis in [np.array([0.0, 0.0, 1.0]), *vt]:
         axis = axis / np.linalg.norm(axis)
-        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(axis, e1)
-        rel = points - c
-        centres, residuals = slice_circles(rel @ axis, np.column_stack([rel @ e1, rel @ e2]), voxel_m)
-        if len(centres) < 3:
-            continue
-        centre = np.median(centres, axis=0)
-        # Slices of one axis share a centre: add the spread of the centres to the residual.
-        spread = float(np.median(np.linalg.norm(centres - centre, axis=1)))
-        score = float(np.median(residuals)) + spread
-        if score < best[2]:
-            best = (c + centre[0] * e1 + centre[1] * e2, axis, score)
+        for _ in range(AXIS_REFINEMENTS + 1):
+            fit = _axis_fit(points, c, axis, voxel_m)
+            if fit is None:
+                break
+            origin, score, residual, centres = fit
+            if score < best[2]:
+                best = (origin, axis, score)
+            if len(centres) < 3 or residual > voxel_m / 2:
+                break  # the slices are no circles (a flat cloud): no line of centres to follow
+            _, _, vc = np.linalg.svd(centres - centres.mean(0), full_matrices=False)
+            turned = vc[0] if vc[0] @ axis >= 0 else -vc[0]
+            if turned @ axis > np.cos(np.radians(0.5)):
+                break
+            axis = turned
     return best
+
+
+AXIS_REFINEMENTS = 2
+
+
+def _axis_fit(points: np.ndarray, c: np.ndarray, axis: np.ndarray, voxel_m: float):
+    """Slices across ``axis``: (point on the axis, score, median circle residual, 3D centres of
+    the fitted slices)."""
+    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    rel = points - c
+    h = rel @ axis
+    centres, residuals, heights = slice_circles(h, np.column_stack([rel @ e1, rel @ e2]), voxel_m,
+                                                with_heights=True)
+    if len(centres) < 3:
+        return None
+    centre = np.median(centres, axis=0)
+    # Slices of one axis share a centre: add the spread of the centres to the residual.
+    spread = float(np.median(np.linalg.norm(centres - centre, axis=1)))
+    residual = float(np.median(residuals))
+    fitted = np.isfinite(residuals)
+    in_3d = c + np.outer(centres[fitted, 0], e1) + np.outer(centres[fitted, 1], e2) \
+        + np.outer(heights[fitted], axis)
+    return c + centre[0] * e1 + centre[1] * e2, residual + spread, residual, in_3d
+
+
+def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray, voxel_m: float,
+               end_m: float = 0.015) -> float:
+    """Which end of a body of revolution is closed: +1 the end ``axis`` points to, -1 the
+    other, 1 when it cannot be told. A closed end (a mug's base) has surface near the axis:
+    points within ``end_m`` of that end and inside half the body's median radius, seen from
+    outside or through the opening; an open end (a rim) has none there."""
+    h, r = radial(points, origin, axis)
+    inner = r < 0.5 * float(np.median(r))
+    near_top = int((inner & (h > h.max() - end_m)).sum())
+    near_bottom = int((inner & (h < h.min() + end_m)).sum())
+    if max(near_top, near_bottom) < 5 or min(near_top, near_bottom) * 3 > max(near_top, near_bottom):
+        return 1.0  # both ends alike (or nothing seen near the axis): cannot tell
+    return 1.0 if near_top > near_bottom else -1.0
 
 
 def radial(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

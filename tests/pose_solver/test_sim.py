@@ -37,3 +37,6 @@ def test_set_down_takes_the_mug_off_the_hook_onto_the_table():
     assert result["ok"], result.get("reason") or result.get("error")
     first = result["outcomes"][0]
     assert first["on_table"] and not first["hooked"] and not first["on_floor"], first
+    # ... standing on its base: this mug hangs lying on its side, and was set down so, on a
+    # stable tripod of side and handle, before the solver knew a body of revolution stands
+    assert first["upright"], first

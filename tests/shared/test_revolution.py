@@ -42,3 +42,20 @@ def test_slices_too_thin_to_fit_give_no_circle():
     assert len(centres) == 0 and len(residuals) == 0
     # scattered points (no circle) have no axis that fits within a voxel
     assert symmetry_axis(rng.normal(size=(500, 3)) * 0.05, VOX)[2] > VOX
+
+
+def test_a_mug_lying_on_its_side_gets_its_axis_and_its_closed_end():
+    from hanging.revolution import closed_end
+    rng = np.random.default_rng(3)
+    lying = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # its axis along -y
+    pts, is_handle, axis_true, _on_axis = _mug_cloud(rng, lying)
+    r, th = 0.038 * np.sqrt(rng.random(60)), rng.uniform(0, 2 * np.pi, 60)
+    base = np.c_[r * np.cos(th), r * np.sin(th), np.zeros(60)] @ lying.T + [0.3, -0.2, 0.7]
+    cloud = np.r_[pts, base]
+    origin, axis, residual = symmetry_axis(cloud, VOX)
+    # the slices' centres lead the principal axis onto the true one (4 degrees off before)
+    assert abs(axis @ axis_true) > 0.9995 and residual < VOX
+    body = np.r_[pts[~is_handle], base]
+    assert closed_end(body, origin, axis, VOX) * axis @ axis_true < 0  # the base is at local z 0
+    # an open tube (no base seen) has no end to tell
+    assert closed_end(pts[~is_handle], origin, axis, VOX) == 1.0
