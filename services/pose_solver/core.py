@@ -607,9 +607,9 @@ class _Search:
         4 mm of the resting plane) - a mug on its side rests on a line and would roll.
         A body of revolution stands on an end: where its symmetry axis fits, the poses that
         turn it within ``STANDING_DEG`` of vertical come first, the one with its closed end
-        (seen by points near the axis there: a base, not an opening) down first of those. A mug's side with the handle is a
-        stable tripod too, and trimesh ranked it first: with ground-truth masks, 6 of 10
-        set-downs of the bench laid the mug on its side.
+        (seen by points near the axis there: a base, not an opening) down first of those. A
+        mug's side with the handle is a stable tripod too, and trimesh ranked it first: with
+        ground-truth masks, 6 of 10 set-downs of the bench laid the mug on its side.
         """
         axis = self.body_axis()  # pointing to the closed end (the base) where that is seen
         out = []
@@ -644,8 +644,7 @@ class _Search:
         origin, axis, residual = symmetry_axis(body, self.vox)
         if not np.isfinite(residual) or residual > 2 * self.vox:
             return None
-        return axis * closed_end(body, origin, axis, self.vox)
-
+        return axis * closed_end(body, origin, axis)
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox

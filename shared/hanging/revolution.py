@@ -88,6 +88,9 @@ def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float, with_heights: b
     return centre, residual
 
 
+AXIS_REFINEMENTS = 2  # times a candidate axis is turned to the line of its slices' centres
+
+
 def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
 
@@ -95,9 +98,10 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     (``slice_circles``) and scores the median residual plus the spread of the slices' centres.
     Where its slices fit circles (median residual within half a voxel), each candidate is then
     turned towards the line through the slices' centres (the axis, if they are circles of one
-    body) and scored again, up to ``AXIS_REFINEMENTS`` times; the best score wins. Without the refinement a principal axis 10 degrees off a mug lying on its side
-    (seen on a hook) lost to world up by its centres' spread: horizontal slices of the lying
-    mug fit circles to 3 mm, and the mug's hidden side was revolved about the vertical.
+    body) and scored again, up to ``AXIS_REFINEMENTS`` times; the best score wins. Without the
+    refinement a principal axis 10 degrees off a mug lying on its side (seen on a hook) lost
+    to world up by its centres' spread: horizontal slices of the lying mug fit circles to
+    3 mm, and the mug's hidden side was revolved about the vertical.
     """
     c = points.mean(0)
     _, _, vt = np.linalg.svd(points - c, full_matrices=False)
@@ -119,9 +123,6 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
                 break
             axis = turned
     return best
-
-
-AXIS_REFINEMENTS = 2
 
 
 def _axis_fit(points: np.ndarray, c: np.ndarray, axis: np.ndarray, voxel_m: float):
@@ -146,7 +147,7 @@ def _axis_fit(points: np.ndarray, c: np.ndarray, axis: np.ndarray, voxel_m: floa
     return c + centre[0] * e1 + centre[1] * e2, residual + spread, residual, in_3d
 
 
-def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray, voxel_m: float,
+def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
                end_m: float = 0.015) -> float:
     """Which end of a body of revolution is closed: +1 the end ``axis`` points to, -1 the
     other, 1 when it cannot be told. A closed end (a mug's base) has surface near the axis:
