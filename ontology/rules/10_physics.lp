@@ -38,21 +38,26 @@ dir(react(O,D2),D2) :- force(react(O,D2)).
 % (1) a force that affects something is exerted by something. For an upward reaction the
 % exerter is abduced: by (4) and (6) it must touch the object. Candidates are the things the
 % object touches that are not seen above it; the floor, anything seen below it, or a sole
-% candidate is taken to exert it. A candidate seen touching at its side (a wall beside a
-% hanging mug) yields to the one candidate that is not (the hook): a vertical surface cannot
-% push up, though a side grip can (a gripper alone still supports what it holds).
+% candidate is taken to exert it. A candidate touching at its side (a wall beside a hanging
+% mug) yields to the one candidate that is not (the hook): a vertical surface cannot push up,
+% though a side grip can (a gripper alone still supports what it holds).
 % The robot's own gripper, open (it released what it held and has picked nothing since: known
 % to the robot without seeing it, fact open_gripper(G)), holds nothing up though it may still
 % touch it: a Contact with the open gripper that lingered after the release made the hook
 % one of two candidates and no Support by it was believed.
+% A candidate touches O at its side when perception saw a vertical surface there (-below) or
+% when it is of a class of vertical surfaces (knowledge: a wall stands upright).
+vertical_surface("Wall").
+sideways(R,O) :- up_candidate(R,O), ev(nbelow,R,O).
+sideways(R,O) :- up_candidate(R,O), isa(R,C), vertical_surface(C).
 up_candidate(R,O) :- force(react(O,up)), touching(O,R), not ev(below,O,R), not open_gripper(R).
-up_from_top(R,O) :- up_candidate(R,O), not ev(nbelow,R,O).
+up_from_top(R,O) :- up_candidate(R,O), not sideways(R,O).
 exerts(R,react(O,up)) :- up_candidate(R,O), R = floor.
 exerts(R,react(O,up)) :- up_candidate(R,O), ev(below,R,O).
-% A sole candidate seen touching only at its side does not push up unless it grips (friction
+% A sole candidate touching only at its side does not push up unless it grips (friction
 % needs a squeeze): live, a mug whose hook contact was hidden touched the wall at its back,
 % and Support(mug, wall) was believed for 100 s (and made a concept MugSuppByWall).
-side_only(R,O) :- up_candidate(R,O), ev(nbelow,R,O), not isa(R,"Gripper").
+side_only(R,O) :- sideways(R,O), not isa(R,"Gripper").
 exerts(R,react(O,up)) :- up_candidate(R,O), #count{ R2 : up_candidate(R2,O) } = 1, not side_only(R,O).
 exerts(R,react(O,up)) :- up_from_top(R,O), #count{ R2 : up_from_top(R2,O) } = 1.
 % Among several candidates, the one the robot itself put the object on (fact placed_on(O,R),

@@ -89,12 +89,20 @@ def test_axiom_7_not_moving_down_means_opposite_force(program):
 def test_axiom_7_1_abduction_picks_the_sole_contact_or_the_one_seen_below(program):
     sole = model(program, MUG_HOOK, HANGING)
     assert "exerts(hook_1,react(mug_1,up))" in sole
-    two = {"mug_1": "Mug", "hook_1": "Hook", "wall_1": "Wall"}
-    ambiguous = model(program, two, HANGING + "obs(contacts,mug_1,wall_1).")
+    two = {"mug_1": "Mug", "hook_1": "Hook", "hook_2": "Hook"}
+    ambiguous = model(program, two, HANGING + "obs(contacts,mug_1,hook_2).")
     assert not any(a.startswith("exerts(") and "react(mug_1,up)" in a for a in ambiguous)
-    told = model(program, two, HANGING + "obs(contacts,mug_1,wall_1).obs(below,hook_1,mug_1).")
+    told = model(program, two, HANGING + "obs(contacts,mug_1,hook_2).obs(below,hook_1,mug_1).")
     assert "exerts(hook_1,react(mug_1,up))" in told
-    assert "exerts(wall_1,react(mug_1,up))" not in told
+    assert "exerts(hook_2,react(mug_1,up))" not in told
+    # a wall is a vertical surface (class knowledge): beside a hook, the hook pushes up;
+    # alone, nothing does (the force stays unexplained)
+    walled = {"mug_1": "Mug", "hook_1": "Hook", "wall_1": "Wall"}
+    beside = model(program, walled, HANGING + "obs(contacts,mug_1,wall_1).")
+    assert "exerts(hook_1,react(mug_1,up))" in beside
+    assert "exerts(wall_1,react(mug_1,up))" not in beside
+    alone = model(program, walled, HANGING.replace("hook_1", "wall_1"))
+    assert "unexplained(react(mug_1,up))" in alone
 
 
 def test_axiom_8_parts_of_typical_objects_are_typical(program):

@@ -124,15 +124,26 @@ def test_lift_carry_rehang_sequence(reasoner):
     assert out.belief.iteration == 6 and out.belief.stamp == 0.6
 
 
-def test_a_wall_beside_a_hanging_mug_yields_the_support_to_the_hook(reasoner):
-    reasoner.register_objects({"wall": "Wall"})
-    # touching the hook and the wall: two candidates, no supporter can be diagnosed
-    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 wall",
+def test_a_thing_seen_touching_at_its_side_yields_the_support_to_the_other(reasoner):
+    reasoner.register_objects({"hook_2": "Hook"})
+    # touching two hooks: two candidates, no supporter can be diagnosed
+    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 hook_2",
                               "stillness mug_1 floor"), now=0.1)
     assert not any(k.startswith("support(") for k in schemas(out))
-    # the wall is seen to touch it at its side: the hook is the one that can push up
-    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 wall", "-below wall mug_1",
+    # hook_2 is seen to touch it at its side: hook_1 is the one that can push up
+    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 hook_2", "-below hook_2 mug_1",
                               "stillness mug_1 floor"), now=0.2)
+    s = schemas(out)
+    assert "support(mug_1,hook_1)" in s and "support(mug_1,hook_2)" not in s
+
+
+def test_a_wall_beside_a_hanging_mug_yields_the_support_to_the_hook(reasoner):
+    reasoner.register_objects({"wall": "Wall"})
+    # a wall is a vertical surface (ontology/rules/10_physics.lp), seen so or not: the hook
+    # is the one that can push up (live, hung mugs touching the wall were not believed
+    # supported, and the goals' verifications failed)
+    out = reasoner.step(batch("contacts mug_1 hook_1", "contacts mug_1 wall",
+                              "stillness mug_1 floor"), now=0.1)
     s = schemas(out)
     assert "support(mug_1,hook_1)" in s and "support(mug_1,wall)" not in s
 
@@ -827,18 +838,18 @@ def test_a_refused_way_home_does_not_fail_a_placing_that_worked(reasoner):
 
 def test_a_concept_needs_its_support_seen_for_iterations_running():
     r = Reasoner()  # the default: three iterations running
-    r.register_objects({**OBJECTS, "wall_1": "wall"})
-    # a mug by the wall believed held up by it for one iteration (live: MugSuppByWall, with
-    # no exemplar), then seen apart from it: no concept
-    out = r.step(batch("contacts mug_1 wall_1", "stillness mug_1 floor"), 0.0)
-    assert "support(mug_1,wall_1)" in schemas(out) and out.concepts == ()
-    out = r.step(batch("-contacts mug_1 wall_1", "moves_down mug_1"), 0.1)
-    assert "support(mug_1,wall_1)" not in schemas(out) and out.concepts == ()
+    r.register_objects({**OBJECTS, "peg_1": "peg"})
+    # a mug believed held up by a peg for one iteration (live: MugSuppByWall, with no
+    # exemplar, from a wall so believed), then seen apart from it: no concept
+    out = r.step(batch("contacts mug_1 peg_1", "stillness mug_1 floor"), 0.0)
+    assert "support(mug_1,peg_1)" in schemas(out) and out.concepts == ()
+    out = r.step(batch("-contacts mug_1 peg_1", "moves_down mug_1"), 0.1)
+    assert "support(mug_1,peg_1)" not in schemas(out) and out.concepts == ()
     # a Support that lasts makes its concept on its third iteration, and once
     made = [r.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.2 + 0.1 * i).concepts
             for i in range(4)]
     assert [[c.concept for c in m] for m in made] == [[], [], ["MugSuppByHook"], []]
-    assert "MugSuppByWall" not in r.concepts.values()
+    assert "MugSuppByPeg" not in r.concepts.values()
 
 
 def test_a_placed_mug_lost_from_view_is_looked_for_on_the_floor_below_and_picked_up_again(reasoner):
@@ -895,6 +906,10 @@ def test_a_wall_touched_only_at_its_side_holds_nothing_up_on_its_own(reasoner):
     out = reasoner.step(batch("contacts mug_1 wall", "-below wall mug_1", "stillness mug_1 floor"), now=0.1)
     assert "support(mug_1,wall)" not in schemas(out)
     assert "unexplained(react(mug_1,up))" in out.belief.facts
-    # without the evidence of where it touches, the sole candidate is still taken (axiom 1)
+    # nor without that evidence: a wall is a vertical surface; a peg, the sole candidate, is
+    # taken (axiom 1)
     out = reasoner.step(batch("contacts mug_1 wall", "stillness mug_1 floor"), now=0.2)
-    assert "support(mug_1,wall)" in schemas(out)
+    assert "support(mug_1,wall)" not in schemas(out)
+    reasoner.register_objects({"peg_1": "Peg"})
+    out = reasoner.step(batch("-contacts mug_1 wall", "contacts mug_1 peg_1", "stillness mug_1 floor"), now=0.3)
+    assert "support(mug_1,peg_1)" in schemas(out)
