@@ -644,7 +644,7 @@ class _Search:
         origin, axis, residual = symmetry_axis(body, self.vox)
         if not np.isfinite(residual) or residual > 2 * self.vox:
             return None
-        return axis * closed_end(body, origin, axis)
+        return axis * (closed_end(body, origin, axis) or 1.0)
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox

@@ -150,7 +150,7 @@ def _axis_fit(points: np.ndarray, c: np.ndarray, axis: np.ndarray, voxel_m: floa
 def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
                end_m: float = 0.015) -> float:
     """Which end of a body of revolution is closed: +1 the end ``axis`` points to, -1 the
-    other, 1 when it cannot be told. A closed end (a mug's base) has surface near the axis:
+    other, 0 when it cannot be told. A closed end (a mug's base) has surface near the axis:
     points within ``end_m`` of that end and inside half the body's median radius, seen from
     outside or through the opening; an open end (a rim) has none there."""
     h, r = radial(points, origin, axis)
@@ -158,7 +158,7 @@ def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
     near_top = int((inner & (h > h.max() - end_m)).sum())
     near_bottom = int((inner & (h < h.min() + end_m)).sum())
     if max(near_top, near_bottom) < 5 or min(near_top, near_bottom) * 3 > max(near_top, near_bottom):
-        return 1.0  # both ends alike (or nothing seen near the axis): cannot tell
+        return 0.0  # both ends alike (or nothing seen near the axis): cannot tell
     return 1.0 if near_top > near_bottom else -1.0
 
 

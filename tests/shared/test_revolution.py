@@ -58,4 +58,4 @@ def test_a_mug_lying_on_its_side_gets_its_axis_and_its_closed_end():
     body = np.r_[pts[~is_handle], base]
     assert closed_end(body, origin, axis) * axis @ axis_true < 0  # the base is at local z 0
     # an open tube (no base seen) has no end to tell
-    assert closed_end(pts[~is_handle], origin, axis) == 1.0
+    assert closed_end(pts[~is_handle], origin, axis) == 0.0
