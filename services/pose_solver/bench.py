@@ -4,7 +4,10 @@ Per trial: build a random hook scene (mug sizes and handle shapes, hook kinds an
 start on the table or the floor), render 3 views (two of the hook, one of the mug), build the
 clouds from those views and the masks, solve, place the mug at the best candidate, wait 3 s of
 simulated time and judge with the simulation's ground truth. On failure the next candidate is
-tried (up to ``tries``), as the agent's verify-and-retry loop would.
+tried (up to ``tries``), as the agent's verify-and-retry loop would. As the agent's goals do,
+a fourth view, of the mug from the far side, is taken when the part is not seen or when no
+pose fits the first three (a handle seen in part from one side may be seen whole from the
+other); ``views`` and ``solves`` say so per trial.
 
 Success (hang) = at rest, off the floor, touching the hook AND hooked (a hook segment passes
 through the handle opening). "At rest" is bounded sway (< 1.5 cm from the mean over the last
@@ -196,27 +199,39 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
     frames, masks = perceive(world, views, cfg.part_class, degrade, **look)
     out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
            "mug_start": "floor" if start.position[2] < 0.1 else "table"}
+    m = np.asarray(start.position)
+    other_side = [(m + [0.35, 0.0, 0.35], m)]  # the mug from the far side (active perception)
+    clouds = lambda: clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,  # noqa: E731
+                                       part_class=cfg.part_class, need_part=mode == "part", **shape)
+    looked_again = False
     try:
         try:
-            clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
-                                       part_class=cfg.part_class, need_part=mode == "part", **shape)
+            scene_clouds = clouds()
         except GeometryError as exc:
             if exc.problem != "part_not_found":
                 raise
-            # the handle faces away: look at the mug from the other side too (active perception)
-            m = np.asarray(start.position)
-            more = perceive(world, [(m + [0.35, 0.0, 0.35], m)], cfg.part_class, degrade, **look)
-            frames, masks = frames + more[0], masks + more[1]
-            clouds = clouds_from_views(frames, masks, mug, hook, voxel_m=cfg.voxel_m,
-                                       part_class=cfg.part_class, need_part=mode == "part", **shape)
-        out["views"] = len(frames)
+            # the handle faces away: look at the mug from the other side too
+            more = perceive(world, other_side, cfg.part_class, degrade, **look)
+            frames, masks, looked_again = frames + more[0], masks + more[1], True
+            scene_clouds = clouds()
     except GeometryError as exc:
-        return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
-                "solve_s": 0.0, "evaluated": 0, "tries": 0}
-    reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
-                  supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
-                  object_pose=start, goal="hang", mode=mode, config=cfg)
-    out.update(ok=reply.ok, solve_s=reply.solve_s, evaluated=reply.evaluated,
+        return {**out, "views": len(frames), "ok": False, "error": str(exc), "success": False,
+                "first_success": False, "solve_s": 0.0, "evaluated": 0, "tries": 0}
+    reply = _solve(scene_clouds, start, mode, cfg)
+    solves = [reply.solve_s]
+    if not reply.ok and not looked_again:
+        # no pose fits what was seen: the agent then looks from another side and solves again
+        # (goals.py), as a part seen in part from one side may be seen whole from the other
+        more = perceive(world, other_side, cfg.part_class, degrade, **look)
+        frames, masks = frames + more[0], masks + more[1]
+        try:
+            reply = _solve(clouds(), start, mode, cfg)
+            solves.append(reply.solve_s)
+        except GeometryError:
+            pass  # keep the first reply
+    # solve_s: the last request's (each request is timed on its own)
+    out.update(views=len(frames), ok=reply.ok, solve_s=solves[-1], solves=len(solves),
+               evaluated=reply.evaluated,
                candidates=len(reply.candidates), failing=reply.failing_constraint,
                reason=reply.reason[:200])
     results = []
@@ -235,6 +250,12 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
                first_supported=bool(results and results[0]["supported"]),
                success=any(r["success"] for r in results))
     return out
+
+
+def _solve(clouds, start, mode: str, cfg: PoseSolverConfig):
+    return solve(object_points=clouds.object_points, part_points=clouds.part_points,
+                 supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
+                 object_pose=start, goal="hang", mode=mode, config=cfg)
 
 
 def _perception(model):
