@@ -64,7 +64,8 @@ UP = np.array([0.0, 0.0, 1.0])
 
 # A supporter's top surface faces up within 60 degrees (a 35-degree coat-rack arm's: 0.82).
 TOP_NORMAL_Z = 0.5
-STANDING_DEG = 20.0  # set_down: a body of revolution whose axis is this near vertical stands
+STANDING_DEG = 20.0
+LOW_END_Z = 0.25  # set_down: an axis at least this steep (15 degrees) has its base low  # set_down: a body of revolution whose axis is this near vertical stands
 MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
 
 
@@ -634,8 +635,16 @@ class _Search:
 
     def body_axis(self) -> np.ndarray | None:
         """The object's symmetry axis (unit, world frame) where a body of revolution fits its
-        points off the part within two voxels, towards its closed end if one is seen; else
-        None."""
+        points off the part within two voxels, towards its closed end if one is seen; else,
+        where the axis is clearly tilted (``LOW_END_Z``), towards its lower end; else with
+        the fit's sign. None where no body of revolution fits.
+
+        Why the lower end: a mug hung by its handle turns until its centre of mass is under
+        the hook, and the hook holds the handle's top, above the centre of mass (which the
+        heavy base pulls low), so the base hangs lower than the rim. Live (run full89), of
+        three hanging mugs whose base no view showed, the base was the lower end of the two
+        tilted 24-25 degrees; the third, 10 degrees off level, had it the other way.
+        """
         body = self.obj
         if len(self.part):
             body = self.obj[cKDTree(self.part).query(self.obj)[0] >= self.vox]
@@ -644,7 +653,12 @@ class _Search:
         origin, axis, residual = symmetry_axis(body, self.vox)
         if not np.isfinite(residual) or residual > 2 * self.vox:
             return None
-        return axis * (closed_end(body, origin, axis) or 1.0)
+        closed = closed_end(body, origin, axis)
+        if closed:
+            return axis * closed
+        if abs(axis[2]) >= LOW_END_Z:
+            return axis if axis[2] < 0 else -axis
+        return axis
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox

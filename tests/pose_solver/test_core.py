@@ -277,3 +277,24 @@ def test_the_grip_height_is_the_objects_top_even_where_the_top_is_thin(synth):
     assert top - np.percentile(pts[:, 2], 98) > 0.008  # the thin top the percentile misses
     stray = np.concatenate([pts, [[0.0, 0.0, top + 0.2]]])
     assert top_height(stray, 0.003) == pytest.approx(top, abs=0.003)
+
+
+def test_with_neither_end_seen_a_tilted_body_has_its_base_at_the_lower_end(synth):
+    """A mug hung by its handle has its base low (the hook holds the handle above the centre
+    of mass). Seen only from the side (an open tube: closed_end cannot tell), set_down takes
+    the lower end for the base where the axis is tilted, and leaves the fit's sign where not."""
+    from services.pose_solver.config import PoseSolverConfig
+    from services.pose_solver.core import _Search
+    rng = np.random.default_rng(6)
+    th, z = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(0.02, 0.1, 3000)
+    tube = np.c_[0.04 * np.cos(th), 0.04 * np.sin(th), z]  # the side wall, no base, no inside
+    for tilt_deg, told in ((25.0, True), (-25.0, True), (5.0, False)):
+        turn = trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0])[:3, :3]
+        pts = tube @ turn.T + [0.3, 0.2, 1.0]
+        s = _Search(pts, np.zeros((0, 3)), pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)),
+                    "part", PoseSolverConfig())
+        axis = s.body_axis()
+        base_dir = turn @ [0.0, 0.0, -1.0]  # from the mug's middle towards its base
+        assert axis is not None and abs(abs(axis @ base_dir) - 1) < 0.01
+        if told:
+            assert axis @ base_dir > 0 and axis[2] < 0
