@@ -30,6 +30,15 @@ class PerceptionConfig:
     # (perception bench, carries: Gripper IoU 0.17 -> 0). README: measured
     min_confidence: float = 0.6
     confidence_classes: tuple[str, ...] = ("Mug", "Table", "Rack")
+    # Hook pixels at least this likely Mug, in pieces touching a mug, are the mug's
+    # (segmentation.reclaim_second_choice; 0: off). A hanging mug's handle, with the hook
+    # through it, was labelled Hook in every miss of the learned part on hanging mugs. At
+    # 0.2, with a head learnt without it, the bench's on-hook detection went 0.76 -> 0.86
+    # and Mug / Hook IoU 0.86 / 0.83 -> 0.86 / 0.87, but contact precision 0.86 -> 0.84. The
+    # one demo run that also collected its exemplars with it learnt a much worse head
+    # (detection on / off hooks 0.46 / 0.60, against 0.73-0.76 / 0.90). Off until that is
+    # understood (README.md)
+    hook_as_mug_min_prob: float = 0.0
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
@@ -107,6 +116,10 @@ class PerceptionConfig:
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")
+
+    def reclaim_rules(self) -> tuple[tuple[str, str, float], ...]:
+        """(from class, to class, min probability) for ``SegModel.predict``."""
+        return (("Hook", "Mug", self.hook_as_mug_min_prob),) if self.hook_as_mug_min_prob > 0 else ()
 
     def confidence_floors(self) -> dict[str, float] | None:
         """class -> the least mean probability of its pieces (SegModel.predict)."""

@@ -65,7 +65,8 @@ class Segmenter(Protocol):
     version: int
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
-                min_confidence: dict[str, float] | None = None) -> np.ndarray: ...
+                min_confidence: dict[str, float] | None = None,
+                reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -124,6 +125,7 @@ class Perception:
         self._contact_params = config.contact_params()
         self._contact_params_seen = replace(self._contact_params, occluded_gap_m=0.0)
         self._confidence = config.confidence_floors()
+        self._reclaim = config.reclaim_rules()
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
@@ -189,7 +191,7 @@ class Perception:
 
     def _see(self, frame: Frame) -> _Seen:
         t0 = time.perf_counter()
-        labels = self.model.predict(frame.rgb, frame.depth, self._confidence)
+        labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim)
         t1 = time.perf_counter()
         self.stage_s["network"] = self.stage_s.get("network", 0.0) + t1 - t0
         view = FlowView(

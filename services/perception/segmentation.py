@@ -184,21 +184,30 @@ class SegModel:
         return self if precision == self.precision else replace(self, precision=precision)
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
-                min_confidence: dict[str, float] | None = None) -> np.ndarray:
+                min_confidence: dict[str, float] | None = None,
+                reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
-        mean softmax probability is lower becomes background (``drop_unsure``)."""
+        mean softmax probability is lower becomes background (``drop_unsure``). ``reclaim``:
+        (from, to, probability) rules of ``reclaim_second_choice``."""
         h, w = depth.shape
+        # the planes needed: each reclaim rule's target class, and the winning probability
+        wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim if dst in self.net_classes}
         with torch.inference_mode():
             logits = self.logits(rgb, depth)
             labels = logits.argmax(1)[0].numpy()
-            conf = logits.softmax(1).amax(1)[0].numpy() if min_confidence else None
+            soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
+            conf = soft.amax(0).numpy() if min_confidence else None
+            probs = {i: soft[i].numpy() for i in wanted}
         if labels.shape != (h, w):
-            labels = cv2.resize(labels.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
-            if conf is not None:
-                conf = cv2.resize(conf, (w, h), interpolation=cv2.INTER_NEAREST)
+            size = lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST)  # noqa: E731
+            labels = size(labels.astype(np.uint8))
+            conf = None if conf is None else size(conf)
+            probs = {i: size(p) for i, p in probs.items()}
         labels = labels.astype(np.int64)
+        if probs:
+            reclaim_second_choice(labels, probs, self.net_classes, reclaim)
         if conf is not None:
             drop_unsure(labels, conf, self.net_classes, min_confidence)
         for head in self.parts:
@@ -238,6 +247,35 @@ class SegModel:
 
     def forget_inference_net(self) -> None:
         self._cache.clear()
+
+
+def reclaim_second_choice(labels: np.ndarray, probs, classes: tuple[str, ...],
+                          rules: tuple[tuple[str, str, float], ...]) -> None:
+    """``probs[i]``: the (H, W) probability of class ``i`` (an array of all, or a dict of the
+    rules' targets). For each rule (``src``, ``dst``, ``min_prob``): pixels labelled ``src`` whose
+    probability of ``dst`` is at least ``min_prob``, in 8-connected pieces that touch a
+    ``dst`` region, become ``dst`` (in place).
+
+    Why (Hook -> Mug; off by default: PerceptionConfig.hook_as_mug_min_prob says why): the
+    handle of a hanging mug, with the hook through it, was labelled Hook in every miss of
+    the learned part on hanging mugs (9 of 37 bench views), and the head marks a part inside
+    the mug's mask only. On those handle pixels the
+    network's Mug probability was 0.05-0.32 on average, on true hook pixels next to a
+    hanging mug 0.003-0.035 (part_learning/README.md)."""
+    for src, dst, min_prob in rules:
+        if src not in classes or dst not in classes:
+            continue
+        si, di = classes.index(src), classes.index(dst)
+        cand = (labels == si) & (probs[di] >= min_prob)
+        target = labels == di
+        if not cand.any() or not target.any():
+            continue
+        n, comp = cv2.connectedComponents(cand.astype(np.uint8), connectivity=8)
+        beside = cv2.dilate(target.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        touching = np.unique(comp[beside & cand])
+        touching = touching[touching > 0]
+        if len(touching):
+            labels[np.isin(comp, touching)] = di
 
 
 def drop_unsure(labels: np.ndarray, conf: np.ndarray, classes: tuple[str, ...],

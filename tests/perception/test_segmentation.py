@@ -155,3 +155,29 @@ def test_predict_with_floors_only_removes_pieces():
     floored = model.predict(rgb, depth, {c: 0.99 for c in CLASSES[1:]})
     assert ((floored == plain) | (floored == 0)).all()
     assert (floored == 0).sum() > (plain == 0).sum()  # an untrained net is sure of nothing
+
+
+def test_a_handle_called_hook_but_likely_mug_is_the_mugs():
+    """A hanging mug's handle, the hook through it, comes out Hook with a second-choice Mug
+    probability of 0.05-0.32; the hook itself near the mug under 0.04. Hook pixels at least
+    0.2 likely Mug, in pieces that touch the mug, become the mug's."""
+    from services.perception.segmentation import reclaim_second_choice
+    classes = ("background", "Mug", "Hook")
+    labels = np.zeros((20, 30), np.int64)
+    probs = np.zeros((3, 20, 30), np.float32)
+    labels[5:15, 2:10] = 1  # the mug
+    labels[8:12, 10:14] = 2  # its handle, called hook
+    probs[1, 8:12, 10:14] = 0.3
+    labels[9:11, 14:28] = 2  # the hook's rod on from there: hook, and sure of it
+    probs[1, 9:11, 14:28] = 0.02
+    labels[0:3, 20:24] = 2  # a hook piece likely mug but touching no mug
+    probs[1, 0:3, 20:24] = 0.4
+    out = labels.copy()
+    reclaim_second_choice(out, probs, classes, (("Hook", "Mug", 0.2),))
+    assert (out[8:12, 10:14] == 1).all()
+    assert (out[9:11, 14:28] == 2).all() and (out[0:3, 20:24] == 2).all()
+    assert (out[5:15, 2:10] == 1).all() and (out == 1).sum() == 80 + 16
+    # a rule naming a class the model does not have changes nothing
+    same = labels.copy()
+    reclaim_second_choice(same, probs, classes, (("Rack", "Mug", 0.2),))
+    assert (same == labels).all()
