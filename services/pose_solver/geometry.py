@@ -391,6 +391,18 @@ def grow_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     return voxelise(np.concatenate([part_pts, grown]), voxel_m) if len(grown) else part_pts
 
 
+def _slice_outer_radii(h: np.ndarray, r: np.ndarray, body: np.ndarray, step: float):
+    """Slice edges along the axis from the body's lowest point, and per slice the 90th
+    percentile radius of its body points (the outer wall; NaN under four points)."""
+    edges = np.arange(h[body].min(), h[body].max() + step, step)
+    outer = np.full(len(edges) - 1, np.nan)
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        sel = body & (h >= lo) & (h < hi)
+        if sel.sum() >= 4:
+            outer[i] = np.percentile(r[sel], 90)
+    return edges, outer
+
+
 def without_skirt(points: np.ndarray, part_points: np.ndarray, voxel_m: float,
                   skirt_voxels: float = 2.0, wider: float = 1.25) -> np.ndarray:
     """``points`` without the patch of the surface it stands on that its masks took in: points
@@ -410,13 +422,10 @@ def without_skirt(points: np.ndarray, part_points: np.ndarray, voxel_m: float,
     axis = axis if axis[2] > 0 else -axis
     h, r = radial(points, origin, axis)
     body = ~keep
-    step = 3 * voxel_m
-    edges = np.arange(h[body].min(), h[body].max() + step, step)
-    outer = [np.percentile(r[sel], 90) for lo, hi in zip(edges[:-1], edges[1:])
-             if (sel := body & (h >= lo) & (h < hi)).sum() >= 4]
-    if not outer:
+    _edges, outer = _slice_outer_radii(h, r, body, 3 * voxel_m)
+    if np.isnan(outer).all():
         return points
-    skirt = body & (h < h[body].min() + skirt_voxels * voxel_m) & (r > wider * float(np.median(outer)))
+    skirt = body & (h < h[body].min() + skirt_voxels * voxel_m) & (r > wider * float(np.nanmedian(outer)))
     return points[~skirt]
 
 
@@ -474,14 +483,13 @@ def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | No
     and its walls are thin. Along the fitted symmetry axis, turned so that the closed end (the
     base) is its low end, each 3-voxel slice gets the volume of a ring of the wall's thickness
     inside its outer radius, and the base is a disc as thick as the wall; points off the body
-    (the handle) count as a rod of ``rod_thickness_m``. The thickness is the cavity floor's
-    height above the base where points near the axis are seen (from above), else
-    ``wall_fraction`` of the radius. Why one thickness: for a shell and a base of the same
-    thickness the centre of mass does not depend on it, and the inner wall's radius, which
-    this once took from the points, was taken from the floor's points too: on bench views the
-    body then was nearly solid and the centre 11-14 mm too high in 5 of 15 trials (the
-    measure now: median 4, max 6 mm, against PhysX's centre of mass). Without a confident
-    axis it falls back to the samples' centroid.
+    (the handle) count as a rod of ``rod_thickness_m``. The wall is ``wall_fraction`` of the
+    radius, not measured: for a shell and a base of one thickness the body's centre does not
+    depend on it (only the handle's share does), and the inner wall's radius, which this once
+    took from the points, came from points near the axis too: on bench views the body was
+    then nearly solid and the centre 11-14 mm too high in 5 of 15 trials (now: median 4-5, at
+    most 6 mm from PhysX's centre of mass). With neither end told apart (``closed_end``), the
+    open end is taken to be up. Without a confident axis: the samples' centroid.
     """
     if len(points) < 30:
         return points.mean(0)
@@ -499,13 +507,8 @@ def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | No
         axis = -axis  # ends alike: a body stands with its open end up
     h, r = radial(points, origin, axis)
     step = 3 * voxel_m
-    base, top = float(h[body].min()), float(h[body].max())
-    edges = np.arange(base, top + step, step)
-    outer = np.full(len(edges) - 1, np.nan)
-    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
-        sel = body & (h >= lo) & (h < hi)
-        if sel.sum() >= 4:
-            outer[i] = np.percentile(r[sel], 90)
+    base = float(h[body].min())
+    edges, outer = _slice_outer_radii(h, r, body, step)
     big = float(np.nanmedian(outer))
     wall = wall_fraction * big
     masses, heights = [], []
