@@ -34,10 +34,9 @@ class PerceptionConfig:
     # (segmentation.reclaim_second_choice; 0: off). A hanging mug's handle, with the hook
     # through it, was labelled Hook in every miss of the learned part on hanging mugs. At
     # 0.2, with a head learnt without it, the bench's on-hook detection went 0.76 -> 0.86
-    # and Mug / Hook IoU 0.86 / 0.83 -> 0.86 / 0.87, but contact precision 0.86 -> 0.84. The
-    # one demo run that also collected its exemplars with it learnt a much worse head
-    # (detection on / off hooks 0.46 / 0.60, against 0.73-0.76 / 0.90). Off until that is
-    # understood (README.md)
+    # and Mug / Hook IoU 0.86 / 0.83 -> 0.86 / 0.87, but contact precision 0.86 -> 0.84. Both
+    # demo runs that also collected their exemplars with it learnt much worse heads (off-hook
+    # detection 0.44-0.60, against 0.90), and one hung 3 of 5: off (part_learning/README.md)
     hook_as_mug_min_prob: float = 0.0
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes

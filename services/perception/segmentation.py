@@ -251,17 +251,17 @@ class SegModel:
 
 def reclaim_second_choice(labels: np.ndarray, probs, classes: tuple[str, ...],
                           rules: tuple[tuple[str, str, float], ...]) -> None:
-    """``probs[i]``: the (H, W) probability of class ``i`` (an array of all, or a dict of the
-    rules' targets). For each rule (``src``, ``dst``, ``min_prob``): pixels labelled ``src`` whose
-    probability of ``dst`` is at least ``min_prob``, in 8-connected pieces that touch a
-    ``dst`` region, become ``dst`` (in place).
+    """For each rule (``src``, ``dst``, ``min_prob``): pixels labelled ``src`` whose
+    probability of ``dst`` (``probs[i]``: the (H, W) probability of class ``i``, an array of
+    all or a dict of the rules' targets) is at least ``min_prob``, in 8-connected pieces that
+    touch a ``dst`` region, become ``dst`` (in place).
 
     Why (Hook -> Mug; off by default: PerceptionConfig.hook_as_mug_min_prob says why): the
     handle of a hanging mug, with the hook through it, was labelled Hook in every miss of
     the learned part on hanging mugs (9 of 37 bench views), and the head marks a part inside
-    the mug's mask only. On those handle pixels the
-    network's Mug probability was 0.05-0.32 on average, on true hook pixels next to a
-    hanging mug 0.003-0.035 (part_learning/README.md)."""
+    the mug's mask only. On those handle pixels the network's Mug probability was 0.05-0.32
+    on average, on true hook pixels next to a hanging mug 0.003-0.035
+    (part_learning/README.md)."""
     for src, dst, min_prob in rules:
         if src not in classes or dst not in classes:
             continue

@@ -48,7 +48,7 @@ import trimesh
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
-from hanging.revolution import closed_end, symmetry_axis
+from hanging.revolution import symmetry_axis, toward_base
 from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
@@ -64,8 +64,8 @@ UP = np.array([0.0, 0.0, 1.0])
 
 # A supporter's top surface faces up within 60 degrees (a 35-degree coat-rack arm's: 0.82).
 TOP_NORMAL_Z = 0.5
-STANDING_DEG = 20.0
-LOW_END_Z = 0.25  # set_down: an axis at least this steep (15 degrees) has its base low  # set_down: a body of revolution whose axis is this near vertical stands
+STANDING_DEG = 20.0  # set_down: a body of revolution whose axis is this near vertical stands
+LOW_END_Z = 0.25  # set_down: an axis at least this steep (15 degrees) has its base low
 MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
 
 
@@ -639,9 +639,7 @@ class _Search:
         where the axis is clearly tilted (``LOW_END_Z``), towards its lower end; else with
         the fit's sign. None where no body of revolution fits.
 
-        Why the lower end: a mug hung by its handle turns until its centre of mass is under
-        the hook, and the hook holds the handle's top, above the centre of mass (which the
-        heavy base pulls low), so the base hangs lower than the rim. Live (run full89), of
+        (``hanging.revolution.toward_base``). Live (run full89), of
         three hanging mugs whose base no view showed, the base was the lower end of the two
         tilted 24-25 degrees; the third, 10 degrees off level, had it the other way.
         """
@@ -653,12 +651,7 @@ class _Search:
         origin, axis, residual = symmetry_axis(body, self.vox)
         if not np.isfinite(residual) or residual > 2 * self.vox:
             return None
-        closed = closed_end(body, origin, axis)
-        if closed:
-            return axis * closed
-        if abs(axis[2]) >= LOW_END_Z:
-            return axis if axis[2] < 0 else -axis
-        return axis
+        return toward_base(body, origin, axis, LOW_END_Z)
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox

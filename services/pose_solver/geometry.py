@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from hanging.ids import part_id
-from hanging.revolution import beyond_wall, closed_end, radial, symmetry_axis
+from hanging.revolution import beyond_wall, radial, symmetry_axis, toward_base
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
 
 SURROUNDINGS = "_surroundings"  # obstacle id for depth pixels that belong to no mask
@@ -488,8 +488,8 @@ def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | No
     depend on it (only the handle's share does), and the inner wall's radius, which this once
     took from the points, came from points near the axis too: on bench views the body was
     then nearly solid and the centre 11-14 mm too high in 5 of 15 trials (now: median 4-5, at
-    most 6 mm from PhysX's centre of mass). With neither end told apart (``closed_end``), the
-    open end is taken to be up. Without a confident axis: the samples' centroid.
+    most 6 mm from PhysX's centre of mass). With neither end told apart (``toward_base``), the
+    lower end is taken for the base. Without a confident axis: the samples' centroid.
     """
     if len(points) < 30:
         return points.mean(0)
@@ -500,11 +500,7 @@ def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | No
     origin, axis, residual = symmetry_axis(points[body], voxel_m)
     if not np.isfinite(residual) or residual > 2 * voxel_m:
         return points.mean(0)
-    closed = closed_end(points[body], origin, axis)
-    if closed:
-        axis = -closed * axis  # from the base up
-    elif axis[2] < 0:
-        axis = -axis  # ends alike: a body stands with its open end up
+    axis = -toward_base(points[body], origin, axis)  # from the base up
     h, r = radial(points, origin, axis)
     step = 3 * voxel_m
     base = float(h[body].min())

@@ -162,6 +162,20 @@ def closed_end(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
     return 1.0 if near_top > near_bottom else -1.0
 
 
+def toward_base(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
+                min_tilt_z: float = 0.0) -> np.ndarray:
+    """``axis`` turned to point towards the body's base: its closed end where that is seen
+    (``closed_end``), else its lower end where the axis is at least ``min_tilt_z`` off level
+    (a mug stands base down, and hung by its handle it hangs base low: the hook holds the
+    handle's top, above the centre of mass the heavy base pulls low), else as fitted."""
+    closed = closed_end(points, origin, axis)
+    if closed:
+        return axis * closed
+    if abs(axis[2]) >= min_tilt_z and axis[2] > 0:
+        return -axis
+    return axis
+
+
 def radial(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Height along the axis and distance from it, of each point."""
     rel = points - origin
