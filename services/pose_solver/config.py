@@ -27,7 +27,10 @@ class PoseSolverConfig:
     side_tilts_deg: tuple[float, ...] = ()  # about the object's main horizontal axis
     rest_points: int = 24  # resting-point samples of the moved geometry per orientation
     supporter_points: int = 16  # top-surface samples of the supporter
-    time_limit_s: float = 2.0
+    # Cap of a request's time, clouds included. 2 s was too little live on a slower CPU
+    # (session 19, run full93: all 12 hang searches hit it, 8 found no pose, 7 of them before
+    # looking at one orientation; replayed alone, three of them found 8 poses in 1.5-2.4 s)
+    time_limit_s: float = 5.0
     max_candidates: int = 8
     # set_down
     lift_m: float = 0.02  # first lift off the hook before sliding out along it

@@ -212,7 +212,8 @@ class SolveRequest:
     frames: tuple[Frame, ...] = ()
     masks: tuple[MaskSet, ...] = ()
     max_candidates: int = 8
-    time_limit_s: float = 2.0
+    # the whole request (clouds from views, then the search); the solver's own cap may be lower
+    time_limit_s: float = 5.0
     # the object's current pose estimate (where the agent last put it); candidate poses are
     # rigid transforms of the observed object expressed for this frame. None: the frame at the
     # object cloud's centroid with world axes.
