@@ -12,7 +12,10 @@ test: setup
 	$(PYTEST) -q -m "not slow"
 
 # Whole-system runs: the quick demo, faults injected into it, fuzzing every key, two hosts.
+# The base model the demos start from is trained first (if there is none), outside the
+# tests' time limits: on a slower CPU it takes most of one.
 test-slow: setup
+	$(PY) -m services.cli demo --quick --base-model-only
 	$(PYTEST) -q -m slow
 
 test-all: test test-slow

@@ -1,6 +1,6 @@
 """`hang demo`: the whole story with real services over Zenoh, then a report.
 
-    hang demo [--scene FILE] [--seed N] [--trials N] [--out DIR] [--quick]
+    hang demo [--scene FILE] [--seed N] [--trials N] [--out DIR] [--quick] [--base-model-only]
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ def parse(argv):
     p.add_argument("--trials", type=int, default=None)
     p.add_argument("--out", default="")
     p.add_argument("--quick", action="store_true", help="small and fast (CI): every phase still runs")
+    p.add_argument("--base-model-only", action="store_true",
+                   help="train the whole-object model the demo starts from (if there is none) and stop")
     p.add_argument("--port", type=int, default=0, help="router port (default: a free one)")
     p.add_argument("--graph", default=str(ROOT / "deploy" / "graph.yml"), help="service graph")
     p.add_argument("--host", default="", help="run only this host's services of the graph "
@@ -70,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging("WARNING")  # the supervisor's restarts and recoveries show up
     console = Console()
     say = lambda text: console.print(f"[dim]{time.strftime('%H:%M:%S')}[/] {text}")  # noqa: E731
+    if args.base_model_only:
+        console.print(f"base model: {ensure_base_model(console, args.quick)}")
+        return 0
     out = Path(args.out or ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S"))
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()

@@ -18,8 +18,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # Each SIGKILL costs a restart and, for part learning, a training from the start: the quick
-# demo under kills ran 9-11 minutes on this 2-core machine (the global limit is 10).
-pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(900)]
+# demo under kills ran 9-11 minutes on this 2-core machine (the global limit is 10), and
+# past 15 on session 19's slower CPU, where the base model was trained inside the test as
+# well (`make test-slow` now trains it first)
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1800)]
 
 VICTIMS = ["services.perception.main", "services.reasoning.main", "services.part_learning.main",
            "services.pose_solver.main", "services.sim.main", "hanging.router"]

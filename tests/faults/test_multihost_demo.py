@@ -25,7 +25,9 @@ from .netns import two_hosts, why_no_netns
 from .test_kill_during_demo import _store_rows
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1200)]
+# A guard, not a speed test: on session 19's slower CPU the demo was still in its trials
+# 12 minutes after the link came back (its hang and unhook goals retrying)
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1800)]
 
 NS1, NS2 = "hang_d1", "hang_d2"
 IP1, IP2 = "10.231.8.1", "10.231.8.2"
@@ -112,7 +114,7 @@ def test_quick_demo_across_two_hosts_survives_a_cut_link(tmp_path):
             while not recovered and time.monotonic() - t_up < 120 and demo.poll() is None:
                 recovered = _sim_answers_from_h2(hosts)
             cut["recovered_after_s"] = round(time.monotonic() - t_up, 1) if recovered else None
-            demo.wait(timeout=720)  # a guard: slower on a CPU without bfloat16
+            demo.wait(timeout=1200)  # a guard: slower on a CPU without bfloat16, or a slower CPU
             reader.join(timeout=10)
         finally:
             for p in (demo, h1):

@@ -9,8 +9,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # A guard, not a speed test: on a CPU without bfloat16 (session 14) the quick demo, base
-# model included, ran past the 600 s default
-pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1200)]
+# model included, ran past the 600 s default; on session 19's slower CPU it ran 10 minutes
+# and more with the base model trained before it
+pytestmark = [pytest.mark.graph, pytest.mark.slow, pytest.mark.timeout(1800)]
 
 
 def test_quick_demo_runs_the_whole_story(tmp_path):
