@@ -44,12 +44,13 @@ def part_summary(acc: dict) -> dict:
             "frames_with_visible_handle": acc["frames"]}
 
 
-def _class_iou(model, frames_gt, classes) -> dict:
+def _class_iou(model, frames_gt, classes, part_reclaim=()) -> dict:
+    """IoU per old class; ``part_reclaim`` as perception passes it (pixels its heads may take)."""
     from services.perception.dataset import class_labels
     inter = {c: 0 for c in classes}
     union = {c: 0 for c in classes}
     for frame, gt in frames_gt:
-        pred = model.predict(frame.rgb, frame.depth)
+        pred = model.predict(frame.rgb, frame.depth, part_reclaim=part_reclaim)
         # a learned part counts as its whole (a handle is part of the mug)
         for part, whole in dict(getattr(model, "part_of", ())).items():
             pred = np.where(pred == model.classes.index(part), model.classes.index(whole), pred)
@@ -63,7 +64,9 @@ def _class_iou(model, frames_gt, classes) -> dict:
 
 
 def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppByHook",
-        scenes: int = 4, views: int = 6, first_seed: int = 700_000, exemplar_dir: str = "") -> dict:
+        scenes: int = 4, views: int = 6, first_seed: int = 700_000, exemplar_dir: str = "",
+        **perception_config) -> dict:
+    """Extra keyword arguments are ``PerceptionConfig`` fields (e.g. part_from_hook_min_prob)."""
     from services.perception.config import PerceptionConfig
     from services.perception.core import Perception
     from services.perception.model_store import load_model, version_dir, versions
@@ -88,6 +91,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         if concept not in parent.classes:
             break
         v = parent_manifest.parent_version
+    # one frame per view: scored per frame, so no multi-frame confirmation of new objects
+    config = PerceptionConfig(**{"track_min_hits": 1, **perception_config})
     rng = np.random.default_rng(first_seed)
     acc = {k: new_part_score() for k in ("on_hook", "off_hook")}
     frames_gt = []
@@ -97,8 +102,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         world.settle(0.5)
         mugs = [i for i in world.object_ids if world.object_class(i) == "Mug"]
         hooks = [i for i in world.object_ids if world.object_class(i) == "Hook"]
-        # one frame per view: scored per frame, so no multi-frame confirmation of new objects
-        perception = Perception(model, PerceptionConfig(track_min_hits=1))
+        perception = Perception(model, config)
         perception.set_queries(QuerySet(1, (Query("objects", ""),)))
         for k in range(views):
             target = mugs[int(rng.integers(len(mugs)))]
@@ -141,13 +145,14 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "on_hook": part_summary(acc["on_hook"]),
         "off_hook": part_summary(acc["off_hook"]),
         "old_class_iou_before": _class_iou(parent, frames_gt, old) if parent else None,
-        "old_class_iou_after": _class_iou(model, frames_gt, old),
+        "old_class_iou_after": _class_iou(model, frames_gt, old, config.part_reclaim_rules()),
         "exemplars": store_count if store_count is not None else manifest.metrics.get("exemplars"),
         "train_seconds": manifest.metrics.get("train_seconds"),
         "seconds_from_trigger_to_saved": manifest.metrics.get("seconds_from_trigger"),
         "validation_on_own_labels": manifest.metrics.get("val_part"),
         "aims": {"precision_min": 0.85, "detection_rate_min": 0.9, "old_class_iou_drop_max": 0.02,
                  "concept_to_live_s_max": 300},
+        "perception_config": perception_config,
         "cpu_count": os.cpu_count(),
     }
     write_json_atomic(out_path, result)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .contact import ContactParams
 from .flow import FlowParams
@@ -38,6 +38,10 @@ class PerceptionConfig:
     # demo runs that also collected their exemplars with it learnt much worse heads (off-hook
     # detection 0.44-0.60, against 0.90), and one hung 3 of 5: off (part_learning/README.md)
     hook_as_mug_min_prob: float = 0.0
+    # ... but offered only to the mug's part heads, such pixels become the mug's where a head
+    # marks them as its part, and stay Hook elsewhere (0: off). Exemplars are collected before
+    # any head exists, so what a head learns from is untouched. README: measured
+    part_from_hook_min_prob: float = 0.2
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
@@ -84,6 +88,14 @@ class PerceptionConfig:
     # perception bench, mugs on a table seen only down to their middle were denied a contact
     # that holds; live, such a denial can end a believed Support). 0: always answer.
     contact_cut_border_px: int = 2
+    # A pair seen touching keeps touching while the looser test holds (a Schmitt trigger): the
+    # distance and the hidden-contact gap times contact_keep_factor, for contact_keep_s after
+    # it was last seen touching (1 or 0: off). A mug hanging on its hook rocks a little (the
+    # sim's truth says touching throughout), and its contact was read in 4-5 frames of 6; on
+    # 18 still looks of 25 frames at the demo's hook wall, answers that flipped 15 -> 8 (1.5)
+    # -> 1 (2.0), no more false ones (README: measured)
+    contact_keep_factor: float = 2.0
+    contact_keep_s: float = 0.5
     # movement (metres per second, from frame stamps)
     approach_mps: float = 0.03
     moves_down_mps: float = 0.03
@@ -106,12 +118,17 @@ class PerceptionConfig:
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.contact_keep_factor < 1 or self.contact_keep_s < 0:
+            raise ValueError("PerceptionConfig.contact_keep_factor must be >= 1 and contact_keep_s >= 0")
         if self.contact_cut_border_px < 0:
             raise ValueError("PerceptionConfig.contact_cut_border_px must be >= 0 (0: always answer)")
         if self.contact_min_points < 1:
             raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
         if self.threads < 0:
             raise ValueError(f"PerceptionConfig.threads must be >= 0 (0: torch's default), got {self.threads}")
+        for name in ("hook_as_mug_min_prob", "part_from_hook_min_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")
@@ -120,11 +137,20 @@ class PerceptionConfig:
         """(from class, to class, min probability) for ``SegModel.predict``."""
         return (("Hook", "Mug", self.hook_as_mug_min_prob),) if self.hook_as_mug_min_prob > 0 else ()
 
+    def part_reclaim_rules(self) -> tuple[tuple[str, str, float], ...]:
+        """Rules whose pixels only the part heads may take (``SegModel.predict``)."""
+        return (("Hook", "Mug", self.part_from_hook_min_prob),) if self.part_from_hook_min_prob > 0 else ()
+
     def confidence_floors(self) -> dict[str, float] | None:
         """class -> the least mean probability of its pieces (SegModel.predict)."""
         if self.min_confidence <= 0:
             return None
         return {name: self.min_confidence for name in self.confidence_classes}
+
+    def contact_keep_params(self) -> ContactParams:
+        """The looser test a pair seen touching is held to (``contact_keep_factor``)."""
+        p, k = self.contact_params(), self.contact_keep_factor
+        return replace(p, distance_m=p.distance_m * k, occluded_gap_m=p.occluded_gap_m * k)
 
     def contact_params(self) -> ContactParams:
         return ContactParams(

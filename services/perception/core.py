@@ -66,7 +66,8 @@ class Segmenter(Protocol):
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None,
-                reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray: ...
+                reclaim: tuple[tuple[str, str, float], ...] = (),
+                part_reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -124,8 +125,12 @@ class Perception:
         self.tracker = Tracker(config.tracker_params())
         self._contact_params = config.contact_params()
         self._contact_params_seen = replace(self._contact_params, occluded_gap_m=0.0)
+        self._keep_params = config.contact_keep_params()
+        self._keep_params_seen = replace(self._keep_params, occluded_gap_m=0.0)
+        self._touching: dict[frozenset, float] = {}  # pair of ids -> stamp last seen touching
         self._confidence = config.confidence_floors()
         self._reclaim = config.reclaim_rules()
+        self._part_reclaim = config.part_reclaim_rules()
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
@@ -191,7 +196,8 @@ class Perception:
 
     def _see(self, frame: Frame) -> _Seen:
         t0 = time.perf_counter()
-        labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim)
+        labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
+                                    self._part_reclaim)
         t1 = time.perf_counter()
         self.stage_s["network"] = self.stage_s.get("network", 0.0) + t1 - t0
         view = FlowView(
@@ -314,14 +320,26 @@ class _Answer:
         key = frozenset((s.object_id, o.object_id))
         if key not in self._contact_cache:
             t0 = time.perf_counter()
-            f, params = self.frame, self.p._contact_params
-            if {s.class_name, o.class_name} & set(self.p.config.contact_no_hidden_with):
-                params = self.p._contact_params_seen  # (a visible contact only)
+            f, p = self.frame, self.p
+            seen_only = bool({s.class_name, o.class_name} & set(p.config.contact_no_hidden_with))
+            params = p._contact_params_seen if seen_only else p._contact_params
             for obj in (s, o):
                 if obj.object_id not in self._prepared:
                     self._prepared[obj.object_id] = prepare(obj.mask, f.depth, f.intrinsics, params)
-            self._contact_cache[key] = (s.object_id, contact_prepared(
-                self._prepared[s.object_id], self._prepared[o.object_id], f.depth, f.intrinsics, params))
+            a, b = self._prepared[s.object_id], self._prepared[o.object_id]
+            r = contact_prepared(a, b, f.depth, f.intrinsics, params)
+            last = p._touching.get(key)
+            if not r.in_contact and p.config.contact_keep_factor > 1 and last is not None \
+                    and 0 <= f.stamp - last <= p.config.contact_keep_s:
+                # touching a moment ago: it still is unless the looser test fails too
+                keep = p._keep_params_seen if seen_only else p._keep_params
+                r = contact_prepared(a, b, f.depth, f.intrinsics, keep)
+            if r.in_contact:
+                p._touching[key] = f.stamp
+                if len(p._touching) > 512:  # forget pairs not seen touching lately
+                    p._touching = {k: t for k, t in p._touching.items()
+                                   if f.stamp - t <= p.config.contact_keep_s}
+            self._contact_cache[key] = (s.object_id, r)
             st = self.p.stage_s
             st["contact"] = st.get("contact", 0.0) + time.perf_counter() - t0
         first, r = self._contact_cache[key]

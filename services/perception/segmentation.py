@@ -185,15 +185,21 @@ class SegModel:
 
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None,
-                reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray:
+                reclaim: tuple[tuple[str, str, float], ...] = (),
+                part_reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
         mean softmax probability is lower becomes background (``drop_unsure``). ``reclaim``:
-        (from, to, probability) rules of ``reclaim_second_choice``."""
+        (from, to, probability) rules of ``reclaim_second_choice``. ``part_reclaim``: rules of
+        the same kind whose pixels are only offered to the part heads of the rule's target
+        class: those a head marks as its part become the part (and so the whole's); the rest
+        keep their label."""
         h, w = depth.shape
+        part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
-        wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim if dst in self.net_classes}
+        wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim + part_reclaim
+                  if dst in self.net_classes}
         with torch.inference_mode():
             logits = self.logits(rgb, depth)
             labels = logits.argmax(1)[0].numpy()
@@ -206,13 +212,17 @@ class SegModel:
             conf = None if conf is None else size(conf)
             probs = {i: size(p) for i, p in probs.items()}
         labels = labels.astype(np.int64)
-        if probs:
+        if reclaim:
             reclaim_second_choice(labels, probs, self.net_classes, reclaim)
         if conf is not None:
             drop_unsure(labels, conf, self.net_classes, min_confidence)
+        searched = labels  # where the part heads look for their wholes
+        if part_reclaim:
+            searched = labels.copy()
+            reclaim_second_choice(searched, probs, self.net_classes, part_reclaim)
         for head in self.parts:
             whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
-            is_whole = (labels == whole_idx).astype(np.uint8)  # 1 = the whole's class
+            is_whole = (searched == whole_idx).astype(np.uint8)  # 1 = the whole's class
             objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
             with compute(self.precision):  # the heads' arithmetic too (precision.py)
                 found_parts = head.find(depth, objects)

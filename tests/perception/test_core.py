@@ -22,7 +22,7 @@ class RayCastLabels:
         self.labels: dict[int, np.ndarray] = {}
         self.calls = 0
 
-    def predict(self, rgb, depth, min_confidence=None, reclaim=()):
+    def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=()):
         self.calls += 1
         return self.labels[self._current]
 
@@ -201,3 +201,34 @@ def test_no_contact_seen_between_two_objects_both_cut_off_by_the_border_is_no_an
     perception.config = dataclasses.replace(perception.config, contact_cut_border_px=0)
     batch, _ = shoot(cut, 0.3)
     assert texts(batch) == ["-contacts mug_1 floor", "-contacts mug_2 floor"]
+
+
+def test_a_pair_seen_touching_keeps_touching_until_the_looser_test_fails(rig, caster):
+    """A Schmitt trigger on contact: a box lifted just past where a fresh look denies its
+    contact with the floor still touches for a perception that saw it touch a moment ago; a
+    box lifted well clear does not, and neither does one seen touching too long ago."""
+    del rig  # (it sets the caster's camera)
+    config = PerceptionConfig(track_min_hits=1)
+
+    def answer(perception, seg, z, stamp, frame_id):
+        pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
+        frame, labels = caster.render(pose, boxes(caster, z_left=z), stamp=stamp, frame_id=frame_id)
+        perception.set_queries(QuerySet(frame_id, (Query("objects", ""), Query("contact", "mug_1", "floor"))))
+        batch, _ = perception.process(seg.feed(frame, labels))
+        return next((not t.negated for t in batch.triples if t.predicate == "contacts"), None)
+
+    def fresh():
+        seg = RayCastLabels()
+        return Perception(seg, config), seg
+
+    denied = next(z for z in np.arange(0.0, 0.06, 0.0025) if answer(*fresh(), z, 0.0, 1) is False)
+    assert 0.0 < denied < 0.05
+    p, seg = fresh()
+    assert answer(p, seg, 0.0, 0.0, 1)  # on the floor
+    assert answer(p, seg, denied, 0.1, 2)  # just past: still touching
+    assert answer(p, seg, 0.07, 0.2, 3) is False  # well clear
+    p, seg = fresh()
+    assert answer(p, seg, 0.0, 0.0, 1)
+    assert answer(p, seg, denied, config.contact_keep_s + 0.1, 2) is False  # too long ago
+    off = Perception(RayCastLabels(), dataclasses.replace(config, contact_keep_factor=1.0))
+    assert answer(off, off.model, 0.0, 0.0, 1) and answer(off, off.model, denied, 0.1, 2) is False

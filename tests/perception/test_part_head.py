@@ -123,3 +123,37 @@ def test_an_object_that_did_not_move_is_not_run_through_the_head_again():
     assert runs == [1, 1, 1]  # b was reused, the moved mug computed
     fresh = PartHead("MugSuppByHook", "Mug", head.net).probabilities(depth, [moved, b])
     assert np.allclose(head.probabilities(depth, [moved, b])[0], fresh[0], atol=1e-5)
+
+
+class HangingMugNet(torch.nn.Module):
+    """Whole-object net stub: a mug, its handle called Hook but 0.24 likely Mug, and the hook's
+    rod on from it, sure it is Hook (Mug 0.02)."""
+
+    base, in_channels, arch = 4, 4, "unet3"
+
+    def forward(self, x):
+        n, _, h, w = x.shape
+        out = torch.zeros(n, len(CLASSES), h, w)
+        out[:, 1] = 1.0
+        out[:, 2, 10:30, 16:36] = 5.0  # the mug
+        out[:, 3, 16:24, 36:42], out[:, 2, 16:24, 36:42] = 2.0, 1.2  # its handle
+        out[:, 3, 18:22, 42:62] = 5.0  # the rod
+        return out
+
+
+def test_handle_pixels_called_hook_are_offered_to_the_part_head_only():
+    """``part_reclaim``: Hook pixels likely Mug, touching the mug, are searched by the mug's
+    part head; what it marks becomes the part, the rod stays Hook, and a model without heads
+    labels as before."""
+    torch.manual_seed(0)
+    base = SegModel(HangingMugNet(), CLASSES, (64, 48))
+    model = base.with_part(PartHead("MugSuppByHook", "Mug", PartNet(4), threshold=0.0))
+    rgb, depth = frame()
+    rules = (("Hook", "Mug", 0.2),)
+    hook, part = CLASSES.index("Hook"), model.classes.index("MugSuppByHook")
+    plain = model.predict(rgb, depth)
+    offered = model.predict(rgb, depth, part_reclaim=rules)
+    assert (plain[16:24, 36:42] == hook).all()  # the head never saw the handle
+    assert (offered[16:24, 36:42] == part).all()  # now it is the mug's part
+    assert (offered[18:22, 42:62] == hook).all() and (plain[18:22, 42:62] == hook).all()
+    assert (base.predict(rgb, depth, part_reclaim=rules) == base.predict(rgb, depth)).all()
