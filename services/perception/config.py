@@ -45,6 +45,11 @@ class PerceptionConfig:
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
+    # ... nor objects of these classes whose mask has no pixel with all 8 neighbours in it: a
+    # sliver 1 px wide along another object's edge, where the colours blend (a Table strip at
+    # a mug's side on the floor, a Mug strip on a table); on the perception bench such
+    # slivers were 7 of 15 missed contacts (README: measured)
+    solid_classes: tuple[str, ...] = ("Mug", "Table")
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
     # across is 50-90 px; the part head marks a piece of it)
     min_part_px: int = 8
@@ -76,6 +81,10 @@ class PerceptionConfig:
     contact_min_points: int = 4
     contact_thin_min_points: int = 2  # for objects thinner than contact_min_points px (hooks)
     contact_erode_px: int = 1
+    # ... but thin pieces of these classes' masks, which the erosion would remove whole, are
+    # kept (contact.erode): a small mug's handle is 1-2 px wide, and a hook's tip touches it
+    # there; on the perception bench hook-mug contacts found 28 -> 35 of 35, none false
+    contact_keep_thin_classes: tuple[str, ...] = ("Mug", "Hook")
     contact_max_points: int = 3000
     contact_max_footprint_px: float = 3.0
     contact_occluded_gap_m: float = 0.04  # hidden contact behind a silhouette (contact.py)

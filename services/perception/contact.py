@@ -44,6 +44,9 @@ from hanging.schema import CameraIntrinsics
 from .geometry import backproject, evenly, mask_points
 
 
+THIN_PIECE_MIN_PX = 4  # measured on small hung mugs: handle pieces 5-10 px, jags 1-3
+
+
 @dataclass(frozen=True, slots=True)
 class ContactParams:
     distance_m: float = 0.005  # physical 3D gap tolerated between touching surfaces
@@ -85,21 +88,41 @@ def cut_off_together(mask_a: np.ndarray, mask_b: np.ndarray, px: int, near_px: i
     return False
 
 
-def erode(mask: np.ndarray, px: int) -> np.ndarray:
+def erode(mask: np.ndarray, px: int, keep_thin: bool = False) -> np.ndarray:
+    """``mask`` less ``px`` pixels all round; with ``keep_thin``, pieces of it that the
+    erosion would remove entirely (thinner than ``2 px + 1``: a small mug's handle, 1-2 px
+    wide) are kept whole instead, as they are where a hook touches. Such pieces are what the
+    opening (erosion, then dilation) loses; those under ``THIN_PIECE_MIN_PX`` are the jags of
+    a slanted edge, not parts, and go as before."""
     if px <= 0:
         return mask.astype(bool)
     kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
-    return cv2.erode(mask.astype(np.uint8), kernel).astype(bool)
+    m = mask.astype(np.uint8)
+    eroded = cv2.erode(m, kernel)
+    if not keep_thin:
+        return eroded.astype(bool)
+    thin = (m & (cv2.dilate(eroded, kernel) ^ 1)).astype(np.uint8)
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(thin, 8)
+    pieces = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= THIN_PIECE_MIN_PX) + 1
+    return eroded.astype(bool) | (np.isin(comp, pieces) if len(pieces) else False)
+
+
+def has_core(mask: np.ndarray) -> bool:
+    """Whether some pixel of ``mask`` has all its 8 neighbours in it (a sliver has none)."""
+    return bool(cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).any())
 
 
 def footprints(
-    flat: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics, cap_px: float
+    flat: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics, cap_px: float,
+    mask: np.ndarray | None = None,
 ) -> np.ndarray:
     """3D size (metres) of the pixels at flat indices ``flat``.
 
     Per image axis the step to the nearer of the two neighbours (so a depth discontinuity on
     one side of a mask-edge pixel does not count), then the larger of the two axes (a floor
-    seen obliquely has long pixels along one axis); capped at ``cap_px`` head-on sizes.
+    seen obliquely has long pixels along one axis); capped at ``cap_px`` head-on sizes. With
+    ``mask`` (the object's), only neighbours in it count: across a piece 1 px wide both
+    neighbours are something else, and that axis tells nothing (it would give the cap).
     """
     h, w = depth.shape
     v, u = np.divmod(flat, w)
@@ -114,12 +137,16 @@ def footprints(
             vn = np.clip(v + sign * dv, 0, h - 1)
             zn = depth[vn, un].astype(np.float64)
             step = np.linalg.norm(backproject(un, vn, zn, intr) - p, axis=1)
-            # no return, or the image border: that side tells nothing
-            step[(zn <= 0) | ((un == u) & (vn == v))] = np.inf
+            # no return, the image border or (given a mask) another object: tells nothing
+            off = (zn <= 0) | ((un == u) & (vn == v))
+            if mask is not None:
+                off |= ~mask[vn, un]
+            step[off] = np.inf
             sides.append(step)
         per_axis.append(np.minimum(sides[0], sides[1]))
-    fp = np.maximum(per_axis[0], per_axis[1])
-    return np.where(np.isfinite(fp), np.minimum(fp, cap_px * head_on), head_on)
+    fp = np.maximum(np.where(np.isfinite(per_axis[0]), per_axis[0], 0.0),
+                    np.where(np.isfinite(per_axis[1]), per_axis[1], 0.0))
+    return np.where(fp > 0, np.minimum(fp, cap_px * head_on), head_on)
 
 
 def eroded_width_px(mask: np.ndarray) -> float:
@@ -169,10 +196,11 @@ class Prepared:
 
 
 def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
-            params: ContactParams = ContactParams()) -> Prepared:
+            params: ContactParams = ContactParams(), keep_thin: bool = False) -> Prepared:
+    """What contact needs of one object; ``keep_thin``: see ``erode``."""
     if mask.shape != depth.shape:
         raise ValueError(f"mask shape {mask.shape} does not match depth {depth.shape}")
-    eroded = erode(mask, params.erode_px)
+    eroded = erode(mask, params.erode_px, keep_thin)
     points, flat = mask_points(eroded, depth, intrinsics)
     vs = np.flatnonzero(eroded.any(axis=1))
     us = np.flatnonzero(eroded.any(axis=0))
@@ -231,8 +259,8 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     sel_a = evenly(sel_a, params.max_points)
     sel_b = evenly(sel_b, params.max_points)
 
-    fa = footprints(flat_a[sel_a], depth, intrinsics, params.max_footprint_px)
-    fb = footprints(flat_b[sel_b], depth, intrinsics, params.max_footprint_px)
+    fa = footprints(flat_a[sel_a], depth, intrinsics, params.max_footprint_px, a.eroded)
+    fb = footprints(flat_b[sel_b], depth, intrinsics, params.max_footprint_px, b.eroded)
     bound = d + reach * (fa.max() + fb.max())
     tree_a = cKDTree(pa[sel_a])
     tree_b = cKDTree(pb[sel_b])

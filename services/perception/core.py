@@ -40,7 +40,7 @@ from hanging.schema import (
 )
 
 from .config import PerceptionConfig
-from .contact import contact_prepared, cut_off_together, prepare
+from .contact import contact_prepared, cut_off_together, has_core, prepare
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
@@ -213,7 +213,8 @@ class Perception:
                                     self.config.split_drop_m, self.config.split_crumb_drop_m)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
                                self.config.merge_gap_m, self.config.merge_bridge_m)
-        segs = [s for s in segs if s.area >= self.config.min_object_px]
+        segs = [s for s in segs if s.area >= self.config.min_object_px
+                and (s.class_name not in self.config.solid_classes or has_core(s.mask))]
         # world samples of things (not of floor and walls, which are single tracks anyway)
         pts = [None if s.class_name in STUFF_CLASSES else world_sample(s.mask, view, TRACK_SAMPLE)
                for s in segs]
@@ -325,7 +326,9 @@ class _Answer:
             params = p._contact_params_seen if seen_only else p._contact_params
             for obj in (s, o):
                 if obj.object_id not in self._prepared:
-                    self._prepared[obj.object_id] = prepare(obj.mask, f.depth, f.intrinsics, params)
+                    self._prepared[obj.object_id] = prepare(
+                        obj.mask, f.depth, f.intrinsics, params,
+                        keep_thin=obj.class_name in p.config.contact_keep_thin_classes)
             a, b = self._prepared[s.object_id], self._prepared[o.object_id]
             r = contact_prepared(a, b, f.depth, f.intrinsics, params)
             last = p._touching.get(key)

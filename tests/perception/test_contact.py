@@ -1,7 +1,7 @@
 import numpy as np
 
 from hanging.schema import CameraIntrinsics
-from services.perception.contact import ContactParams, contact
+from services.perception.contact import ContactParams, contact, erode, has_core
 
 K = CameraIntrinsics(80, 60, 100.0, 100.0, 39.5, 29.5)  # 1 px = 1 cm at 1 m
 
@@ -150,3 +150,54 @@ def test_cut_off_together_means_the_same_side_of_the_image_near_each_other():
     inside = np.zeros((h, w), bool)
     inside[20:30, 20:30] = True
     assert not cut_off_together(inside, table, 2, 8)
+
+
+def _mug_with_thin_handle():
+    """A mug body 20 px square and a handle loop 1 px wide on its right; a 1-px hook rod
+    runs into the loop from the right and touches it (all at 1 m, a wall 1 m behind)."""
+    depth = np.full((60, 80), 2.0, np.float32)
+    mug = np.zeros((60, 80), bool)
+    mug[20:40, 20:40] = True
+    mug[24, 40:46] = mug[34, 40:46] = True  # the loop's top and bottom
+    mug[24:35, 46] = True  # ... and its far side
+    hook = np.zeros((60, 80), bool)
+    hook[29, 47:70] = True  # meets the loop's far side at column 46
+    depth[mug | hook] = 1.0
+    return mug, hook, depth
+
+
+def test_erosion_keeps_thin_pieces_whole_but_not_the_jags_of_a_slanted_edge():
+    mug, _, _ = _mug_with_thin_handle()
+    assert not erode(mug, 1)[:, 40:].any()  # plain erosion removes the handle entirely
+    kept = erode(mug, 1, keep_thin=True)
+    assert (kept[:, 40:] == mug[:, 40:]).all()  # the handle, whole
+    # a slanted edge: its 1-3 px jags are what the opening loses, and they go as before
+    tri = np.tril(np.ones((30, 30), bool))
+    assert (erode(tri, 1, keep_thin=True) == erode(tri, 1)).all()
+
+
+def test_a_hook_touching_a_thin_handle_is_a_contact_only_if_thin_pieces_are_kept():
+    mug, hook, depth = _mug_with_thin_handle()
+    assert not contact(mug, hook, depth, K).in_contact  # eroded away: the miss seen live
+    from services.perception.contact import prepare, contact_prepared
+    p = ContactParams()
+    a = prepare(mug, depth, K, p, keep_thin=True)
+    b = prepare(hook, depth, K, p, keep_thin=True)
+    r = contact_prepared(a, b, depth, K, p)
+    assert r.in_contact and r.mask_a[:, 44:].any() and not r.mask_a[:, :40].any()
+    # the same handle 10 cm in front of the rod: no contact, thin pieces or not
+    depth2 = depth.copy()
+    depth2[mug] = 0.9
+    a2 = prepare(mug, depth2, K, p, keep_thin=True)
+    b2 = prepare(hook, depth2, K, p, keep_thin=True)
+    assert not contact_prepared(a2, b2, depth2, K, p).in_contact
+
+
+def test_a_sliver_has_no_core_but_a_thin_solid_does():
+    sliver = np.zeros((60, 80), bool)
+    sliver[10:50, 30] = True
+    sliver[10:12, 31] = True
+    assert not has_core(sliver)
+    bar = np.zeros((60, 80), bool)
+    bar[10:50, 30:33] = True  # 3 px wide: one column of core
+    assert has_core(bar)
