@@ -135,7 +135,10 @@ class GoalRun:
     bad_streak: int = 0  # iterations running with an expectation failure while verifying
     seen_at_solve: tuple[float, float, float] | None = None  # where the object was seen then
     placed_at: tuple[float, float, float] | None = None  # where the chosen pose puts that point
-    supported_at_solve: frozenset[str] = frozenset()  # supportees believed supported then
+    # supportees believed supported then, and where they were seen
+    supported_at_solve: dict[str, tuple[float, float, float] | None] = field(default_factory=dict)
+    # where each object known at the pick was seen then
+    positions_at_pick: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     putting_back: str = ""  # why the goal failed while the object was held: put it back first
     searched_in: int = -1  # the attempt whose lost object was searched for on the floor
     search_at: tuple[float, float, float] | None = None  # the floor point looked at then
@@ -418,9 +421,10 @@ class GoalMachine:
             # it no longer sees (a mug carried off hung there; perception, which recognises
             # things by place, gives the next mug put there that mug's old id - live, the
             # goal's own mug hung and was never verified, its id taken for a mug already there)
-            run.supported_at_solve = frozenset(
-                x for x, y in view.supports if view.classes.get(y) == view.classes.get(r)
-                and view.iteration - view.reported_at.get(x, -10 ** 9) <= SEEN_AT_SOLVE_ITERATIONS)
+            run.supported_at_solve = {
+                x: view.positions.get(x) for x, y in view.supports
+                if view.classes.get(y) == view.classes.get(r)
+                and view.iteration - view.reported_at.get(x, -10 ** 9) <= SEEN_AT_SOLVE_ITERATIONS}
             # Solve for the functional part when its concept exists (paper section 5).
             pair = (view.classes.get(e, ""), view.classes.get(r, ""))
             mode = "part" if pair in view.concept_pairs else "whole"
@@ -428,6 +432,8 @@ class GoalMachine:
             return [SolveRequest(run.waiting_for, goal_word, e, r, mode=mode)]
         if run.phase == "pick":
             run.known_at_pick = frozenset(view.classes)
+            run.positions_at_pick = {x: p for x in view.classes
+                                     if (p := view.positions.get(x)) is not None}
             run.waiting_for = f"{g.goal_id}/pick{run.attempt}"
             return [Action(run.waiting_for, "pick", e)]
         if run.phase == "carrying":
@@ -561,6 +567,16 @@ class GoalMachine:
         new = [x for x in _new_of_class(view, view.classes.get(run.goal.args[0]), run.known_at_pick,
                                         view.iteration - REBIND_AFTER_ITERATIONS)
                if x != current and any(frozenset((x, h)) in view.contacts for h in holders)]
+        if not new:
+            # ... or an old id that has come to where the robot put it: perception knows
+            # things by place, and the carried mug can take the id of a track left there or
+            # passed on the way (live: a mug hung on hook_4 came back as the mug that had hung
+            # on hook_1 30 cm away; no Support was believed, as placed_on named the old id)
+            new = [x for x, c in view.classes.items()
+                   if c == view.classes.get(run.goal.args[0]) and x != current
+                   and x in run.known_at_pick and _moved_to_placed(run, view, x)
+                   and view.reported_at.get(x, -1) >= view.iteration - REBIND_AFTER_ITERATIONS
+                   and any(frozenset((x, h)) in view.contacts for h in holders)]
         if len(new) == 1:
             run.seen_as = new[0]
             run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
@@ -599,7 +615,7 @@ class GoalMachine:
         found = [(x, y) for x, y in view.supports
                  if view.classes.get(x) == cls_e and view.classes.get(y) == cls_r
                  and view.reported_at.get(x, -1) >= run.phase_since
-                 and x not in run.supported_at_solve
+                 and (x not in run.supported_at_solve or _moved_to_placed(run, view, x))
                  and _within(view.positions.get(x), run.placed_at, PLACED_M)
                  and (y == r or _within(view.positions.get(y), r_at, SAME_PLACE_M))]
         if len(found) != 1:
@@ -689,6 +705,15 @@ def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], sinc
     """Objects of class ``cls`` not in ``known`` and reported at iteration ``since`` or later."""
     return [x for x, c in view.classes.items()
             if c == cls and x not in known and view.reported_at.get(x, -1) >= since]
+
+
+def _moved_to_placed(run: GoalRun, view: BeliefView, x: str) -> bool:
+    """Whether ``x`` is seen where the robot put the goal's object, having been seen
+    elsewhere (PLACED_M or more away) when it was picked: it came there with the carry."""
+    before = run.positions_at_pick.get(x) or run.supported_at_solve.get(x)
+    return run.placed_at is not None and before is not None \
+        and _within(view.positions.get(x), run.placed_at, PLACED_M) \
+        and not _within(before, run.placed_at, PLACED_M)
 
 
 def _lost(view: BeliefView, e: str) -> bool:

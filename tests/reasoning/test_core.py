@@ -671,6 +671,46 @@ def test_the_old_id_of_a_mug_long_gone_from_the_hook_can_be_the_one_put_there(re
     assert out.goals[0].detail == "Support(mug_5, hook_1) holds"
 
 
+def test_a_mug_put_on_a_hook_under_the_old_id_of_a_mug_hung_elsewhere_is_the_one_put_there(reasoner):
+    """Live (run full95): the mug hung on hook_4 came back as mug_3, the id of a mug that had
+    hung on hook_1 30 cm away; it touched hook_4 and a piece of it seen as another hook, so
+    without placed_on for mug_3 no Support was believed, and the retries looked for the
+    goal's old id in vain ("no mask for object 'mug_15' in any view")."""
+    r = reasoner
+    r.register_objects({"mug_3": "mug", "hook_2": "hook", "hook_7": "hook"})
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
+                   "mug_3": (0.4, -0.08, 0.7), "hook_2": (0.4, 0.05, 0.76)}
+    hanging = ("contacts mug_3 hook_2", "stillness mug_3 floor")
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(*hanging), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    # mug_1 is not reported again; mug_3 is, where mug_1 was put, touching hook_1 and hook_7
+    r.positions.update({"mug_3": (0.1, -0.08, 0.71), "hook_7": (0.12, 0.05, 0.74)})
+    out = until(r, lambda o: o.goals[0].state != "active",
+                batch("contacts mug_3 hook_1", "contacts mug_3 hook_7", "stillness mug_3 floor"),
+                t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail
+    assert out.goals[0].detail == "Support(mug_3, hook_1) holds" and out.goals[0].object_id == "mug_3"
+
+
+def test_a_mug_hanging_still_beside_the_place_is_not_taken_for_the_one_put_there(reasoner):
+    """The other side of the test above: an old id seen where it already was at the pick
+    (within PLACED_M of where the mug was put) did not come with the carry."""
+    r = reasoner
+    r.register_objects({"mug_3": "mug", "hook_7": "hook"})
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
+                   "mug_3": (0.13, -0.08, 0.7), "hook_7": (0.12, 0.05, 0.74)}
+    hanging = ("contacts mug_3 hook_1", "contacts mug_3 hook_7", "stillness mug_3 floor")
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(*hanging), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    for k in range(10):
+        out = r.step(batch(*hanging), t + 0.1 + k / 1000)
+    assert out.goals[0].state == "active" and "mug_3" not in out.goals[0].detail
+
+
 def test_after_its_own_release_a_lingering_gripper_contact_does_not_hide_the_hooks_support(reasoner):
     """Live: Contact(gripper_2, mug_11) lingered after the release (the gripper out of view,
     never seen apart), so the hook was one of two candidates and Support was never believed."""
