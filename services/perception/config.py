@@ -48,7 +48,7 @@ class PerceptionConfig:
     # ... nor objects of these classes whose mask has no pixel with all 8 neighbours in it: a
     # sliver 1 px wide along another object's edge, where the colours blend (a Table strip at
     # a mug's side on the floor, a Mug strip on a table); on the perception bench such
-    # slivers were 7 of 15 missed contacts (README: measured)
+    # slivers were 7 of 17 missed contacts (README: measured)
     solid_classes: tuple[str, ...] = ("Mug", "Table")
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
     # across is 50-90 px; the part head marks a piece of it)
