@@ -75,7 +75,7 @@ VERIFY_LOOK_DEG = (60.0, -60.0)
 AFTER_RELEASE = ("retreat", "retreating", "verify", "verify_look")
 # A placed object lost from view may have fallen: the head looks at the floor below where it
 # was put, from SEARCH_LOOK_M and SEARCH_LOOK_ELEVATION_DEG up (the floor at a wall's foot is
-# hidden from a low view), and an object of its class new since then, seen within
+# hidden from a low view), and an object of its class new since the pick, seen within
 # SEARCH_RADIUS_M (horizontally) of that point and FELL_M lower than it was put, is taken to
 # be it: the retry picks it up from there. Live, a mug that fell off its hook was looked for
 # where it had been put, not found, and the goal failed with "no mask for object 'mug_22'".
@@ -519,7 +519,10 @@ class GoalMachine:
         if run.phase_since < 0:
             run.phase_since = view.iteration
         cls = view.classes.get(run.goal.args[0])
-        candidates = set(_new_of_class(view, cls, run.known_at_look, run.phase_since))
+        # new since the pick, not since the look: a mug seen falling (live, full96: from the
+        # hook's view, during the retreat) got its new id before the head turned to the floor
+        known = run.known_at_pick or run.known_at_look
+        candidates = set(_new_of_class(view, cls, known, run.phase_since))
         if view.reported_at.get(e, -1) >= run.phase_since:
             candidates.add(e)  # seen again under its own id
         sx, sy, _sz = run.search_at

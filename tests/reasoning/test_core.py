@@ -921,6 +921,27 @@ def test_a_placed_mug_lost_from_view_is_looked_for_on_the_floor_below_and_picked
     assert out.goals[0].object_id == "mug_9" and "fell" in out.goals[0].detail
 
 
+def test_a_mug_seen_falling_before_the_look_at_the_floor_is_found_there(reasoner):
+    """Live (full96): the mug fell off the hook in view during the retreat and got its new
+    id then; the search counted only ids new since its own look, and missed it on the floor."""
+    r = reasoner
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "floor": (0.3, 0.0, 0.01)}
+    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
+    (pick,) = r.step(batch(), 0.2).decisions
+    _kinds, t = _carry_out(r, pick, 0.2)
+    r.register_objects({"mug_9": "mug"})  # seen falling, then lying on the floor
+    r.positions["mug_9"] = (0.25, 0.1, 0.05)
+    out = until(r, lambda o: o.decisions, batch("contacts mug_9 floor"), t + 0.1)
+    (search,) = out.decisions
+    assert search.kind == "look_at" and "floor" in out.goals[0].detail
+    r.on_action_result(ActionResult(search.action_id, True))
+    out = until(r, lambda o: o.decisions, batch("contacts mug_9 floor"), t + 1.0)
+    (again,) = out.decisions
+    assert again.kind == "look_at" and again.object_id == "mug_9"
+    assert out.goals[0].object_id == "mug_9" and "fell" in out.goals[0].detail
+
+
 def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
     r = reasoner
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
