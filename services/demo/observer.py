@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import OrderedDict, deque
+from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,9 +60,13 @@ class Observer:
     part_acc: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
     part_frames: int = 0
     part_views: list = field(default_factory=list)  # one record per scored mug view (part_views.jsonl)
-    # evaluation only: the simulation object each perceived object last overlapped most (a
-    # mug out of view at the end of a goal is still scored; "cannot match" lost 5 trials)
+    # evaluation only: the simulation object each perceived object overlapped most in most of
+    # its last SIM_VOTES sightings (a mug out of view at the end of a goal is still scored;
+    # "cannot match" lost 5 trials). A vote, not the last sighting: live (full97) a hanging
+    # mug last seen as a sliver on its hook was scored as the hook, and a set-down that
+    # worked as failed.
     sim_of: dict[str, str] = field(default_factory=dict)
+    sim_votes: dict[str, deque] = field(default_factory=dict)  # id -> (sim id, same class)
     # evaluation only: each simulation mug/hook/table, how often it was in view and under
     # which perceived ids (``sim_views``): an object lost live shows as frames seen as none
     sim_seen: dict[str, dict] = field(default_factory=dict)
@@ -114,9 +118,11 @@ class Observer:
         if gt is not None:
             for m in ms.objects:
                 if m.class_name in SCORED_CLASSES:
-                    sim = sim_object(m, gt)
+                    sim, same = sim_object(m, gt)
                     if sim:
-                        self.sim_of[m.object_id] = sim
+                        votes = self.sim_votes.setdefault(m.object_id, deque(maxlen=SIM_VOTES))
+                        votes.append((sim, same))
+                        self.sim_of[m.object_id] = most_voted(votes)
         if gt is not None:
             count_sim_views(self.sim_seen, ms, gt)
         if self.part_concept and gt is not None:
@@ -246,15 +252,26 @@ class Observer:
 SCORED_CLASSES = ("Mug", "Hook", "Table")
 
 
-def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> str:
+SIM_VOTES = 30  # sightings of a perceived object that vote for the simulation object it is
+
+
+def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> tuple[str, bool]:
     """Evaluation only: the simulation object a perceived mask overlaps most (of its own
-    class if any: a mug in the gripper's hand lies behind the gripper)."""
+    class if any: a mug in the gripper's hand lies behind the gripper), and whether it is
+    of that class."""
     counts = np.bincount(gt.instance[m.mask].ravel(), minlength=len(gt.object_ids) + 1)
     counts[0] = 0
     same = np.array([False] + [c == m.class_name for c in gt.object_classes], bool)
-    if (counts * same).any():
+    of_class = bool((counts * same).any())
+    if of_class:
         counts = counts * same
-    return gt.object_ids[int(counts.argmax()) - 1] if counts.any() else ""
+    return (gt.object_ids[int(counts.argmax()) - 1], of_class) if counts.any() else ("", False)
+
+
+def most_voted(votes) -> str:
+    """The simulation object named most often, among votes of the perceived class if any."""
+    pool = [sim for sim, same in votes if same] or [sim for sim, _ in votes]
+    return Counter(reversed(pool)).most_common(1)[0][0]  # a tie: the latest
 
 
 SIM_VIEW_MIN_PX = 150  # a simulation object this large in a frame should be perceived

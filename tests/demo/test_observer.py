@@ -129,6 +129,28 @@ def test_a_perceived_object_keeps_the_simulation_object_it_was_last_seen_as():
     assert obs.sim_of["mug_9"] == "mug_2"
 
 
+def test_a_perceived_mug_last_seen_only_on_its_hook_is_still_the_mug_it_mostly_was():
+    """Live (full97): a hanging mug's last sighting was a sliver on its hook, with no mug
+    pixel under it; scored as the hook, a set-down that worked was counted as failed."""
+    from hanging.schema import GroundTruthFrame, Pose
+
+    instance = np.zeros((20, 40), np.int32)
+    instance[:, :20], instance[:, 20:] = 1, 2
+    gt = GroundTruthFrame(0, 0.0, "head_cam", instance, ("hook_4", "mug_3"), ("Hook", "Mug"),
+                          np.zeros((20, 40), np.uint8), (Pose((0, 0, 0)), Pose((0, 0, 0))))
+    on_mug, on_hook = np.zeros((20, 40), bool), np.zeros((20, 40), bool)
+    on_mug[:, 22:30], on_hook[:, 2:6] = True, True
+    obs = Observer(rt=None)
+    for k in range(5):
+        obs.gt[k] = gt
+        obs._on_masks(MaskSet(k, 0.0, (ObjectMask("mug_23", "Mug", on_mug if k < 4 else on_hook),)))
+    assert obs.sim_of["mug_23"] == "mug_3"
+    obs2 = Observer(rt=None)  # only ever seen on the hook: the hook, as before
+    obs2.gt[0] = gt
+    obs2._on_masks(MaskSet(0, 0.0, (ObjectMask("mug_23", "Mug", on_hook),)))
+    assert obs2.sim_of["mug_23"] == "hook_4"
+
+
 def test_stage_timings_travel_with_each_answer_and_are_summarised_per_span():
     import time
 
