@@ -22,7 +22,13 @@ from .observer import Observer
 
 
 # Collecting exemplars: each round looks at every supporting hook from the next azimuth,
-# then at the next distance (added to close_m).
+# then at the next distance (added to close_m). Not from high above: seen from the head's
+# height a hanging mug's handle always stands out of its outline, and offline in the demo
+# scene full97's head missed handles seen in front of a standing mug's body (probability
+# under 0.08 on them). Every other look from 55 degrees up (run full98) took off-hook
+# detection there 0.28 -> 0.61, but its labels got worse (5 of 24 sampled exemplars marked
+# a streak along a peg lying over a mug's body): validation IoU on its own labels 0.54 ->
+# 0.26, live off-hook precision 0.55 -> 0.38, the random-scene bench's 0.83 -> 0.74.
 COLLECT_AZIMUTHS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 

@@ -40,6 +40,7 @@ from hanging.schema import Action, ActionResult, Goal, GoalStatus, Pose, PoseCan
 from services.reasoning.vocab import THE_FLOOR
 
 GOAL_KINDS = ("check_support", "learn_support", "hang", "unhook", "look")
+LOOK_PARAMS = ("distance", "azimuth", "bearing", "elevation")  # a look goal's numbers, in order
 ACTIVE, SUCCEEDED, FAILED = "active", "succeeded", "failed"
 # Solver input problems that another look can cure (pose_solver/geometry.py names them).
 NOT_SEEN_PROBLEMS = ("not_in_view", "unknown_object", "unknown_supporter", "supporter_out_of_view",
@@ -154,12 +155,12 @@ def validate_goal(goal: Goal) -> None:
     need = 1 if goal.kind == "look" else 2
     if goal.kind == "learn_support" and not goal.args:
         return  # explore every movable object in view
-    if goal.kind == "look" and 1 <= len(goal.args) <= 4:
+    if goal.kind == "look" and 1 <= len(goal.args) <= 1 + len(LOOK_PARAMS):
         try:
-            [float(a) for a in goal.args[1:]]
+            [float(a) for a in goal.args[1:] if a != ""]
         except ValueError:
-            raise UnknownGoalError(f"look takes an object, then distance, azimuth and bearing "
-                                   f"numbers: {goal.args!r}") from None
+            raise UnknownGoalError(f"look takes an object, then {', '.join(LOOK_PARAMS)} numbers "
+                                   f"('' for one not given): {goal.args!r}") from None
         return
     if len(goal.args) != need:
         raise UnknownGoalError(f"goal {goal.kind!r} takes {need} argument(s), got {goal.args!r}")
@@ -323,10 +324,10 @@ class GoalMachine:
                 continue
             g = run.goal
             if g.kind == "look":
-                # look object [distance m] [azimuth deg] [bearing deg]: move the head for a
-                # closer/new view; with a bearing, from that side of the object (sim look_at)
-                params = tuple((k, float(v)) for k, v in
-                               zip(("distance", "azimuth", "bearing"), g.args[1:]))
+                # look object [distance m] [azimuth deg] [bearing deg] [elevation deg]: move
+                # the head for a closer/new view; with a bearing, from that side of the object,
+                # with an elevation, from that high above it (sim look_at); '' skips one
+                params = tuple((k, float(v)) for k, v in zip(LOOK_PARAMS, g.args[1:]) if v != "")
                 queries.append(Query("objects", ""))
                 decisions.append(Action(f"{g.goal_id}/look", "look_at", g.args[0], params=params))
                 self._finish(run, SUCCEEDED, "looked")

@@ -497,6 +497,14 @@ def test_a_look_goal_takes_distance_azimuth_and_bearing(reasoner):
         reasoner.add_goal(Goal("x", "look", ("mug_1", "1.0", "0", "front")))
 
 
+def test_a_look_goal_can_look_from_above_and_skip_numbers(reasoner):
+    reasoner.add_goal(Goal("l", "look", ("mug_1", "0.5", "30", "", "50")))
+    (look,) = reasoner.step(batch(), 0.0).decisions
+    assert dict(look.params) == {"distance": 0.5, "azimuth": 30.0, "elevation": 50.0}
+    with pytest.raises(UnknownGoalError):
+        reasoner.add_goal(Goal("x", "look", ("mug_1", "1", "0", "0", "50", "9")))
+
+
 def test_objects_query_is_always_asked(reasoner):
     out = reasoner.step(batch(), 0.0)
     assert Query("objects", "") in out.queries.queries
