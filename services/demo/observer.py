@@ -252,7 +252,7 @@ class Observer:
 SCORED_CLASSES = ("Mug", "Hook", "Table")
 
 
-SIM_VOTES = 30  # sightings of a perceived object that vote for the simulation object it is
+SIM_VOTES = 10  # recent sightings of a perceived object that vote for the simulation object it is
 
 
 def sim_object(m: ObjectMask, gt: GroundTruthFrame) -> tuple[str, bool]:
