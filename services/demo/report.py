@@ -23,6 +23,14 @@ PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200],
                    np.uint8)
 
 
+def perception_counts(obs) -> dict:
+    """Frames perception answered, and those it answered with the network's labels of the
+    frame before (from the services' last status counters)."""
+    counts = [dict(st.counters) for k, st in list(obs.statuses.items()) if k.startswith("perception/")]
+    return {"frames_answered": sum(int(c.get("answered", 0)) for c in counts),
+            "frames_labels_reused": sum(int(c.get("labels_reused", 0)) for c in counts)}
+
+
 def figure(frame, masks, concept: str) -> np.ndarray:
     """Like the paper's Figure 3: RGB | object segmentation | contact masks and parts."""
     rgb = frame.rgb.copy()
@@ -103,7 +111,10 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
                  "ms_per_stage": obs.stage_summary(),
                  "ms_per_stage_by_phase": {name: obs.stage_summary(*span)
                                            for name, span in result.get("spans", {}).items()},
-                 "reasoner_iterations": obs.beliefs.iteration if obs.beliefs else 0},
+                 "reasoner_iterations": obs.beliefs.iteration if obs.beliefs else 0,
+                 # frames answered, and those whose picture had not changed (the network's
+                 # labels reused: perception config unchanged_max_px)
+                 **perception_counts(obs)},
         "timings": result.get("timings", {}),
         "models": [{"version": m.version, "classes": list(m.classes), "metrics": dict(m.metrics)}
                    for m in obs.models],

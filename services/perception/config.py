@@ -23,6 +23,14 @@ class PerceptionConfig:
     precision: str = "auto"
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
+    # The network's labels of the last frame it ran on are reused for a frame taken from the
+    # same camera pose in which at most this many pixels changed (by more than
+    # unchanged_depth_m or unchanged_rgb levels): a still scene seen from a still head gives
+    # the same picture, and so the same labels (-1: always run the network). A camera with
+    # sensor noise never gives the same picture twice; there this does nothing.
+    unchanged_max_px: int = 10
+    unchanged_depth_m: float = 0.002
+    unchanged_rgb: int = 8
     # a piece of these classes whose mean network probability is under min_confidence is
     # not an object (segmentation.drop_unsure; 0: keep all). Not hooks: a thin hook's mean is
     # its edges' (at 0.6, 13 of 153 real hook pieces went, with 8 of 26 false ones); not the

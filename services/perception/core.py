@@ -108,6 +108,21 @@ def validate_frame(frame: Frame) -> None:
         raise FrameError("pose", f"frame {frame.frame_id}: camera orientation has zero norm")
 
 
+def unchanged(a: Frame, b: Frame, max_px: int, depth_m: float, rgb_levels: int) -> bool:
+    """Whether ``b`` shows what ``a`` showed: the same camera pose, and at most ``max_px``
+    pixels whose depth changed by more than ``depth_m`` or a colour by more than
+    ``rgb_levels``."""
+    if a.rgb.shape != b.rgb.shape or a.camera_pose != b.camera_pose:
+        return False
+    with np.errstate(invalid="ignore"):  # inf / nan depth (nothing there) compares unequal
+        moved = ~(np.abs(a.depth - b.depth) <= depth_m)
+    moved &= ~(np.isinf(a.depth) & (a.depth == b.depth))  # sky stays sky
+    if np.count_nonzero(moved) > max_px:
+        return False
+    moved |= (np.abs(a.rgb.astype(np.int16) - b.rgb.astype(np.int16)) > rgb_levels).any(axis=-1)
+    return np.count_nonzero(moved) <= max_px
+
+
 @dataclass(slots=True, eq=False)
 class _Seen:
     """One processed frame: its flow view and its tracked objects by id."""
@@ -135,6 +150,8 @@ class Perception:
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
         self._body_axes: dict = {}  # object id -> parts.BodyAxis, while it is in view
+        self._labelled: tuple[Frame, np.ndarray] | None = None  # the network's last frame, labels
+        self.labels_reused = 0  # frames whose labels were the last network run's (unchanged)
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
 
     # -- control ---------------------------------------------------------------------------
@@ -149,6 +166,7 @@ class Perception:
     def swap_model(self, model: Segmenter) -> None:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
         self.model = model
+        self._labelled = None
 
     # -- per frame -------------------------------------------------------------------------
 
@@ -194,10 +212,22 @@ class Perception:
                                                                        b.camera_pose.orientation))))))
         return moved <= self.config.max_camera_jump_m and turned <= self.config.max_camera_turn_deg
 
-    def _see(self, frame: Frame) -> _Seen:
-        t0 = time.perf_counter()
+    def _labels(self, frame: Frame) -> np.ndarray:
+        """The network's per-pixel classes for ``frame``, or those of the last frame it ran
+        on if nothing in view changed since (config ``unchanged_max_px``)."""
+        cfg = self.config
+        if self._labelled is not None and cfg.unchanged_max_px >= 0 and unchanged(
+                self._labelled[0], frame, cfg.unchanged_max_px, cfg.unchanged_depth_m, cfg.unchanged_rgb):
+            self.labels_reused += 1
+            return self._labelled[1].copy()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim)
+        self._labelled = (frame, labels.copy())
+        return labels
+
+    def _see(self, frame: Frame) -> _Seen:
+        t0 = time.perf_counter()
+        labels = self._labels(frame)
         t1 = time.perf_counter()
         self.stage_s["network"] = self.stage_s.get("network", 0.0) + t1 - t0
         view = FlowView(

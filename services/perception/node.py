@@ -81,5 +81,6 @@ class PerceptionNode:
         self.triples.put(batch)
         self.masks.put(masks)
         self.rt.counters.extra["answered"] += 1
+        self.rt.counters.extra["labels_reused"] = self.core.labels_reused
         for stage, seconds in self.core.stage_s.items():
             self.rt.counters.extra[f"ms_{stage}"] = round(seconds * 1000, 2)

@@ -232,3 +232,31 @@ def test_a_pair_seen_touching_keeps_touching_until_the_looser_test_fails(rig, ca
     assert answer(p, seg, denied, config.contact_keep_s + 0.1, 2) is False  # too long ago
     off = Perception(RayCastLabels(), dataclasses.replace(config, contact_keep_factor=1.0))
     assert answer(off, off.model, 0.0, 0.0, 1) and answer(off, off.model, denied, 0.1, 2) is False
+
+
+def test_a_still_picture_from_a_still_head_reuses_the_network_labels(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("contact", "mug_1", ""))
+    shoot(boxes(caster), 0.0)
+    shoot(boxes(caster), 0.1)  # the same picture: the labels of the frame before
+    assert (seg.calls, perception.labels_reused) == (1, 1)
+    batch, _ = shoot(boxes(caster, x_right=0.16), 0.2)  # a box moved 1 cm: run again
+    assert (seg.calls, perception.labels_reused) == (2, 1)
+    assert texts(batch)  # still answered
+
+
+def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):
+    from services.perception.core import unchanged
+
+    caster.width, caster.height, caster.f = 64, 48, 60.0
+    pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
+    a, _ = caster.render(pose, boxes(caster), stamp=0.0, frame_id=1)
+    b = dataclasses.replace(a, frame_id=2, rgb=a.rgb.copy(), depth=a.depth.copy())
+    assert unchanged(a, b, 0, 0.002, 8)
+    b.rgb[0, :5] = 255 - b.rgb[0, :5]  # 5 pixels recoloured
+    assert unchanged(a, b, 5, 0.002, 8) and not unchanged(a, b, 4, 0.002, 8)
+    b.depth[1, :3] += 0.01  # 3 more moved in depth
+    assert unchanged(a, b, 8, 0.002, 8) and not unchanged(a, b, 7, 0.002, 8)
+    turned = caster.look_at((0.0, -1.0, 0.71), (0.0, 0.0, 0.05))
+    c, _ = caster.render(turned, boxes(caster), stamp=0.0, frame_id=3)
+    assert not unchanged(a, c, 10 ** 6, 1.0, 255)
