@@ -150,8 +150,10 @@ class Perception:
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
         self._body_axes: dict = {}  # object id -> parts.BodyAxis, while it is in view
-        self._labelled: tuple[Frame, np.ndarray] | None = None  # the network's last frame, labels
-        self.labels_reused = 0  # frames whose labels were the last network run's (unchanged)
+        # the last frame the network ran on, and its segments (pieces, split and joined) and
+        # part masks: reused for frames that show the same (config unchanged_max_px)
+        self._segmented: tuple[Frame, list, dict] | None = None
+        self.labels_reused = 0  # frames answered with the pieces of the last network run (unchanged)
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
 
     # -- control ---------------------------------------------------------------------------
@@ -166,7 +168,7 @@ class Perception:
     def swap_model(self, model: Segmenter) -> None:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
         self.model = model
-        self._labelled = None
+        self._segmented = None
 
     # -- per frame -------------------------------------------------------------------------
 
@@ -212,39 +214,45 @@ class Perception:
                                                                        b.camera_pose.orientation))))))
         return moved <= self.config.max_camera_jump_m and turned <= self.config.max_camera_turn_deg
 
-    def _labels(self, frame: Frame) -> np.ndarray:
-        """The network's per-pixel classes for ``frame``, or those of the last frame it ran
-        on if nothing in view changed since (config ``unchanged_max_px``)."""
+    def _segments(self, frame: Frame) -> tuple[list, dict, float]:
+        """The objects' pieces in ``frame`` (network labels, then split at depth jumps and
+        joined across gaps), the learned parts' masks, and the seconds the network took; the
+        pieces and parts of the last frame the network ran on if nothing in view changed since
+        (config ``unchanged_max_px``)."""
         cfg = self.config
-        if self._labelled is not None and cfg.unchanged_max_px >= 0 and unchanged(
-                self._labelled[0], frame, cfg.unchanged_max_px, cfg.unchanged_depth_m, cfg.unchanged_rgb):
+        last = self._segmented
+        if last is not None and cfg.unchanged_max_px >= 0 and unchanged(
+                last[0], frame, cfg.unchanged_max_px, cfg.unchanged_depth_m, cfg.unchanged_rgb):
             self.labels_reused += 1
-            return self._labelled[1].copy()
+            # copies: what is built on them (tracks, parts) may change masks in place
+            return ([replace(g, mask=g.mask.copy()) for g in last[1]],
+                    {k: m.copy() for k, m in last[2].items()}, 0.0)
+        t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim)
-        self._labelled = (frame, labels.copy())
-        return labels
-
-    def _see(self, frame: Frame) -> _Seen:
-        t0 = time.perf_counter()
-        labels = self._labels(frame)
-        t1 = time.perf_counter()
-        self.stage_s["network"] = self.stage_s.get("network", 0.0) + t1 - t0
-        view = FlowView(
-            to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
-        )
+        network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)
         part_of = dict(getattr(self.model, "part_of", ()))
         labels, part_masks = split_parts(labels, classes, part_of)
-        segs = instances(labels, classes, self.config.min_segment_px)
-        segs = split_at_depth_jumps(segs, frame.depth, frame.intrinsics, self.config.split_classes,
-                                    self.config.split_jump_m, self.config.split_rejoin_m,
-                                    self.config.min_segment_px, self.config.split_object_px,
-                                    self.config.split_drop_m, self.config.split_crumb_drop_m)
-        segs = merge_fragments(segs, frame.depth, frame.intrinsics, self.config.merge_classes,
-                               self.config.merge_gap_m, self.config.merge_bridge_m)
-        segs = [s for s in segs if s.area >= self.config.min_object_px
-                and (s.class_name not in self.config.solid_classes or has_core(s.mask))]
+        segs = instances(labels, classes, cfg.min_segment_px)
+        segs = split_at_depth_jumps(segs, frame.depth, frame.intrinsics, cfg.split_classes,
+                                    cfg.split_jump_m, cfg.split_rejoin_m, cfg.min_segment_px,
+                                    cfg.split_object_px, cfg.split_drop_m, cfg.split_crumb_drop_m)
+        segs = merge_fragments(segs, frame.depth, frame.intrinsics, cfg.merge_classes,
+                               cfg.merge_gap_m, cfg.merge_bridge_m)
+        segs = [g for g in segs if g.area >= cfg.min_object_px
+                and (g.class_name not in cfg.solid_classes or has_core(g.mask))]
+        self._segmented = (frame, [replace(g, mask=g.mask.copy()) for g in segs],
+                           {k: m.copy() for k, m in part_masks.items()})
+        return segs, part_masks, network_s
+
+    def _see(self, frame: Frame) -> _Seen:
+        t_start = time.perf_counter()
+        segs, part_masks, network_s = self._segments(frame)
+        view = FlowView(
+            to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
+        )
+        part_of = dict(getattr(self.model, "part_of", ()))
         # world samples of things (not of floor and walls, which are single tracks anyway)
         pts = [None if s.class_name in STUFF_CLASSES else world_sample(s.mask, view, TRACK_SAMPLE)
                for s in segs]
@@ -254,8 +262,9 @@ class Perception:
             x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
         t0 = time.perf_counter()
+        self.stage_s["network"] = self.stage_s.get("network", 0.0) + network_s
         # instances, depth splits, fragment merging, world samples and tracking
-        self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t1
+        self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t_start - network_s
         cfg = self.config
         # each whole's fitted body, kept while it stays put (parts.cut_to_protrusion)
         axes = {k: v for k, v in self._body_axes.items() if k in objects}
