@@ -292,6 +292,15 @@ def _carry_out(r, first_decision, t):
     return kinds, t
 
 
+def _solved_and_carried(r, goal, pose, triples=()):
+    """Look, solve (one candidate at ``pose``), then pick, carry and release; ``triples``
+    are seen all the while. Returns the actions' kinds and the time."""
+    solve = looked_and_solving(r, goal, triples)
+    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(pose, 0.9),)))
+    (pick,) = r.step(batch(*triples), 0.2).decisions
+    return _carry_out(r, pick, 0.2)
+
+
 def until(r, done, b, t, most=60):
     """Step with batch ``b`` until ``done(out)``; the last output."""
     for k in range(most):
@@ -303,10 +312,7 @@ def until(r, done, b, t, most=60):
 
 def released(r, goal):
     """A place goal carried out up to the release; the time then."""
-    solve = looked_and_solving(r, goal)
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    kinds, t = _carry_out(r, pick, 0.2)
+    kinds, t = _solved_and_carried(r, goal, Pose((0.1, 0, 0.7)))
     assert kinds[-1] == "release"
     return t
 
@@ -572,10 +578,7 @@ def test_after_a_look_the_agent_waits_to_see_the_object_before_solving(reasoner)
 
 def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(reasoner):
     r = reasoner
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    kinds, t = _carry_out(r, pick, 0.2)
+    kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)))
     assert kinds == ["pick", "carry", "release"]
     # mug_1 went out of view while carried; perception now reports mug_9 (never seen before
     # the pick) hanging on the hook, and mug_5 on the table (not touching gripper or hook)
@@ -612,10 +615,7 @@ def test_support_seen_where_the_mug_was_put_is_verified_while_old_ids_live_on(re
     # (0.1, 0, 0.7)
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
     quarter = Pose((0.0, 0.0, 0.7), (0.7071068, 0.0, 0.0, 0.7071068))
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(quarter, 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), quarter)
     r.register_objects({"mug_8": "mug", "mug_9": "mug", "hook_7": "hook"})
     # mug_8 hangs on a hook elsewhere (a wrong place for either): not the goal's Support
     r.positions.update({"mug_1": (0.5, 0.0, 0.7), "mug_8": (0.6, 0.3, 0.7), "hook_7": (0.6, 0.3, 0.8)})
@@ -641,10 +641,7 @@ def test_a_mug_that_hung_beside_the_goals_hook_before_is_not_taken_for_the_one_p
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
                    "mug_8": (0.13, -0.05, 0.7), "hook_2": (0.18, 0.05, 0.76)}
     hanging = ("contacts mug_8 hook_2", "stillness mug_8 floor")
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(*hanging), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)), hanging)
     for k in range(3):  # mug_1 is nowhere to be seen; mug_8 still hangs where it did
         out = r.step(batch(*hanging), t + 0.1 + k / 1000)
     assert out.goals[0].state == "active" and "mug_8" not in out.goals[0].detail
@@ -669,10 +666,7 @@ def test_the_old_id_of_a_mug_long_gone_from_the_hook_can_be_the_one_put_there(re
     for k in range(SEEN_AT_SOLVE_ITERATIONS + 5):  # mug_5 is not seen again; the belief stays
         out = r.step(batch(), 0.001 + k / 10000)
     assert "support(mug_5,hook_1)" in schemas(out)
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)))
     # mug_1 is not seen again; mug_5 is, where mug_1 was put, held up by the hook
     r.register_objects({"mug_5": "mug"})
     out = until(r, lambda o: o.goals[0].state != "active", batch(*hanging), t + 0.1)
@@ -689,10 +683,7 @@ def test_a_mug_put_on_a_hook_under_the_old_id_of_a_mug_hung_elsewhere_is_the_one
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
                    "mug_3": (0.4, -0.08, 0.7), "hook_2": (0.4, 0.05, 0.76)}
     hanging = ("contacts mug_3 hook_2", "stillness mug_3 floor")
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(*hanging), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)), hanging)
     # mug_1 is not reported again; mug_3 is, where mug_1 was put, touching hook_1 and hook_7
     r.positions.update({"mug_3": (0.1, -0.08, 0.71), "hook_7": (0.12, 0.05, 0.74)})
     out = until(r, lambda o: o.goals[0].state != "active",
@@ -710,10 +701,7 @@ def test_a_mug_hanging_still_beside_the_place_is_not_taken_for_the_one_put_there
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0),
                    "mug_3": (0.13, -0.08, 0.7), "hook_7": (0.12, 0.05, 0.74)}
     hanging = ("contacts mug_3 hook_1", "contacts mug_3 hook_7", "stillness mug_3 floor")
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")), hanging)
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(*hanging), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)), hanging)
     for k in range(10):
         out = r.step(batch(*hanging), t + 0.1 + k / 1000)
     assert out.goals[0].state == "active" and "mug_3" not in out.goals[0].detail
@@ -905,10 +893,7 @@ def test_a_placed_mug_lost_from_view_is_looked_for_on_the_floor_below_and_picked
     where it had been put, and failed with "no mask for object 'mug_22' in any view"."""
     r = reasoner
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "floor": (0.3, 0.0, 0.01)}
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0.1, 0.7)))
     # mug_1 is never seen again; mug_7, new and low but far off, is not it
     r.register_objects({"mug_7": "mug"})
     r.positions["mug_7"] = (1.5, 0.0, 0.05)
@@ -934,10 +919,7 @@ def test_a_mug_seen_falling_before_the_look_at_the_floor_is_found_there(reasoner
     id then; the search counted only ids new since its own look, and missed it on the floor."""
     r = reasoner
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "floor": (0.3, 0.0, 0.01)}
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0.1, 0.7)))
     r.register_objects({"mug_9": "mug"})  # seen falling, then lying on the floor
     r.positions["mug_9"] = (0.25, 0.1, 0.05)
     out = until(r, lambda o: o.decisions, batch("contacts mug_9 floor"), t + 0.1)
@@ -953,10 +935,7 @@ def test_a_mug_seen_falling_before_the_look_at_the_floor_is_found_there(reasoner
 def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
     r = reasoner
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
-    solve = looked_and_solving(r, Goal("h", "hang", ("mug_1", "hook_1")))
-    r.on_solve_reply(SolveReply(solve.request_id, True, (PoseCandidate(Pose((0.1, 0.1, 0.7)), 0.9),)))
-    (pick,) = r.step(batch(), 0.2).decisions
-    _kinds, t = _carry_out(r, pick, 0.2)
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0.1, 0.7)))
     (search,) = until(r, lambda o: o.decisions, batch(), t + 0.1).decisions
     r.on_action_result(ActionResult(search.action_id, True))
     # a new mug near where it was put, not lower: not one that fell
