@@ -23,10 +23,11 @@ class PerceptionConfig:
     precision: str = "auto"
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
-    # The network's labels of the last frame it ran on are reused for a frame taken from the
-    # same camera pose in which at most this many pixels changed (by more than
-    # unchanged_depth_m or unchanged_rgb levels): a still scene seen from a still head gives
-    # the same picture, and so the same labels (-1: always run the network). A camera with
+    # The segments of the last frame the network ran on (its labels, depth splits, joined
+    # fragments, part masks) are reused for a frame taken from the same camera pose in which
+    # at most this many pixels changed (by more than unchanged_depth_m or unchanged_rgb
+    # levels): a still scene seen from a still head gives the same picture, and so the same
+    # segments (-1: always run the network). A camera with
     # sensor noise never gives the same picture twice; there this does nothing.
     unchanged_max_px: int = 10
     unchanged_depth_m: float = 0.002

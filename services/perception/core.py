@@ -214,9 +214,10 @@ class Perception:
                                                                        b.camera_pose.orientation))))))
         return moved <= self.config.max_camera_jump_m and turned <= self.config.max_camera_turn_deg
 
-    def _segments(self, frame: Frame) -> tuple[list, dict, float]:
+    def _segments(self, frame: Frame) -> tuple[list, dict, float | None]:
         """The objects' pieces in ``frame`` (network labels, then split at depth jumps and
-        joined across gaps), the learned parts' masks, and the seconds the network took; the
+        joined across gaps), the learned parts' masks, and the seconds the network took (None:
+        it did not run); the
         pieces and parts of the last frame the network ran on if nothing in view changed since
         (config ``unchanged_max_px``)."""
         cfg = self.config
@@ -226,7 +227,7 @@ class Perception:
             self.labels_reused += 1
             # copies: what is built on them (tracks, parts) may change masks in place
             return ([replace(g, mask=g.mask.copy()) for g in last[1]],
-                    {k: m.copy() for k, m in last[2].items()}, 0.0)
+                    {k: m.copy() for k, m in last[2].items()}, None)
         t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim)
@@ -262,9 +263,10 @@ class Perception:
             x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
         t0 = time.perf_counter()
-        self.stage_s["network"] = self.stage_s.get("network", 0.0) + network_s
+        if network_s is not None:  # a stage a frame skipped is not timed (report.json)
+            self.stage_s["network"] = self.stage_s.get("network", 0.0) + network_s
         # instances, depth splits, fragment merging, world samples and tracking
-        self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t_start - network_s
+        self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t_start - (network_s or 0.0)
         cfg = self.config
         # each whole's fitted body, kept while it stays put (parts.cut_to_protrusion)
         axes = {k: v for k, v in self._body_axes.items() if k in objects}
