@@ -153,6 +153,14 @@ class Perception:
         # the last frame the network ran on, and its segments (pieces, split and joined) and
         # part masks: reused for frames that show the same (config unchanged_max_px)
         self._segmented: tuple[Frame, list, dict] | None = None
+        # the last frame's contact answers, for frames that reuse the same segments: pair ->
+        # (first id, ContactResult, the two masks it was computed on, vertical_order answers
+        # by ordered pair); the same picture with the same masks gives the same answer
+        self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
+        self._contact_memo: dict[frozenset, tuple] = {}
+        self._contact_memo_from: Frame | None = None  # the segmented frame they were made on
+        self._reuse_contacts = False  # whether the last frame seen reused its segments
+        self.contacts_reused = 0  # pairs answered from _contact_memo
         self.labels_reused = 0  # frames answered with the pieces of the last network run (unchanged)
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
 
@@ -169,6 +177,7 @@ class Perception:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
         self.model = model
         self._segmented = None
+        self._contact_memo = {}
 
     # -- per frame -------------------------------------------------------------------------
 
@@ -225,9 +234,11 @@ class Perception:
         if last is not None and cfg.unchanged_max_px >= 0 and unchanged(
                 last[0], frame, cfg.unchanged_max_px, cfg.unchanged_depth_m, cfg.unchanged_rgb):
             self.labels_reused += 1
+            self._reuse_contacts = True
             # copies: what is built on them (tracks, parts) may change masks in place
             return ([replace(g, mask=g.mask.copy()) for g in last[1]],
                     {k: m.copy() for k, m in last[2].items()}, None)
+        self._reuse_contacts = False
         t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim)
@@ -254,11 +265,16 @@ class Perception:
             to_gray(frame.rgb), frame.depth, frame.intrinsics, frame.camera_pose, frame.stamp
         )
         part_of = dict(getattr(self.model, "part_of", ()))
-        # world samples of things (not of floor and walls, which are single tracks anyway)
-        pts = [None if s.class_name in STUFF_CLASSES else world_sample(s.mask, view, TRACK_SAMPLE)
-               for s in segs]
-        cents = [centroid(s.mask, view) if p is None else np.median(p, axis=0)
-                 for s, p in zip(segs, pts)]
+        seg_frame = self._segmented[0] if self._segmented is not None else None
+        if network_s is None and self._samples is not None and self._samples[0] is seg_frame:
+            pts, cents = self._samples[1:]  # the same pieces in the same picture
+        else:
+            # world samples of things (not of floor and walls, which are single tracks anyway)
+            pts = [None if s.class_name in STUFF_CLASSES
+                   else world_sample(s.mask, view, TRACK_SAMPLE) for s in segs]
+            cents = [centroid(s.mask, view) if p is None else np.median(p, axis=0)
+                     for s, p in zip(segs, pts)]
+            self._samples = (seg_frame, pts, cents)
         tracked = self.tracker.update(segs, cents, visible=lambda x: in_view(
             x, view.camera_pose, view.intrinsics, view.depth), points=pts)
         objects = {o.object_id: o for o in tracked}
@@ -295,6 +311,10 @@ class _Answer:
         self.masks: dict[str, ObjectMask] = {}
         self.contacts: dict[tuple[str, str], ContactMask] = {}
         self._contact_cache: dict[frozenset, tuple] = {}
+        seg = p._segmented[0] if p._segmented is not None else None
+        # the last frame's contact answers hold while its segments (and masks) do
+        self._memo = p._contact_memo if p._reuse_contacts and p._contact_memo_from is seg else {}
+        p._contact_memo, p._contact_memo_from = self._contact_cache, seg
         self._prepared: dict = {}  # object id -> contact.Prepared (eroded mask, its points)
         self._motion_cache: dict[str, ObjectMotion | None] = {}
 
@@ -360,6 +380,14 @@ class _Answer:
 
     def _contact(self, s: TrackedObject, o: TrackedObject) -> None:
         key = frozenset((s.object_id, o.object_id))
+        if key not in self._contact_cache and key in self._memo:
+            first, r, masks, _below = self._memo[key]
+            mine = (s.mask, o.mask) if first == s.object_id else (o.mask, s.mask)
+            if all(np.array_equal(m, k) for m, k in zip(mine, masks)):
+                self.p.contacts_reused += 1
+                if r.in_contact:
+                    self.p._touching[key] = self.frame.stamp
+                self._contact_cache[key] = self._memo[key]
         if key not in self._contact_cache:
             t0 = time.perf_counter()
             f, p = self.frame, self.p
@@ -383,10 +411,11 @@ class _Answer:
                 if len(p._touching) > 512:  # forget pairs not seen touching lately
                     p._touching = {k: t for k, t in p._touching.items()
                                    if f.stamp - t <= p.config.contact_keep_s}
-            self._contact_cache[key] = (s.object_id, r)
+            # copies: a track's mask may be changed in place by the next frame's tracking
+            self._contact_cache[key] = (s.object_id, r, (s.mask.copy(), o.mask.copy()), {})
             st = self.p.stage_s
             st["contact"] = st.get("contact", 0.0) + time.perf_counter() - t0
-        first, r = self._contact_cache[key]
+        first, r, _masks, below = self._contact_cache[key]
         mask_s, mask_o = (r.mask_a, r.mask_b) if first == s.object_id else (r.mask_b, r.mask_a)
         px = self.p.config.contact_cut_border_px
         if not r.in_contact and px > 0 and cut_off_together(s.mask, o.mask, px, CUT_NEAR_PX):
@@ -401,8 +430,11 @@ class _Answer:
             )
             f = self.frame
             ids = {"s": s.object_id, "o": o.object_id}
-            for lower, upper, negated in vertical_order(s.mask, o.mask, mask_s, mask_o, f.depth,
-                                                        f.intrinsics, f.camera_pose):
+            order = (s.object_id, o.object_id)
+            if order not in below:
+                below[order] = vertical_order(s.mask, o.mask, mask_s, mask_o, f.depth,
+                                              f.intrinsics, f.camera_pose)
+            for lower, upper, negated in below[order]:
                 self.triples.append(Triple("below", ids[lower], ids[upper], negated=negated))
 
     def _motion(self, object_id: str) -> ObjectMotion | None:

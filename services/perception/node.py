@@ -82,5 +82,6 @@ class PerceptionNode:
         self.masks.put(masks)
         self.rt.counters.extra["answered"] += 1
         self.rt.counters.extra["labels_reused"] = self.core.labels_reused
+        self.rt.counters.extra["contacts_reused"] = self.core.contacts_reused
         for stage, seconds in self.core.stage_s.items():
             self.rt.counters.extra[f"ms_{stage}"] = round(seconds * 1000, 2)

@@ -245,6 +245,22 @@ def test_a_still_picture_from_a_still_head_reuses_the_network_labels(rig, caster
     assert texts(batch)  # still answered
 
 
+def test_a_still_picture_reuses_the_contact_answers_of_the_frame_before(rig, caster):
+    perception, seg, shoot = rig
+    ask(perception, ("contact", "mug_1", ""), ("contact", "mug_2", ""))
+    first, masks = shoot(boxes(caster), 0.0)
+    assert perception.contacts_reused == 0
+    pairs = len({frozenset((t.subject, t.object)) for t in first.triples if t.predicate == "contacts"})
+    again, masks_again = shoot(boxes(caster), 0.1)  # the same picture, the same masks
+    assert perception.contacts_reused == pairs >= 2
+    assert texts(again) == texts(first)
+    assert [(c.subject, c.object) for c in masks_again.contacts] == \
+        [(c.subject, c.object) for c in masks.contacts]
+    moved, _ = shoot(boxes(caster, z_right=0.1), 0.2)  # a box lifted 10 cm: measured again
+    assert perception.contacts_reused == pairs
+    assert "-contacts mug_2 floor" in texts(moved) and "contacts mug_2 floor" in texts(again)
+
+
 def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):
     from services.perception.core import unchanged
 
