@@ -241,9 +241,11 @@ class Observer:
                               "p99_ms": round(float(np.percentile(ms, 99)), 2), "n": len(ms)}
         return out
 
-    def loop_hz(self, window_s: float = 10.0) -> float:
+    def loop_hz(self, window_s: float | None = None) -> float:
+        """Perception answers per second from the first to the last answer within the last
+        ``window_s`` (None: of the whole run)."""
         now = time.monotonic()
-        recent = [t for t in self.batch_times if now - t <= window_s]
+        recent = [t for t in self.batch_times if window_s is None or now - t <= window_s]
         if len(recent) < 2:
             return 0.0
         return (len(recent) - 1) / (recent[-1] - recent[0])

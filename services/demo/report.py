@@ -107,7 +107,7 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "concepts": concepts,
         "parts": obs.part_scores(),
         **hanging_summary(sc),
-        "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(30.0), 2),
+        "loop": {"triple_batches": obs.batches, "hz": round(obs.loop_hz(), 2),
                  "hz_by_phase": {name: round(obs.hz_between(*span), 2)
                                  for name, span in result.get("spans", {}).items()},
                  "ms_per_stage": obs.stage_summary(),
@@ -212,7 +212,8 @@ def summary_table(report: dict, console) -> None:
         h = report[k]
         t.add_row(k, f"{h['successes']}/{h['trials']} (agent believed {h['agent_believed_success']})")
     total = report["loop"]["ms_per_stage"].get("perception.total")
-    t.add_row("loop", f"{report['loop']['hz']} Hz" + (
+    trials_hz = report["loop"]["hz_by_phase"].get("trials")
+    t.add_row("loop", f"{report['loop']['hz']} Hz" + (f" (trials {trials_hz} Hz)" if trials_hz else "") + (
         f", perception p50 {total['p50_ms']} ms / p99 {total['p99_ms']} ms" if total else ""))
     t.add_row("total time", f"{report['timings'].get('total')} s")
     console.print(t)
