@@ -137,6 +137,9 @@ def fit_head(net: PartNet, examples: list[PartExample], cfg: FinetuneConfig, on_
     from services.perception.train import optimise
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+    # channels_last: oneDNN's convolutions run faster on NHWC (one thread, 40 steps on a
+    # demo run's exemplars, alternated: 167-181 -> 142-146 ms a step)
+    net.to(memory_format=torch.channels_last)
     net.train()
 
     groups: dict[str, list[PartExample]] = {}
