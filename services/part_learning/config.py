@@ -24,7 +24,7 @@ class PartLearningConfig:
     bearing_radius_m: float = 0.015  # labels.load_bearing: supporter points this close...
     bearing_cone_deg: float = 50.0  # ...and within this cone below a contact pixel
     min_part_px: int = 8  # smaller grown parts are not worth storing
-    finetune_steps: int = 400  # part-head training steps (batch 16: 0.2 s each on an idle 2-core machine)
+    finetune_steps: int = 400  # part-head training steps (batch 16: 0.15 s each on one idle core)
     # torch threads of the training process. One: beside the running services (perception,
     # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on
     # two, alternated in one process (OpenMP's threads wait for each other when one is
