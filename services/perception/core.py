@@ -153,10 +153,10 @@ class Perception:
         # the last frame the network ran on, and its segments (pieces, split and joined) and
         # part masks: reused for frames that show the same (config unchanged_max_px)
         self._segmented: tuple[Frame, list, dict] | None = None
+        self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
         # the last frame's contact answers, for frames that reuse the same segments: pair ->
         # (first id, ContactResult, the two masks it was computed on, vertical_order answers
         # by ordered pair); the same picture with the same masks gives the same answer
-        self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
         self._contact_memo: dict[frozenset, tuple] = {}
         self._contact_memo_from: Frame | None = None  # the segmented frame they were made on
         self._reuse_contacts = False  # whether the last frame seen reused its segments
