@@ -3,7 +3,10 @@
 Ground truth is used here for training labels and for evaluation only; the running agent never
 sees it. Each randomised scene (``services.sim.scene.random_scene``) is settled for a moment and
 photographed from random camera poses: most look at a random object (mugs and hooks are
-preferred, so the small classes are well represented), some at the scene's default target.
+preferred, so the small classes are well represented), some at the scene's default target, and
+(``agent_look_p``, off by default) some are the agent's own looks: the sim's ``look_at`` action
+at a mug, hook or table from 0.4-0.9 m on one of the sides the reasoner's goals ask for (nearer
+and more from the side than the random views; the perception bench's goal looks are such views).
 "Lift" scenes (``lift=True``) show what the agent's own manipulation makes: halfway through the
 views the gripper picks a mug and lifts it into the air, and later views show it held.
 """
@@ -23,6 +26,13 @@ CLASSES: tuple[str, ...] = (
     "background", "Floor", "Wall", "Table", "Mug", "Hook", "Rack", "Gripper",
 )
 FOCUS_CLASSES = ("Mug", "Hook", "Rack")
+# Share of the views after the first that are the agent's own looks (agent_look). Off by
+# default: two base models trained with them (0.3 of 8 views; 0.3 of 11) read the floor under
+# a close look better (perception bench goal looks, Floor IoU 0.43 -> 0.88 / 0.67) but mugs
+# worse (Mug IoU 0.88 -> 0.84 / 0.82; Hook 0.77 -> 0.79 / 0.74): perception README, session 24.
+AGENT_LOOK_P = 0.0
+AGENT_LOOK_M = (0.4, 0.9)  # the reasoner's goals look from 0.45 m (search 0.8 m)
+AGENT_LOOK_BEARINGS = (None, 0.0, 90.0, -90.0, 180.0)  # None: keep the side the head is on
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -79,6 +89,20 @@ def random_view(rng: np.random.Generator, world, scene, default_pose, focus_poin
     return poses.look_at(eye, target)
 
 
+def agent_look(rng: np.random.Generator, world, scene) -> bool:
+    """Turn the head as the agent's goals do (reasoning/goals.py): ``look_at`` a random mug,
+    hook or table from 0.4-0.9 m, on a random side; False when the sim refuses (unreachable)."""
+    focus = [o.id for o in scene.objects if o.cls in ("Mug", "Hook", "Table")]
+    if not focus:
+        return False
+    params = [("distance", float(rng.uniform(*AGENT_LOOK_M)))]
+    bearing = AGENT_LOOK_BEARINGS[int(rng.integers(len(AGENT_LOOK_BEARINGS)))]
+    if bearing is not None:
+        params.append(("bearing", bearing))
+    target = focus[int(rng.integers(len(focus)))]
+    return world.apply(Action("agent-look", "look_at", target, params=tuple(params))).ok
+
+
 def _lift_a_mug(world, scene, rng: np.random.Generator, tag: str) -> np.ndarray | None:
     """Pick a random movable mug and carry it to a random point in the air; its position, or
     None when no mug can be picked (the robot's reach). The agent's own manipulation makes
@@ -104,10 +128,11 @@ def _lift_a_mug(world, scene, rng: np.random.Generator, tag: str) -> np.ndarray 
 
 def render_scene_views(
     seed: int, views: int, rng: np.random.Generator, resolution=(320, 240), settle_steps: int = 60,
-    lift: bool = False,
+    lift: bool = False, agent_look_p: float = AGENT_LOOK_P,
 ) -> list[tuple[Frame, GroundTruthFrame]]:
     """``views`` frames of one random scene. With ``lift`` the second half of the views is
-    taken after the gripper lifted a mug, every other one looking at that mug."""
+    taken after the gripper lifted a mug, every other one looking at that mug. A share
+    ``agent_look_p`` of the others are the agent's own looks (agent_look)."""
     from services.sim.core import SimWorld
     from services.sim.scene import random_scene
 
@@ -127,12 +152,13 @@ def render_scene_views(
         for k in range(views):
             if k == lift_at:
                 held_at = _lift_a_mug(world, scene, rng, f"view-{seed}")
+            focus = held_at if held_at is not None and k % 2 == 0 else None
             if k == 0 or (held_at is not None and k == lift_at):
-                pose = default_pose
-            else:
-                focus = held_at if held_at is not None and k % 2 == 0 else None
+                world.apply(Action(f"view-{seed}-{k}", "move_camera", pose=default_pose))
+            elif (focus is not None or agent_look_p <= 0 or rng.random() >= agent_look_p
+                  or not agent_look(rng, world, scene)):
                 pose = random_view(rng, world, scene, default_pose, focus)
-            world.apply(Action(f"view-{seed}-{k}", "move_camera", pose=pose))
+                world.apply(Action(f"view-{seed}-{k}", "move_camera", pose=pose))
             out.append(world.render(scene.robot.cameras[0].name))
         return out
     finally:
@@ -150,6 +176,7 @@ def render_dataset(
     view_seed: int = 0,
     on_scene=None,
     lift: bool = False,
+    agent_look_p: float = AGENT_LOOK_P,
 ) -> Dataset:
     """Render ``views_per_scene`` frames of each seeded random scene. ``on_scene(i, n)`` reports
     progress."""
@@ -157,7 +184,8 @@ def render_dataset(
     rgb, depth, labels = [], [], []
     seeds = list(seeds)
     for i, seed in enumerate(seeds):
-        for frame, gt in render_scene_views(seed, views_per_scene, rng, resolution, lift=lift):
+        for frame, gt in render_scene_views(seed, views_per_scene, rng, resolution, lift=lift,
+                                            agent_look_p=agent_look_p):
             rgb.append(frame.rgb)
             depth.append(frame.depth.astype(np.float32))
             labels.append(class_labels(gt, classes))

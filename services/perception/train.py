@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from .dataset import CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
+from .dataset import AGENT_LOOK_P, CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
 from .model_store import Manifest, save_model
 from .precision import check_precision, compute
 from .segmentation import ARCHITECTURES, DEFAULT_ARCH, SegModel, build_net, to_input
@@ -35,6 +35,7 @@ class TrainConfig:
     lift_scenes: int = 12  # more training scenes in which the gripper lifts a mug (dataset.py)
     val_scenes: int = 6
     views_per_scene: int = 8
+    agent_look_p: float = AGENT_LOOK_P  # share of views that are the agent's own looks (dataset.py)
     first_train_seed: int = 1000  # train seeds 1000.., lift seeds 500000.., val seeds 900000..
     first_lift_seed: int = 500_000  # never overlap (the benchmark uses 950000..)
     first_val_seed: int = 900_000
@@ -178,12 +179,15 @@ def cached_dataset(cfg: TrainConfig, seeds: range, tag: str, on_scene=None,
                    lift: bool = False) -> Dataset:
     """Rendered frames of ``seeds``, from ``cfg.cache_dir`` when rendered before. The file
     name holds every parameter of the rendering (``tag`` "lift" for lift scenes)."""
-    name = f"{tag}-s{seeds.start}-n{len(seeds)}-v{cfg.views_per_scene}-{cfg.resolution[0]}x{cfg.resolution[1]}.npz"
+    looks = f"-a{cfg.agent_look_p:g}" if cfg.agent_look_p > 0 else ""
+    name = (f"{tag}-s{seeds.start}-n{len(seeds)}-v{cfg.views_per_scene}{looks}"
+            f"-{cfg.resolution[0]}x{cfg.resolution[1]}.npz")
     path = Path(cfg.cache_dir) / name
     if path.is_file():
         return load_dataset(path)
     ds = render_dataset(seeds, cfg.views_per_scene, resolution=cfg.resolution,
-                        view_seed=seeds.start, on_scene=on_scene, lift=lift)
+                        view_seed=seeds.start, on_scene=on_scene, lift=lift,
+                        agent_look_p=cfg.agent_look_p)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_dataset(path, ds)
     return ds

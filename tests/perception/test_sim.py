@@ -88,3 +88,35 @@ def test_lift_scenes_hold_a_mug_in_the_air(sim):
     at = _lift_a_mug(w, scene, np.random.default_rng(0), "t")
     assert at is not None and w.held_object in before
     assert at[2] > before[w.held_object][2] + 0.1  # lifted at least 15 cm, less a little sag
+
+
+def test_agent_looks_turn_the_head_to_a_mug_hook_or_table_from_nearby(sim):
+    """The training views the agent's goals take (dataset.agent_look): the sim's look_at at a
+    mug, hook or table from 0.4-0.9 m (or a little nearer where that is out of reach)."""
+    from services.perception.dataset import AGENT_LOOK_M, agent_look
+    from services.sim import poses
+    from services.sim.scene import random_scene
+
+    scene = random_scene(1000, resolution=(160, 120), robot_base=(0.0, 0.0, 0.0))
+    w = sim(scene, render=False)
+    w.step(30)
+    focus = [o.id for o in scene.objects if o.cls in ("Mug", "Hook", "Table")]
+    rng = np.random.default_rng(3)
+    looked = 0
+    for _ in range(10):
+        before = np.asarray(w.camera_pose("head_cam").position)
+        if not agent_look(rng, w, scene):
+            continue
+        looked += 1
+        m = poses.to_matrix(w.camera_pose("head_cam"))
+        eye, axis = m[:3, 3], m[:3, 2]
+        assert not np.allclose(eye, before)
+        # some focus object lies on the optical axis, at the look's distance (its pose is not
+        # its centroid: a few centimetres of slack)
+        def on_axis(oid):
+            d = np.asarray(w.object_pose(oid).position) - eye
+            along = float(d @ axis)
+            return (0.7 * AGENT_LOOK_M[0] - 0.15 <= along <= AGENT_LOOK_M[1] + 0.15
+                    and np.linalg.norm(d - along * axis) < 0.15)
+        assert any(on_axis(o) for o in focus)
+    assert looked >= 5
