@@ -75,6 +75,7 @@ class _Scores:
         self.confusion = np.zeros((len(classes), len(classes)), np.int64)
         self.contact = Counter()
         self.contact_by_pair = defaultdict(Counter)  # "Mug-Hook" -> tp/fp/fn/tn
+        self.fp_gaps_m: list[float] = []  # the true gap of each false contact (sim true_gap)
         self.movement = Counter()
         self.movement_by_kind = defaultdict(Counter)
         self.stages = defaultdict(list)
@@ -114,9 +115,12 @@ class _Scores:
         for k in ("network", "segments", "flow", "contact", "total"):
             self.stages[k].append(stage_s.get(k, 0.0) * 1000)
 
-    def summary(self) -> dict:
+    def summary(self, contact_distance_m: float) -> dict:
         c, m = self.contact, self.movement
         tp, fp, fn = c["tp"], c["fp"], c["fn"]
+        # false contacts whose objects are nearer than the perception's contact distance: a
+        # gap depth at this resolution cannot resolve, not a contact made up
+        near = sum(g < contact_distance_m for g in self.fp_gaps_m)
         lat = {k: {"p50_ms": round(float(np.percentile(v, 50)), 2),
                    "p99_ms": round(float(np.percentile(v, 99)), 2)} for k, v in self.stages.items() if v}
         return {
@@ -132,6 +136,10 @@ class _Scores:
                         if tp + fn + c["undecided_touching"] else None,
                         "undecided": {"touching": c["undecided_touching"], "apart": c["undecided_apart"]},
                         "tp": tp, "fp": fp, "fn": fn, "tn": c["tn"], "unmatched": c["unmatched"],
+                        "fp_true_gap_mm": sorted(round(g * 1000, 1) for g in self.fp_gaps_m),
+                        "fp_near_misses": near,
+                        "precision_without_near_misses": round(tp / (tp + fp - near), 4)
+                        if tp + fp - near else None,
                         "by_pair": {k: dict(v) for k, v in sorted(self.contact_by_pair.items())}},
             "movement": {"accuracy": round(m["right"] / (m["right"] + m["wrong"]), 4)
                          if m["right"] + m["wrong"] else None,
@@ -213,6 +221,8 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
             said = not t.negated
             outcome = ("tp" if truth else "fp") if said else ("fn" if truth else "tn")
             scores.contact[outcome] += 1
+            if outcome == "fp":
+                scores.fp_gaps_m.append(w.true_gap(gs, go))
             cls = dict(zip(gt.object_ids, gt.object_classes))
             scores.contact_by_pair["-".join(sorted((cls.get(gs, gs), cls.get(go, go))))][outcome] += 1
         elif t.predicate in ("approaches", "departs", "stillness", "moves_down"):
@@ -418,7 +428,7 @@ def run(out_path: str, *, scenes: int = 3, views: int = 6, model_root: str = "va
         "seeds": [first_seed + i for i in range(scenes)],
         "resolution": list(manifest.input_size),
         "threads": threads,
-        **scores.summary(),
+        **scores.summary(cfg.contact_distance_m),
         "frames": len(scores.stages.get("total", [])),
         "wall_s": round(time.time() - t0, 1),
         "skipped_models": skipped,

@@ -163,6 +163,7 @@ class SimWorld:
         self._steps = 0
         self._frame_id = 0
         self._hooked_cache: tuple[float, tuple[str, ...]] | None = None  # (sim time, mugs)
+        self._fcl_pieces: dict[str, list] = {}  # object id -> fcl meshes (true_gap)
         self._motion: _Motion | None = None  # the gripper's
         self._camera_motions: dict[str, _Motion] = {}
         self._held: str | None = None
@@ -447,6 +448,53 @@ class SimWorld:
             if a != b and any(p.separation < CONTACT_SEPARATION for p in contact.points):
                 pairs.add(frozenset((a, b)))
         return pairs
+
+    def true_gap(self, a: str, b: str) -> float:
+        """Distance in metres between two objects' collision shapes, 0 where they touch or
+        overlap (evaluation: how near a miss a contact answer was). A mug and a wall: 1 ms, a
+        mug and a hook: 4 ms (after the first call, which builds the hulls)."""
+        if FLOOR_ID in (a, b):
+            other = b if a == FLOOR_ID else a
+            return max(0.0, float(self._world_points(other)[:, 2].min()))
+        import fcl
+
+        placed = []
+        for obj_id in (a, b):
+            m = poses.to_matrix(self.object_pose(obj_id))
+            tf = fcl.Transform(m[:3, :3], m[:3, 3])
+            placed.append([fcl.CollisionObject(piece, tf) for piece in self._convex_pieces(obj_id)])
+        gap = min(fcl.distance(pa, pb, fcl.DistanceRequest(), fcl.DistanceResult())
+                  for pa in placed[0] for pb in placed[1])
+        return max(0.0, float(gap))
+
+    def _convex_pieces(self, obj_id: str) -> list:
+        """fcl meshes of an object's collision shapes in its own frame: the hulls of its convex
+        pieces, or its triangle mesh (static non-convex bodies); built once per object."""
+        cached = self._fcl_pieces.get(obj_id)
+        if cached is None:
+            import fcl
+            import trimesh
+
+            geom = self._objects[obj_id].geometry
+            if obj_id == GRIPPER_ID:
+                clouds = [assets.box_points(tuple(s / 2 for s in self.scene.robot.gripper_size))]
+            elif geom is None:
+                raise ValueError(f"{obj_id} has no geometry of its own")
+            else:
+                clouds = list(geom.pieces)
+            meshes = [geom.triangle_mesh] if geom is not None and not clouds else []
+            for cloud in clouds:
+                hull = trimesh.convex.convex_hull(np.asarray(cloud, dtype=np.float64))
+                meshes.append((hull.vertices, hull.faces))
+            cached = []
+            for verts, faces in meshes:
+                model = fcl.BVHModel()
+                model.beginModel(len(verts), len(faces))
+                model.addSubModel(np.asarray(verts, np.float64), np.asarray(faces, np.int64))
+                model.endModel()
+                cached.append(model)
+            self._fcl_pieces[obj_id] = cached
+        return cached
 
     def is_on_floor(self, obj_id: str) -> bool:
         """Touching the floor, or with its lowest point within 5 mm of it."""

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hanging.schema import Pose
+from hanging.schema import Action, Pose
 from scipy.spatial.transform import Rotation
 
 from services.sim import poses
@@ -137,3 +137,24 @@ def test_lockstep_physics_is_deterministic(scenes):
         world.settle(1.0)
         runs.append([world.object_pose(i) for i in world.object_ids])
     assert runs[0] == runs[1]
+
+
+def test_true_gap_is_zero_in_contact_and_the_distance_between_shapes_otherwise():
+    """Evaluation's near-miss measure (the perception bench's false contacts): a hanging mug
+    touches its hook (gap 0) and hangs clear of the wall; a mug moved 5 cm up off the table
+    is 5 cm above it."""
+    world = SimWorld(random_scene(950002), render=False)
+    world.settle(1.0)
+    assert frozenset(("mug_2", "hook_3")) in world.true_contacts()
+    assert world.true_gap("mug_2", "hook_3") < 0.001
+    wall = world.true_gap("mug_2", "wall_1")
+    assert 0.001 < wall < 0.02 and world.true_gap("wall_1", "mug_2") == pytest.approx(wall)
+    # the wall's face is at x = 1.1: the gap is how far the mug's farthest point is from it
+    assert wall == pytest.approx(1.1 - world._world_points("mug_2")[:, 0].max(), abs=0.002)
+    on_table = world.true_gap("mug_3", "table_1")
+    assert on_table < 0.001
+    x, y, z = world.object_pose("mug_3").position
+    up = Pose((x, y, z + 0.05), world.object_pose("mug_3").orientation)
+    assert world.apply(Action("up", "place", "mug_3", pose=up)).ok  # no physics step after it
+    assert world.true_gap("mug_3", "table_1") == pytest.approx(on_table + 0.05, abs=0.003)
+    assert world.true_gap("mug_3", "floor") > 0.5
