@@ -163,7 +163,7 @@ class SimWorld:
         self._steps = 0
         self._frame_id = 0
         self._hooked_cache: tuple[float, tuple[str, ...]] | None = None  # (sim time, mugs)
-        self._fcl_pieces: dict[str, list] = {}  # object id -> fcl meshes (true_gap)
+        self._fcl_shape_cache: dict[str, list] = {}  # object id -> fcl meshes (true_gap)
         self._motion: _Motion | None = None  # the gripper's
         self._camera_motions: dict[str, _Motion] = {}
         self._held: str | None = None
@@ -462,15 +462,15 @@ class SimWorld:
         for obj_id in (a, b):
             m = poses.to_matrix(self.object_pose(obj_id))
             tf = fcl.Transform(m[:3, :3], m[:3, 3])
-            placed.append([fcl.CollisionObject(piece, tf) for piece in self._convex_pieces(obj_id)])
+            placed.append([fcl.CollisionObject(piece, tf) for piece in self._fcl_shapes(obj_id)])
         gap = min(fcl.distance(pa, pb, fcl.DistanceRequest(), fcl.DistanceResult())
                   for pa in placed[0] for pb in placed[1])
         return max(0.0, float(gap))
 
-    def _convex_pieces(self, obj_id: str) -> list:
+    def _fcl_shapes(self, obj_id: str) -> list:
         """fcl meshes of an object's collision shapes in its own frame: the hulls of its convex
         pieces, or its triangle mesh (static non-convex bodies); built once per object."""
-        cached = self._fcl_pieces.get(obj_id)
+        cached = self._fcl_shape_cache.get(obj_id)
         if cached is None:
             import fcl
             import trimesh
@@ -482,10 +482,8 @@ class SimWorld:
                 raise ValueError(f"{obj_id} has no geometry of its own")
             else:
                 clouds = list(geom.pieces)
-            meshes = [geom.triangle_mesh] if geom is not None and not clouds else []
-            for cloud in clouds:
-                hull = trimesh.convex.convex_hull(np.asarray(cloud, dtype=np.float64))
-                meshes.append((hull.vertices, hull.faces))
+            hulls = (trimesh.convex.convex_hull(np.asarray(c, dtype=np.float64)) for c in clouds)
+            meshes = [(h.vertices, h.faces) for h in hulls] if clouds else [geom.triangle_mesh]
             cached = []
             for verts, faces in meshes:
                 model = fcl.BVHModel()
@@ -493,7 +491,7 @@ class SimWorld:
                 model.addSubModel(np.asarray(verts, np.float64), np.asarray(faces, np.int64))
                 model.endModel()
                 cached.append(model)
-            self._fcl_pieces[obj_id] = cached
+            self._fcl_shape_cache[obj_id] = cached
         return cached
 
     def is_on_floor(self, obj_id: str) -> bool:
