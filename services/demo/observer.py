@@ -79,7 +79,7 @@ class Observer:
         r.subscribe(keys.beliefs(rob), BeliefState, self._on_beliefs)
         r.subscribe(keys.goal_status(rob), GoalStatus, self._on(lambda m: self.goals.__setitem__(m.goal_id, m)))
         r.subscribe(keys.concepts(rob), ConceptEvent, self._on(self.concepts.append))
-        r.subscribe(keys.models(rob), ModelAnnouncement, self._on(self.models.append))
+        r.subscribe(keys.models(rob), ModelAnnouncement, self._on(self._on_model))
         r.subscribe(keys.progress(rob, "part_learning"), Progress,
                     self._on(lambda m: self.progress.__setitem__(m.task, m)))
         r.subscribe(keys.frames(rob), Frame, self._on(lambda m: self._keep(self.frames, m.frame_id, m)),
@@ -90,6 +90,10 @@ class Observer:
                     self._on(lambda m: self._keep(self.gt, m.frame_id, m)), max_queue=8)
         r.subscribe(keys.status_pattern(rob), ServiceStatus,
                     self._on(lambda m: self.statuses.__setitem__(f"{m.service}/{m.instance}", m)))
+
+    def _on_model(self, ann: ModelAnnouncement) -> None:
+        if all(m.version != ann.version for m in self.models):  # announcements are repeated
+            self.models.append(ann)
 
     def _on(self, fn):
         def handler(msg, _env):

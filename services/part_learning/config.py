@@ -33,6 +33,7 @@ class PartLearningConfig:
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one
+    announce_s: float = 5.0  # the newest learned model is announced again this often (node.py)
 
     @property
     def least_exemplars(self) -> int:

@@ -3,6 +3,11 @@
 Training runs in a process of its own (training_process.py), watched from a thread of this
 one; it reports Progress on the bus, writes the new model version atomically, then announces
 it; perception switches.
+
+The announcement of the newest learned model is repeated every ``announce_s`` (a latched
+message): one put can be lost while the router restarts, and a service killed between saving
+a model and announcing it restarts to find the model on disk and no one told. Perception
+ignores versions it serves already.
 """
 
 from __future__ import annotations
@@ -28,10 +33,13 @@ class PartLearningNode:
             rt.log.warning("recovered the exemplar store: removed %d half-written files",
                            self.store.recovered)
         self.core = PartLearner(self.store, cfg)
+        self.latest: ModelAnnouncement | None = None  # what is announced, again and again
         self._resume_trained()
         self.training: threading.Thread | None = None
         self.progress = rt.publisher(keys.progress(rt.robot, "part_learning"))
         self.models = rt.publisher(keys.models(rt.robot))
+        if cfg.announce_s > 0:
+            rt.every(cfg.announce_s, self._announce, name="model-announce")
         rt.subscribe(keys.concepts(rt.robot), ConceptEvent, lambda ev, _e: self.core.on_concept(ev))
         rt.subscribe(keys.beliefs(rt.robot), BeliefState, lambda b, _e: self.core.on_beliefs(b))
         rt.subscribe(keys.frames(rt.robot, cfg.camera), Frame,
@@ -43,14 +51,23 @@ class PartLearningNode:
         self._count()
 
     def _resume_trained(self) -> None:
-        from services.perception.model_store import ModelStoreError, load_latest
+        """After a restart: the concepts the newest model holds are trained, and that model
+        is the one to announce."""
+        from services.perception.model_store import ModelStoreError, load_latest, version_dir
         try:
             _model, manifest, _ = load_latest(self.cfg.model_root)
         except ModelStoreError:
             return
-        for concept, _c, _h, _d, _p in self.store.known_concepts():
-            if concept in manifest.classes:
-                self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)))
+        learned = [c for c, _s, _h, _d, _p in self.store.known_concepts() if c in manifest.classes]
+        for concept in learned:
+            self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)))
+        if learned:
+            path = str(version_dir(self.cfg.model_root, manifest.version).resolve())
+            self.latest = announcement(manifest.version, path, manifest.classes, manifest.metrics)
+
+    def _announce(self) -> None:
+        if self.latest is not None:
+            self.models.put(self.latest)
 
     def _count(self) -> None:
         self.rt.counters.extra.update(exemplars=self.store.count(), concepts=len(self.core.concepts),
@@ -111,12 +128,18 @@ class PartLearningNode:
             self.rt.log.error("training %s failed: %s", ev.concept, result.error)
         else:
             metrics = result.metrics
-            self.models.put(ModelAnnouncement(result.version, result.path, result.classes,
-                                              (("part_iou", metrics["val_part"]["iou"]),
-                                               ("train_seconds", metrics["train_seconds"]))))
+            self.latest = announcement(result.version, result.path, result.classes, metrics)
+            self._announce()
             self.progress.put(Progress(task, total, total, f"model v{result.version} live"))
             self.rt.log.info("trained %s: model v%d %s", ev.concept, result.version, metrics["val_part"])
 
     def close(self) -> None:
         self.store.close()
+
+
+def announcement(version: int, path: str, classes, metrics: dict) -> ModelAnnouncement:
+    """The announcement of a trained model: where it is, its classes, two training metrics."""
+    return ModelAnnouncement(version, path, tuple(classes),
+                             (("part_iou", float(metrics.get("val_part", {}).get("iou") or 0.0)),
+                              ("train_seconds", float(metrics.get("train_seconds") or 0.0))))
 

@@ -367,10 +367,10 @@ def run_service(service: str, bus: BusConfig, build: Callable[[Runtime], object]
             while not stop.wait(0.5):
                 pass
         finally:
+            runtime.close()  # first: no handler may run on what the node closes
             closer = getattr(node, "close", None)
             if callable(closer):
                 closer()
-            runtime.close()
     return 0
 
 
