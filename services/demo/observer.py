@@ -78,7 +78,7 @@ class Observer:
         r, rob = self.rt, self.rt.robot
         r.subscribe(keys.beliefs(rob), BeliefState, self._on_beliefs)
         r.subscribe(keys.goal_status(rob), GoalStatus, self._on(lambda m: self.goals.__setitem__(m.goal_id, m)))
-        r.subscribe(keys.concepts(rob), ConceptEvent, self._on(self.concepts.append))
+        r.subscribe(keys.concepts(rob), ConceptEvent, self._on(self._on_concept))
         r.subscribe(keys.models(rob), ModelAnnouncement, self._on(self._on_model))
         r.subscribe(keys.progress(rob, "part_learning"), Progress,
                     self._on(lambda m: self.progress.__setitem__(m.task, m)))
@@ -91,8 +91,13 @@ class Observer:
         r.subscribe(keys.status_pattern(rob), ServiceStatus,
                     self._on(lambda m: self.statuses.__setitem__(f"{m.service}/{m.instance}", m)))
 
+    # concepts and models are announced again and again (latched): each is kept once
+    def _on_concept(self, ev: ConceptEvent) -> None:
+        if all(c.concept != ev.concept for c in self.concepts):
+            self.concepts.append(ev)
+
     def _on_model(self, ann: ModelAnnouncement) -> None:
-        if all(m.version != ann.version for m in self.models):  # announcements are repeated
+        if all(m.version != ann.version for m in self.models):
             self.models.append(ann)
 
     def _on(self, fn):

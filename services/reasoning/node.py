@@ -5,6 +5,11 @@ nothing to answer) an idle tick runs an iteration with no observations, so the a
 re-asks what it needs. Decisions (simulation actions, pose-solver requests) are carried out by a
 worker thread, so a slow action never stalls the perception-action loop; their replies come
 back into the core between iterations.
+
+Each learned concept is announced again every LATCH_S, and so is a finished goal's last
+status for LATCH_GOALS_S (latched messages): part learning may be restarting, or the router,
+when a concept is created, and a concept it never hears of is one it never collects exemplars
+for; a goal's end that no one heard leaves whoever gave it waiting.
 """
 
 from __future__ import annotations
@@ -18,10 +23,11 @@ from dataclasses import replace
 
 from hanging import keys
 from hanging.bus import RequestError, Runtime
-from hanging.schema import (Action, ActionResult, BeliefState, Goal, GoalStatus, MaskSet,
-                            RobotDescription, SolveReply, SolveRequest, TripleBatch, WhyQuery,
+from hanging.schema import (Action, ActionResult, BeliefState, ConceptEvent, Goal, GoalStatus,
+                            MaskSet, RobotDescription, SolveReply, SolveRequest, TripleBatch, WhyQuery,
                             WhyReply)
 
+from .concepts import manchester_definition
 from .config import ReasoningConfig
 from .core import Reasoner
 from .goal_journal import GoalJournal
@@ -30,6 +36,8 @@ from .ontology_store import OntologyStore
 IDLE_TICK_S = 0.2
 _CONCEPT = re.compile(r"^([A-Z][a-z0-9]*)SuppBy([A-Z][A-Za-z0-9]*)$")
 IDLE_AFTER_S = 0.5
+LATCH_S = 2.0
+LATCH_GOALS_S = 30.0
 KEEP_POSITIONS = 512  # where-seen entries the node keeps (every track id is new: bounded)
 
 
@@ -43,6 +51,11 @@ class ReasoningNode:
             self.core.restore_concepts(learned)
             rt.log.info("restored concepts %s from %s", ", ".join(learned.values()),
                         self.ontology.latest())
+        grown = str(self.ontology.latest().resolve())
+        # what is announced again and again: every concept learned, as when it was created
+        self.learned: dict[str, ConceptEvent] = {
+            name: ConceptEvent(name, c, h, manchester_definition(c, h), ontology_path=grown)
+            for (c, h), name in learned.items()}
         self.journal = GoalJournal(cfg.goal_journal or None)
         for goal in self.journal.load():  # accepted before a restart and not finished
             try:
@@ -58,6 +71,7 @@ class ReasoningNode:
         self.core.positions = self.positions
         self.last_belief = BeliefState(0, 0.0)
         self.last_goals: dict[str, GoalStatus] = {}
+        self.finished_at: dict[str, float] = {}  # goal id -> when (monotonic) it ended
         self.queries = rt.publisher(keys.queries(rt.robot))
         self.beliefs = rt.publisher(keys.beliefs(rt.robot))
         self.goal_status = rt.publisher(keys.goal_status(rt.robot))
@@ -73,6 +87,7 @@ class ReasoningNode:
         rt.queryable(keys.why(rt.robot), WhyQuery,
                      lambda q, _e: WhyReply(self.core.explain(q.text), self.core.iteration))
         rt.every(IDLE_TICK_S, self.idle_tick, name="idle")
+        rt.every(LATCH_S, self._announce_again, name="latched")
         threading.Thread(target=self._carry_out, daemon=True, name="decisions").start()
 
     # --- inputs ---------------------------------------------------------------------------
@@ -116,6 +131,16 @@ class ReasoningNode:
         if time.monotonic() - self.last_batch_at >= IDLE_AFTER_S:
             self.iterate(TripleBatch(frame_id=0, stamp=0.0, iteration=self.core.iteration))
 
+    def _announce_again(self) -> None:
+        for ev in list(self.learned.values()):
+            self.concepts.put(ev)
+        now = time.monotonic()
+        for gid, t in list(self.finished_at.items()):
+            if now - t > LATCH_GOALS_S:
+                del self.finished_at[gid]
+            else:
+                self.goal_status.put(self.last_goals[gid])
+
     # --- one iteration ----------------------------------------------------------------------
     def iterate(self, batch: TripleBatch) -> None:
         t0 = time.perf_counter()
@@ -136,11 +161,14 @@ class ReasoningNode:
             path = self.ontology.add_concept(ev.concept, ev.supportee_class, ev.supporter_class)
             self.rt.log.info("new concept %s (%s); ontology saved as %s", ev.concept,
                              ev.definition, path)
-            self.concepts.put(replace(ev, ontology_path=str(path.resolve())))
+            self.learned[ev.concept] = replace(ev, ontology_path=str(path.resolve()))
+            self.concepts.put(self.learned[ev.concept])
         for status in out.goals:
             if self.last_goals.get(status.goal_id) != status:
                 self.last_goals[status.goal_id] = status
                 self.goal_status.put(status)
+                if status.state != "active":
+                    self.finished_at[status.goal_id] = time.monotonic()
                 self.rt.log.info("goal %s %s: %s", status.goal_id, status.state, status.detail)
         if out.goals:
             self._journal_goals()

@@ -17,7 +17,10 @@ from . import schema as s
 class Subject:
     build: Callable[..., str]
     message: type
-    kind: str  # "stream" | "latest-only stream" | "request/reply" | "state"
+    # "stream" | "latest-only stream" | "latched stream" (each message repeated every few
+    # seconds, so a reader that was restarting when it first went out still gets it) |
+    # "request/reply" | "state"
+    kind: str
     writer: str
     readers: str
     reply: type | None = None
@@ -42,8 +45,8 @@ SUBJECTS: tuple[Subject, ...] = (
     Subject(keys.goals, s.Goal, "request/reply", "demo, users", "reasoning", reply=s.GoalStatus),
     Subject(keys.why, s.WhyQuery, "request/reply", "reasoning", "hang why", reply=s.WhyReply),
     Subject(keys.goal_status, s.GoalStatus, "stream", "reasoning", "demo, users"),
-    Subject(keys.concepts, s.ConceptEvent, "stream", "reasoning", "part_learning, demo"),
-    Subject(keys.models, s.ModelAnnouncement, "stream", "part_learning", "perception"),
+    Subject(keys.concepts, s.ConceptEvent, "latched stream", "reasoning", "part_learning, demo"),
+    Subject(keys.models, s.ModelAnnouncement, "latched stream", "part_learning", "perception, demo"),
     Subject(lambda robot: keys.progress(robot, "part_learning"), s.Progress, "stream",
             "part_learning", "demo, hang spy"),
     Subject(keys.solve, s.SolveRequest, "request/reply", "reasoning, users", "pose_solver",

@@ -76,3 +76,41 @@ def test_a_look_at_a_forgotten_object_goes_where_it_was_last_seen(tmp_path, peer
         assert dict(look.params)["x"] == 1.1 and look.object_id == ""  # ... not where it was
     finally:
         rt.close()
+
+
+@pytest.mark.bus
+def test_a_restarted_node_announces_what_it_had_learned_again_and_again(tmp_path, peer_factory,
+                                                                        monkeypatch):
+    """Concepts are a latched stream: part learning, restarting when a concept was created,
+    hears of it at the next announcement, from a reasoner that was restarted as well. So is
+    a finished goal's status, for a while."""
+    from hanging import keys
+    from hanging.schema import ConceptEvent, GoalStatus
+    from hanging.testing import wait_until
+    from services.reasoning import node as reasoning_node
+    from services.reasoning.ontology_store import OntologyStore
+    grown = OntologyStore(tmp_path / "ontology")
+    saved = grown.add_concept("MugSuppByHook", "Mug", "Hook")
+    monkeypatch.setattr(reasoning_node, "LATCH_S", 0.2)
+    rt = Runtime(peer_factory(), "sim_0", "reasoning")
+    node = reasoning_node.ReasoningNode(rt, ReasoningConfig(
+        grown_ontology_dir=str(tmp_path / "ontology"), check_iterations=2))
+    with rt.lock:
+        node.on_goal(Goal("g1", "check_support", ("mug_1", "hook_2")), None)
+        for _ in range(5):  # nothing perceived: the goal fails
+            node.iterate(TripleBatch(frame_id=0, stamp=0.0, iteration=0))
+    heard: list[ConceptEvent] = []
+    ends: list[GoalStatus] = []
+    listener = Runtime(peer_factory(), "sim_0", "part_learning")  # joins late
+    listener.subscribe(keys.concepts("sim_0"), ConceptEvent, lambda ev, _e: heard.append(ev))
+    listener.subscribe(keys.goal_status("sim_0"), GoalStatus, lambda st, _e: ends.append(st))
+    try:
+        assert wait_until(lambda: len(heard) >= 2 and len(ends) >= 2, timeout=10.0), (heard, ends)
+        assert {(st.goal_id, st.state) for st in ends} == {("g1", "failed")}
+        ev = heard[-1]
+        assert (ev.concept, ev.supportee_class, ev.supporter_class) == ("MugSuppByHook", "Mug", "Hook")
+        assert "hasSupporter some Hook" in ev.definition and ev.ontology_path == str(saved.resolve())
+        assert node.core.concepts == {("Mug", "Hook"): "MugSuppByHook"}
+    finally:
+        rt.close()
+        listener.close()
