@@ -100,6 +100,11 @@ class PerceptionConfig:
     # ... not with these: a floor or wall is seen wherever a thing meets it (a wall behind a
     # hanging mug is a few cm behind its silhouette: 14 of 16 false contacts on the bench)
     contact_no_hidden_with: tuple[str, ...] = ("Floor", "Wall")
+    # objects of these classes are planes: what touches one must lie near its fitted plane,
+    # not only near its (long, at a grazing angle) pixels (contact.py). On the perception
+    # bench, Wall: mug-wall false contacts at 27 and 30 mm gone, recall unchanged; Floor as
+    # well changed nothing there, and is a plane by the same argument
+    contact_plane_classes: tuple[str, ...] = ("Floor", "Wall")
     # two objects both cut off by one side of the image (a mask within this many pixels of
     # it), near each other along it, may touch just out of view: no contact seen is then no
     # answer, not "-contacts" (on the

@@ -20,6 +20,13 @@ head-on size) so a depth discontinuity at a mask edge does not inflate the allow
 Distances are camera-frame 3D distances: a depth difference alone would call a mug in
 front of a wall "in contact" with it whenever their depths happen to match.
 
+Planes (``Prepared.planar``: a wall). A wall seen at a grazing angle has long pixels, and so
+a large allowance: a box 25-35 mm in front of a wall read as touching it from the side
+(synthetic views; on the perception bench, hanging mugs 27 and 30 mm off the wall). A plane
+needs no allowance of its own, as it can be extended behind the seam exactly: the other
+object's points found near it must also lie within ``distance_m`` plus their *own* pixel
+allowance of the plane fitted to the wall's points there.
+
 Hidden contact (``occluded_gap_m``): a hook through a mug's handle touches the inside of the
 handle, which no camera sees; the visible surfaces are 2-5 cm apart (measured on the
 perception benchmark's views: 28 of 30 true hook-mug contacts at 1.8-4.6 cm, pairs not in
@@ -45,6 +52,8 @@ from .geometry import backproject, evenly, mask_points
 
 
 THIN_PIECE_MIN_PX = 4  # measured on small hung mugs: handle pieces 5-10 px, jags 1-3
+PLANE_MIN_POINTS = 20  # fewer points of a planar object near the other: no plane fitted
+PLANE_MAX_RMS_M = 0.004  # a planar object's points less flat than this there: no plane
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,11 +202,14 @@ class Prepared:
     box: tuple[int, int, int, int] | None  # eroded pixels' rows v0..v1, columns u0..u1 (inclusive)
     lo: np.ndarray | None = None  # the points' 3D bounding box (None: no points)
     hi: np.ndarray | None = None
+    planar: bool = False  # the object is a plane (a wall): see the module's doc
 
 
 def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
-            params: ContactParams = ContactParams(), keep_thin: bool = False) -> Prepared:
-    """What contact needs of one object; ``keep_thin``: see ``erode``."""
+            params: ContactParams = ContactParams(), keep_thin: bool = False,
+            planar: bool = False) -> Prepared:
+    """What contact needs of one object; ``keep_thin``: see ``erode``; ``planar``: the
+    object is a plane (``Prepared``)."""
     if mask.shape != depth.shape:
         raise ValueError(f"mask shape {mask.shape} does not match depth {depth.shape}")
     eroded = erode(mask, params.erode_px, keep_thin)
@@ -206,8 +218,8 @@ def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     us = np.flatnonzero(eroded.any(axis=0))
     box = (int(vs[0]), int(vs[-1]), int(us[0]), int(us[-1])) if len(vs) else None
     if len(points) == 0:
-        return Prepared(eroded, points, flat, box)
-    return Prepared(eroded, points, flat, box, points.min(axis=0), points.max(axis=0))
+        return Prepared(eroded, points, flat, box, planar=planar)
+    return Prepared(eroded, points, flat, box, points.min(axis=0), points.max(axis=0), planar)
 
 
 def contact(
@@ -270,6 +282,10 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_b = np.isfinite(db)
     hit_a[hit_a] = da[hit_a] <= d + reach * (fa[hit_a] + fb[ia[hit_a]])
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
+    if b.planar and hit_a.any():
+        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], d + reach * fa[hit_a])
+    if a.planar and hit_b.any():
+        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], d + reach * fb[hit_b])
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 
@@ -280,6 +296,29 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     touching = (len(near_a) >= _needed(a.eroded, len(near_a), params)
                 and len(near_b) >= _needed(b.eroded, len(near_b), params))
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
+
+
+def _on_plane(points: np.ndarray, plane_points: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+    """Which of ``points`` lie within ``tolerance`` (per point) of the plane through
+    ``plane_points`` (least squares, refitted once without the points far off it: a hook's
+    plate on a wall). All of them when those are too few, or not flat enough, to be a plane."""
+    keep = np.ones(len(points), bool)
+    if len(plane_points) < PLANE_MIN_POINTS:
+        return keep
+    centre, normal, off = _plane(plane_points)
+    inliers = off <= max(3.0 * float(np.median(off)), 1e-3)
+    if inliers.sum() >= PLANE_MIN_POINTS:
+        centre, normal, off = _plane(plane_points[inliers])
+    if float(np.sqrt(np.mean(off ** 2))) > PLANE_MAX_RMS_M:
+        return keep
+    return np.abs((points - centre) @ normal) <= tolerance
+
+
+def _plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares plane: a point on it, its unit normal, each point's distance to it."""
+    centre = points.mean(axis=0)
+    normal = np.linalg.svd(points - centre, full_matrices=False)[2][-1]
+    return centre, normal, np.abs((points - centre) @ normal)
 
 
 def _apart(p: tuple[int, int, int, int], q: tuple[int, int, int, int], px: int) -> bool:

@@ -397,7 +397,8 @@ class _Answer:
                 if obj.object_id not in self._prepared:
                     self._prepared[obj.object_id] = prepare(
                         obj.mask, f.depth, f.intrinsics, params,
-                        keep_thin=obj.class_name in p.config.contact_keep_thin_classes)
+                        keep_thin=obj.class_name in p.config.contact_keep_thin_classes,
+                        planar=obj.class_name in p.config.contact_plane_classes)
             a, b = self._prepared[s.object_id], self._prepared[o.object_id]
             r = contact_prepared(a, b, f.depth, f.intrinsics, params)
             last = p._touching.get(key)

@@ -201,3 +201,23 @@ def test_a_sliver_has_no_core_but_a_thin_solid_does():
     bar = np.zeros((60, 80), bool)
     bar[10:50, 30:33] = True  # 3 px wide: one column of core
     assert has_core(bar)
+
+
+def test_a_box_near_a_wall_seen_from_the_side_touches_it_only_if_it_lies_on_its_plane(caster):
+    """At a grazing angle a wall's pixels are long, and so is the allowance of a point test:
+    a box 25 mm off the wall read as touching it. Taken as a plane, the wall needs none."""
+    from services.perception.contact import contact_prepared, prepare
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    params = ContactParams(distance_m=0.01)
+    wall = caster.Box(np.array([-1.5, 0.30, 0.0]), np.array([1.5, 0.32, 1.5]), seed=1)
+    pose = caster.look_at((1.2, -0.2, 0.6), (0.0, 0.25, 0.3))  # along the wall
+    for gap, touching in ((0.0, True), (0.005, True), (0.025, False), (0.035, False)):
+        box = caster.Box(np.array([-0.04, 0.22 - gap, 0.25]), np.array([0.04, 0.30 - gap, 0.37]), seed=2)
+        frame, labels = caster.render(pose, [wall, box])
+        a = prepare(labels == 3, frame.depth, frame.intrinsics, params)
+        as_points = prepare(labels == 2, frame.depth, frame.intrinsics, params)
+        as_plane = prepare(labels == 2, frame.depth, frame.intrinsics, params, planar=True)
+        assert contact_prepared(a, as_points, frame.depth, frame.intrinsics, params).in_contact  # the trap
+        r = contact_prepared(a, as_plane, frame.depth, frame.intrinsics, params)
+        assert r.in_contact is touching, (gap, r.points_a)
+        assert contact_prepared(as_plane, a, frame.depth, frame.intrinsics, params).in_contact is touching
