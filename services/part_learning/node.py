@@ -142,4 +142,3 @@ def announcement(version: int, path: str, classes, metrics: dict) -> ModelAnnoun
     return ModelAnnouncement(version, path, tuple(classes),
                              (("part_iou", float(metrics.get("val_part", {}).get("iou") or 0.0)),
                               ("train_seconds", float(metrics.get("train_seconds") or 0.0))))
-

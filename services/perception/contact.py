@@ -20,7 +20,7 @@ head-on size) so a depth discontinuity at a mask edge does not inflate the allow
 Distances are camera-frame 3D distances: a depth difference alone would call a mug in
 front of a wall "in contact" with it whenever their depths happen to match.
 
-Planes (``Prepared.planar``: a wall). A wall seen at a grazing angle has long pixels, and so
+Planes (``Prepared.planar``: a wall, the floor). A wall seen at a grazing angle has long pixels, and so
 a large allowance: a box 25-35 mm in front of a wall read as touching it from the side
 (synthetic views; on the perception bench, hanging mugs 27 and 30 mm off the wall). A plane
 needs no allowance of its own, as it can be extended behind the seam exactly: the other
@@ -202,7 +202,7 @@ class Prepared:
     box: tuple[int, int, int, int] | None  # eroded pixels' rows v0..v1, columns u0..u1 (inclusive)
     lo: np.ndarray | None = None  # the points' 3D bounding box (None: no points)
     hi: np.ndarray | None = None
-    planar: bool = False  # the object is a plane (a wall): see the module's doc
+    planar: bool = False  # the object is a plane (a wall, the floor): see the module's doc
 
 
 def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
