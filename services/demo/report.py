@@ -120,7 +120,7 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "timings": result.get("timings", {}),
         "models": [{"version": m.version, "classes": list(m.classes), "metrics": dict(m.metrics)}
                    for m in obs.models],
-        "belief_changes": [c.__dict__ for c in obs.changes[-200:]],
+        "belief_changes": [c.__dict__ for c in obs.changes],  # all: a trial is traced from them
         "notes": sc.notes,
         "objects": perceived_objects(obs),
         "sim_objects": obs.sim_seen,
