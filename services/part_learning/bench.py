@@ -102,7 +102,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         world.settle(0.5)
         mugs = [i for i in world.object_ids if world.object_class(i) == "Mug"]
         hooks = [i for i in world.object_ids if world.object_class(i) == "Hook"]
-        perception = Perception(model, config)
+        perception = Perception(model, config, world.robot_description())
         perception.set_queries(QuerySet(1, (Query("objects", ""),)))
         for k in range(views):
             target = mugs[int(rng.integers(len(mugs)))]

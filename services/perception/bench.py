@@ -203,7 +203,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
     truth_labels = class_labels(gt, classes)
     # same net and filter, scored separately from timing
     pred = p.model.predict(frame.rgb, frame.depth, p.config.confidence_floors(), p.config.reclaim_rules(),
-                           p.config.part_reclaim_rules())
+                           p.config.part_reclaim_rules(), p.known_pixels(frame))
     scores.iou(pred, truth_labels, kind)
     if out is None:
         return None, gt
@@ -281,7 +281,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
     for k in range(views):
         pose = default_pose if k == 0 else random_view(rng, w, scene, default_pose)
         w.apply(Action("v", "move_camera", pose=pose))
-        p = Perception(model, cfg)
+        p = Perception(model, cfg, w.robot_description())
         p.set_queries(QuerySet(0, (Query("objects", ""),)))
         f0, _ = w.render("head_cam")
         _learn_ids(p, f0)
@@ -298,14 +298,14 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
         params = (("distance", float(rng.uniform(0.45, 0.55))),) + ((("bearing", 0.0),) if k % 2 else ())
         if not w.apply(Action("v", "look_at", str(then), params=params)).ok:
             continue
-        p = Perception(model, cfg)
+        p = Perception(model, cfg, w.robot_description())
         p.set_queries(QuerySet(0, (Query("objects", ""),)))
         _learn_ids(p, w.render("head_cam")[0])
         _frame(w, p, scores, classes,
                lambda p: [Query("contact", m) for m in _mug_ids(p)], "goal_looks", positions())
 
     # 2. camera moves, the world is still: everything must read still and not moving down
-    p = Perception(model, cfg)
+    p = Perception(model, cfg, w.robot_description())
     w.apply(Action("v", "move_camera", pose=default_pose))
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
     _learn_ids(p, w.render("head_cam")[0])
@@ -334,7 +334,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
     while w.busy:
         w.step(steps)
     w.apply(Action("v", "look_at", object_id=mug))
-    p = Perception(model, cfg)
+    p = Perception(model, cfg, w.robot_description())
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
     _learn_ids(p, w.render("head_cam")[0])
     for direction, kind in ((np.array([0.25, 0.0, 0.0]), "carry_x+"), (np.array([-0.25, 0.0, 0.0]), "carry_x-")):
@@ -361,7 +361,7 @@ def _scene(seed: int, model, cfg: PerceptionConfig, scores: _Scores, views: int,
 def _identity_tour(w, model, cfg: PerceptionConfig, scores: _Scores, rng) -> None:
     """Look at every mug and hook in turn, twice; score the ids perception gave them."""
     targets = [i for i in w.object_ids if w.object_class(i) in TOUR_CLASSES]
-    p = Perception(model, cfg)
+    p = Perception(model, cfg, w.robot_description())
     p.set_queries(QuerySet(0, (Query("objects", ""),)))
     seen: list[dict[str, set[str]]] = [defaultdict(set), defaultdict(set)]  # sim id -> ids
     owners: dict[str, set[str]] = defaultdict(set)  # perception id -> sim ids

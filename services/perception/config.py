@@ -105,6 +105,12 @@ class PerceptionConfig:
     # bench, Wall: mug-wall false contacts at 27 and 30 mm gone, recall unchanged; Floor as
     # well changed nothing there, and is a plane by the same argument
     contact_plane_classes: tuple[str, ...] = ("Floor", "Wall")
+    # ... within this gap of the plane (None: contact_distance_m). A plane fitted to hundreds
+    # of points is exact; contact_distance_m's 10 mm is for sparse points of curved things (a
+    # hook's tip in a handle). Perception bench, base model of full94: 0.01 -> 0.005, precision
+    # 0.914 -> 0.949 (three of six answers on a mug 7.6 mm off the wall gone), floor contacts
+    # found 11 of 11 either way; 0.003 gave the same
+    contact_plane_distance_m: float | None = 0.005
     # two objects both cut off by one side of the image (a mask within this many pixels of
     # it), near each other along it, may touch just out of view: no contact seen is then no
     # answer, not "-contacts" (on the
@@ -135,12 +141,20 @@ class PerceptionConfig:
     track_max_missed: int = 30
     track_max_unseen: int = 9000
     track_min_hits: int = 3  # frames running before a new object gets an id (tracker.py)
+    # the self filter (self_filter.py): pixels within this of the robot's gripper, where the
+    # frame says it was, are the gripper's whatever the network says (0: off)
+    self_filter_margin_m: float = 0.004
 
     def __post_init__(self) -> None:
         check_precision(self.precision)
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.contact_plane_distance_m is not None and self.contact_plane_distance_m <= 0:
+            raise ValueError("PerceptionConfig.contact_plane_distance_m must be > 0 "
+                             f"(None: contact_distance_m), got {self.contact_plane_distance_m}")
+        if self.self_filter_margin_m < 0:
+            raise ValueError(f"PerceptionConfig.self_filter_margin_m must be >= 0 (0: off), got {self.self_filter_margin_m}")
         if self.contact_keep_factor < 1 or self.contact_keep_s < 0:
             raise ValueError("PerceptionConfig.contact_keep_factor must be >= 1 and contact_keep_s >= 0")
         if self.contact_cut_border_px < 0:
@@ -173,14 +187,16 @@ class PerceptionConfig:
     def contact_keep_params(self) -> ContactParams:
         """The looser test a pair seen touching is held to (``contact_keep_factor``)."""
         p, k = self.contact_params(), self.contact_keep_factor
-        return replace(p, distance_m=p.distance_m * k, occluded_gap_m=p.occluded_gap_m * k)
+        plane = None if p.plane_distance_m is None else p.plane_distance_m * k
+        return replace(p, distance_m=p.distance_m * k, occluded_gap_m=p.occluded_gap_m * k,
+                       plane_distance_m=plane)
 
     def contact_params(self) -> ContactParams:
         return ContactParams(
             distance_m=self.contact_distance_m, min_points=self.contact_min_points,
             thin_min_points=self.contact_thin_min_points, erode_px=self.contact_erode_px,
             max_points=self.contact_max_points, max_footprint_px=self.contact_max_footprint_px,
-            occluded_gap_m=self.contact_occluded_gap_m,
+            occluded_gap_m=self.contact_occluded_gap_m, plane_distance_m=self.contact_plane_distance_m,
         )
 
     def flow_params(self) -> FlowParams:

@@ -67,6 +67,7 @@ class ContactParams:
     max_points: int = 3000  # cap per object after the bounding-box prefilter (subsampled)
     max_footprint_px: float = 3.0  # cap of a pixel's 3D footprint, in head-on pixel sizes
     occluded_gap_m: float = 0.0  # largest depth step behind an occluder read as contact (0: off)
+    plane_distance_m: float | None = None  # gap tolerated off a fitted plane (None: distance_m)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -282,10 +283,11 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_b = np.isfinite(db)
     hit_a[hit_a] = da[hit_a] <= d + reach * (fa[hit_a] + fb[ia[hit_a]])
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
+    dp = d if params.plane_distance_m is None else params.plane_distance_m
     if b.planar and hit_a.any():
-        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], d + reach * fa[hit_a])
+        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], dp + reach * fa[hit_a])
     if a.planar and hit_b.any():
-        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], d + reach * fb[hit_b])
+        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], dp + reach * fb[hit_b])
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 

@@ -35,6 +35,7 @@ from hanging.schema import (
     ObjectMask,
     Query,
     QuerySet,
+    RobotDescription,
     Triple,
     TripleBatch,
 )
@@ -48,6 +49,7 @@ from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import attach_parts, cut_to_protrusion, related, split_parts
 from .segmentation import STUFF_CLASSES, instances
+from .self_filter import self_mask
 from .tracker import TrackedObject, Tracker
 from .vertical import vertical_order
 
@@ -67,7 +69,8 @@ class Segmenter(Protocol):
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None,
                 reclaim: tuple[tuple[str, str, float], ...] = (),
-                part_reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray: ...
+                part_reclaim: tuple[tuple[str, str, float], ...] = (),
+                known: dict[str, np.ndarray] | None = None) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -133,7 +136,8 @@ class _Seen:
 
 
 class Perception:
-    def __init__(self, model: Segmenter, config: PerceptionConfig = PerceptionConfig()):
+    def __init__(self, model: Segmenter, config: PerceptionConfig = PerceptionConfig(),
+                 robot: RobotDescription | None = None):
         self.model = model
         self.config = config
         self.queries = QuerySet(iteration=0)
@@ -163,6 +167,9 @@ class Perception:
         self.contacts_reused = 0  # pairs answered from _contact_memo
         self.labels_reused = 0  # frames answered with the pieces of the last network run (unchanged)
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
+        self.gripper_size: tuple[float, float, float] | None = None  # set_robot (self filter)
+        if robot is not None:
+            self.set_robot(robot)
 
     # -- control ---------------------------------------------------------------------------
 
@@ -172,6 +179,10 @@ class Perception:
             if q.predicate not in PREDICATES:
                 raise ValueError(f"unknown query predicate {q.predicate!r}; known: {PREDICATES}")
         self.queries = qs
+
+    def set_robot(self, robot: RobotDescription) -> None:
+        """The robot's own shape, for the self filter (self_filter.py)."""
+        self.gripper_size = robot.gripper_size
 
     def swap_model(self, model: Segmenter) -> None:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
@@ -241,7 +252,7 @@ class Perception:
         self._reuse_contacts = False
         t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
-                                    self._part_reclaim)
+                                    self._part_reclaim, self.known_pixels(frame))
         network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)
         part_of = dict(getattr(self.model, "part_of", ()))
@@ -257,6 +268,16 @@ class Perception:
         self._segmented = (frame, [replace(g, mask=g.mask.copy()) for g in segs],
                            {k: m.copy() for k, m in part_masks.items()})
         return segs, part_masks, network_s
+
+    def known_pixels(self, frame: Frame) -> dict[str, np.ndarray] | None:
+        """Pixels whose class perception knows without the network: the robot's gripper,
+        where the frame says it was (config ``self_filter_margin_m``; 0: off)."""
+        if (self.config.self_filter_margin_m <= 0 or frame.gripper_pose is None
+                or self.gripper_size is None):
+            return None
+        return {"Gripper": self_mask(frame.depth, frame.intrinsics, frame.camera_pose,
+                                     frame.gripper_pose, self.gripper_size,
+                                     self.config.self_filter_margin_m)}
 
     def _see(self, frame: Frame) -> _Seen:
         t_start = time.perf_counter()

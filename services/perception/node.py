@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from hanging import keys
 from hanging.bus import Runtime
-from hanging.schema import Frame, ModelAnnouncement, QuerySet
+from hanging.schema import Frame, ModelAnnouncement, QuerySet, RobotDescription
 
 from .config import PerceptionConfig
 from .core import FrameError, Perception
@@ -23,12 +23,13 @@ class PerceptionNode:
             import torch
             torch.set_num_threads(cfg.threads)
         self.core: Perception | None = None
+        self.robot: RobotDescription | None = None  # the robot's own shape (self filter)
         self.model_version = 0
         try:
             model, manifest, skipped = load_latest(cfg.model_root)
             for problem in skipped:
                 rt.log.error("skipped a model version: %s", problem)
-            self.core = Perception(model.at_precision(cfg.precision), cfg)
+            self.core = self._new_core(model)
             self.model_version = manifest.version
             rt.log.info("serving model v%d (%s)", manifest.version, ", ".join(manifest.classes))
         except ModelStoreError as exc:
@@ -39,8 +40,20 @@ class PerceptionNode:
         self.pending_queries = QuerySet(0)
         rt.subscribe(keys.queries(rt.robot), QuerySet, self.on_queries)
         rt.subscribe(keys.models(rt.robot), ModelAnnouncement, self.on_model)
+        rt.subscribe(keys.robot_description(rt.robot), RobotDescription, self.on_robot)
         rt.subscribe(keys.frames(rt.robot, cfg.camera), Frame, self.on_frame, latest_only=True)
         rt.counters.extra.update(model_version=self.model_version, bad_frames=0, answered=0)
+
+    def _new_core(self, model) -> Perception:
+        core = Perception(model.at_precision(self.cfg.precision), self.cfg)
+        if self.robot is not None:
+            core.set_robot(self.robot)
+        return core
+
+    def on_robot(self, robot: RobotDescription, _env) -> None:
+        self.robot = robot
+        if self.core is not None:
+            self.core.set_robot(robot)
 
     def on_queries(self, qs: QuerySet, _env) -> None:
         self.pending_queries = qs
@@ -58,7 +71,7 @@ class PerceptionNode:
                               self.model_version, exc)
             return
         if self.core is None:
-            self.core = Perception(model.at_precision(self.cfg.precision), self.cfg)
+            self.core = self._new_core(model)
             self.core.set_queries(self.pending_queries)
         else:
             self.core.swap_model(model.at_precision(self.cfg.precision))

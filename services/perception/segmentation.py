@@ -186,7 +186,8 @@ class SegModel:
     def predict(self, rgb: np.ndarray, depth: np.ndarray,
                 min_confidence: dict[str, float] | None = None,
                 reclaim: tuple[tuple[str, str, float], ...] = (),
-                part_reclaim: tuple[tuple[str, str, float], ...] = ()) -> np.ndarray:
+                part_reclaim: tuple[tuple[str, str, float], ...] = (),
+                known: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -194,7 +195,9 @@ class SegModel:
         (from, to, probability) rules of ``reclaim_second_choice``. ``part_reclaim``: rules of
         the same kind whose pixels are only offered to the part heads of the rule's target
         class: those a head marks as its part become the part (and so the whole's); the rest
-        keep their label."""
+        keep their label. ``known`` (class -> bool mask): pixels whose class is known without
+        the network (the robot's own gripper: self_filter.py); they take it before the part
+        heads look."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
@@ -216,6 +219,9 @@ class SegModel:
             reclaim_second_choice(labels, probs, self.net_classes, reclaim)
         if conf is not None:
             drop_unsure(labels, conf, self.net_classes, min_confidence)
+        for name, mask in (known or {}).items():
+            if name in self.net_classes:
+                labels[mask] = self.net_classes.index(name)
         searched = labels  # where the part heads look for their wholes
         if part_reclaim:
             searched = labels.copy()
@@ -351,8 +357,10 @@ def instances(
         if name in STUFF_CLASSES:
             out.append(Segment(name, cls_mask, area))
             continue
-        n, comp, stats, _ = cv2.connectedComponentsWithStats(cls_mask.astype(np.uint8), 8)
-        for c in range(1, n):
-            if stats[c, cv2.CC_STAT_AREA] >= min_area:
-                out.append(Segment(name, comp == c, int(stats[c, cv2.CC_STAT_AREA])))
+        # labels and a bincount, not connectedComponentsWithStats: the same segments in about
+        # a fifth less time (18 views of the demo's scene, six alternating rounds: ratio 0.79)
+        n, comp = cv2.connectedComponents(cls_mask.view(np.uint8), connectivity=8)
+        areas = np.bincount(comp.ravel(), minlength=n)
+        for c in np.flatnonzero(areas[1:] >= min_area) + 1:
+            out.append(Segment(name, comp == c, int(areas[c])))
     return out

@@ -195,7 +195,7 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
     # the service trims and grows a perceived part (core.py); exact parts are used as they are
     shape = dict(trim_part=cfg.trim_part_on_body, grow_part=cfg.grow_part_to_protrusion) \
         if mask_source != "gt" else {}
-    look = dict(perception=_perception(model), names=(mug, hook)) if model is not None else {}
+    look = dict(perception=_perception(model, world.robot_description()), names=(mug, hook)) if model is not None else {}
     frames, masks = perceive(world, views, cfg.part_class, degrade, **look)
     out = {"seed": seed, "mode": mode, "mug": mug, "hook": hook, "hook_kind": hook_kind,
            "mug_start": "floor" if start.position[2] < 0.1 else "table"}
@@ -258,13 +258,13 @@ def _solve(clouds, start, mode: str, cfg: PoseSolverConfig):
                  object_pose=start, goal="hang", mode=mode, config=cfg)
 
 
-def _perception(model):
-    """A fresh perception core (no tracks carried between trials); each view is one look, so
-    a track is confirmed at its first sight."""
+def _perception(model, robot):
+    """A fresh perception core (no tracks carried between trials) that knows ``robot``'s
+    gripper; each view is one look, so a track is confirmed at its first sight."""
     from services.perception.config import PerceptionConfig
     from services.perception.core import Perception
 
-    return Perception(model, PerceptionConfig(track_min_hits=1))
+    return Perception(model, PerceptionConfig(track_min_hits=1), robot)
 
 
 def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:

@@ -409,7 +409,7 @@ class SimWorld:
         )
         self._frame_id += 1
         ids = self.object_ids
-        frame = Frame(self._frame_id, self.time, camera, rgb, depth, intr, pose_cv)
+        frame = Frame(self._frame_id, self.time, camera, rgb, depth, intr, pose_cv, self._gripper_pose)
         gt = GroundTruthFrame(
             self._frame_id,
             self.time,
@@ -575,7 +575,8 @@ class SimWorld:
         return RobotDescription(tuple(float(v) for v in r.base), float(r.reach), *WORKSPACE_Z,
                                 gripper_closed=self._held is not None,
                                 grasp_above_m=float(r.gripper_size[2]) / 2,  # as pick does
-                                home=r.gripper_pose)
+                                home=r.gripper_pose,
+                                gripper_size=tuple(float(v) for v in r.gripper_size))
 
     def _check_reachable(self, pose: Pose | None, what: str) -> Pose:
         if pose is None:

@@ -58,6 +58,9 @@ class Frame:
     depth: np.ndarray  # (H, W) float32, metres, 0 = no return
     intrinsics: CameraIntrinsics
     camera_pose: Pose  # camera-to-world, OpenCV optical axes
+    # where the robot's gripper was (proprioception, like camera_pose; None: not reported):
+    # perception's self filter (perception/self_filter.py)
+    gripper_pose: Pose | None = None
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -236,6 +239,9 @@ class RobotDescription:
     # over the object's centre (where reach is checked in the sim)
     grasp_above_m: float = 0.0
     home: Pose | None = None  # where the gripper rests when it has nothing to do
+    # the gripper's own shape: a box this size (m, its own axes) centred on its pose (None: not
+    # reported); perception's self filter marks its pixels with it
+    gripper_size: Vec3 | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,6 +22,7 @@ from hanging import keys
 from hanging.bus import (BusConfig, RequestError, Runtime, open_session, router_config,
                          zenoh_config)
 from hanging.schema import Action, ActionResult
+from hanging.subjects import SUBJECTS
 from hanging.testing import free_port, wait_until
 
 pytestmark = pytest.mark.bus
@@ -176,6 +177,22 @@ def test_sim_frame_reaches_perception(connect):
 def test_frame_published_by_perception_reaches_no_one(connect):
     sim, perception, part_learning = connect("sim"), connect("perception"), connect("part_learning")
     assert not try_publish(sim, perception, part_learning, keys.frames(ROBOT))
+
+
+SERVICES = ("sim", "perception", "reasoning", "part_learning", "pose_solver")
+READS = [(subject, reader) for subject in SUBJECTS if subject.kind != "request/reply"
+         for reader in subject.readers.split(", ") if reader in SERVICES]
+
+
+@pytest.mark.parametrize("subject, reader", READS,
+                         ids=[f"{r}<-{s.build(ROBOT).split('/', 3)[3]}" for s, r in READS])
+def test_every_service_gets_what_the_registry_says_it_reads(connect, subject, reader):
+    """docs/keyspace.md's readers are what the router lets through (the robot description
+    had reached none of its three readers here)."""
+    key = subject.build(ROBOT)
+    got = Received()
+    connect(reader).declare_subscriber(key, got)
+    assert publish_until_received(connect(subject.writer), key, got, "w"), f"{reader} gets no {key}"
 
 
 @pytest.mark.parametrize("writer, key_name", [

@@ -221,3 +221,22 @@ def test_a_box_near_a_wall_seen_from_the_side_touches_it_only_if_it_lies_on_its_
         r = contact_prepared(a, as_plane, frame.depth, frame.intrinsics, params)
         assert r.in_contact is touching, (gap, r.points_a)
         assert contact_prepared(as_plane, a, frame.depth, frame.intrinsics, params).in_contact is touching
+
+
+def test_the_gap_allowed_off_a_plane_is_its_own(caster):
+    """A fitted plane is exact, so what touches it is held to ``plane_distance_m``, not to
+    the physical gap that sparse points of two curved objects need (``distance_m``)."""
+    from services.perception.contact import contact_prepared, prepare
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    wall = caster.Box(np.array([-1.5, 0.30, 0.0]), np.array([1.5, 0.32, 1.5]), seed=1)
+    pose = caster.look_at((1.2, -0.2, 0.6), (0.0, 0.25, 0.3))
+    results = {}
+    for gap in (0.0, 0.009):
+        box = caster.Box(np.array([-0.04, 0.22 - gap, 0.25]), np.array([0.04, 0.30 - gap, 0.37]), seed=2)
+        frame, labels = caster.render(pose, [wall, box])
+        for plane_gap in (None, 0.003):
+            params = ContactParams(distance_m=0.01, plane_distance_m=plane_gap)
+            a = prepare(labels == 3, frame.depth, frame.intrinsics, params)
+            w = prepare(labels == 2, frame.depth, frame.intrinsics, params, planar=True)
+            results[gap, plane_gap] = contact_prepared(a, w, frame.depth, frame.intrinsics, params).in_contact
+    assert results == {(0.0, None): True, (0.0, 0.003): True, (0.009, None): True, (0.009, 0.003): False}

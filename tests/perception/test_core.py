@@ -22,7 +22,7 @@ class RayCastLabels:
         self.labels: dict[int, np.ndarray] = {}
         self.calls = 0
 
-    def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=()):
+    def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None):
         self.calls += 1
         return self.labels[self._current]
 

@@ -37,7 +37,7 @@ def test_round_trip(name):
 # Golden digests pin the wire format: a change here is a protocol change (bump SCHEMA_VERSION).
 GOLDEN = {
     "Triple": "ec9e1349",
-    "Frame": "80b727ba",
+    "Frame": "8bd0a5d9",  # gripper_pose added (session 26; read from older senders as None)
 }
 
 
