@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics, Pose
 from services.perception.geometry import camera_to_world, mask_points
 
@@ -47,7 +48,7 @@ def geodesic_part(depth: np.ndarray, k: CameraIntrinsics, object_mask: np.ndarra
     if not seeds.any():
         return np.zeros_like(object_mask, dtype=bool)
     idx = -np.ones(depth.shape, dtype=np.int64)
-    ys, xs = np.nonzero(valid)
+    ys, xs = mask_pixels(valid)
     idx[ys, xs] = np.arange(ys.size)
     pts = back_project(depth, k)[ys, xs]
     rows, cols, weights = [], [], []

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hanging.files import write_atomic
+from hanging.pixels import mask_pixels
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS exemplars (
@@ -78,7 +79,7 @@ class StoredExemplar:
 
 def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.ndarray:
     """A 2*size*size-bit hash of the masked object crop: grey levels above the mean + the mask."""
-    ys, xs = np.nonzero(mask)
+    ys, xs = mask_pixels(mask)
     if ys.size == 0:
         return np.zeros(2 * size * size, dtype=bool)
     crop = rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1].mean(axis=2)

@@ -46,6 +46,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
+from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics
 
 from .geometry import backproject, evenly, mask_points
@@ -162,7 +163,7 @@ def footprints(
 def eroded_width_px(mask: np.ndarray) -> float:
     """Width in pixels of the thickest part of a (eroded) mask: twice its largest distance
     to the background, computed on the mask's bounding box."""
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     if len(vs) == 0:
         return 0.0
     crop = np.pad(mask[vs.min() : vs.max() + 1, us.min() : us.max() + 1], 1).astype(np.uint8)

@@ -338,6 +338,14 @@ class _Answer:
         p._contact_memo, p._contact_memo_from = self._contact_cache, seg
         self._prepared: dict = {}  # object id -> contact.Prepared (eroded mask, its points)
         self._motion_cache: dict[str, ObjectMotion | None] = {}
+        self._centroids: dict[str, np.ndarray | None] = {}
+
+    def _centroid(self, object_id: str) -> np.ndarray | None:
+        """The object's median world point in this frame, computed once (its mask's position
+        and its motion's centroid are the same point)."""
+        if object_id not in self._centroids:
+            self._centroids[object_id] = centroid(self.cur.objects[object_id].mask, self.cur.view)
+        return self._centroids[object_id]
 
     def result(self, iteration: int, stage_s: dict[str, float]) -> tuple[TripleBatch, MaskSet]:
         f = self.frame
@@ -361,7 +369,7 @@ class _Answer:
 
     def _show(self, obj: TrackedObject) -> None:
         if obj.object_id not in self.masks:
-            c = centroid(obj.mask, self.cur.view)  # where the agent can look or reach
+            c = self._centroid(obj.object_id)  # where the agent can look or reach
             pos = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
             self.masks[obj.object_id] = ObjectMask(obj.object_id, obj.class_name, obj.mask,
                                                    position=pos)
@@ -471,6 +479,7 @@ class _Answer:
                     prev.objects[object_id].mask,
                     self.cur.objects[object_id].mask,
                     self.p._flow_params,
+                    cur_centroid=self._centroid(object_id),
                 )
                 st = self.p.stage_s
                 st["flow"] = st.get("flow", 0.0) + time.perf_counter() - t0

@@ -28,6 +28,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics
 
 from .fragments import point_tree
@@ -72,7 +73,7 @@ def depth_components(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> tupl
 def _split(seg: Segment, depth: np.ndarray, intr: CameraIntrinsics, jump_m: float,
            rejoin_m: float, min_area: int, object_px: int, drop_m: float,
            crumb_drop_m: float) -> list[Segment]:
-    ys, xs = np.nonzero(seg.mask)
+    ys, xs = mask_pixels(seg.mask)
     y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
     mask, d = seg.mask[y0:y1, x0:x1], depth[y0:y1, x0:x1]
     n, comp = depth_components(mask & (d > 0), d, jump_m)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics, Pose
 
 from .contact import erode
@@ -45,6 +46,11 @@ class FlowView:
     intrinsics: CameraIntrinsics
     camera_pose: Pose
     stamp: float
+    valid: np.ndarray = field(init=False)  # (H, W) bool: pixels with a depth return
+
+    def __post_init__(self):
+        # computed once a frame: every mask's sample and flow seed is cut to it
+        object.__setattr__(self, "valid", self.depth > 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +90,7 @@ CENTROID_MAX_PIXELS = 2000  # evenly spaced sample of larger masks (a wall has ~
 def world_sample(mask: np.ndarray, view: FlowView, most: int = CENTROID_MAX_PIXELS) -> np.ndarray | None:
     """World points of the mask's pixels with depth, ``most`` at most, sampled evenly in
     raster order (so the sample spans the whole mask); None if no pixel has depth."""
-    vs, us = np.nonzero(mask & (view.depth > 0))
+    vs, us = mask_pixels(mask & view.valid)
     if len(us) == 0:
         return None
     vs, us = evenly(vs, most), evenly(us, most)
@@ -106,7 +112,7 @@ def _corners(gray: np.ndarray, seed: np.ndarray, params: FlowParams) -> np.ndarr
     """Shi-Tomasi corners inside ``seed``, computed on the mask's bounding box (padded so the
     corner response there is what the whole image would give): a small object costs a small
     window, not a full-frame pass."""
-    vs, us = np.nonzero(seed)
+    vs, us = mask_pixels(seed)
     pad = params.block_size + 4  # the Sobel aperture and the block around each pixel
     h, w = gray.shape
     y0, y1 = max(0, vs.min() - pad), min(h, vs.max() + 1 + pad)
@@ -130,16 +136,18 @@ def object_motion(
     prev_mask: np.ndarray,
     cur_mask: np.ndarray,
     params: FlowParams = FlowParams(),
+    cur_centroid: np.ndarray | None = None,
 ) -> ObjectMotion | None:
-    """World velocity of one object between two frames, or None when it cannot be measured."""
+    """World velocity of one object between two frames, or None when it cannot be measured.
+    ``cur_centroid``: ``centroid(cur_mask, cur)``, if the caller has it already."""
     dt = cur.stamp - prev.stamp
     if dt <= 0:
         return None
-    c = centroid(cur_mask, cur)
+    c = centroid(cur_mask, cur) if cur_centroid is None else cur_centroid
     if c is None:
         return None
     # corners away from the mask border: border pixels mix object and background motion
-    seed = erode(prev_mask, 1) & (prev.depth > 0)
+    seed = erode(prev_mask, 1) & prev.valid
     if not seed.any():
         return None
     p0 = _corners(prev.gray, seed, params)

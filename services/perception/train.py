@@ -18,6 +18,8 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from hanging.pixels import mask_pixels
+
 from .dataset import AGENT_LOOK_P, CLASSES, FOCUS_CLASSES, Dataset, load_dataset, render_dataset, save_dataset
 from .model_store import Manifest, save_model
 from .precision import check_precision, compute
@@ -70,7 +72,7 @@ def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: l
         lab = ds.labels[i]
         cy, cx = rng.integers(h), rng.integers(w)
         if rng.random() < cfg.focus_crop_p:
-            vv, uu = np.nonzero(np.isin(lab, focus_idx))
+            vv, uu = mask_pixels(np.isin(lab, focus_idx))
             if len(vv):
                 k = int(rng.integers(len(vv)))
                 cy, cx = vv[k], uu[k]

@@ -39,6 +39,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from hanging.pixels import mask_pixels
 from hanging.schema import Action, MaskSet, ObjectMask
 from services.pose_solver.config import PoseSolverConfig
 from services.pose_solver.core import solve
@@ -53,11 +54,11 @@ def seed_patch(handle: np.ndarray, mug: np.ndarray, rng: np.random.Generator,
     """A part mask as perception gives it on standing mugs: a patch of ``share`` of the
     handle's pixels around a random one of them, and as many pixels of the mug's body next
     to it (precision 0.5, IoU about share / (1 + share))."""
-    hv, hu = np.nonzero(handle)
+    hv, hu = mask_pixels(handle)
     k = int(rng.integers(len(hv)))
     n = max(1, int(round(share * len(hv))))
     out = np.zeros_like(handle)
-    for vs, us in ((hv, hu), np.nonzero(mug & ~handle)):
+    for vs, us in ((hv, hu), mask_pixels(mug & ~handle)):
         if len(vs):
             near = np.argsort((vs - hv[k]) ** 2 + (us - hu[k]) ** 2)[:n]
             out[vs[near], us[near]] = True

@@ -37,6 +37,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from hanging.ids import part_id
+from hanging.pixels import mask_pixels
 from hanging.revolution import beyond_wall, radial, symmetry_axis, toward_base
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
 
@@ -83,7 +84,7 @@ def back_project(frame: Frame, mask: np.ndarray) -> np.ndarray:
     depth = np.asarray(frame.depth, dtype=np.float64)
     if mask.shape != depth.shape:
         raise GeometryError("bad_mask", f"mask shape {mask.shape} != depth shape {depth.shape}")
-    v, u = np.nonzero(mask & (depth > 0) & np.isfinite(depth))
+    v, u = mask_pixels(mask & (depth > 0) & np.isfinite(depth))
     z = depth[v, u]
     k = frame.intrinsics
     cam = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
@@ -295,7 +296,7 @@ def facing_normals(frame: Frame, mask: np.ndarray, same_surface_m: float = 0.01)
         cam = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
         return cam @ m[:3, :3].T + m[:3, 3]
 
-    v, u = np.nonzero(mask & (depth > 0) & np.isfinite(depth))
+    v, u = mask_pixels(mask & (depth > 0) & np.isfinite(depth))
     out = np.full((len(v), 3), np.nan)
     inner = (u > 0) & (u < w - 1) & (v > 0) & (v < h - 1)
     v, u, idx = v[inner], u[inner], np.nonzero(inner)[0]

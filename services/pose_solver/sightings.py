@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hanging.ids import part_id, whole_of
+from hanging.pixels import mask_pixels
 from hanging.schema import Frame, MaskSet
 
 from .geometry import back_project
@@ -40,7 +41,7 @@ class Sightings:
         for m in masks.objects:
             if m.class_name == self.part_class:
                 continue
-            v, u = np.nonzero(m.mask)
+            v, u = mask_pixels(m.mask)
             if len(v) > SAMPLE_PIXELS:
                 keep = np.linspace(0, len(v) - 1, SAMPLE_PIXELS).astype(np.int64)
                 v, u = v[keep], u[keep]
