@@ -73,6 +73,7 @@ class _Scores:
         self.union_by_kind = defaultdict(lambda: np.zeros(len(classes)))
         # truth class -> predicted class pixel counts (where the masks go wrong)
         self.confusion = np.zeros((len(classes), len(classes)), np.int64)
+        self.confusion_by_kind = defaultdict(lambda: np.zeros((len(classes), len(classes)), np.int64))
         self.contact = Counter()
         self.contact_by_pair = defaultdict(Counter)  # "Mug-Hook" -> tp/fp/fn/tn
         self.fp_gaps_m: list[float] = []  # the true gap of each false contact (sim true_gap)
@@ -90,21 +91,28 @@ class _Scores:
             self.union[c] += u
             self.inter_by_kind[kind][c] += i
             self.union_by_kind[kind][c] += u
-        self.confusion += np.bincount(truth.astype(np.int64).ravel() * k + pred.ravel(),
-                                      minlength=k * k).reshape(k, k)
+        confusion = np.bincount(truth.astype(np.int64).ravel() * k + pred.ravel(),
+                                minlength=k * k).reshape(k, k)
+        self.confusion += confusion
+        self.confusion_by_kind[kind] += confusion
 
     def _ious(self, inter, union) -> dict:
         return {self.classes[i]: round(float(inter[i] / union[i]), 4)
                 for i in range(1, len(self.classes)) if union[i] > 0}
 
-    def confusions(self, focus=("Mug", "Hook", "Gripper")) -> dict:
-        """For each focus class, the share of its true pixels predicted as each other class."""
+    def confusions(self, focus=("Mug", "Hook", "Gripper"), predicted: bool = False,
+                   kind: str | None = None) -> dict:
+        """For each focus class, the share of its true pixels predicted as each other class
+        (``predicted``: the share of the pixels predicted as it that are truly each other
+        class, where its false positives come from); over the views of one ``kind``, if given."""
         out = {}
+        matrix = self.confusion if kind is None else self.confusion_by_kind[kind]
+        matrix = matrix.T if predicted else matrix
         for name in focus:
             if name not in self.classes:
                 continue
             c = self.classes.index(name)
-            row = self.confusion[c]
+            row = matrix[c]
             if row.sum() == 0:
                 continue
             out[name] = {self.classes[j]: round(float(row[j] / row.sum()), 4)
@@ -128,6 +136,9 @@ class _Scores:
             "mask_iou_by_kind": {k: self._ious(self.inter_by_kind[k], self.union_by_kind[k])
                                  for k in self.inter_by_kind},
             "mask_truth_predicted_as": self.confusions(),
+            "mask_predicted_truly": self.confusions(predicted=True),
+            "mask_predicted_truly_by_kind": {k: self.confusions(predicted=True, kind=k)
+                                             for k in sorted(self.confusion_by_kind)},
             "contact": {"precision": round(tp / (tp + fp), 4) if tp + fp else None,
                         "recall": round(tp / (tp + fn), 4) if tp + fn else None,
                         # undecided pairs (both cut off by the border: no answer) that touch
