@@ -103,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         # views of three mugs on hooks at least (part_learning config says why); the quick
         # demo trains on whatever few it gets
         "HANGING_PART_LEARNING_MIN_SITUATIONS": "1" if args.quick else "3",
+        # ... and from four camera views: 24 exemplars can come from one look (part_learning
+        # config ``min_views``)
+        "HANGING_PART_LEARNING_MIN_VIEWS": "1" if args.quick else "4",
         # a run whose collection stalled one short of 24 (23 exemplars) never trained: train
         # on what there is once nothing new has come for 60 s (at least 12). With 20 s, two
         # runs trained on the first 12, 26 s after the start, while the camera was on its

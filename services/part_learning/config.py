@@ -14,6 +14,14 @@ class PartLearningConfig:
     # it on the true handle; on three or four, 5-7 %, 21-69 % on the handle. Three also lets
     # validation hold whole situations out.
     min_situations: int = 3
+    # ... seen from at least this many camera views (``view_apart_m`` apart, or looking
+    # ``view_apart_deg`` away: core.distinct_views). A count of exemplars says little of how
+    # varied they are: once perception ran at 39 ms a frame, a demo run (full108) had its 24
+    # within 2 s of the concept, from one look at three mugs, and its head found the part
+    # with precision 0.51 on and off hooks (0.82-0.86 off hooks in the runs before).
+    min_views: int = 4
+    view_apart_m: float = 0.10
+    view_apart_deg: float = 15.0
     retrain_growth: float = 2.0  # retrain again when the count has grown by this factor
     # ... or first train with this many once no new one came for quiet_s (0: never)
     quiet_min_exemplars: int = 12

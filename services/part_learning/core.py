@@ -11,7 +11,10 @@ from __future__ import annotations
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
-from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet
+import numpy as np
+
+from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet, Pose
+from services.perception.geometry import quat_wxyz_to_matrix
 
 from .config import PartLearningConfig
 from .labels import geodesic_part, load_bearing
@@ -34,6 +37,21 @@ def supports_in(beliefs: BeliefState) -> list[Support]:
         if "Supportee" in roles and "Supporter" in roles:
             out.append(Support(s.situation_id, roles["Supportee"], roles["Supporter"]))
     return out
+
+
+def distinct_views(poses: list[Pose], apart_m: float, apart_deg: float) -> int:
+    """How many of the camera ``poses`` are views of their own: greedily, a pose counts when
+    it is at least ``apart_m`` from, or looks at least ``apart_deg`` away from (optical axis,
+    OpenCV camera z), every pose counted before it."""
+    kept: list[tuple[np.ndarray, np.ndarray]] = []
+    cos_apart = np.cos(np.radians(apart_deg))
+    for pose in poses:
+        at = np.asarray(pose.position, float)
+        axis = quat_wxyz_to_matrix(pose.orientation)[:, 2]
+        if any(np.linalg.norm(at - a) < apart_m and float(axis @ z) > cos_apart for a, z in kept):
+            continue
+        kept.append((at, axis))
+    return len(kept)
 
 
 class PartLearner:
@@ -105,7 +123,8 @@ class PartLearner:
                 self.skipped["part_too_small"] += 1
                 continue
             ex = Exemplar(concept.concept, sup.supportee, sup.supporter, sup.situation_id,
-                          frame.frame_id, frame.stamp, frame.rgb, frame.depth, e.mask, contact, part)
+                          frame.frame_id, frame.stamp, frame.rgb, frame.depth, e.mask, contact, part,
+                          frame.camera_pose)
             new_id = self.store.add(ex)
             if new_id is None:
                 self.skipped["duplicate"] += 1
@@ -114,7 +133,7 @@ class PartLearner:
         return stored
 
     def due_for_training(self, now: float) -> list[ConceptEvent]:
-        """Concepts with enough exemplars, from enough situations, that have not been trained
+        """Concepts with enough exemplars, from enough situations and camera views, that have not been trained
         on this many yet; or, for a first training, with ``quiet_min_exemplars`` (from any
         number of situations) and none new for ``quiet_s`` seconds (``now``: a monotonic
         clock): collection has settled short of the target, and waiting longer would only
@@ -127,13 +146,21 @@ class PartLearner:
             if self._count_since.get(ev.concept, (None,))[0] != n:
                 self._count_since[ev.concept] = (n, now)
             last = self.trained_at.get(ev.concept)
-            varied = last is not None or self.store.situations(ev.concept) >= self.cfg.min_situations
+            varied = last is not None or (
+                self.store.situations(ev.concept) >= self.cfg.min_situations
+                and self._views(ev.concept) >= self.cfg.min_views)
             if n >= self.cfg.min_exemplars and varied and (last is None or n >= last * self.cfg.retrain_growth):
                 due.append(ev)
             elif last is None and self.cfg.quiet_s > 0 and n >= self.cfg.quiet_min_exemplars \
                     and now - self._count_since[ev.concept][1] >= self.cfg.quiet_s:
                 due.append(ev)
         return due
+
+    def _views(self, concept: str) -> int:
+        if self.cfg.min_views <= 1:
+            return self.cfg.min_views  # (no need to read the poses)
+        return distinct_views(self.store.camera_poses(concept), self.cfg.view_apart_m,
+                              self.cfg.view_apart_deg)
 
     def mark_trained(self, concept: str, count: int) -> None:
         self.trained_at[concept] = count

@@ -21,6 +21,7 @@ import numpy as np
 
 from hanging.files import write_atomic
 from hanging.pixels import mask_pixels
+from hanging.schema import Pose
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS exemplars (
@@ -35,7 +36,8 @@ CREATE TABLE IF NOT EXISTS exemplars (
     file TEXT NOT NULL UNIQUE,
     sha256 TEXT NOT NULL,
     phash BLOB NOT NULL,
-    part_pixels INTEGER NOT NULL
+    part_pixels INTEGER NOT NULL,
+    camera_pose TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX IF NOT EXISTS by_concept ON exemplars(concept);
 CREATE TABLE IF NOT EXISTS concepts (
@@ -64,6 +66,7 @@ class Exemplar:
     object_mask: np.ndarray  # (H, W) bool
     contact_mask: np.ndarray  # (H, W) bool: the raw contact pixels perception reported
     part_mask: np.ndarray  # (H, W) bool: the training label derived from the contact mask
+    camera_pose: Pose | None = None  # where the camera was (how varied the views are)
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,6 +78,13 @@ class StoredExemplar:
     frame_id: int
     path: Path
     sha256: str
+
+
+def _pose_text(pose: Pose | None) -> str:
+    """A pose as seven numbers (position, wxyz quaternion), '' for none."""
+    if pose is None:
+        return ""
+    return " ".join(f"{v:.5f}" for v in (*pose.position, *pose.orientation))
 
 
 def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.ndarray:
@@ -103,6 +113,9 @@ class ExemplarStore:
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")
         self.db.executescript(SCHEMA)
+        columns = {r[1] for r in self.db.execute("PRAGMA table_info(exemplars)")}
+        if "camera_pose" not in columns:  # a store written before camera poses were kept
+            self.db.execute("ALTER TABLE exemplars ADD COLUMN camera_pose TEXT NOT NULL DEFAULT ''")
         self.recovered = self._recover() if recover else 0
 
     def close(self) -> None:
@@ -130,9 +143,11 @@ class ExemplarStore:
         write_atomic(final, data)
         cur = self.db.execute(
             "INSERT INTO exemplars (concept, object_id, supporter_id, situation_id, frame_id, "
-            "stamp, created, file, sha256, phash, part_pixels) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+            "stamp, created, file, sha256, phash, part_pixels, camera_pose) "
+            "VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
             (ex.concept, ex.object_id, ex.supporter_id, ex.situation_id, ex.frame_id, ex.stamp,
-             time.time(), name, digest, phash.tobytes(), int(ex.part_mask.sum())))
+             time.time(), name, digest, phash.tobytes(), int(ex.part_mask.sum()),
+             _pose_text(ex.camera_pose)))
         return int(cur.lastrowid)
 
     def save_concept(self, concept: str, supportee_class: str, supporter_class: str,
@@ -157,6 +172,16 @@ class ExemplarStore:
         come from."""
         return self.db.execute("SELECT COUNT(DISTINCT situation_id) FROM exemplars WHERE concept=?",
                                (concept,)).fetchone()[0]
+
+    def camera_poses(self, concept: str) -> list[Pose]:
+        """Where the camera was for each of the concept's exemplars that recorded it."""
+        rows = self.db.execute("SELECT camera_pose FROM exemplars WHERE concept=? AND camera_pose != ''",
+                               (concept,))
+        out = []
+        for (text,) in rows:
+            v = [float(x) for x in text.split()]
+            out.append(Pose(tuple(v[:3]), tuple(v[3:7])))
+        return out
 
     def list(self, concept: str | None = None) -> list[StoredExemplar]:
         q = "SELECT id, concept, object_id, situation_id, frame_id, file, sha256 FROM exemplars"

@@ -99,7 +99,7 @@ def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp
 def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
     from services.part_learning.store import Exemplar
 
-    cfg = PartLearningConfig(min_exemplars=3, min_situations=2)
+    cfg = PartLearningConfig(min_exemplars=3, min_situations=2, min_views=1)
     learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
     learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
     frame, masks = _observation(1, contact_row=29)
@@ -116,3 +116,66 @@ def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
     add(9, "support(mug_2,hook_3)")
     (due,) = learner.due_for_training(1.0)
     assert due.concept == "MugSuppByHook"
+
+
+def _pose_at(x: float, turn_deg: float = 0.0):
+    """A camera at (x, 0, 1) whose optical axis (OpenCV z) is turned ``turn_deg`` about world x."""
+    from hanging.schema import Pose
+
+    half = np.radians(turn_deg) / 2
+    return Pose((x, 0.0, 1.0), (float(np.cos(half)), float(np.sin(half)), 0.0, 0.0))
+
+
+def test_distinct_views_counts_camera_poses_apart_in_place_or_direction():
+    from services.part_learning.core import distinct_views
+
+    same = [_pose_at(0.0), _pose_at(0.02), _pose_at(0.0, turn_deg=5)]
+    assert distinct_views(same, apart_m=0.1, apart_deg=15) == 1
+    assert distinct_views(same + [_pose_at(0.2)], 0.1, 15) == 2
+    assert distinct_views(same + [_pose_at(0.0, turn_deg=30)], 0.1, 15) == 2
+    assert distinct_views([], 0.1, 15) == 0
+
+
+def test_a_first_training_waits_for_exemplars_from_several_camera_views(tmp_path):
+    from services.part_learning.store import Exemplar
+
+    cfg = PartLearningConfig(min_exemplars=3, min_situations=1, min_views=2)
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    frame, masks = _observation(1, contact_row=29)
+    mug, contact = masks.objects[0].mask, masks.contacts[0].subject_mask
+
+    def add(k, pose):
+        rgb = np.random.default_rng(k).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+        learner.store.add(Exemplar("MugSuppByHook", "mug_1", "hook_1", "support(mug_1,hook_1)",
+                                   k, float(k), rgb, frame.depth, mug, contact, contact, pose))
+    for k in range(5):  # many exemplars, all from one look
+        add(k, _pose_at(0.01 * k))
+    assert learner.due_for_training(0.0) == []
+    add(9, _pose_at(0.3))
+    (due,) = learner.due_for_training(1.0)
+    assert due.concept == "MugSuppByHook"
+    assert learner.store.camera_poses("MugSuppByHook")[-1].position == (0.3, 0.0, 1.0)
+
+
+def test_a_store_written_before_camera_poses_were_kept_opens_and_counts_none(tmp_path):
+    import sqlite3
+
+    from services.part_learning.store import SCHEMA
+
+    root = tmp_path / "store"
+    root.mkdir()
+    db = sqlite3.connect(root / "index.sqlite")
+    db.executescript(SCHEMA.replace(",\n    camera_pose TEXT NOT NULL DEFAULT ''", ""))
+    assert "camera_pose" not in {r[1] for r in db.execute("PRAGMA table_info(exemplars)")}
+    db.close()
+    store = ExemplarStore(root)
+    assert store.camera_poses("MugSuppByHook") == []
+    learner = PartLearner(store, PartLearningConfig(min_part_px=4, min_situations=1, min_views=1))
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
+                                                       (("Supportee", "mug_1"), ("Supporter", "hook_1"))),)))
+    frame, masks = _observation(1, contact_row=29)
+    learner.on_frame(frame)
+    assert learner.on_masks(masks)  # stored, with the frame's camera pose
+    assert store.camera_poses("MugSuppByHook")[0].position == tuple(frame.camera_pose.position)
