@@ -197,7 +197,8 @@ class SegModel:
         class: those a head marks as its part become the part (and so the whole's); the rest
         keep their label. ``known`` (class -> bool mask): pixels whose class is known without
         the network (the robot's own gripper: self_filter.py); they take it before the part
-        heads look."""
+        heads look, and no other pixel has that class: where the network says it elsewhere,
+        its next most likely class stands."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
@@ -206,6 +207,7 @@ class SegModel:
         with torch.inference_mode():
             logits = self.logits(rgb, depth)
             labels = logits.argmax(1)[0].numpy()
+            labels = self._without_known_elsewhere(labels, logits, known or {}, (h, w))
             soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
             conf = soft.amax(0).numpy() if min_confidence else None
             probs = {i: soft[i].numpy() for i in wanted}
@@ -234,6 +236,27 @@ class SegModel:
                 found_parts = head.find(depth, objects)
             for found in found_parts:
                 labels[found] = part_idx
+        return labels
+
+    def _without_known_elsewhere(self, labels: np.ndarray, logits: torch.Tensor,
+                                 known: dict[str, np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+        """``labels`` (the network's size) with each known class's pixels outside its known
+        mask given their second most likely class: the gripper is where the robot says it
+        is, so a "gripper" elsewhere is a mistake (perception bench: 7 % of the pixels the
+        network called Gripper were mug)."""
+        for name, mask in known.items():
+            if name not in self.net_classes:
+                continue
+            idx = self.net_classes.index(name)
+            if mask.shape != labels.shape:
+                mask = cv2.resize(mask.view(np.uint8), labels.shape[::-1],
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+            stray = (labels == idx) & ~mask
+            if stray.any():
+                others = logits[0].clone()
+                others[idx] = -torch.inf
+                labels = labels.copy()
+                labels[stray] = others.argmax(0).numpy()[stray]
         return labels
 
     def logits(self, rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:

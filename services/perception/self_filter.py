@@ -4,7 +4,8 @@ Perception is told where the gripper was when a frame was taken (``Frame.gripper
 proprioception, like the camera's own pose) and what shape it is
 (``RobotDescription.gripper_size``: a box centred on that pose). The pixels whose
 back-projected point lies in that box, grown by a margin, are the gripper's whatever the
-network says. This is the self filter of robot perception: MoveIt's robot_self_filter removes
+network says, and no other pixel is the gripper's (``SegModel.predict``: there the network's
+next choice stands). This is the self filter of robot perception: MoveIt's robot_self_filter removes
 the robot's own body from point clouds the same way, with its URDF. Nothing about the world
 is told: only where the robot's own body is.
 

@@ -65,3 +65,35 @@ def test_perception_gives_the_gripper_its_pixels_when_it_knows_the_robot(caster)
     for p, f in ((Perception(model, PerceptionConfig()), held), (knowing, frame),
                  (Perception(model, PerceptionConfig(self_filter_margin_m=0.0), robot), held)):
         assert p.known_pixels(f) is None
+
+
+class GripperHereMugThereNet(torch.nn.Module):
+    """A network that calls the left half of the picture Gripper (Mug its second choice) and
+    the rest Floor."""
+
+    base, in_channels, arch = 4, 4, "unet3"
+
+    def forward(self, x):
+        out = torch.zeros(x.shape[0], 4, x.shape[2], x.shape[3])
+        w = x.shape[3]
+        out[:, 3, :, : w // 2] = 5.0
+        out[:, 2, :, : w // 2] = 3.0
+        out[:, 1, :, w // 2:] = 5.0
+        return out
+
+
+def test_where_the_robot_says_its_gripper_is_not_the_network_s_gripper_is_its_next_choice(caster):
+    frame, labels, pose = _scene(caster)
+    model = SegModel(GripperHereMugThereNet(), ("background", "Floor", "Mug", "Gripper"), (320, 240))
+    known = np.zeros(frame.depth.shape, bool)
+    known[100:120, 10:40] = True  # the gripper is here, in the half the network calls Gripper...
+    known[100:120, 200:230] = True  # ... and here, where it says Floor
+    out = model.predict(frame.rgb, frame.depth, known={"Gripper": known})
+    gripper, mug, floor = (model.classes.index(c) for c in ("Gripper", "Mug", "Floor"))
+    assert np.array_equal(out == gripper, known)
+    left = np.zeros_like(known)
+    left[:, :160] = True
+    assert np.all(out[left & ~known] == mug)  # the network's second choice
+    assert np.all(out[~left & ~known] == floor)
+    # told nothing, the network's say stands
+    assert np.all(model.predict(frame.rgb, frame.depth)[left] == gripper)
