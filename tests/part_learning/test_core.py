@@ -96,21 +96,28 @@ def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp
     assert learner.due_for_training(100.0) == []
 
 
-def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
+def _learner_and_adder(tmp_path, cfg: PartLearningConfig):
+    """A learner that knows MugSuppByHook, and ``add(k, situation, camera_pose)`` that stores
+    a distinct exemplar of it directly."""
     from services.part_learning.store import Exemplar
 
-    cfg = PartLearningConfig(min_exemplars=3, min_situations=2, min_views=1)
     learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
     learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
     frame, masks = _observation(1, contact_row=29)
     mug, contact = masks.objects[0].mask, masks.contacts[0].subject_mask
 
-    def add(k, situation):
+    def add(k, situation="support(mug_1,hook_1)", camera_pose=None):
         rgb = np.random.default_rng(k).integers(0, 255, (60, 80, 3), dtype=np.uint8)
         learner.store.add(Exemplar("MugSuppByHook", "mug_1", "hook_1", situation, k, float(k),
-                                   rgb, frame.depth, mug, contact, contact))
+                                   rgb, frame.depth, mug, contact, contact, camera_pose))
+    return learner, add
+
+
+def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
+    learner, add = _learner_and_adder(tmp_path, PartLearningConfig(min_exemplars=3, min_situations=2,
+                                                                   min_views=1))
     for k in range(4):  # one mug on one hook, watched at length
-        add(k, "support(mug_1,hook_1)")
+        add(k)
     assert learner.store.situations("MugSuppByHook") == 1
     assert learner.due_for_training(0.0) == []
     add(9, "support(mug_2,hook_3)")
@@ -137,22 +144,12 @@ def test_distinct_views_counts_camera_poses_apart_in_place_or_direction():
 
 
 def test_a_first_training_waits_for_exemplars_from_several_camera_views(tmp_path):
-    from services.part_learning.store import Exemplar
-
-    cfg = PartLearningConfig(min_exemplars=3, min_situations=1, min_views=2)
-    learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
-    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
-    frame, masks = _observation(1, contact_row=29)
-    mug, contact = masks.objects[0].mask, masks.contacts[0].subject_mask
-
-    def add(k, pose):
-        rgb = np.random.default_rng(k).integers(0, 255, (60, 80, 3), dtype=np.uint8)
-        learner.store.add(Exemplar("MugSuppByHook", "mug_1", "hook_1", "support(mug_1,hook_1)",
-                                   k, float(k), rgb, frame.depth, mug, contact, contact, pose))
+    learner, add = _learner_and_adder(tmp_path, PartLearningConfig(min_exemplars=3, min_situations=1,
+                                                                   min_views=2))
     for k in range(5):  # many exemplars, all from one look
-        add(k, _pose_at(0.01 * k))
+        add(k, camera_pose=_pose_at(0.01 * k))
     assert learner.due_for_training(0.0) == []
-    add(9, _pose_at(0.3))
+    add(9, camera_pose=_pose_at(0.3))
     (due,) = learner.due_for_training(1.0)
     assert due.concept == "MugSuppByHook"
     assert learner.store.camera_poses("MugSuppByHook")[-1].position == (0.3, 0.0, 1.0)
