@@ -25,7 +25,8 @@ a large allowance: a box 25-35 mm in front of a wall read as touching it from th
 (synthetic views; on the perception bench, hanging mugs 27 and 30 mm off the wall). A plane
 needs no allowance of its own, as it can be extended behind the seam exactly: the other
 object's points found near it must also lie within ``distance_m`` plus their *own* pixel
-allowance of the plane fitted to the wall's points there.
+allowance of the plane fitted to the wall's points there, or of the plane the whole wall lies
+on where those are a piece of something else read as wall (``_on_plane``).
 
 Hidden contact (``occluded_gap_m``): a hook through a mug's handle touches the inside of the
 handle, which no camera sees; the visible surfaces are 2-5 cm apart (measured on the
@@ -55,6 +56,15 @@ from .geometry import backproject, evenly, mask_points
 THIN_PIECE_MIN_PX = 4  # measured on small hung mugs: handle pieces 5-10 px, jags 1-3
 PLANE_MIN_POINTS = 20  # fewer points of a planar object near the other: no plane fitted
 PLANE_MAX_RMS_M = 0.004  # a planar object's points less flat than this there: no plane
+# ... then the plane of the whole object: fitted to this many of its points, refitted this
+# often, and holding at least this share of them
+WHOLE_PLANE_POINTS = 2000
+WHOLE_PLANE_ROUNDS = 3
+WHOLE_PLANE_MIN_SHARE = 0.5
+# a patch this far off the whole plane is not part of it (a hook's plate stands less than a
+# centimetre off its wall: sim/assets.py) unless it is at this angle or more: a corner
+OFF_PLANE_M = 0.02
+CORNER_DEG = 60.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,9 +296,9 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
     dp = d if params.plane_distance_m is None else params.plane_distance_m
     if b.planar and hit_a.any():
-        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], dp + reach * fa[hit_a])
+        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], pb, dp + reach * fa[hit_a])
     if a.planar and hit_b.any():
-        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], dp + reach * fb[hit_b])
+        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], pa, dp + reach * fb[hit_b])
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 
@@ -301,20 +311,55 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
 
 
-def _on_plane(points: np.ndarray, plane_points: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole: np.ndarray,
+              tolerance: np.ndarray) -> np.ndarray:
     """Which of ``points`` lie within ``tolerance`` (per point) of the plane through
-    ``plane_points`` (least squares, refitted once without the points far off it: a hook's
-    plate on a wall). All of them when those are too few, or not flat enough, to be a plane."""
-    keep = np.ones(len(points), bool)
-    if len(plane_points) < PLANE_MIN_POINTS:
-        return keep
-    centre, normal, off = _plane(plane_points)
-    inliers = off <= max(3.0 * float(np.median(off)), 1e-3)
-    if inliers.sum() >= PLANE_MIN_POINTS:
-        centre, normal, off = _plane(plane_points[inliers])
-    if float(np.sqrt(np.mean(off ** 2))) > PLANE_MAX_RMS_M:
-        return keep
+    ``plane_points``, the planar object's points near the other object (least squares, refitted
+    once without the points far off it: a hook's plate on a wall).
+
+    The plane is the one all the object's points, ``whole``, mostly lie on instead when the
+    points near the other object are not flat, or lie off that plane: then they are a piece of
+    something else read as the plane. A white mug before a white wall had its side read as
+    wall, a flat patch 28 cm off the wall's plane at 44 degrees to it, and the mug was taken to
+    touch the wall (perception bench). A patch nearly square to the whole plane is kept: the
+    other wall of a room's corner seen as one wall. All of ``points`` pass when there is no
+    plane to test against."""
+    local = _flat_plane(plane_points, rounds=1)
+    whole_plane = _flat_plane(evenly(whole, WHOLE_PLANE_POINTS), rounds=WHOLE_PLANE_ROUNDS,
+                              min_share=WHOLE_PLANE_MIN_SHARE)
+    plane = local
+    if local is None or (whole_plane is not None and _off_plane(local, whole_plane)):
+        plane = whole_plane
+    if plane is None:
+        return np.ones(len(points), bool)
+    centre, normal = plane
     return np.abs((points - centre) @ normal) <= tolerance
+
+
+def _off_plane(p: tuple[np.ndarray, np.ndarray], q: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether the patch of plane ``p`` (a point on it, unit normal) lies off plane ``q``, and
+    is not a corner's other wall (at ``CORNER_DEG`` or more to it)."""
+    corner = abs(float(p[1] @ q[1])) <= np.cos(np.deg2rad(CORNER_DEG))
+    return not corner and abs(float((p[0] - q[0]) @ q[1])) > OFF_PLANE_M
+
+
+def _flat_plane(points: np.ndarray, rounds: int, min_share: float = 0.0):
+    """(a point on it, unit normal) of the plane most of ``points`` lie on, or None: too few
+    points, or those it keeps (at least ``min_share`` of them) not flat. Each of ``rounds``
+    refits drops the points farther off than three times the median distance."""
+    if len(points) < PLANE_MIN_POINTS:
+        return None
+    centre, normal, off = _plane(points)
+    kept = points
+    for _ in range(rounds):
+        inliers = off <= max(3.0 * float(np.median(off)), 1e-3)
+        if inliers.sum() < PLANE_MIN_POINTS:
+            break
+        kept = kept[inliers]
+        centre, normal, off = _plane(kept)
+    if len(kept) < min_share * len(points) or float(np.sqrt(np.mean(off ** 2))) > PLANE_MAX_RMS_M:
+        return None
+    return centre, normal
 
 
 def _plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

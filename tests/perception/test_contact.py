@@ -240,3 +240,42 @@ def test_the_gap_allowed_off_a_plane_is_its_own(caster):
             w = prepare(labels == 2, frame.depth, frame.intrinsics, params, planar=True)
             results[gap, plane_gap] = contact_prepared(a, w, frame.depth, frame.intrinsics, params).in_contact
     assert results == {(0.0, None): True, (0.0, 0.003): True, (0.009, None): True, (0.009, 0.003): False}
+
+
+def test_a_piece_of_an_object_read_as_wall_does_not_put_it_on_the_wall(caster):
+    """A white mug before a white wall: the network calls the side of the mug wall. Those
+    wall pixels are flat and touch the rest of the mug, but they lie 15 cm off the plane the
+    wall's other pixels are on, so the mug does not touch the wall."""
+    from services.perception.contact import contact_prepared, prepare
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    params = ContactParams(distance_m=0.01)
+    wall = caster.Box(np.array([-1.5, 0.30, 0.0]), np.array([1.5, 0.32, 1.5]), seed=1)
+    box = caster.Box(np.array([-0.04, 0.07, 0.25]), np.array([0.04, 0.15, 0.37]), seed=2)
+    frame, labels = caster.render(caster.look_at((1.2, -0.2, 0.6), (0.0, 0.25, 0.3)), [wall, box])
+    box_px = labels == 3
+    cols = np.flatnonzero(box_px.any(axis=0))
+    side = box_px & (np.arange(labels.shape[1]) < cols[len(cols) // 3])[None, :]
+    a = prepare(box_px & ~side, frame.depth, frame.intrinsics, params)
+    as_points = prepare((labels == 2) | side, frame.depth, frame.intrinsics, params)
+    as_plane = prepare((labels == 2) | side, frame.depth, frame.intrinsics, params, planar=True)
+    assert contact_prepared(a, as_points, frame.depth, frame.intrinsics, params).in_contact  # the trap
+    assert not contact_prepared(a, as_plane, frame.depth, frame.intrinsics, params).in_contact
+    assert not contact_prepared(as_plane, a, frame.depth, frame.intrinsics, params).in_contact
+
+
+def test_a_box_touching_the_other_wall_of_a_corner_seen_as_one_wall_touches_it(caster):
+    """Two walls meeting in a corner make one wall mask. The box touches the smaller one: the
+    plane near it is square to the larger, and it is the one the box is tested against."""
+    from services.perception.contact import contact_prepared, prepare
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    params = ContactParams(distance_m=0.01)
+    side_wall = caster.Box(np.array([-1.5, 0.30, 0.0]), np.array([1.5, 0.32, 1.5]), seed=1)
+    end_wall = caster.Box(np.array([-0.32, -1.0, 0.0]), np.array([-0.30, 0.30, 1.5]), seed=3)
+    pose = caster.look_at((0.6, -0.6, 0.6), (-0.3, 0.05, 0.3))
+    for gap, touching in ((0.0, True), (0.04, False)):
+        box = caster.Box(np.array([-0.2, 0.22 - gap, 0.25]), np.array([-0.12, 0.30 - gap, 0.37]), seed=2)
+        frame, labels = caster.render(pose, [side_wall, end_wall, box])
+        assert (labels == 3).sum() > (labels == 2).sum()  # the end wall is most of the mask
+        a = prepare(labels == 4, frame.depth, frame.intrinsics, params)
+        walls = prepare((labels == 2) | (labels == 3), frame.depth, frame.intrinsics, params, planar=True)
+        assert contact_prepared(a, walls, frame.depth, frame.intrinsics, params).in_contact is touching, gap
