@@ -44,13 +44,13 @@ def part_summary(acc: dict) -> dict:
             "frames_with_visible_handle": acc["frames"]}
 
 
-def _class_iou(model, frames_gt, classes, part_reclaim=()) -> dict:
-    """IoU per old class; ``part_reclaim`` as perception passes it (pixels its heads may take)."""
+def _class_iou(model, frames_gt, classes, near_view, part_reclaim=()) -> dict:
+    """IoU per old class; ``near_view`` and ``part_reclaim`` as perception passes them."""
     from services.perception.dataset import class_labels
     inter = {c: 0 for c in classes}
     union = {c: 0 for c in classes}
     for frame, gt in frames_gt:
-        pred = model.predict(frame.rgb, frame.depth, part_reclaim=part_reclaim)
+        pred = model.predict(frame.rgb, frame.depth, part_reclaim=part_reclaim, near_view=near_view)
         # a learned part counts as its whole (a handle is part of the mug)
         for part, whole in dict(getattr(model, "part_of", ())).items():
             pred = np.where(pred == model.classes.index(part), model.classes.index(whole), pred)
@@ -144,8 +144,9 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "scene_seeds": [first_seed, first_seed + scenes - 1],
         "on_hook": part_summary(acc["on_hook"]),
         "off_hook": part_summary(acc["off_hook"]),
-        "old_class_iou_before": _class_iou(parent, frames_gt, old) if parent else None,
-        "old_class_iou_after": _class_iou(model, frames_gt, old, config.part_reclaim_rules()),
+        "old_class_iou_before": _class_iou(parent, frames_gt, old, config.near_view()) if parent else None,
+        "old_class_iou_after": _class_iou(model, frames_gt, old, config.near_view(),
+                                          config.part_reclaim_rules()),
         "exemplars": store_count if store_count is not None else manifest.metrics.get("exemplars"),
         "train_seconds": manifest.metrics.get("train_seconds"),
         "seconds_from_trigger_to_saved": manifest.metrics.get("seconds_from_trigger"),

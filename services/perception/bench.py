@@ -214,7 +214,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
     truth_labels = class_labels(gt, classes)
     # same net and filter, scored separately from timing
     pred = p.model.predict(frame.rgb, frame.depth, p.config.confidence_floors(), p.config.reclaim_rules(),
-                           p.config.part_reclaim_rules(), p.known_pixels(frame))
+                           p.config.part_reclaim_rules(), p.known_pixels(frame), p.config.near_view())
     scores.iou(pred, truth_labels, kind)
     if out is None:
         return None, gt

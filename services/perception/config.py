@@ -23,6 +23,15 @@ class PerceptionConfig:
     precision: str = "auto"
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
+    # A frame whose median depth is under near_view_m is shrunk by near_view_scale before the
+    # network sees it, as if seen from farther (segmentation.view_scale; 0: off). The agent's
+    # goals look from 0.45-0.55 m; the base network was trained on views from 0.6-1.6 m. At
+    # 0.75 m / 0.7, perception bench goal looks: Hook IoU 0.61 -> 0.84, Mug 0.80 -> 0.90, Floor
+    # 0.43 -> 0.94, the other views unchanged. Off: live (run full111) the agent got worse
+    # (part precision on / off hooks 0.61 / 0.68 -> 0.40 / 0.32, hung 4 of 5, twice as long;
+    # perception README)
+    near_view_m: float = 0.0
+    near_view_scale: float = 0.7
     # The segments of the last frame the network ran on (its labels, depth splits, joined
     # fragments, part masks) are reused for a frame taken from the same camera pose in which
     # at most this many pixels changed (by more than unchanged_depth_m or unchanged_rgb
@@ -163,12 +172,19 @@ class PerceptionConfig:
             raise ValueError("PerceptionConfig.contact_min_points must be >= 1")
         if self.threads < 0:
             raise ValueError(f"PerceptionConfig.threads must be >= 0 (0: torch's default), got {self.threads}")
+        if self.near_view_m < 0 or not 0.0 < self.near_view_scale <= 1.0:
+            raise ValueError("PerceptionConfig.near_view_m must be >= 0 (0: off) and near_view_scale"
+                             f" in (0, 1], got {self.near_view_m} and {self.near_view_scale}")
         for name in ("hook_as_mug_min_prob", "part_from_hook_min_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")
+
+    def near_view(self) -> tuple[float, float]:
+        """(metres, scale) for ``SegModel.predict``."""
+        return (self.near_view_m, self.near_view_scale)
 
     def reclaim_rules(self) -> tuple[tuple[str, str, float], ...]:
         """(from class, to class, min probability) for ``SegModel.predict``."""

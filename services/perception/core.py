@@ -150,6 +150,7 @@ class Perception:
         self._confidence = config.confidence_floors()
         self._reclaim = config.reclaim_rules()
         self._part_reclaim = config.part_reclaim_rules()
+        self._near_view = config.near_view()
         self._flow_params = config.flow_params()
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
@@ -252,7 +253,7 @@ class Perception:
         self._reuse_contacts = False
         t0 = time.perf_counter()
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
-                                    self._part_reclaim, self.known_pixels(frame))
+                                    self._part_reclaim, self.known_pixels(frame), self._near_view)
         network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)
         part_of = dict(getattr(self.model, "part_of", ()))

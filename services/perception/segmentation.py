@@ -23,6 +23,7 @@ from .precision import check_precision, compute
 
 DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
 STUFF_CLASSES = frozenset({"Floor", "Wall"})
+INPUT_MULTIPLE = 16  # the networks' input sides are multiples of this (four 2x downsamplings)
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -187,7 +188,8 @@ class SegModel:
                 min_confidence: dict[str, float] | None = None,
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
-                known: dict[str, np.ndarray] | None = None) -> np.ndarray:
+                known: dict[str, np.ndarray] | None = None,
+                near_view: tuple[float, float] = (0.0, 1.0)) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -198,14 +200,20 @@ class SegModel:
         keep their label. ``known`` (class -> bool mask): pixels whose class is known without
         the network (the robot's own gripper: self_filter.py); they take it before the part
         heads look, and no other pixel has that class: where the network says it elsewhere,
-        its next most likely class stands."""
+        its next most likely class stands. ``near_view`` (metres, scale): a frame whose median
+        depth is under the metres is shrunk by the scale before the network sees it
+        (``view_scale``)."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
         wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim + part_reclaim
                   if dst in self.net_classes}
         with torch.inference_mode():
-            logits = self.logits(rgb, depth)
+            scale = view_scale(depth, *near_view)
+            logits = self.logits(rgb, depth, scale)
+            if scale < 1.0:  # back to the frame's size smoothly: a nearest-neighbour label
+                # map would move mask edges by up to a pixel, and contact reads them
+                logits = F.interpolate(logits, size=(h, w), mode="bilinear", align_corners=False)
             labels = logits.argmax(1)[0].numpy()
             labels = self._without_known_elsewhere(labels, logits, known or {}, (h, w))
             soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
@@ -259,8 +267,12 @@ class SegModel:
                 labels[stray] = others.argmax(0).numpy()[stray]
         return labels
 
-    def logits(self, rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
-        """(1, K, h, w) raw outputs at the network's input size (no gradients)."""
+    def logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float = 1.0) -> torch.Tensor:
+        """(1, K, h, w) raw outputs at the network's input size (no gradients). With ``scale``
+        under 1 the frame is shrunk by it, as if seen from 1 / scale times as far (depths
+        too), and the outputs are those of the shrunk frame (``round(scale * size)``). The
+        network is fully convolutional: it runs on the small frame itself, mirrored out at
+        its edges only to the next multiple of its stride."""
         h, w = depth.shape
         iw, ih = self.input_size
         if (w, h) != (iw, ih):
@@ -268,9 +280,19 @@ class SegModel:
             depth_in = cv2.resize(depth, (iw, ih), interpolation=cv2.INTER_NEAREST)
         else:
             rgb_in, depth_in = rgb, depth
+        box = None
+        if scale < 1.0:
+            sw, sh = round(iw * scale), round(ih * scale)
+            pw, ph = -sw % INPUT_MULTIPLE, -sh % INPUT_MULTIPLE
+            box = (ph // 2, ph // 2 + sh, pw // 2, pw // 2 + sw)
+            border = (ph // 2, ph - ph // 2, pw // 2, pw - pw // 2, cv2.BORDER_REFLECT_101)
+            rgb_in = cv2.copyMakeBorder(cv2.resize(rgb_in, (sw, sh), interpolation=cv2.INTER_AREA), *border)
+            small = cv2.resize(depth_in, (sw, sh), interpolation=cv2.INTER_NEAREST) / np.float32(scale)
+            depth_in = cv2.copyMakeBorder(small, *border)
         x = to_input(rgb_in, depth_in).contiguous(memory_format=torch.channels_last)
         with torch.inference_mode(), compute(self.precision):
-            return self._inference_net()(x).float()
+            out = self._inference_net()(x).float()
+        return out if box is None else out[:, :, box[0]:box[1], box[2]:box[3]]
 
     def _inference_net(self) -> nn.Module:
         """The network with each batch norm folded into the convolution before it, in
@@ -286,6 +308,22 @@ class SegModel:
 
     def forget_inference_net(self) -> None:
         self._cache.clear()
+
+
+def view_scale(depth: np.ndarray, near_m: float, scale: float) -> float:
+    """``scale`` for a frame whose median depth (of a 4x4-strided sample of its pixels with
+    depth) is under ``near_m``, else 1; 1 with ``near_m`` 0.
+
+    Why: the base network is trained on views from 0.6-1.6 m (dataset.random_view), and the
+    agent's goals look from 0.45-0.55 m, where mugs and hooks are larger than any it saw.
+    Shrunk, such a view shows them at the sizes it knows (perception README, session 28)."""
+    if near_m <= 0.0 or scale >= 1.0:
+        return 1.0
+    sample = depth[::4, ::4]
+    sample = sample[np.isfinite(sample) & (sample > 0)]
+    if sample.size == 0:
+        return 1.0
+    return scale if float(np.median(sample)) < near_m else 1.0
 
 
 def reclaim_second_choice(labels: np.ndarray, probs, classes: tuple[str, ...],

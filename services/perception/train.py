@@ -52,6 +52,7 @@ class TrainConfig:
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
     dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
+    edge_weight: float = 0.0  # cross-entropy weight of a pixel at a class edge: 1 + this
     precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (step 0.28 -> 0.21 s)
 
     def __post_init__(self) -> None:
@@ -117,6 +118,20 @@ def soft_dice_loss(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return 1.0 - dice[present].mean()
 
 
+def edge_weighted_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor,
+                                edge_weight: float) -> torch.Tensor:
+    """Class-weighted cross-entropy in which a pixel whose 3x3 neighbourhood holds another
+    label counts ``1 + edge_weight`` times (IGNORE pixels left out). A mug's handle is a few
+    pixels wide, all of it edge, and where a hanging mug meets its hook is edge too: those are
+    the pixels the network gets wrong, and the interiors outnumber them."""
+    yf = y.unsqueeze(1).float()
+    edge = (F.max_pool2d(yf, 3, 1, 1) != -F.max_pool2d(-yf, 3, 1, 1))[:, 0]
+    per_pixel = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE, reduction="none")
+    valid = y != IGNORE
+    w_pixel = weights[torch.where(valid, y, 0)] * valid * (1.0 + edge_weight * edge)
+    return (per_pixel * (1.0 + edge_weight * edge)).sum() / w_pixel.sum().clamp_min(1e-6)
+
+
 def optimise(params, steps: int, lr: float, step_loss, on_step=None,
              precision: str = "auto") -> list[float]:
     """AdamW with a one-cycle schedule over ``steps``; ``step_loss()`` gives each step's loss
@@ -152,7 +167,10 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     def step_loss():
         x, y = _batch(ds, rng, cfg, focus_idx)
         logits = net(x.contiguous(memory_format=torch.channels_last)).float()
-        loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
+        if cfg.edge_weight > 0:
+            loss = edge_weighted_cross_entropy(logits, y, weights, cfg.edge_weight)
+        else:
+            loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
         return loss + cfg.dice_weight * soft_dice_loss(logits, y)
 
     losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision)

@@ -181,3 +181,42 @@ def test_a_handle_called_hook_but_likely_mug_is_the_mugs():
     same = labels.copy()
     reclaim_second_choice(same, probs, classes, (("Rack", "Mug", 0.2),))
     assert (same == labels).all()
+
+
+def test_a_near_view_is_shrunk_by_its_scale_only_when_its_median_depth_is_near():
+    from services.perception.segmentation import view_scale
+    near, far = np.full((24, 32), 0.5, np.float32), np.full((24, 32), 1.2, np.float32)
+    assert view_scale(near, 0.75, 0.7) == 0.7
+    assert view_scale(far, 0.75, 0.7) == 1.0
+    assert view_scale(near, 0.0, 0.7) == 1.0  # off
+    assert view_scale(np.zeros_like(near), 0.75, 0.7) == 1.0  # no depth: nothing to go by
+    holes = near.copy()
+    holes[:, :20] = 0.0  # pixels without depth do not count
+    assert view_scale(holes, 0.75, 0.7) == 0.7
+
+
+class _RedAndFar(torch.nn.Module):
+    """Class 1 where the input is red, else class 2 where it is farther than 0.6 m, else 0."""
+
+    def forward(self, x):
+        from services.perception.segmentation import DEPTH_SCALE_M
+        red = (x[:, 0] - 0.5) * 50
+        far = (x[:, 3] - 0.6 / DEPTH_SCALE_M) * 500
+        return torch.stack([torch.zeros_like(red), red, far], 1)
+
+
+def test_a_shrunk_near_view_is_seen_as_from_farther_and_labelled_in_place():
+    """The network sees the near frame small, with its depths as from 1 / scale as far, and its
+    labels come back at the frame's size where the things are."""
+    model = SegModel(_RedAndFar(), ("background", "Mug", "Wall"), (320, 240), precision="float32")
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[40:100, 100:180, 0] = 255  # a red box
+    depth = np.full((240, 320), 0.5, np.float32)
+    plain = model.predict(rgb, depth)
+    shrunk = model.predict(rgb, depth, near_view=(0.75, 0.7))
+    assert shrunk.shape == (240, 320)
+    assert set(np.unique(plain)) == {0, 1}  # 0.5 m is near
+    assert set(np.unique(shrunk)) == {1, 2}  # 0.5 / 0.7 = 0.71 m is far
+    box = shrunk == 1
+    assert (box == (plain == 1)).mean() > 0.995  # in place, to about a pixel along its edges
+    assert box[45:95, 105:175].all() and not box[:35].any() and not box[:, 185:].any()
