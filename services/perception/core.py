@@ -70,7 +70,8 @@ class Segmenter(Protocol):
                 min_confidence: dict[str, float] | None = None,
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
-                known: dict[str, np.ndarray] | None = None) -> np.ndarray: ...
+                known: dict[str, np.ndarray] | None = None,
+                near_view: tuple[float, float] = (0.0, 1.0)) -> np.ndarray: ...
 
 
 class FrameError(ValueError):

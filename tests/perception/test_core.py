@@ -22,7 +22,8 @@ class RayCastLabels:
         self.labels: dict[int, np.ndarray] = {}
         self.calls = 0
 
-    def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None):
+    def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None,
+                near_view=(0.0, 1.0)):
         self.calls += 1
         return self.labels[self._current]
 
