@@ -24,14 +24,17 @@ class PerceptionConfig:
     camera: str = "head_cam"  # the camera whose frames are answered
     min_segment_px: int = 20  # connected components smaller than this are noise
     # A frame whose median depth is under near_view_m is shrunk by near_view_scale before the
-    # network sees it, as if seen from farther (segmentation.view_scale; 0: off). The agent's
-    # goals look from 0.45-0.55 m; the base network was trained on views from 0.6-1.6 m. At
-    # 0.75 m / 0.7, perception bench goal looks: Hook IoU 0.61 -> 0.84, Mug 0.80 -> 0.90, Floor
-    # 0.43 -> 0.94, the other views unchanged. Off: live (run full111) the agent got worse
-    # (part precision on / off hooks 0.61 / 0.68 -> 0.40 / 0.32, hung 4 of 5, twice as long;
-    # perception README)
-    near_view_m: float = 0.0
+    # network sees it, as if seen from farther (segmentation.view_scale; 0: off), except where
+    # the frame at its own size says a class of near_view_keep. The agent's goals look from
+    # 0.45-0.55 m; the base network was trained on views from 0.6-1.6 m. Perception bench,
+    # goal looks: Hook IoU 0.61 -> 0.86, Mug 0.80 -> 0.91, Floor 0.43 -> 0.94; the other views
+    # unchanged. Without the kept Mug, the mugs' handles fell out of their masks and live the
+    # agent got worse (run full111). README: measured
+    near_view_m: float = 0.75
     near_view_scale: float = 0.7
+    # ... but where the frame at its own size says one of these classes, that stands (the
+    # network runs twice on a near frame then: predict 23-28 ms against 14-16, measured)
+    near_view_keep: tuple[str, ...] = ("Mug",)
     # The segments of the last frame the network ran on (its labels, depth splits, joined
     # fragments, part masks) are reused for a frame taken from the same camera pose in which
     # at most this many pixels changed (by more than unchanged_depth_m or unchanged_rgb
@@ -182,9 +185,9 @@ class PerceptionConfig:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")
 
-    def near_view(self) -> tuple[float, float]:
-        """(metres, scale) for ``SegModel.predict``."""
-        return (self.near_view_m, self.near_view_scale)
+    def near_view(self) -> tuple[float, float, tuple[str, ...]]:
+        """(metres, scale, kept classes) for ``SegModel.predict``."""
+        return (self.near_view_m, self.near_view_scale, self.near_view_keep)
 
     def reclaim_rules(self) -> tuple[tuple[str, str, float], ...]:
         """(from class, to class, min probability) for ``SegModel.predict``."""

@@ -71,7 +71,7 @@ class Segmenter(Protocol):
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
                 known: dict[str, np.ndarray] | None = None,
-                near_view: tuple[float, float] = (0.0, 1.0)) -> np.ndarray: ...
+                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ())) -> np.ndarray: ...
 
 
 class FrameError(ValueError):

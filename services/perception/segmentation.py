@@ -189,7 +189,7 @@ class SegModel:
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
                 known: dict[str, np.ndarray] | None = None,
-                near_view: tuple[float, float] = (0.0, 1.0)) -> np.ndarray:
+                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ())) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -200,20 +200,21 @@ class SegModel:
         keep their label. ``known`` (class -> bool mask): pixels whose class is known without
         the network (the robot's own gripper: self_filter.py); they take it before the part
         heads look, and no other pixel has that class: where the network says it elsewhere,
-        its next most likely class stands. ``near_view`` (metres, scale): a frame whose median
-        depth is under the metres is shrunk by the scale before the network sees it
-        (``view_scale``)."""
+        its next most likely class stands. ``near_view`` (metres, scale, kept classes): a frame
+        whose median depth is under the metres is shrunk by the scale before the network sees
+        it (``view_scale``); where the frame at its own size says one of the kept classes, that
+        stands (``near_view_logits``)."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
         wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim + part_reclaim
                   if dst in self.net_classes}
         with torch.inference_mode():
-            scale = view_scale(depth, *near_view)
-            logits = self.logits(rgb, depth, scale)
-            if scale < 1.0:  # back to the frame's size smoothly: a nearest-neighbour label
-                # map would move mask edges by up to a pixel, and contact reads them
-                logits = F.interpolate(logits, size=(h, w), mode="bilinear", align_corners=False)
+            scale = view_scale(depth, near_view[0], near_view[1])
+            if scale < 1.0:
+                logits = self.near_view_logits(rgb, depth, scale, near_view[2])
+            else:
+                logits = self.logits(rgb, depth)
             labels = logits.argmax(1)[0].numpy()
             labels = self._without_known_elsewhere(labels, logits, known or {}, (h, w))
             soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
@@ -293,6 +294,25 @@ class SegModel:
         with torch.inference_mode(), compute(self.precision):
             out = self._inference_net()(x).float()
         return out if box is None else out[:, :, box[0]:box[1], box[2]:box[3]]
+
+    def near_view_logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float,
+                         keep: tuple[str, ...]) -> torch.Tensor:
+        """(1, K, H, W) logits at the frame's size of the frame shrunk by ``scale``, resized
+        back bilinearly (a nearest-neighbour label map would move mask edges by up to a pixel,
+        and contact reads them); where the frame at its own size says a class in ``keep``,
+        its logits there. Why keep: shrunk, a mug's handle is a few pixels thinner and falls
+        out of the mug's mask, which is all a part head looks inside (perception README)."""
+        h, w = depth.shape
+        out = F.interpolate(self.logits(rgb, depth, scale), size=(h, w), mode="bilinear",
+                            align_corners=False)
+        idx = [self.net_classes.index(c) for c in keep if c in self.net_classes]
+        if idx:
+            full = self.logits(rgb, depth)
+            if full.shape[2:] != (h, w):
+                full = F.interpolate(full, size=(h, w), mode="bilinear", align_corners=False)
+            kept = torch.isin(full.argmax(1, keepdim=True), torch.tensor(idx))
+            out = torch.where(kept, full, out)
+        return out
 
     def _inference_net(self) -> nn.Module:
         """The network with each batch norm folded into the convolution before it, in

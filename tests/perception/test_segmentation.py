@@ -213,10 +213,25 @@ def test_a_shrunk_near_view_is_seen_as_from_farther_and_labelled_in_place():
     rgb[40:100, 100:180, 0] = 255  # a red box
     depth = np.full((240, 320), 0.5, np.float32)
     plain = model.predict(rgb, depth)
-    shrunk = model.predict(rgb, depth, near_view=(0.75, 0.7))
+    shrunk = model.predict(rgb, depth, near_view=(0.75, 0.7, ()))
     assert shrunk.shape == (240, 320)
     assert set(np.unique(plain)) == {0, 1}  # 0.5 m is near
     assert set(np.unique(shrunk)) == {1, 2}  # 0.5 / 0.7 = 0.71 m is far
     box = shrunk == 1
     assert (box == (plain == 1)).mean() > 0.995  # in place, to about a pixel along its edges
     assert box[45:95, 105:175].all() and not box[:35].any() and not box[:, 185:].any()
+
+
+def test_a_thin_thing_the_shrunk_view_loses_stays_where_a_kept_class_says_it_is():
+    """A mug's handle is a few pixels wide: shrunk, it fades into its background, and a kept
+    class (the frame at its own size) has the last word there."""
+    model = SegModel(_RedAndFar(), ("background", "Mug", "Wall"), (320, 240), precision="float32")
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[60:180, 150, 0] = 160  # a faint red line one pixel wide
+    depth = np.full((240, 320), 0.5, np.float32)
+    assert (model.predict(rgb, depth)[60:180, 150] == 1).all()
+    lost = model.predict(rgb, depth, near_view=(0.75, 0.7, ()))
+    kept = model.predict(rgb, depth, near_view=(0.75, 0.7, ("Mug",)))
+    assert (lost[60:180, 150] == 1).mean() < 0.2
+    assert (kept[60:180, 150] == 1).all()
+    assert (kept[:, :140] == 2).all()  # the rest is still the shrunk view's
