@@ -41,7 +41,7 @@ of a wall: its radius plus 1 cm), so it stays apart.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -215,6 +215,16 @@ class Prepared:
     lo: np.ndarray | None = None  # the points' 3D bounding box (None: no points)
     hi: np.ndarray | None = None
     planar: bool = False  # the object is a plane (a wall, the floor): see the module's doc
+    _cache: dict = field(default_factory=dict, repr=False)  # its whole plane (whole_plane)
+
+
+def whole_plane(p: Prepared):
+    """The plane most of a planar object's points lie on (``_flat_plane``), or None; fitted
+    once however many pairs the object is in (about 1 ms)."""
+    if "plane" not in p._cache:
+        p._cache["plane"] = _flat_plane(evenly(p.points, WHOLE_PLANE_POINTS), rounds=WHOLE_PLANE_ROUNDS,
+                                        min_share=WHOLE_PLANE_MIN_SHARE)
+    return p._cache["plane"]
 
 
 def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
@@ -296,9 +306,9 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
     dp = d if params.plane_distance_m is None else params.plane_distance_m
     if b.planar and hit_a.any():
-        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], pb, dp + reach * fa[hit_a])
+        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], whole_plane(b), dp + reach * fa[hit_a])
     if a.planar and hit_b.any():
-        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], pa, dp + reach * fb[hit_b])
+        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], whole_plane(a), dp + reach * fb[hit_b])
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 
@@ -311,13 +321,13 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
 
 
-def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole: np.ndarray,
+def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole_plane,
               tolerance: np.ndarray) -> np.ndarray:
     """Which of ``points`` lie within ``tolerance`` (per point) of the plane through
     ``plane_points``, the planar object's points near the other object (least squares, refitted
     once without the points far off it: a hook's plate on a wall).
 
-    The plane is the one all the object's points, ``whole``, mostly lie on instead when the
+    The plane is ``whole_plane``, the one all the object's points mostly lie on, instead when the
     points near the other object are not flat, or lie off that plane: then they are a piece of
     something else read as the plane. A white mug before a white wall had its side read as
     wall, a flat patch 28 cm off the wall's plane at 44 degrees to it, and the mug was taken to
@@ -325,8 +335,6 @@ def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole: np.ndarray,
     other wall of a room's corner seen as one wall. All of ``points`` pass when there is no
     plane to test against."""
     local = _flat_plane(plane_points, rounds=1)
-    whole_plane = _flat_plane(evenly(whole, WHOLE_PLANE_POINTS), rounds=WHOLE_PLANE_ROUNDS,
-                              min_share=WHOLE_PLANE_MIN_SHARE)
     plane = local
     if local is None or (whole_plane is not None and _off_plane(local, whole_plane)):
         plane = whole_plane
