@@ -29,6 +29,7 @@ BENCHMARKS = {
     "perception": "services.perception.bench",
     "reasoning": "services.reasoning.bench",
     "parts": "services.part_learning.bench",
+    "labels": "services.part_learning.bench_labels",
     "hanging": "services.pose_solver.bench",
     "soak": "services.soak",
 }

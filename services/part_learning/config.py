@@ -31,7 +31,32 @@ class PartLearningConfig:
     part_max_step_m: float = 0.008
     bearing_radius_m: float = 0.015  # labels.load_bearing: supporter points this close...
     bearing_cone_deg: float = 50.0  # ...and within this cone below a contact pixel
-    min_part_px: int = 8  # smaller grown parts are not worth storing
+    # The grown label cut to the protrusion of the supportee's body it lies on, as perception
+    # cuts what the head finds (perception/parts.py: cut_to_protrusion; unchanged where no
+    # body of revolution fits). Off: `hang bench labels` finds 19 % of the grown labels'
+    # pixels on the true handle and 54 % of the cut ones, but heads trained on cut labels
+    # scored no better on the parts bench (two stores), and live (full117) fewer views gave a
+    # label, the first training came at 26 exemplars, and after one good hang the solver
+    # found no pose twice (a timeout; "part not seen" from four sides). Part README.
+    label_to_protrusion: bool = False
+    min_part_px: int = 8  # smaller (grown, cut) parts are not worth storing
+    # An exemplar shows a supporter holding its supportee up alone: none is taken while the
+    # supportee is believed to move, while it touches one of ``holder_classes`` (the agent's
+    # own hand: a mug it is hanging is held by it, not yet by the hook), nor until the support
+    # has held, with neither, for ``settle_s`` (frame time; a just-released mug still swings
+    # before its movement is believed). Demo run full114: ten exemplars of a mug in the
+    # gripper at the hook and fifteen of it swinging after release (labels on its rim) took
+    # a head trained on the store's 200 from off-hook precision 0.79 to 0.36 (parts bench).
+    settle_s: float = 1.0
+    # Only views with the whole supportee in the picture (off): a mug cut off by the frame's
+    # edge gives the head a crop and a part share that are not the mug's. Offline, on demo
+    # run full115's first 103 exemplars (75 cut off) its head's off-hook precision went
+    # 0.30 -> 0.73 without them, but live (full116) the demo's near looks then stored
+    # exemplars of two mugs only, the quiet trigger trained on them, and the part was found
+    # on 15 % of the mugs off hooks. The share limit leaves cut-off views out instead
+    # (trainer.label_share_limit). Part README, "Which views make an exemplar".
+    whole_in_view: bool = False
+    holder_classes: tuple[str, ...] = ("Gripper",)
     finetune_steps: int = 400  # part-head training steps (batch 16: 0.15 s each on one idle core)
     # torch threads of the training process. One: beside the running services (perception,
     # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on

@@ -15,9 +15,10 @@ import numpy as np
 
 from hanging.schema import BeliefState, ConceptEvent, Frame, MaskSet, Pose
 from services.perception.geometry import quat_wxyz_to_matrix
+from services.perception.tracker import touches_border
 
 from .config import PartLearningConfig
-from .labels import geodesic_part, load_bearing
+from .labels import part_label
 from .store import Exemplar, ExemplarStore
 
 
@@ -37,6 +38,12 @@ def supports_in(beliefs: BeliefState) -> list[Support]:
         if "Supportee" in roles and "Supporter" in roles:
             out.append(Support(s.situation_id, roles["Supportee"], roles["Supporter"]))
     return out
+
+
+def movers_in(beliefs: BeliefState) -> set[str]:
+    """What the beliefs say is moving: the Mover of each Movement or Transportation."""
+    return {who for s in beliefs.situations if s.schema in ("Movement", "Transportation")
+            for role, who in s.roles if role == "Mover"}
 
 
 def distinct_views(poses: list[Pose], apart_m: float, apart_deg: float) -> int:
@@ -59,12 +66,18 @@ class PartLearner:
         self.store, self.cfg = store, cfg
         self.concepts: dict[tuple[str, str], ConceptEvent] = {}
         self.supports: list[Support] = []
+        self.movers: set[str] = set()
+        # support situation -> frame stamp since when it has held with its supportee still and
+        # free of any holder (config ``settle_s``)
+        self._settled_since: dict[str, float] = {}
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
         self._count_since: dict[str, tuple[int, float]] = {}  # concept -> (count, since when)
         # why supports seen in a frame gave no exemplar (a user sees it in status and the log):
-        # not_in_view, no_concept, store_full, no_contact_mask, no_load_bearing (contact with no
-        # supporter below it), part_too_small, duplicate (near-identical view already stored)
+        # not_in_view, no_concept, store_full, unsettled (moving, held or just formed),
+        # cut_off (the supportee runs off the picture),
+        # no_contact_mask, no_load_bearing (contact with no supporter below it),
+        # part_too_small, duplicate (near-identical view already stored)
         self.skipped: Counter[str] = Counter()
         for name, c, h, definition, path in store.known_concepts():  # resume after a restart
             self.concepts[(c, h)] = ConceptEvent(name, c, h, definition, store.count(name), path)
@@ -77,6 +90,9 @@ class PartLearner:
 
     def on_beliefs(self, beliefs: BeliefState) -> None:
         self.supports = supports_in(beliefs)
+        self.movers = movers_in(beliefs)
+        held = {s.situation_id for s in self.supports}
+        self._settled_since = {k: v for k, v in self._settled_since.items() if k in held}
 
     def on_frame(self, frame: Frame) -> None:
         self.frames[frame.frame_id] = frame
@@ -102,6 +118,12 @@ class PartLearner:
             if self.store.count(concept.concept) >= self.cfg.max_exemplars_per_concept:
                 self.skipped["store_full"] += 1
                 continue
+            if not self._settled(sup, masks, objects):
+                self.skipped["unsettled"] += 1
+                continue
+            if self.cfg.whole_in_view and touches_border(e.mask):
+                self.skipped["cut_off"] += 1
+                continue
             contact = None
             for c in masks.contacts:
                 if (c.subject, c.object) == (sup.supportee, sup.supporter):
@@ -111,16 +133,12 @@ class PartLearner:
             if contact is None or not contact.any():
                 self.skipped["no_contact_mask"] += 1
                 continue
-            # axiom (17): the part is where the supporter is *below* the supportee
-            bearing = load_bearing(frame.depth, frame.intrinsics, frame.camera_pose, contact, r.mask,
-                                   self.cfg.bearing_radius_m, self.cfg.bearing_cone_deg)
-            if not bearing.any():
-                self.skipped["no_load_bearing"] += 1
+            if self.store.duplicate(concept.concept, sup.supportee, frame.rgb, e.mask):
+                self.skipped["duplicate"] += 1
                 continue
-            part = geodesic_part(frame.depth, frame.intrinsics, e.mask, bearing,
-                                 self.cfg.part_radius_m, self.cfg.part_max_step_m)
-            if part.sum() < self.cfg.min_part_px:
-                self.skipped["part_too_small"] += 1
+            part, why_not = part_label(frame, contact, e.mask, r.mask, self.cfg)
+            if part is None:
+                self.skipped[why_not] += 1
                 continue
             ex = Exemplar(concept.concept, sup.supportee, sup.supporter, sup.situation_id,
                           frame.frame_id, frame.stamp, frame.rgb, frame.depth, e.mask, contact, part,
@@ -131,6 +149,18 @@ class PartLearner:
             else:
                 stored.append(new_id)
         return stored
+
+    def _settled(self, sup: Support, masks: MaskSet, objects: dict) -> bool:
+        """Whether ``sup`` has held for ``settle_s`` with its supportee neither moving nor
+        touching a holder (config ``holder_classes``) in any frame since."""
+        held = any(sup.supportee in (c.subject, c.object) and any(
+            getattr(objects.get(other), "class_name", None) in self.cfg.holder_classes
+            for other in (c.subject, c.object)) for c in masks.contacts)
+        if held or sup.supportee in self.movers:
+            self._settled_since.pop(sup.situation_id, None)
+            return False
+        since = self._settled_since.setdefault(sup.situation_id, masks.stamp)
+        return masks.stamp - since >= self.cfg.settle_s
 
     def due_for_training(self, now: float) -> list[ConceptEvent]:
         """Concepts with enough exemplars, from enough situations and camera views, that have not been trained

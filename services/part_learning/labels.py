@@ -1,4 +1,4 @@
-"""Turn a contact mask into a part label (pure numpy/scipy).
+"""Turn a contact mask into a part label (pure: numpy, scipy, OpenCV).
 
 Perception's contact mask marks only the object's pixels that lie within a few millimetres of
 the supporter. The functional part is more than that: it is the piece of the object's surface
@@ -27,8 +27,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from hanging.pixels import mask_pixels
-from hanging.schema import CameraIntrinsics, Pose
+from hanging.schema import CameraIntrinsics, Frame, Pose
 from services.perception.geometry import camera_to_world, mask_points
+from services.perception.parts import cut_to_protrusion
 
 
 def back_project(depth: np.ndarray, k: CameraIntrinsics) -> np.ndarray:
@@ -97,3 +98,23 @@ def load_bearing(depth: np.ndarray, k: CameraIntrinsics, camera_pose: Pose, cont
         keep[i] = bool(np.any((drop >= min_drop_m) & (drop >= cos_cone * np.linalg.norm(d, axis=1))))
     out.ravel()[flat_p[keep]] = True
     return out
+
+
+def part_label(frame: Frame, contact: np.ndarray, supportee: np.ndarray, supporter: np.ndarray,
+               cfg) -> tuple[np.ndarray | None, str]:
+    """The part label of one view (``cfg``: PartLearningConfig), or None and why not
+    (``no_load_bearing``, ``part_too_small``): the load-bearing contact pixels (axiom 17: the
+    supporter *below* the part), grown over the surface, cut to the protrusion of the
+    supportee's body they lie on (``cfg.label_to_protrusion``)."""
+    bearing = load_bearing(frame.depth, frame.intrinsics, frame.camera_pose, contact, supporter,
+                           cfg.bearing_radius_m, cfg.bearing_cone_deg)
+    if not bearing.any():
+        return None, "no_load_bearing"
+    part = geodesic_part(frame.depth, frame.intrinsics, supportee, bearing, cfg.part_radius_m,
+                         cfg.part_max_step_m)
+    if cfg.label_to_protrusion:
+        part = cut_to_protrusion(part, supportee, frame.depth, frame.intrinsics,
+                                 frame.camera_pose)[0] & supportee
+    if part.sum() < cfg.min_part_px:
+        return None, "part_too_small"
+    return part, ""

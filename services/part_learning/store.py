@@ -127,11 +127,8 @@ class ExemplarStore:
         if not ex.part_mask.any():
             raise ValueError("exemplar has an empty part mask")
         phash = perceptual_hash(ex.rgb, ex.object_mask)
-        for (other,) in self.db.execute(
-                "SELECT phash FROM exemplars WHERE concept=? AND object_id=?",
-                (ex.concept, ex.object_id)):
-            if np.count_nonzero(np.frombuffer(other, dtype=bool) != phash) <= self.dedup_bits:
-                return None
+        if self._stored_like(ex.concept, ex.object_id, phash):
+            return None
         buf = io.BytesIO()
         np.savez_compressed(buf, rgb=ex.rgb, depth=ex.depth, object_mask=ex.object_mask,
                             contact_mask=ex.contact_mask, part_mask=ex.part_mask)
@@ -149,6 +146,18 @@ class ExemplarStore:
              time.time(), name, digest, phash.tobytes(), int(ex.part_mask.sum()),
              _pose_text(ex.camera_pose)))
         return int(cur.lastrowid)
+
+    def duplicate(self, concept: str, object_id: str, rgb: np.ndarray, object_mask: np.ndarray) -> bool:
+        """Whether a view of ``object_id`` as near-identical as ``add`` skips is stored (asked
+        before a label is made: most views of a still mug are such)."""
+        return self._stored_like(concept, object_id, perceptual_hash(rgb, object_mask))
+
+    def _stored_like(self, concept: str, object_id: str, phash: np.ndarray) -> bool:
+        for (other,) in self.db.execute(
+                "SELECT phash FROM exemplars WHERE concept=? AND object_id=?", (concept, object_id)):
+            if np.count_nonzero(np.frombuffer(other, dtype=bool) != phash) <= self.dedup_bits:
+                return True
+        return False
 
     def save_concept(self, concept: str, supportee_class: str, supporter_class: str,
                      definition: str, ontology_path: str) -> None:

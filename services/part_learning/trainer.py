@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from services.perception.tracker import touches_border
 from services.perception.part_head import (PAD, PartHead, PartNet, crop_input, crop_transform,
                                            object_depth, warp_crop)
 from services.perception.segmentation import SegModel
@@ -243,8 +244,11 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
 
 def label_share_limit(examples: list[PartExample], factor: float) -> float:
     """``factor`` times the 95th percentile of the labels' shares of their objects (at most 1;
-    1 when ``factor`` is 0 or there are no labels)."""
-    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in examples if ex.object_mask.any()]
+    1 when ``factor`` is 0 or there are no labels). Objects that run off the picture are left
+    out: what is seen of them is less than the object, so the label's share is too large
+    (full115's store: limit 0.33 with them, 0.067 without; off-hook precision 0.30 -> 0.62)."""
+    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in examples
+              if ex.object_mask.any() and not touches_border(ex.object_mask)]
     if factor <= 0 or not shares:
         return 1.0
     return float(min(1.0, factor * np.percentile(shares, 95)))

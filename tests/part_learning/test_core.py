@@ -32,7 +32,7 @@ def _observation(frame_id: int, contact_row: int, shift: int = 0):
 
 
 def _learner(tmp_path):
-    learner = PartLearner(ExemplarStore(tmp_path / "store"), PartLearningConfig(min_part_px=4))
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), PartLearningConfig(min_part_px=4, settle_s=0.0))
     learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
     learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
                                                        (("Supportee", "mug_1"), ("Supporter", "hook_1"))),)))
@@ -60,6 +60,57 @@ def test_a_contact_from_below_the_hook_is_not_the_part(tmp_path):
     assert learner.skipped["no_load_bearing"] == 1 and learner.store.count("MugSuppByHook") == 0
 
 
+def _support_beliefs(*more: Situation) -> BeliefState:
+    return BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
+                                          (("Supportee", "mug_1"), ("Supporter", "hook_1"))),) + more)
+
+
+def test_no_exemplar_while_the_gripper_holds_the_mug_or_it_moves(tmp_path):
+    """The hook holds the mug up alone only once the agent's hand let go and it came to rest."""
+    learner = _learner(tmp_path)
+    frame, masks = _observation(3, contact_row=29)
+    gripper = np.zeros_like(masks.objects[0].mask)
+    gripper[40:45, 20:25] = True
+    held = MaskSet(masks.frame_id, masks.stamp, masks.objects + (ObjectMask("gripper_1", "Gripper", gripper),),
+                   masks.contacts + (ContactMask("gripper_1", "mug_1", gripper, masks.objects[0].mask & gripper),))
+    learner.on_frame(frame)
+    assert learner.on_masks(held) == []
+    learner.on_beliefs(_support_beliefs(Situation("movement(mug_1)", "Movement", (("Mover", "mug_1"),))))
+    assert learner.on_masks(masks) == []
+    assert learner.skipped["unsettled"] == 2 and learner.store.count("MugSuppByHook") == 0
+    learner.on_beliefs(_support_beliefs())  # at rest, let go
+    assert len(learner.on_masks(masks)) == 1
+
+
+def test_with_whole_in_view_no_exemplar_of_a_mug_cut_off_by_the_edge_of_the_picture(tmp_path):
+    learner = _learner(tmp_path)
+    learner.cfg = PartLearningConfig(min_part_px=4, settle_s=0.0, whole_in_view=True)
+    frame, masks = _observation(5, contact_row=29)
+    mug = masks.objects[0].mask.copy()
+    mug[32:45, 0:20] = True  # the mug's lower part runs off the left edge
+    cut_off = MaskSet(masks.frame_id, masks.stamp, (ObjectMask("mug_1", "Mug", mug),) + masks.objects[1:],
+                      masks.contacts)
+    learner.on_frame(frame)
+    assert learner.on_masks(cut_off) == [] and learner.skipped["cut_off"] == 1
+    assert len(learner.on_masks(masks)) == 1
+
+
+def test_a_support_is_watched_for_settle_s_before_its_first_exemplar(tmp_path):
+    learner = PartLearner(ExemplarStore(tmp_path / "store"), PartLearningConfig(min_part_px=4, settle_s=1.0))
+    learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
+    learner.on_beliefs(_support_beliefs())
+    for k, stamp, stored in ((1, 10.0, False), (2, 10.6, False), (3, 11.0, True)):
+        frame, masks = _observation(k, contact_row=29, shift=k)
+        masks = MaskSet(masks.frame_id, stamp, masks.objects, masks.contacts)
+        learner.on_frame(frame)
+        assert bool(learner.on_masks(masks)) == stored, k
+    learner.on_beliefs(BeliefState(2, 2.0))  # the support ended...
+    learner.on_beliefs(_support_beliefs())  # ... and formed again: watched anew
+    frame, masks = _observation(4, contact_row=29, shift=4)
+    learner.on_frame(frame)
+    assert learner.on_masks(MaskSet(masks.frame_id, 11.5, masks.objects, masks.contacts)) == []
+
+
 def test_masks_without_their_frame_or_beliefs_store_nothing(tmp_path):
     learner = _learner(tmp_path)
     frame, masks = _observation(3, contact_row=29)
@@ -72,7 +123,8 @@ def test_masks_without_their_frame_or_beliefs_store_nothing(tmp_path):
 def test_a_first_training_starts_when_collection_settles_short_of_the_target(tmp_path):
     """min_exemplars 4 is not reached; with 2 (quiet_min_exemplars) and none new for
     quiet_s, the concept is due once; a trained concept is not due again that way."""
-    cfg = PartLearningConfig(min_part_px=4, min_exemplars=4, quiet_min_exemplars=2, quiet_s=10.0)
+    cfg = PartLearningConfig(min_part_px=4, min_exemplars=4, quiet_min_exemplars=2, quiet_s=10.0,
+                             settle_s=0.0)
     learner = PartLearner(ExemplarStore(tmp_path / "store"), cfg)
     learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
     learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
@@ -168,7 +220,8 @@ def test_a_store_written_before_camera_poses_were_kept_opens_and_counts_none(tmp
     db.close()
     store = ExemplarStore(root)
     assert store.camera_poses("MugSuppByHook") == []
-    learner = PartLearner(store, PartLearningConfig(min_part_px=4, min_situations=1, min_views=1))
+    learner = PartLearner(store, PartLearningConfig(min_part_px=4, min_situations=1, min_views=1,
+                                                     settle_s=0.0))
     learner.on_concept(ConceptEvent("MugSuppByHook", "Mug", "Hook", "Mug and ...", 0, ""))
     learner.on_beliefs(BeliefState(1, 1.0, (Situation("support(mug_1,hook_1)", "Support",
                                                        (("Supportee", "mug_1"), ("Supporter", "hook_1"))),)))

@@ -111,13 +111,20 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
 
 
 def test_the_part_may_be_as_large_as_its_labels_were():
-    obj = np.zeros((20, 20), bool)
-    obj[:10] = True  # 200 pixels
+    obj = np.zeros((30, 30), bool)
+    obj[5:15, 5:25] = True  # 200 pixels, clear of the picture's edges
     labels = []
     for px in list(range(5, 15)) + [40]:  # shares 2.5-7 %, one outlier of 20 %
         part = np.zeros_like(obj)
-        part.ravel()[:px] = True
-        labels.append(PartExample(np.ones((20, 20), np.float32), obj, part))
+        part.ravel()[np.flatnonzero(obj)[:px]] = True
+        labels.append(PartExample(np.ones((30, 30), np.float32), obj, part))
     limit = label_share_limit(labels, 1.0)
     assert 0.07 < limit < 0.2  # the 95th percentile: the outlier does not set it
+    # views of mugs cut off by the frame's edge, their labels a third of what is seen: left out
+    cut_off = np.zeros_like(obj)
+    cut_off[0:6, 5:25] = True  # runs off the top edge
+    big = np.zeros_like(obj)
+    big[0:2, 5:25] = True
+    assert label_share_limit(labels + [PartExample(np.ones((30, 30), np.float32), cut_off, big)] * 5,
+                             1.0) == limit
     assert label_share_limit(labels, 0.0) == 1.0 and label_share_limit([], 1.0) == 1.0
