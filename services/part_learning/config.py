@@ -48,6 +48,7 @@ class PartLearningConfig:
     # gripper at the hook and fifteen of it swinging after release (labels on its rim) took
     # a head trained on the store's 200 from off-hook precision 0.79 to 0.36 (parts bench).
     settle_s: float = 1.0
+    holder_classes: tuple[str, ...] = ("Gripper",)
     # Only views with the whole supportee in the picture (off): a mug cut off by the frame's
     # edge gives the head a crop and a part share that are not the mug's. Offline, on demo
     # run full115's first 103 exemplars (75 cut off) its head's off-hook precision went
@@ -56,7 +57,6 @@ class PartLearningConfig:
     # on 15 % of the mugs off hooks. The share limit leaves cut-off views out instead
     # (trainer.label_share_limit). Part README, "Which views make an exemplar".
     whole_in_view: bool = False
-    holder_classes: tuple[str, ...] = ("Gripper",)
     finetune_steps: int = 400  # part-head training steps (batch 16: 0.15 s each on one idle core)
     # torch threads of the training process. One: beside the running services (perception,
     # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on

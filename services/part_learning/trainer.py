@@ -245,10 +245,12 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
 def label_share_limit(examples: list[PartExample], factor: float) -> float:
     """``factor`` times the 95th percentile of the labels' shares of their objects (at most 1;
     1 when ``factor`` is 0 or there are no labels). Objects that run off the picture are left
-    out: what is seen of them is less than the object, so the label's share is too large
-    (full115's store: limit 0.33 with them, 0.067 without; off-hook precision 0.30 -> 0.62)."""
-    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in examples
-              if ex.object_mask.any() and not touches_border(ex.object_mask)]
+    out while any other is seen: what is seen of them is less than the object, so the label's
+    share is too large (full115's store: limit 0.33 with them, 0.067 without; off-hook
+    precision 0.30 -> 0.62). Where every one runs off, they set it (a limit, if a loose one)."""
+    seen = [ex for ex in examples if ex.object_mask.any()]
+    whole = [ex for ex in seen if not touches_border(ex.object_mask)]
+    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in (whole or seen)]
     if factor <= 0 or not shares:
         return 1.0
     return float(min(1.0, factor * np.percentile(shares, 95)))

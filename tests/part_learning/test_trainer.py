@@ -127,4 +127,6 @@ def test_the_part_may_be_as_large_as_its_labels_were():
     big[0:2, 5:25] = True
     assert label_share_limit(labels + [PartExample(np.ones((30, 30), np.float32), cut_off, big)] * 5,
                              1.0) == limit
+    # ... unless every one runs off: then they set the limit, not "no limit"
+    assert label_share_limit([PartExample(np.ones((30, 30), np.float32), cut_off, big)], 1.0) < 0.5
     assert label_share_limit(labels, 0.0) == 1.0 and label_share_limit([], 1.0) == 1.0
