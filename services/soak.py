@@ -220,12 +220,12 @@ def run(out_path: str, minutes: float = 8.0, warmup_s: float = 120.0, window_s: 
                     if i % 2 and hooks:  # a goal: the reasoner grounds it, sends look_at
                         goals["sent"] += 1
                         gid = f"soak_look{i}"
-                        # close to a hook from a few angles, as the demo collects exemplars
-                        azimuth = (-30.0, 0.0, 30.0)[(i // 2) % 3]
+                        # close to a hook from a few sides, as the demo collects exemplars
+                        bearing = (-30.0, 0.0, 30.0)[(i // 2) % 3]
                         try:
                             rt.request(keys.goals(graph.robot),
-                                       Goal(gid, "look", (hooks[(i // 6) % len(hooks)], "0.55",
-                                                          str(azimuth))),
+                                       Goal(gid, "look", (hooks[(i // 6) % len(hooks)], "0.55", "",
+                                                          str(bearing))),
                                        GoalStatus, timeout_s=10)
                             goals["accepted"] += 1
                             look_ids.append(gid)

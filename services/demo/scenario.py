@@ -21,15 +21,19 @@ from hanging.schema import (Action, ActionResult, Goal, GoalStatus, GroundTruthQ
 from .observer import Observer
 
 
-# Collecting exemplars: each round looks at every supporting hook from the next azimuth,
-# then at the next distance (added to close_m). Not from high above: seen from the head's
+# Collecting exemplars: each round looks at every supporting hook from the next side (sim
+# ``bearing``, absolute: 0 faces the robot's base), then at the next distance (added to
+# close_m). Not a relative ``azimuth``: swings of -30 degrees from wherever the head was add
+# up, and in runs full115 and full118 they took the head round the hooks and (before the sim
+# refused it) into the wall, so that most exemplars saw their mug from 0.25 m, cut off by the
+# frame's edge. Not from high above: seen from the head's
 # height a hanging mug's handle always stands out of its outline, and offline in the demo
 # scene full97's head missed handles seen in front of a standing mug's body (probability
 # under 0.08 on them). Every other look from 55 degrees up (run full98) took off-hook
 # detection there 0.28 -> 0.61, but its labels got worse (5 of 24 sampled exemplars marked
 # a streak along a peg lying over a mug's body): validation IoU on its own labels 0.54 ->
 # 0.26, live off-hook precision 0.55 -> 0.38, the random-scene bench's 0.83 -> 0.74.
-COLLECT_AZIMUTHS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
+COLLECT_BEARINGS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 
 
@@ -237,10 +241,10 @@ class Scenario:
             if targets:  # go close to each hook in turn, from new angles and distances each
                 # round (a view seen before gives only duplicate exemplars)
                 n = len(targets)
-                azimuth = COLLECT_AZIMUTHS_DEG[(i // n) % len(COLLECT_AZIMUTHS_DEG)]
+                bearing = COLLECT_BEARINGS_DEG[(i // n) % len(COLLECT_BEARINGS_DEG)]
                 dist = self.cfg.close_m + COLLECT_DISTANCES_M[
-                    (i // (n * len(COLLECT_AZIMUTHS_DEG))) % len(COLLECT_DISTANCES_M)]
-                gid = self.goal("look", targets[i % n], f"{dist:.2f}", str(azimuth))
+                    (i // (n * len(COLLECT_BEARINGS_DEG))) % len(COLLECT_DISTANCES_M)]
+                gid = self.goal("look", targets[i % n], f"{dist:.2f}", "", str(bearing))
                 self.wait_goal(gid, 15.0)
             i += 1
             self.obs.wait(lambda: False, 3.0)

@@ -37,6 +37,12 @@ LOOK_SCALES = (1.0, 0.85, 0.7)
 # views from 10-50 degrees above, took the wall for floor and a hook's plate for a mug.)
 MIN_LOOK_ELEVATION_DEG = 10.0
 LOOK_SWINGS_DEG = (0, 15, -15, 30, -30, 45, -45)
+# ... and not from inside an object (the head is this far clear of its box), nor from where a
+# large fixed object (a wall, a table top: a box this big in two of its sizes) stands between
+# the head and the target. Demo looks had swung round a wall hook and taken the head into the
+# wall: the renderer saw its mugs from 0.25 m, through the wall's back.
+HEAD_CLEARANCE_M = 0.05
+SCREEN_SIZE_M = 0.5
 
 
 class BuildError(RuntimeError):
@@ -152,6 +158,7 @@ class SimWorld:
             self._sapien.add_directional_light([0.4, 0.3, -1.0], [0.75, 0.75, 0.72])
             self._sapien.add_directional_light([-0.5, -0.2, -0.4], [0.25, 0.25, 0.28])
         self._objects: dict[str, _Object] = {}
+        self._local_boxes: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # id -> (lo, hi)
         self._add_floor(scene)
         for spec in scene.objects:
             self._objects[spec.id] = self._add_object(spec)
@@ -437,7 +444,7 @@ class SimWorld:
         elif geom is None:
             raise ValueError(f"{obj_id} has no geometry of its own")
         else:
-            local = np.concatenate(geom.pieces) if geom.pieces else geom.triangle_mesh[0]
+            local = _local_points(geom)
         return poses.transform_points(self.object_pose(obj_id), local)
 
     def true_contacts(self) -> set[frozenset[str]]:
@@ -727,11 +734,37 @@ class SimWorld:
                 eye = target + o / np.linalg.norm(o) * max(0.15, dist * scale)
                 try:
                     self._check_reachable(Pose(tuple(eye)), "look_at (head)")
+                    blocked = self._sight_blocked(eye, target)
+                    if blocked:
+                        raise _Refused(f"look_at (head): {blocked}")
                     return eye
                 except _Refused as exc:
                     why = why or str(exc)
         raise _Refused(f"{why}; no viewpoint closer or swung up to "
                        f"{max(LOOK_SWINGS_DEG)} degrees is reachable either")
+
+    def _sight_blocked(self, eye: np.ndarray, target: np.ndarray) -> str:
+        """Why the head at ``eye`` cannot see ``target``: it would be inside an object, or a
+        wall or table top would stand between them ('' when it can). Boxes are each object's
+        own bounds, in its frame (a turned wall stays thin)."""
+        for oid, obj in self._objects.items():
+            if obj.geometry is None:
+                continue
+            lo, hi = self._local_box(oid)
+            e, t = poses.transform_points(poses.inverse(self.object_pose(oid)), np.stack([eye, target]))
+            if poses.inside_box(e, lo - HEAD_CLEARANCE_M, hi + HEAD_CLEARANCE_M):
+                return f"the viewpoint {tuple(np.round(eye, 3))} is inside {oid}"
+            screen = np.sort(hi - lo)[1] >= SCREEN_SIZE_M
+            if (screen and obj.spec.body == "static" and not poses.inside_box(t, lo, hi)
+                    and poses.segment_crosses_box(e, t, lo, hi)):
+                return f"{oid} stands between the viewpoint {tuple(np.round(eye, 3))} and the target"
+        return ""
+
+    def _local_box(self, obj_id: str) -> tuple[np.ndarray, np.ndarray]:
+        if obj_id not in self._local_boxes:
+            local = _local_points(self._objects[obj_id].geometry)
+            self._local_boxes[obj_id] = (local.min(axis=0), local.max(axis=0))
+        return self._local_boxes[obj_id]
 
     def _act_pick(self, action: Action, params: dict) -> None:
         """Grasp an object: by id, or (as an agent that only sees does) the movable object
@@ -860,6 +893,11 @@ class SimWorld:
             raise _Refused(f"push: velocity {v.tolist()} must be non-zero and at most 3 m/s")
         obj.body.set_linear_velocity((np.asarray(obj.body.linear_velocity) + v).tolist())
         obj.body.wake_up()
+
+
+def _local_points(geom: assets.Geometry) -> np.ndarray:
+    """An object's points in its own frame: its convex pieces' vertices, or its mesh's."""
+    return np.concatenate(geom.pieces) if geom.pieces else geom.triangle_mesh[0]
 
 
 class _Refused(Exception):

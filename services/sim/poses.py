@@ -80,3 +80,28 @@ def is_finite(pose: Pose) -> bool:
     if values.shape != (7,) or not np.all(np.isfinite(values)):
         return False
     return bool(np.linalg.norm(values[3:]) > 1e-6)
+
+
+def inside_box(point, lo, hi) -> bool:
+    """Whether ``point`` lies in the axis-aligned box ``lo``-``hi`` (its own frame)."""
+    p = np.asarray(point, dtype=float)
+    return bool(np.all(p >= lo) and np.all(p <= hi))
+
+
+def segment_crosses_box(a, b, lo, hi) -> bool:
+    """Whether the segment ``a``-``b`` passes through the axis-aligned box ``lo``-``hi``
+    (slab test: the parameter ranges in which the segment is inside each pair of faces
+    must overlap within [0, 1])."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    d = b - a
+    t0, t1 = 0.0, 1.0
+    for k in range(3):
+        if abs(d[k]) < 1e-12:
+            if not lo[k] <= a[k] <= hi[k]:
+                return False
+            continue
+        u, v = sorted(((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]))
+        t0, t1 = max(t0, u), min(t1, v)
+        if t0 > t1:
+            return False
+    return True

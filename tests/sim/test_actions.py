@@ -175,6 +175,39 @@ def test_look_at_out_of_reach_steps_round_to_the_nearest_reachable_viewpoint(wor
     assert not r.ok and "is reachable either" in r.reason
 
 
+def test_swung_looks_at_a_wall_hook_keep_the_head_out_of_the_wall_and_in_front_of_it(world):
+    """Relative swings add up: five swings of -30 degrees round a wall hook would take the head
+    round behind the hook and into the wall (the renderer then sees through the wall's back)."""
+    target = world._world_points("hook_3").mean(axis=0)
+    xyz = tuple(zip(("x", "y", "z"), map(float, target)))
+    wall_lo, wall_hi = world._local_box("wall_1")
+    wall_front = world.object_pose("wall_1").position[0] + wall_lo[0]
+    for i in range(6):
+        r = world.apply(Action(f"a{i}", "look_at", params=xyz + (("distance", 0.55), ("azimuth", -30.0))))
+        assert r.ok, r.reason
+        eye = np.asarray(world.camera_pose().position)
+        assert eye[0] < wall_front - 0.04, (i, eye)
+
+
+def test_the_sight_check_sees_walls_between_and_objects_around_the_head(world):
+    target = world._world_points("hook_3").mean(axis=0)
+    assert world._sight_blocked(target + [-0.5, 0.0, 0.1], target) == ""
+    assert "inside wall_1" in world._sight_blocked(np.array([1.15, 0.15, 1.3]), target)
+    assert "wall_1 stands between" in world._sight_blocked(np.array([1.4, 0.15, 1.3]), target)
+
+
+@pytest.mark.parametrize("a,b,crosses", [
+    ((-1, 0.5, 0.5), (2, 0.5, 0.5), True),  # straight through
+    ((-1, 0.5, 0.5), (-0.1, 0.5, 0.5), False),  # stops short
+    ((-1, 2, 0.5), (2, 2, 0.5), False),  # passes beside
+    ((0.5, 0.5, 0.5), (3, 3, 3), True),  # starts inside
+    ((-1, -1, 0.5), (2, 2, 0.5), True),  # diagonally
+    ((-1, 0.5, 2), (2, 0.5, 2), False),  # parallel to a face, outside it
+])
+def test_segment_crosses_box(a, b, crosses):
+    assert poses.segment_crosses_box(a, b, np.zeros(3), np.ones(3)) is crosses
+
+
 def test_look_at_bearing_picks_a_side_of_the_target_whatever_the_head_did_before(world):
     """``bearing`` is absolute (0 = the side facing the base): four bearings give four sides,
     and the same bearing the same side after the head has moved elsewhere."""
