@@ -100,22 +100,26 @@ class PoseSolverNode:
                                    f"no recent view shows {req.object_id!r} or {req.supporter_id!r}")
             req = replace(req, frames=tuple(frames), masks=tuple(masks),
                           object_pose=req.object_pose or Pose())
+        name = self._dump_name(req) if self.cfg.dump_dir else ""
+        if name:  # before the solve: a solve that never returns can be replayed offline
+            self._dump(name, "request", req)
         reply = self.solver.handle(replace(req, time_limit_s=min(req.time_limit_s, self.cfg.time_limit_s)))
         self.rt.counters.extra.update(last_solve_s=round(reply.solve_s, 3),
                                       last_evaluated=reply.evaluated)
-        if self.cfg.dump_dir:
-            self._dump(req, reply)
+        if name:
+            self._dump(name, "reply", reply)
         return reply
 
-    def _dump(self, req: SolveRequest, reply: SolveReply) -> None:
+    def _dump_name(self, req: SolveRequest) -> str:
         # numbered: a goal that looks from another side asks again under the same id
         self.dumped += 1
-        name = f"{self.dumped:04d}-" + "".join(c if c.isalnum() or c in "-_" else "_"
-                                                for c in req.request_id)
+        return f"{self.dumped:04d}-" + "".join(c if c.isalnum() or c in "-_" else "_"
+                                               for c in req.request_id)
+
+    def _dump(self, name: str, what: str, message) -> None:
         try:
             Path(self.cfg.dump_dir).mkdir(parents=True, exist_ok=True)
-            for what, message in (("request", req), ("reply", reply)):
-                write_atomic(Path(self.cfg.dump_dir) / f"{name}.{what}.msgpack", encode(message))
+            write_atomic(Path(self.cfg.dump_dir) / f"{name}.{what}.msgpack", encode(message))
         except OSError as exc:  # a full disk must not stop the solver
             self.rt.log.warning("solve dump to %s failed: %s", self.cfg.dump_dir, exc)
 

@@ -9,7 +9,10 @@ sessions that connect to it and listen on loopback only, multicast scouting is o
 for everything else), typed queryables and requests, a liveliness token, ServiceStatus at
 1 Hz, counted and rate-limited logging of every malformed sample, and a clean stop on
 SIGTERM/SIGINT. Node handlers run one at a time under ``Runtime.lock``, so a core needs no
-locking of its own.
+locking of its own. A handler that has not returned within ``handler_deadline_s`` wedges the
+node (every other handler waits on the lock), so the watchdog logs every thread's stack and
+ends the process with WEDGED_EXIT_CODE: the supervisor restarts it. (Live, a pose solve once
+never returned; the solver answered nothing for the rest of the demo.)
 """
 
 from __future__ import annotations
@@ -18,8 +21,10 @@ import json
 import logging
 import os
 import signal
+import sys
 import threading
 import time
+import traceback
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -33,6 +38,10 @@ from .schema import ServiceStatus
 log = logging.getLogger("hanging.bus")
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+# Longer than anything a handler does on purpose (a scene reset with mesh decomposition, a
+# model load, a 15 s pose solve); WEDGED_EXIT_CODE is EX_SOFTWARE
+HANDLER_DEADLINE_S = 120.0
+WEDGED_EXIT_CODE = 70
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,6 +187,9 @@ class Runtime:
         self._threads: list[threading.Thread] = []
         self._undeclare: list[object] = []
         self._token = None
+        self.handler_deadline_s = HANDLER_DEADLINE_S
+        self.on_wedged: Callable[[str, float, str], None] = self._exit_wedged
+        self._busy: tuple[str, float, int] | None = None  # what runs now, since, thread id
 
     # --- streams --------------------------------------------------------------------------
     def publisher(self, key: str, drop_when_congested: bool = False) -> Publisher:
@@ -209,7 +221,7 @@ class Runtime:
                 last_seq[env.source] = env.seq
             handler(env.body, env)
 
-        self._spawn(f"sub:{key}", lambda: self._pump(inbox, lambda item: on_payload(*item)))
+        self._spawn(f"sub:{key}", lambda: self._pump(inbox, lambda item: on_payload(*item), f"sub:{key}"))
 
     def queryable(self, key: str, request_type: type | None, handler: Callable) -> None:
         """Serve ``key``: ``handler(request, envelope)`` returns the reply message.
@@ -244,7 +256,7 @@ class Runtime:
             # Reply on our own (concrete) key: replies to a wildcard query stay distinct.
             query.reply(key, encode(reply, self.source))
 
-        self._spawn(f"rpc:{key}", lambda: self._pump(inbox, on_query))
+        self._spawn(f"rpc:{key}", lambda: self._pump(inbox, on_query, f"rpc:{key}"))
 
     def request(self, key: str, message, reply_type: type, timeout_s: float = 5.0):
         """Send a request to a queryable and return its typed reply; raise on error/timeout."""
@@ -281,6 +293,7 @@ class Runtime:
         self.queryable(status_key, None, lambda _req, _env: self.status())
         self._token = self.session.liveliness().declare_token(
             keys.alive_key(self.robot, self.service, self.instance))
+        self._spawn("watchdog", self._watch_handlers)
         self.log.info("%s alive on %s", self.source, status_key)
 
     def status(self) -> ServiceStatus:
@@ -312,7 +325,7 @@ class Runtime:
         t.start()
         self._threads.append(t)
 
-    def _pump(self, inbox: Inbox, on_item: Callable) -> None:
+    def _pump(self, inbox: Inbox, on_item: Callable, what: str = "handler") -> None:
         while not self.stop_event.is_set():
             item = inbox.get(timeout=0.2)
             if item is None:
@@ -322,9 +335,10 @@ class Runtime:
             if not inbox.drop_oldest:  # latest-only skips are counted from sequence gaps
                 self.counters.dropped += overflow
             with self.lock:
-                self._guard("handler", lambda: on_item(item))
+                self._guard(what, lambda: on_item(item))
 
     def _guard(self, what: str, fn: Callable[[], None]) -> None:
+        outer, self._busy = self._busy, (what, time.monotonic(), threading.get_ident())
         try:
             fn()
         except Exception as exc:  # noqa: BLE001 - a failing handler must not kill the node
@@ -332,6 +346,29 @@ class Runtime:
             self.counters.last_error = f"{what}: {type(exc).__name__}: {exc}"[:300]
             self._bad.warning(f"handler:{type(exc).__name__}", self.counters.last_error)
             self.log.debug("handler failure", exc_info=True)
+        finally:
+            self._busy = outer
+
+    def _watch_handlers(self) -> None:
+        """Outside the lock: call ``on_wedged`` once if a handler overruns its deadline."""
+        while not self.stop_event.wait(1.0):
+            busy = self._busy
+            if busy is None or time.monotonic() - busy[1] <= self.handler_deadline_s:
+                continue
+            what, since, ident = busy
+            frame = sys._current_frames().get(ident)
+            stack = "".join(traceback.format_stack(frame)) if frame is not None else "(gone)"
+            self.on_wedged(what, time.monotonic() - since, stack)
+            return
+
+    def _exit_wedged(self, what: str, seconds: float, stack: str) -> None:
+        self.log.error("%s has not returned in %.0f s: the node is wedged; exiting with %d for "
+                       "a restart. Its stack:\n%s", what, seconds, WEDGED_EXIT_CODE, stack)
+        for thread_id, frame in sys._current_frames().items():  # what the others wait on
+            if thread_id != threading.get_ident():
+                self.log.error("thread %s:\n%s", thread_id, "".join(traceback.format_stack(frame)))
+        logging.shutdown()
+        os._exit(WEDGED_EXIT_CODE)
 
     def _count_bad(self, key: str, exc: DecodeError) -> None:
         self.counters.decode_errors += 1

@@ -111,3 +111,48 @@ def test_liveliness_and_status_served(peer_factory):
     node.close()
     assert wait_until(lambda: not [r for r in observer.liveliness().get(
         keys.alive_pattern("sim_0"), timeout=0.5) if r.ok])
+
+
+def test_a_handler_that_never_returns_is_reported_with_its_stack(peer_factory):
+    server, client = Runtime(peer_factory(), "sim_0", "pose_solver"), Runtime(peer_factory(), "sim_0", "reasoning")
+    server.handler_deadline_s = 1.0
+    wedged, release = [], threading.Event()
+    server.on_wedged = lambda what, seconds, stack: wedged.append((what, seconds, stack))
+
+    def stuck_solve(a: Action, env):
+        release.wait(20.0)
+        return ActionResult(a.action_id, True)
+
+    server.queryable(keys.sim_action("sim_0"), Action, stuck_solve)
+    server.start()
+    time.sleep(0.3)
+    with pytest.raises(RequestError):
+        client.request(keys.sim_action("sim_0"), Action("a1", "pick", "mug_1"), ActionResult, timeout_s=0.5)
+    assert wait_until(lambda: wedged, timeout=10.0)
+    what, seconds, stack = wedged[0]
+    assert what == f"rpc:{keys.sim_action('sim_0')}" and seconds > 1.0
+    assert "stuck_solve" in stack
+    release.set()
+    server.close()
+    client.close()
+
+
+def test_a_wedged_service_process_exits_for_the_supervisor_to_restart_it(router_endpoint):
+    """The default reaction, in a real process: its exit code is WEDGED_EXIT_CODE."""
+    import subprocess
+    import sys
+    code = f"""
+import threading, time
+from hanging.bus import Runtime, open_session
+from hanging.testing import loopback_peer
+with open_session(loopback_peer({router_endpoint!r})) as session:
+    rt = Runtime(session, "sim_0", "pose_solver")
+    rt.handler_deadline_s = 0.5
+    rt.every(0.1, lambda: threading.Event().wait(60.0), name="stuck")
+    rt.start()
+    time.sleep(30.0)
+"""
+    from hanging.bus import WEDGED_EXIT_CODE
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == WEDGED_EXIT_CODE, done.stderr[-2000:]
+    assert "stuck has not returned" in done.stderr and "wedged" in done.stderr
