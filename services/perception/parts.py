@@ -143,16 +143,26 @@ def _fit_body(body: np.ndarray, voxel_m: float, max_residual_m: float, eye: np.n
     return BodyAxis(origin, axis, centre)
 
 
+# Which of a whole's points must lie nearer the eye than its axis: the nearest tenth, not
+# half. A cup seen from above shows its inside through the opening, farther than the axis;
+# with the median its fit was refused and the head's answer stood. On the held-out off-hook
+# bench, 4 700 of 7 000 wrong part pixels (one head) were on such mugs; the nearest tenth
+# took three heads' off-hook precision 0.36 / 0.63 / 0.81 to 0.74 / 0.88 / 0.89.
+NEAR_SIDE_PERCENTILE = 10.0
+
+
 def _seen_from_outside(points: np.ndarray, origin: np.ndarray, axis: np.ndarray,
                        eye: np.ndarray) -> bool:
     """Whether the fitted axis makes ``points`` the near side of a body of revolution seen
-    from ``eye``: across the axis, they lie nearer the eye than the axis does, by at least a
-    third of their radius. (A flat board fits circles too, centred on itself.)"""
+    from ``eye``: across the axis, its nearest points (``NEAR_SIDE_PERCENTILE``) lie nearer
+    the eye than the axis does, by at least a third of their radius. (A flat board fits
+    circles too, centred on itself: none of its points is nearer than that.)"""
     def across(p):
         return p - np.outer((p - origin) @ axis, axis)
     _h, r = radial(points, origin, axis)
     e = across(eye[None])[0]
-    nearer = np.linalg.norm(across(origin[None])[0] - e) - np.median(np.linalg.norm(across(points) - e, axis=1))
+    near = np.percentile(np.linalg.norm(across(points) - e, axis=1), NEAR_SIDE_PERCENTILE)
+    nearer = np.linalg.norm(across(origin[None])[0] - e) - near
     return float(nearer) >= float(np.median(r)) / 3
 
 

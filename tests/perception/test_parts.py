@@ -105,3 +105,65 @@ def test_a_whole_that_is_not_turned_keeps_the_part_as_found():
     part[100:120, 100:130] = True
     cut, fit = cut_to_protrusion(part, whole, depth, K, LOOK_Y)
     assert (cut == part).all() and fit.axis is None
+
+
+def _cup_from_above(down_deg=45.0, r_out=0.04, r_in=0.035, height=0.1, floor=0.01):
+    """An open upright cup (axis world z through (0, 0.35), base at z = -0.40) with a slab
+    sticking out on its right, ray-cast from a camera at the origin looking ``down_deg``
+    below the horizon: its inside shows through the opening. Returns depth, the whole's
+    mask, the slab's pixels, the inside's pixels and the camera's pose."""
+    th = -np.radians(90.0 + down_deg)  # about world x: camera z (forward) to (0, cos, -sin)
+    pose = Pose((0.0, 0.0, 0.0), (float(np.cos(th / 2)), float(np.sin(th / 2)), 0.0, 0.0))
+    c, s = np.cos(th), np.sin(th)
+    rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    u, v = np.meshgrid(np.arange(320.0), np.arange(240.0))
+    d = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], -1) @ rot.T
+    cy, zb = 0.35, -0.40
+    zt = zb + height
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+
+    def cylinder(radius):  # the two ray parameters where the ray meets the infinite cylinder
+        a, b, cc = dx**2 + dy**2, -2 * cy * dy, cy**2 - radius**2
+        disc = np.maximum(b * b - 4 * a * cc, 0)
+        ok = b * b - 4 * a * cc >= 0
+        return np.where(ok, (-b - np.sqrt(disc)) / (2 * a), np.inf), np.where(ok, (-b + np.sqrt(disc)) / (2 * a), np.inf)
+
+    def radius_at(t):
+        return np.hypot(t * dx, t * dy - cy)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        outer = cylinder(r_out)[0]
+        outer = np.where((outer * dz >= zb) & (outer * dz <= zt), outer, np.inf)
+        t_top, t_floor = zt / dz, (zb + floor) / dz
+        rim = np.where((radius_at(t_top) >= r_in) & (radius_at(t_top) <= r_out), t_top, np.inf)
+        opening = radius_at(t_top) < r_in
+        inner_far = cylinder(r_in)[1]
+        inner = np.where(opening & (inner_far * dz >= zb + floor) & (inner_far * dz <= zt), inner_far, np.inf)
+        inner = np.where(opening & ~np.isfinite(inner) & (radius_at(t_floor) < r_in), t_floor, inner)
+        lo, hi = np.array([r_out, cy - 0.01, zb + 0.02]), np.array([r_out + 0.03, cy + 0.01, zt - 0.02])
+        t1, t2 = lo / d, hi / d
+        near, far = np.nanmax(np.minimum(t1, t2), -1), np.nanmin(np.maximum(t1, t2), -1)
+        slab = np.where((far >= near) & (near > 0), near, np.inf)
+    t = np.minimum.reduce([outer, rim, inner, slab])
+    # depth is along the camera's z, and the camera-frame ray has z = 1: t is the depth
+    depth = np.where(np.isfinite(t), t, 0.0).astype(np.float32)
+    whole = depth > 0
+    return depth, whole, whole & (slab <= t), whole & (inner <= t), pose
+
+
+def test_a_cup_seen_from_above_is_still_a_body_seen_from_outside():
+    # Its inside, through the opening, is farther from the eye than its axis: the fit must
+    # not be refused for that (held-out mugs standing on the floor: the head's marks on
+    # their bodies then stood)
+    depth, whole, handle, inside, pose = _cup_from_above()
+    assert handle.sum() > 60 and inside.sum() > 0.15 * whole.sum()
+    wall = whole & ~handle & ~inside
+    part = np.zeros_like(whole)
+    ys, xs = np.nonzero(handle)
+    part[ys[:15], xs[:15]] = True
+    wy, wx = np.nonzero(wall)
+    part[wy[::5], wx[::5]] = True  # the head marked the body all over
+    cut, fit = cut_to_protrusion(part, whole, depth, K, pose)
+    assert fit is not None and fit.axis is not None
+    assert abs(fit.axis[2]) > 0.95  # upright
+    assert (cut & wall).sum() <= 0.05 * (part & wall).sum()
+    assert (cut & handle).sum() >= 15
