@@ -44,7 +44,6 @@ from dataclasses import replace
 
 import numpy as np
 import open3d as o3d
-import trimesh
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -53,7 +52,7 @@ from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, So
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
 from services.pose_solver.geometry import (GeometryError, clouds_from_views, mass_centre,
-                                           matrix_pose, pose_matrix, top_height)
+                                           matrix_pose, pose_matrix, stable_poses, top_height)
 
 GOALS = ("hang", "set_down")
 MODES = ("part", "whole")
@@ -699,9 +698,8 @@ class _Search:
                 return SolveReply("", False, failing_constraint="reach",
                                   reason="the path off the hook leaves the robot's reach")
             lift_margin = vox if blocked == 0 else -vox * blocked
-        mesh = trimesh.PointCloud(self.obj).convex_hull
         try:
-            transforms, probs = trimesh.poses.compute_stable_poses(mesh, center_mass=self.com)
+            transforms, probs = stable_poses(self.obj, self.com)
         except Exception as exc:  # qhull / degenerate hull: say so instead of crashing the loop
             return SolveReply("", False, failing_constraint="above",
                               reason=f"no stable pose: {exc}")

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -525,3 +526,33 @@ def mass_centre(points: np.ndarray, voxel_m: float, part_points: np.ndarray | No
         rod = len(off_body) * voxel_m ** 2 * rod_thickness_m / 4 * 2
         centre = (centre * total + off_body.mean(0) * rod) / (total + rod)
     return centre
+
+
+def inside_hull(hull, point: np.ndarray, keep: float = 0.9) -> np.ndarray:
+    """``point`` if it lies strictly inside the convex ``hull`` (a trimesh), else the point
+    ``keep`` of the way from the hull's centre of mass to where the segment between them
+    leaves the hull. Raises ValueError for a hull with no inside (flat)."""
+    normals, centres = hull.face_normals, hull.triangles_center
+    c0 = np.asarray(hull.center_mass, float)
+    a = np.einsum("ij,ij->i", c0 - centres, normals)  # < 0 on every face: c0 is inside
+    if not np.all(a < 0):
+        raise ValueError("the convex hull has no inside")
+    b = (np.asarray(point, float) - c0) @ normals.T
+    out = b > 0
+    t_exit = float(np.min(-a[out] / b[out])) if out.any() else np.inf
+    if t_exit > 1.0:
+        return np.asarray(point, float)
+    return c0 + keep * t_exit * (np.asarray(point, float) - c0)
+
+
+def stable_poses(points: np.ndarray, centre_of_mass: np.ndarray):
+    """trimesh's resting poses of the convex hull of ``points`` (transforms, probabilities),
+    with the centre of mass first brought strictly inside the hull (``inside_hull``).
+
+    trimesh samples centres of mass around the given one and keeps those inside the hull; with
+    no spread (sigma 0) it loops for ever on one outside it or on its surface. A view of one
+    side of a mug puts the body's axis, and so its centre of mass (``mass_centre``), on or past
+    the seen points' hull: live, the pose solver hung in a set-down (runs full120, full122).
+    """
+    hull = trimesh.PointCloud(points).convex_hull
+    return trimesh.poses.compute_stable_poses(hull, center_mass=inside_hull(hull, centre_of_mass))

@@ -33,7 +33,9 @@ class PoseSolverNode:
         self.sightings = Sightings(cfg.part_class)
         self.frames: OrderedDict[int, Frame] = OrderedDict()
         self.views: OrderedDict[int, tuple[Frame, MaskSet]] = OrderedDict()
-        self.dumped = 0  # solves written to cfg.dump_dir
+        # solves written to cfg.dump_dir, numbered on from a process before this one (a
+        # restarted solver's numbers began at 1 again, beside the wedged one's dumps)
+        self.dumped = dumps_in(cfg.dump_dir)
         rt.subscribe(keys.frames(rt.robot), Frame, self.on_frame, max_queue=16)
         rt.subscribe(keys.masks(rt.robot), MaskSet, self.on_masks)
         rt.subscribe(keys.robot_description(rt.robot), RobotDescription, self.on_robot)
@@ -127,3 +129,11 @@ class PoseSolverNode:
 def _apart(a: Pose, b: Pose, min_m: float = 0.05) -> bool:
     return sum((x - y) ** 2 for x, y in zip(a.position, b.position)) ** 0.5 >= min_m or \
         abs(sum(x * y for x, y in zip(a.orientation, b.orientation))) < 0.995
+
+
+def dumps_in(folder: str) -> int:
+    """The highest number of a solve dump in ``folder`` (0: none, or no folder)."""
+    if not folder or not Path(folder).is_dir():
+        return 0
+    numbers = [int(p.name[:4]) for p in Path(folder).glob("[0-9][0-9][0-9][0-9]-*.msgpack")]
+    return max(numbers, default=0)

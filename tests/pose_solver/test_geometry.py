@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial import cKDTree
 
 from hanging.schema import CameraIntrinsics, Frame, MaskSet, ObjectMask, Pose
 from services.pose_solver.geometry import (GeometryError, back_project, clouds_from_views,
-                                           complete_by_revolution, symmetry_axis)
+                                           complete_by_revolution, inside_hull, stable_poses,
+                                           symmetry_axis)
 
 
 def test_back_project_a_flat_wall():
@@ -188,3 +190,35 @@ def test_the_points_a_hook_holds_up_are_the_held_part():
     leaned_on = np.stack(np.meshgrid(np.linspace(0, 0.03, 11), [0.055], grid), -1).reshape(-1, 3)
     beside = held_points(obj, {"hook_1": [hook], "wall": [leaned_on]}, 0.01, vox)
     assert len(beside) == len(handle_top)
+
+
+def _half_shell(radius=0.04, height=0.1, n=40):
+    """Points of the near half of an upright cylinder's wall (one side of a mug, as a view
+    sees it): its axis lies on the points' convex hull."""
+    a = np.linspace(np.pi, 2 * np.pi, n)
+    z = np.linspace(0.0, height, 12)
+    aa, zz = np.meshgrid(a, z)
+    return np.column_stack([radius * np.cos(aa.ravel()), radius * np.sin(aa.ravel()), zz.ravel()])
+
+
+def test_a_centre_of_mass_on_or_past_the_hull_is_brought_inside():
+    pts = _half_shell()
+    hull = trimesh.PointCloud(pts).convex_hull
+
+    def inside(p):
+        return np.all(np.einsum("ij,ij->i", p - hull.triangles_center, hull.face_normals) < 0)
+    on_axis = np.array([0.0, 0.0, 0.03])  # on the hull's flat face
+    past = np.array([0.0, 0.02, 0.03])  # behind it, where the mug's unseen half is
+    inner = np.array([0.0, -0.02, 0.05])
+    assert not inside(on_axis) and not inside(past) and inside(inner)
+    for p in (on_axis, past):
+        moved = inside_hull(hull, p)
+        assert inside(moved) and np.linalg.norm(moved - p) < 0.03
+    assert (inside_hull(hull, inner) == inner).all()
+
+
+@pytest.mark.timeout(60)
+def test_stable_poses_return_for_a_centre_of_mass_on_the_hull():
+    # trimesh loops for ever on such a centre of mass (live: a wedged solver in a set-down)
+    transforms, probs = stable_poses(_half_shell(), np.array([0.0, 0.0, 0.03]))
+    assert len(transforms) >= 1 and abs(float(np.sum(probs)) - 1.0) < 1e-6

@@ -13,7 +13,7 @@ from hanging.bus import Runtime
 from hanging.schema import SolveReply, SolveRequest
 from hanging.testing import wait_until
 from services.pose_solver.config import PoseSolverConfig
-from services.pose_solver.node import PoseSolverNode
+from services.pose_solver.node import PoseSolverNode, dumps_in
 
 pytestmark = pytest.mark.bus
 
@@ -42,3 +42,10 @@ def test_a_solve_from_the_views_on_the_bus_is_dumped_for_replay(peer_factory, ho
     assert again.candidates == reply.candidates
     node_rt.close()
     client.close()
+
+
+def test_a_restarted_solver_numbers_its_dumps_on(tmp_path):
+    assert dumps_in(str(tmp_path / "none")) == 0 and dumps_in("") == 0
+    for name in ("0001-g1_solve0.request.msgpack", "0007-g4_solve0.request.msgpack", "notes.txt"):
+        (tmp_path / name).write_bytes(b"")
+    assert dumps_in(str(tmp_path)) == 7
