@@ -34,6 +34,9 @@ from services.perception.segmentation import SegModel
 from .store import ExemplarStore, StoredExemplar
 
 
+SHARE_FENCE_IQR = 5.0  # label_share_limit: how far above the usual a label's share is wrong
+
+
 class TooFewExemplars(ValueError):
     pass
 
@@ -250,10 +253,17 @@ def label_share_limit(examples: list[PartExample], factor: float) -> float:
     precision 0.30 -> 0.62). Where every one runs off, they set it (a limit, if a loose one)."""
     seen = [ex for ex in examples if ex.object_mask.any()]
     whole = [ex for ex in seen if not touches_border(ex.object_mask)]
-    shares = [ex.part_mask.sum() / ex.object_mask.sum() for ex in (whole or seen)]
-    if factor <= 0 or not shares:
+    shares = np.array([ex.part_mask.sum() / ex.object_mask.sum() for ex in (whole or seen)])
+    if factor <= 0 or not len(shares):
         return 1.0
-    return float(min(1.0, factor * np.percentile(shares, 95)))
+    # Labels far above the rest are not what the part is: in full123's store six views of one
+    # hung mug had labels over 29-36 % of it, the rest 2-12 %, and they took the limit from
+    # 0.09 to 0.32 (a head trained on it: off-hook precision 0.65; with 0.09, 0.86). Left out
+    # above Q3 + SHARE_FENCE_IQR interquartile ranges; Tukey's 1.5 or 3 also cut the limits of
+    # live first trainings that had no such labels (full121's 0.058 -> 0.034), 5 only one.
+    q1, q3 = np.percentile(shares, [25, 75])
+    usual = shares[shares <= q3 + SHARE_FENCE_IQR * (q3 - q1)]
+    return float(min(1.0, factor * np.percentile(usual, 95)))
 
 
 def exemplar_hash(store: ExemplarStore, concept: str) -> str:

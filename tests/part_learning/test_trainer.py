@@ -119,7 +119,7 @@ def test_the_part_may_be_as_large_as_its_labels_were():
         part.ravel()[np.flatnonzero(obj)[:px]] = True
         labels.append(PartExample(np.ones((30, 30), np.float32), obj, part))
     limit = label_share_limit(labels, 1.0)
-    assert 0.07 < limit < 0.2  # the 95th percentile: the outlier does not set it
+    assert 0.06 < limit < 0.2  # the 95th percentile of the usual ones: the outlier does not set it
     # views of mugs cut off by the frame's edge, their labels a third of what is seen: left out
     cut_off = np.zeros_like(obj)
     cut_off[0:6, 5:25] = True  # runs off the top edge
@@ -130,3 +130,18 @@ def test_the_part_may_be_as_large_as_its_labels_were():
     # ... unless every one runs off: then they set the limit, not "no limit"
     assert label_share_limit([PartExample(np.ones((30, 30), np.float32), cut_off, big)], 1.0) < 0.5
     assert label_share_limit(labels, 0.0) == 1.0 and label_share_limit([], 1.0) == 1.0
+
+
+def test_a_few_views_with_labels_far_larger_than_the_rest_do_not_set_the_limit():
+    obj = np.zeros((30, 30), bool)
+    obj[5:15, 5:25] = True  # 200 pixels
+    depth = np.ones((30, 30), np.float32)
+
+    def label(px):
+        part = np.zeros_like(obj)
+        part.ravel()[np.flatnonzero(obj)[:px]] = True
+        return PartExample(depth, obj, part)
+    usual = [label(px) for px in range(5, 15)] * 3  # shares 2.5-7 %
+    wrong = [label(60)] * 3  # one episode's labels over 30 % of the mug (as in a demo's store)
+    assert np.percentile([0.3] * 3 + [0.05] * 30, 95) > 0.25  # what a plain percentile gives
+    assert 0.06 < label_share_limit(usual + wrong, 1.0) < 0.08
