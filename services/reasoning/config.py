@@ -23,6 +23,10 @@ class ReasoningConfig:
     # classified (axiom 17) this many iterations running: live, a mug hanging by a wall was
     # believed held up by the wall for one iteration, and MugSuppByWall (no exemplar) was made
     concept_after_iterations: int = 3
+    # how far the head stands from what a hang or unhook goal looks at (its part must be a few
+    # pixels thick at 320x240: at 0.6 m an old part head found it on 11 of 17 views with a
+    # handle in sight, at 0.4 m on 13 of 19)
+    goal_look_m: float = 0.45
 
     def __post_init__(self) -> None:
         if self.verify_iterations < 1 or self.check_iterations < 1:
@@ -31,3 +35,5 @@ class ReasoningConfig:
             raise ValueError("concept_after_iterations must be >= 1")
         if self.forget_after_iterations < 1:
             raise ValueError("forget_after_iterations must be >= 1")
+        if not 0.2 <= self.goal_look_m <= 1.5:
+            raise ValueError(f"goal_look_m must be within 0.2-1.5 m, got {self.goal_look_m}")

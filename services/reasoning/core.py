@@ -103,7 +103,8 @@ class Reasoner:
         self.concepts: dict[tuple[str, str], str] = {}  # (C, H) -> concept name
         self._pair_streak: dict[tuple[str, str], int] = {}  # (C, H) -> iterations running seen
         self.goals = GoalMachine(self.config.verify_iterations, self.config.check_iterations,
-                                 settle_iterations=self.config.settle_iterations)
+                                 settle_iterations=self.config.settle_iterations,
+                                 look_m=self.config.goal_look_m)
         self.iteration = 0
         self.rejected: list[str] = []  # triples of the last batch refused (unknown things)
         self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration

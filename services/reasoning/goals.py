@@ -170,15 +170,13 @@ class GoalMachine:
     """Runs every goal one step per reasoning iteration."""
 
     def __init__(self, verify_iterations: int, check_iterations: int, max_attempts: int = 3,
-                 carry_s: float = 1.5, settle_iterations: int = 8) -> None:
+                 carry_s: float = 1.5, settle_iterations: int = 8, look_m: float = 0.45) -> None:
         self.verify_iterations = verify_iterations
         self.settle_iterations = settle_iterations
         self.check_iterations = check_iterations
         self.max_attempts = max_attempts
         self.carry_s = carry_s
-        # Close enough that a handle is a few pixels thick at 320x240 (at 0.6 m the part head
-        # found the part on 11 of 17 views with a handle in sight, at 0.4 m on 13 of 19).
-        self.look_m = 0.45
+        self.look_m = look_m  # ReasoningConfig.goal_look_m
         self.set_down_look_m = 0.8
         self.runs: dict[str, GoalRun] = {}
         # True after a pick that succeeded, False after a release; None: no goal has used it

@@ -961,3 +961,15 @@ def test_a_wall_touched_only_at_its_side_holds_nothing_up_on_its_own(reasoner):
     reasoner.register_objects({"peg_1": "Peg"})
     out = reasoner.step(batch("-contacts mug_1 wall", "contacts mug_1 peg_1", "stillness mug_1 floor"), now=0.3)
     assert "support(mug_1,peg_1)" in schemas(out)
+
+
+def test_goals_look_from_the_configured_distance():
+    r = Reasoner(ReasoningConfig(concept_after_iterations=1, goal_look_m=0.6))
+    r.register_objects(OBJECTS)
+    r.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = r.step(batch("contacts mug_1 gripper_1", "-moves_down mug_1"), 0.0).decisions
+    assert dict(look.params)["distance"] == 0.6
+    (look2,) = looked(r, look, 0.15)
+    assert dict(look2.params)["distance"] == 0.6
+    with pytest.raises(ValueError, match="goal_look_m"):
+        ReasoningConfig(goal_look_m=0.05)
