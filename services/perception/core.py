@@ -159,6 +159,8 @@ class Perception:
         # the last frame the network ran on, and its segments (pieces, split and joined) and
         # part masks: reused for frames that show the same (config unchanged_max_px)
         self._segmented: tuple[Frame, list, dict] | None = None
+        # ... and, if it was a near view, the wholes its part heads looked in (class -> mask)
+        self._part_search: dict[str, np.ndarray] = {}
         self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
         # the last frame's contact answers, for frames that reuse the same segments: pair ->
         # (first id, ContactResult, the two masks it was computed on, vertical_order answers
@@ -253,8 +255,11 @@ class Perception:
                     {k: m.copy() for k, m in last[2].items()}, None)
         self._reuse_contacts = False
         t0 = time.perf_counter()
+        searched: dict[str, np.ndarray] = {}
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
-                                    self._part_reclaim, self.known_pixels(frame), self._near_view)
+                                    self._part_reclaim, self.known_pixels(frame), self._near_view,
+                                    searched)
+        self._part_search = searched
         network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)
         part_of = dict(getattr(self.model, "part_of", ()))
@@ -311,8 +316,14 @@ class Perception:
         axes = {k: v for k, v in self._body_axes.items() if k in objects}
 
         def refine(region, whole):
+            # in a near view, the whole as the frame at its own size shows it: the shrunk
+            # view's mug reaches onto the wall and hook behind it, and a fit to those points
+            # took them for the handle (parts bench, session 33: wall and body pixels marked
+            # as part 2-3x as often)
+            searched = self._part_search.get(whole.class_name)
+            whole_px = whole.mask if searched is None else whole.mask & searched
             cut, axes[whole.object_id] = cut_to_protrusion(
-                region, whole.mask, frame.depth, frame.intrinsics, frame.camera_pose,
+                region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
                 cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
             return cut
         for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px,

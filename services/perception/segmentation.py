@@ -189,7 +189,8 @@ class SegModel:
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
                 known: dict[str, np.ndarray] | None = None,
-                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ())) -> np.ndarray:
+                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
+                searched_out: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -203,23 +204,55 @@ class SegModel:
         its next most likely class stands. ``near_view`` (metres, scale, kept classes): a frame
         whose median depth is under the metres is shrunk by the scale before the network sees
         it (``view_scale``); where the frame at its own size says one of the kept classes, that
-        stands (``near_view_logits``)."""
+        stands (``near_view_logits``); the part heads still look inside the wholes of the frame at
+        its own size, and ``searched_out``, if given, gets each part's whole class -> those
+        pixels (bool) in a near view, for what is cut from the parts later
+        (parts.cut_to_protrusion)."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
         wanted = {self.net_classes.index(dst) for _src, dst, _p in reclaim + part_reclaim
                   if dst in self.net_classes}
+        rules = (min_confidence, reclaim, known or {}, wanted, (h, w))
         with torch.inference_mode():
+            full = self.logits(rgb, depth)
             scale = view_scale(depth, near_view[0], near_view[1])
             if scale < 1.0:
-                logits = self.near_view_logits(rgb, depth, scale, near_view[2])
+                logits = self.near_view_logits(rgb, depth, scale, near_view[2], full)
             else:
-                logits = self.logits(rgb, depth)
-            labels = logits.argmax(1)[0].numpy()
-            labels = self._without_known_elsewhere(labels, logits, known or {}, (h, w))
-            soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
-            conf = soft.amax(0).numpy() if min_confidence else None
-            probs = {i: soft[i].numpy() for i in wanted}
+                logits = full
+            labels, probs = self._label_map(logits, *rules)
+            # The part heads look inside the wholes the frame at its own size shows, also in a
+            # near view: the shrunk view's extra Mug pixels are mostly where a mug meets its
+            # hook, and a head marks hook there (session 28: part precision on hooks 0.91 ->
+            # 0.85 when it searched them; perception README).
+            own_size = logits is full or not self.parts
+            searched, part_probs = (labels, probs) if own_size else self._label_map(full, *rules)
+        if part_reclaim:
+            searched = searched.copy()
+            reclaim_second_choice(searched, part_probs, self.net_classes, part_reclaim)
+        for head in self.parts:
+            whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
+            is_whole = (searched == whole_idx).astype(np.uint8)  # 1 = the whole's class
+            if searched_out is not None and not own_size:
+                searched_out[head.whole] = is_whole.astype(bool)
+            objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
+            with compute(self.precision):  # the heads' arithmetic too (precision.py)
+                found_parts = head.find(depth, objects)
+            for found in found_parts:
+                labels[found] = part_idx
+        return labels
+
+    def _label_map(self, logits: torch.Tensor, min_confidence, reclaim, known, wanted,
+                   shape: tuple[int, int]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """Class indices (H, W) int64 at the frame's size from ``logits`` under ``predict``'s
+        rules (known classes, reclaim, min_confidence), and the probability planes ``wanted``."""
+        h, w = shape
+        labels = logits.argmax(1)[0].numpy()
+        labels = self._without_known_elsewhere(labels, logits, known, shape)
+        soft = logits.softmax(1)[0] if (min_confidence or wanted) else None
+        conf = soft.amax(0).numpy() if min_confidence else None
+        probs = {i: soft[i].numpy() for i in wanted}
         if labels.shape != (h, w):
             size = lambda a: cv2.resize(a, (w, h), interpolation=cv2.INTER_NEAREST)  # noqa: E731
             labels = size(labels.astype(np.uint8))
@@ -230,22 +263,10 @@ class SegModel:
             reclaim_second_choice(labels, probs, self.net_classes, reclaim)
         if conf is not None:
             drop_unsure(labels, conf, self.net_classes, min_confidence)
-        for name, mask in (known or {}).items():
+        for name, mask in known.items():
             if name in self.net_classes:
                 labels[mask] = self.net_classes.index(name)
-        searched = labels  # where the part heads look for their wholes
-        if part_reclaim:
-            searched = labels.copy()
-            reclaim_second_choice(searched, probs, self.net_classes, part_reclaim)
-        for head in self.parts:
-            whole_idx, part_idx = self.classes.index(head.whole), self.classes.index(head.concept)
-            is_whole = (searched == whole_idx).astype(np.uint8)  # 1 = the whole's class
-            objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
-            with compute(self.precision):  # the heads' arithmetic too (precision.py)
-                found_parts = head.find(depth, objects)
-            for found in found_parts:
-                labels[found] = part_idx
-        return labels
+        return labels, probs
 
     def _without_known_elsewhere(self, labels: np.ndarray, logits: torch.Tensor,
                                  known: dict[str, np.ndarray], shape: tuple[int, int]) -> np.ndarray:
@@ -296,18 +317,19 @@ class SegModel:
         return out if box is None else out[:, :, box[0]:box[1], box[2]:box[3]]
 
     def near_view_logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float,
-                         keep: tuple[str, ...]) -> torch.Tensor:
+                         keep: tuple[str, ...], full: torch.Tensor | None = None) -> torch.Tensor:
         """(1, K, H, W) logits at the frame's size of the frame shrunk by ``scale``, resized
         back bilinearly (a nearest-neighbour label map would move mask edges by up to a pixel,
         and contact reads them); where the frame at its own size says a class in ``keep``,
-        its logits there. Why keep: shrunk, a mug's handle is a few pixels thinner and falls
-        out of the mug's mask, which is all a part head looks inside (perception README)."""
+        its logits there (``full``: the frame's own logits, if already computed). Why keep:
+        shrunk, a mug's handle is a few pixels thinner and falls out of the mug's mask
+        (perception README)."""
         h, w = depth.shape
         out = F.interpolate(self.logits(rgb, depth, scale), size=(h, w), mode="bilinear",
                             align_corners=False)
         idx = [self.net_classes.index(c) for c in keep if c in self.net_classes]
         if idx:
-            full = self.logits(rgb, depth)
+            full = self.logits(rgb, depth) if full is None else full
             if full.shape[2:] != (h, w):
                 full = F.interpolate(full, size=(h, w), mode="bilinear", align_corners=False)
             kept = torch.isin(full.argmax(1, keepdim=True), torch.tensor(idx))

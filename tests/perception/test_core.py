@@ -23,7 +23,7 @@ class RayCastLabels:
         self.calls = 0
 
     def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None,
-                near_view=(0.0, 1.0, ())):
+                near_view=(0.0, 1.0, ()), searched_out=None):
         self.calls += 1
         return self.labels[self._current]
 

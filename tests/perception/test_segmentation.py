@@ -235,3 +235,36 @@ def test_a_thin_thing_the_shrunk_view_loses_stays_where_a_kept_class_says_it_is(
     assert (lost[60:180, 150] == 1).mean() < 0.2
     assert (kept[60:180, 150] == 1).all()
     assert (kept[:, :140] == 2).all()  # the rest is still the shrunk view's
+
+
+class _RedOrFarGreen(torch.nn.Module):
+    """Class 1 (Mug) where the input is red, or green and farther than 0.6 m; else 0."""
+
+    def forward(self, x):
+        from services.perception.segmentation import DEPTH_SCALE_M
+        red = (x[:, 0] - 0.5) * 50
+        far_green = torch.minimum((x[:, 1] - 0.5) * 50, (x[:, 3] - 0.6 / DEPTH_SCALE_M) * 500)
+        return torch.stack([torch.zeros_like(red), torch.maximum(red, far_green)], 1)
+
+
+def test_part_heads_look_only_inside_the_wholes_of_the_frame_at_its_own_size():
+    """In a near view, what only the shrunk view calls the whole is not searched for parts
+    (where a mug meets its hook, the heads marked hook there: perception README)."""
+    from services.perception.part_head import PartHead
+
+    class WholeIsPart(PartHead):
+        def find(self, depth, masks):
+            return list(masks)
+
+    model = SegModel(_RedOrFarGreen(), ("background", "Mug"), (320, 240), precision="float32")
+    model = model.with_part(WholeIsPart("MugPart", "Mug", net=None))
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[40:100, 40:120, 0] = 255  # a Mug at any distance
+    rgb[40:100, 200:280, 1] = 255  # a Mug only as if from farther
+    depth = np.full((240, 320), 0.5, np.float32)
+    part = model.classes.index("MugPart")
+    own = model.predict(rgb, depth)
+    assert (own[45:95, 45:115] == part).all() and (own[:, 190:] == 0).all()
+    near = model.predict(rgb, depth, near_view=(0.75, 0.7, ("Mug",)))
+    assert (near[45:95, 45:115] == part).all()
+    assert (near[45:95, 205:275] == 1).all()  # the whole, found by the shrunk view, no part
