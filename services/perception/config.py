@@ -26,12 +26,11 @@ class PerceptionConfig:
     # A frame whose median depth is under near_view_m is shrunk by near_view_scale before the
     # network sees it, as if seen from farther (segmentation.view_scale; 0: off), except where
     # the frame at its own size says a class of near_view_keep. The agent's goals look from
-    # 0.45-0.55 m; the base network was trained on views from 0.6-1.6 m. At 0.75 m, perception
-    # bench goal looks: Hook IoU 0.61 -> 0.86, Mug 0.80 -> 0.91, Floor 0.43 -> 0.94; the other
-    # views unchanged. Off: of two demo runs with it, one hung 5 of 5 and one 3 of 5, and both
-    # saw the learnt part less precisely live (0.65 / 0.53 on hooks, against 0.61-0.66 without).
-    # Without the kept Mug, handles fell out of their masks (run full111). README: measured
-    near_view_m: float = 0.0
+    # 0.45-0.55 m; the base network was trained on views from 0.6-1.6 m. Perception bench, the
+    # same model and seeds: Hook IoU 0.832 -> 0.890, Mug 0.903 -> 0.916 (goal looks: Hook
+    # 0.61 -> 0.86); step p50 51.5 -> 55.9 ms (the same hour). The part heads still look in,
+    # and parts are cut to, the wholes of the frame at its own size (README: measured).
+    near_view_m: float = 0.75
     near_view_scale: float = 0.7
     # ... but where the frame at its own size says one of these classes, that stands (the
     # network runs twice on a near frame then: predict 23-28 ms against 14-16, measured)
