@@ -215,8 +215,10 @@ class SegModel:
                   if dst in self.net_classes}
         rules = (min_confidence, reclaim, known or {}, wanted, (h, w))
         with torch.inference_mode():
-            full = self.logits(rgb, depth)
             scale = view_scale(depth, near_view[0], near_view[1])
+            # the frame at its own size: for a far frame, and in a near one for its kept
+            # classes and where the part heads look
+            full = self.logits(rgb, depth) if scale >= 1.0 or near_view[2] or self.parts else None
             if scale < 1.0:
                 logits = self.near_view_logits(rgb, depth, scale, near_view[2], full)
             else:
