@@ -79,6 +79,11 @@ class PerceptionConfig:
     part_to_protrusion: bool = True
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged
+    # ... and without what is seen through it: pieces of it this much behind the piece next to
+    # them (parts.without_seen_through: the wall in a hanging mug's handle; 0: off). Parts
+    # bench, full135's head: on hooks precision / detection 0.922 / 0.757 -> 0.961 / 0.811,
+    # off hooks 0.887 / 0.792 -> 0.997 / 0.811 (part_learning/README.md)
+    part_seen_through_m: float = 0.03
     # pieces of these classes closer than this in 3D are one object (fragments.py): a hook
     # cut in two by the handle hanging on it, a table cut by the mugs in front of it
     merge_classes: tuple[str, ...] = ("Hook", "Table")
@@ -158,6 +163,8 @@ class PerceptionConfig:
     self_filter_margin_m: float = 0.004
 
     def __post_init__(self) -> None:
+        if self.part_seen_through_m < 0:
+            raise ValueError(f"PerceptionConfig.part_seen_through_m must be >= 0 (0: off), got {self.part_seen_through_m}")
         check_precision(self.precision)
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:

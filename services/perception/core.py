@@ -47,7 +47,7 @@ from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
-from .parts import attach_parts, cut_to_protrusion, related, split_parts
+from .parts import attach_parts, cut_to_protrusion, related, split_parts, without_seen_through
 from .segmentation import STUFF_CLASSES, instances
 from .self_filter import self_mask
 from .tracker import TrackedObject, Tracker
@@ -320,14 +320,18 @@ class Perception:
             # view's mug reaches onto the wall and hook behind it, and a fit to those points
             # took them for the handle (parts bench, session 33: wall and body pixels marked
             # as part 2-3x as often)
-            searched = self._part_search.get(whole.class_name)
-            whole_px = whole.mask if searched is None else whole.mask & searched
-            cut, axes[whole.object_id] = cut_to_protrusion(
-                region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
-                cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
-            return cut
+            if cfg.part_to_protrusion:
+                searched = self._part_search.get(whole.class_name)
+                whole_px = whole.mask if searched is None else whole.mask & searched
+                region, axes[whole.object_id] = cut_to_protrusion(
+                    region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
+                    cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
+            if cfg.part_seen_through_m > 0:
+                region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
+            return region
+        refines = cfg.part_to_protrusion or cfg.part_seen_through_m > 0
         for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px,
-                                 refine if cfg.part_to_protrusion else None):
+                                 refine if refines else None):
             objects[part.object_id] = part
         self._body_axes = axes
         if part_masks:

@@ -167,3 +167,36 @@ def test_a_cup_seen_from_above_is_still_a_body_seen_from_outside():
     assert abs(fit.axis[2]) > 0.95  # upright
     assert (cut & wall).sum() <= 0.05 * (part & wall).sum()
     assert (cut & handle).sum() >= 15
+
+
+# --- what is seen through a part ----------------------------------------------------------
+from services.perception.parts import without_seen_through  # noqa: E402
+
+
+def _handle_frame():
+    """A square handle loop 0.70 m away framing the wall 0.75 m away, as the part head marks it
+    (loop and opening); a body to its left, 0.68 m away, not part."""
+    depth = np.full((40, 40), 0.75, np.float32)
+    part = np.zeros((40, 40), bool)
+    part[10:30, 20:30] = True  # loop and opening
+    depth[10:30, 20:30] = 0.70
+    depth[14:26, 23:27] = 0.75  # the opening: wall behind the loop
+    depth[5:35, 5:20] = 0.68
+    return part, depth
+
+
+def test_the_wall_seen_through_a_handle_is_no_part_of_it():
+    part, depth = _handle_frame()
+    out = without_seen_through(part, depth, 0.03)
+    assert out[10:30, 20:30].sum() == part.sum() - 12 * 4  # the loop stays whole
+    assert not out[14:26, 23:27].any()  # the opening goes
+    assert without_seen_through(part, depth, 0.0 + 0.06).sum() == part.sum()  # a jump under 6 cm
+
+
+def test_a_handle_behind_its_body_or_behind_a_crumb_stays():
+    part, depth = _handle_frame()
+    depth[14:26, 23:27] = 0.70  # no opening: the handle alone, behind the body (not part)
+    assert (without_seen_through(part, depth, 0.03) == part).all()
+    depth[12, 22] = depth[12, 23] = 0.60  # two pixels of a hook in front of the handle
+    out = without_seen_through(part, depth, 0.03)
+    assert out.sum() >= part.sum() - 2 and out[20, 21]
