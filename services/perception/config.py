@@ -84,6 +84,13 @@ class PerceptionConfig:
     # bench, full135's head: on hooks precision / detection 0.922 / 0.757 -> 0.961 / 0.811,
     # off hooks 0.887 / 0.792 -> 0.997 / 0.811 (part_learning/README.md)
     part_seen_through_m: float = 0.03
+    # A learned part's pixels are those its head gives at least its threshold, or this if
+    # lower (1: the head's own). A head's threshold (0.3-0.5) is calibrated on hanging mugs
+    # like those it learnt from; elsewhere it is less sure of the same handles and ranks them
+    # no worse. With the cut and the seen-through filter after it, four heads on the parts
+    # bench, detection on / off hooks 0.74 / 0.58 -> 0.80 / 0.79 (means), precision
+    # 0.97 / 0.99 -> 0.93 / 0.96, the lowest 0.88 (part_learning/README.md)
+    part_threshold_max: float = 0.05
     # pieces of these classes closer than this in 3D are one object (fragments.py): a hook
     # cut in two by the handle hanging on it, a table cut by the mugs in front of it
     merge_classes: tuple[str, ...] = ("Hook", "Table")
@@ -163,6 +170,8 @@ class PerceptionConfig:
     self_filter_margin_m: float = 0.004
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.part_threshold_max <= 1.0:
+            raise ValueError(f"PerceptionConfig.part_threshold_max must be in (0, 1], got {self.part_threshold_max}")
         if self.part_seen_through_m < 0:
             raise ValueError(f"PerceptionConfig.part_seen_through_m must be >= 0 (0: off), got {self.part_seen_through_m}")
         check_precision(self.precision)

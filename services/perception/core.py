@@ -139,8 +139,8 @@ class _Seen:
 class Perception:
     def __init__(self, model: Segmenter, config: PerceptionConfig = PerceptionConfig(),
                  robot: RobotDescription | None = None):
-        self.model = model
         self.config = config
+        self.model = self._part_thresholds(model)
         self.queries = QuerySet(iteration=0)
         self.tracker = Tracker(config.tracker_params())
         self._contact_params = config.contact_params()
@@ -190,9 +190,14 @@ class Perception:
 
     def swap_model(self, model: Segmenter) -> None:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
-        self.model = model
+        self.model = self._part_thresholds(model)
         self._segmented = None
         self._contact_memo = {}
+
+    def _part_thresholds(self, model: Segmenter) -> Segmenter:
+        """``model`` with its part heads' thresholds at most config ``part_threshold_max``."""
+        lower = getattr(model, "with_part_thresholds_at_most", None)
+        return model if lower is None else lower(self.config.part_threshold_max)
 
     # -- per frame -------------------------------------------------------------------------
 

@@ -179,6 +179,14 @@ class SegModel:
         return SegModel(self.net, self.net_classes + tuple(h.concept for h in parts),
                         self.input_size, self.version, parts, self.precision)
 
+    def with_part_thresholds_at_most(self, threshold: float) -> "SegModel":
+        """A copy whose part heads mark a pixel from ``threshold`` on where their own
+        threshold is higher (the weights are shared)."""
+        if all(h.threshold <= threshold for h in self.parts):
+            return self
+        return replace(self, parts=tuple(replace(h, threshold=min(h.threshold, threshold))
+                                         for h in self.parts))
+
     def at_precision(self, precision: str) -> "SegModel":
         """This model computing at ``precision`` (the weights are shared)."""
         check_precision(precision)

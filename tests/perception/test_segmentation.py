@@ -268,3 +268,25 @@ def test_part_heads_look_only_inside_the_wholes_of_the_frame_at_its_own_size():
     near = model.predict(rgb, depth, near_view=(0.75, 0.7, ("Mug",)))
     assert (near[45:95, 45:115] == part).all()
     assert (near[45:95, 205:275] == 1).all()  # the whole, found by the shrunk view, no part
+
+
+def test_perception_lowers_a_part_heads_threshold_to_its_configured_most():
+    """A head's threshold is calibrated on hanging mugs; perception may mark a part from a
+    lower probability (config ``part_threshold_max``) and keeps the weights."""
+    from services.perception.config import PerceptionConfig
+    from services.perception.core import Perception
+    from services.perception.part_head import PartHead, PartNet
+
+    head = PartHead("MugSuppByHook", "Mug", PartNet(4), threshold=0.5)
+    model = SegModel(build_net(DEFAULT_ARCH, len(CLASSES), base=4), CLASSES, (64, 48)).with_part(head)
+    low = model.with_part_thresholds_at_most(0.05)
+    assert low.parts[0].threshold == 0.05 and model.parts[0].threshold == 0.5
+    assert low.net is model.net and low.parts[0].net is head.net and low.classes == model.classes
+    assert model.with_part_thresholds_at_most(0.6) is model
+    assert Perception(model, PerceptionConfig(part_threshold_max=0.2)).model.parts[0].threshold == 0.2
+    assert Perception(model, PerceptionConfig(part_threshold_max=1.0)).model.parts[0].threshold == 0.5
+    p = Perception(SegModel(build_net(DEFAULT_ARCH, len(CLASSES), base=4), CLASSES, (64, 48)))
+    p.swap_model(model)
+    assert p.model.parts[0].threshold == PerceptionConfig().part_threshold_max
+    with pytest.raises(ValueError):
+        PerceptionConfig(part_threshold_max=0.0)
