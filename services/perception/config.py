@@ -171,9 +171,11 @@ class PerceptionConfig:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.part_threshold_max <= 1.0:
-            raise ValueError(f"PerceptionConfig.part_threshold_max must be in (0, 1], got {self.part_threshold_max}")
+            raise ValueError("PerceptionConfig.part_threshold_max must be in (0, 1], "
+                             f"got {self.part_threshold_max}")
         if self.part_seen_through_m < 0:
-            raise ValueError(f"PerceptionConfig.part_seen_through_m must be >= 0 (0: off), got {self.part_seen_through_m}")
+            raise ValueError("PerceptionConfig.part_seen_through_m must be >= 0 (0: off), "
+                             f"got {self.part_seen_through_m}")
         check_precision(self.precision)
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
