@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from hanging.ids import part_id
 from hanging.revolution import beyond_wall, radial, symmetry_axis
@@ -156,11 +157,8 @@ def without_seen_through(part: np.ndarray, depth: np.ndarray, jump_m: float) -> 
     n, comp = depth_components(box & (d > 0), d, jump_m)
     if n < 2:
         return part
-    flat = comp.ravel()
-    sizes = np.bincount(flat, minlength=n + 1)
-    order = np.argsort(flat, kind="stable")
-    groups = np.split(d.ravel()[order], np.cumsum(sizes)[:-1])
-    median = np.array([np.median(g) if len(g) else np.nan for g in groups])
+    sizes = np.bincount(comp.ravel(), minlength=n + 1)
+    median = np.concatenate([[np.nan], ndimage.median(d, comp, np.arange(1, n + 1))])
     kernel = np.ones((3, 3), np.uint8)
     behind = np.zeros(n + 1, bool)
     for c in range(1, n + 1):
