@@ -66,7 +66,7 @@ def _class_iou(model, frames_gt, classes, near_view, part_reclaim=()) -> dict:
 def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppByHook",
         scenes: int = 4, views: int = 6, first_seed: int = 700_000, exemplar_dir: str = "",
         **perception_config) -> dict:
-    """Extra keyword arguments are ``PerceptionConfig`` fields (e.g. part_from_hook_min_prob)."""
+    """Extra keyword arguments are ``PerceptionConfig`` fields (e.g. part_from_min_prob)."""
     from services.perception.config import PerceptionConfig
     from services.perception.core import Perception
     from services.perception.model_store import load_model, version_dir, versions

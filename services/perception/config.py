@@ -59,10 +59,15 @@ class PerceptionConfig:
     # demo runs that also collected their exemplars with it learnt much worse heads (off-hook
     # detection 0.44-0.60, against 0.90), and one hung 3 of 5: off (part_learning/README.md)
     hook_as_mug_min_prob: float = 0.0
-    # ... but offered only to the mug's part heads, such pixels become the mug's where a head
-    # marks them as its part, and stay Hook elsewhere (0: off). Exemplars are collected before
-    # any head exists, so what a head learns from is untouched. README: measured
-    part_from_hook_min_prob: float = 0.2
+    # ... but offered only to the mug's part heads: pixels of part_from_classes at least
+    # part_from_min_prob likely Mug, in pieces touching a mug, become the mug's where a head
+    # marks them as its part, and keep their label elsewhere (0: off). Exemplars are collected
+    # before any head exists, so what a head learns from is untouched. Hook alone at 0.2 until
+    # session 35; with Table and Floor at 0.1, one head on `hang bench parts`: detection on /
+    # off hooks 0.811 / 0.755 -> 0.865 / 0.849, precision 0.938 / 0.959 -> 0.942 / 0.929.
+    # Wall too lost on-hook detection (0.838). README: measured
+    part_from_classes: tuple[str, ...] = ("Hook", "Table", "Floor")
+    part_from_min_prob: float = 0.1
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
@@ -196,7 +201,7 @@ class PerceptionConfig:
         if self.near_view_m < 0 or not 0.0 < self.near_view_scale <= 1.0:
             raise ValueError("PerceptionConfig.near_view_m must be >= 0 (0: off) and near_view_scale"
                              f" in (0, 1], got {self.near_view_m} and {self.near_view_scale}")
-        for name in ("hook_as_mug_min_prob", "part_from_hook_min_prob"):
+        for name in ("hook_as_mug_min_prob", "part_from_min_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
@@ -213,7 +218,9 @@ class PerceptionConfig:
 
     def part_reclaim_rules(self) -> tuple[tuple[str, str, float], ...]:
         """Rules whose pixels only the part heads may take (``SegModel.predict``)."""
-        return (("Hook", "Mug", self.part_from_hook_min_prob),) if self.part_from_hook_min_prob > 0 else ()
+        if self.part_from_min_prob <= 0:
+            return ()
+        return tuple((name, "Mug", self.part_from_min_prob) for name in self.part_from_classes)
 
     def confidence_floors(self) -> dict[str, float] | None:
         """class -> the least mean probability of its pieces (SegModel.predict)."""

@@ -157,3 +157,14 @@ def test_handle_pixels_called_hook_are_offered_to_the_part_head_only():
     assert (offered[16:24, 36:42] == part).all()  # now it is the mug's part
     assert (offered[18:22, 42:62] == hook).all() and (plain[18:22, 42:62] == hook).all()
     assert (base.predict(rgb, depth, part_reclaim=rules) == base.predict(rgb, depth)).all()
+
+
+def test_part_offers_come_from_each_listed_class_and_turn_off_at_zero():
+    """The config's offer rules: one per listed class, all to the mug's heads; 0 is off, and
+    a probability outside [0, 1] is refused with the field's name."""
+    from services.perception.config import PerceptionConfig
+    rules = PerceptionConfig(part_from_classes=("Hook", "Table"), part_from_min_prob=0.1).part_reclaim_rules()
+    assert rules == (("Hook", "Mug", 0.1), ("Table", "Mug", 0.1))
+    assert PerceptionConfig(part_from_min_prob=0.0).part_reclaim_rules() == ()
+    with pytest.raises(ValueError, match="part_from_min_prob"):
+        PerceptionConfig(part_from_min_prob=1.5)
