@@ -62,12 +62,11 @@ class PerceptionConfig:
     # ... but offered only to the mug's part heads: pixels of part_from_classes at least
     # part_from_min_prob likely Mug, in pieces touching a mug, become the mug's where a head
     # marks them as its part, and keep their label elsewhere (0: off). Exemplars are collected
-    # before any head exists, so what a head learns from is untouched. 0.2 until session 35;
-    # at 0.1, two heads on `hang bench parts`: on-hook detection 0.811 -> 0.865 and 0.838 ->
-    # 0.892, precision and off-hook numbers within 0.01. Offering Table or Floor pixels too
-    # helped one head off hooks and cost the other precision. README: measured
+    # before any head exists, so what a head learns from is untouched. At 0.1, or with Table
+    # and Floor pixels too, some heads found more handles and others fewer (three heads,
+    # session 35). README: measured
     part_from_classes: tuple[str, ...] = ("Hook",)
-    part_from_min_prob: float = 0.1
+    part_from_min_prob: float = 0.2
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
