@@ -19,6 +19,7 @@ from hanging.bus import BusConfig, Runtime, open_session
 from hanging.testing import free_port
 
 from .observer import Observer
+from .recorder import RunRecorder
 from .scenario import Scenario, ScenarioConfig
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -153,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             timings["services_up"] = round(time.monotonic() - t_start, 1)
             rt = Runtime(session, graph.robot, "demo")
-            obs = Observer(rt)
+            obs = Observer(rt, recorder=RunRecorder(out / "recording.rrd"))
             obs.on_change = lambda c: console.print(
                 f"  [cyan]belief[/] {c.change}{c.schema} {c.situation} (iteration {c.iteration})")
             obs.start()

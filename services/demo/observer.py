@@ -53,6 +53,7 @@ class Observer:
     sightings: dict[str, deque] = field(default_factory=dict)  # id -> recent (when, pixels)
     positions: dict[str, tuple] = field(default_factory=dict)  # id -> last reported world xyz
     on_change: object = None  # callable(BeliefChange) for live display
+    recorder: object = None  # recorder.RunRecorder: the run's Rerun recording, written live
     # Part recognition is scored on every frame perception answers once ``part_concept`` is
     # set (the scenario sets it when the retrained model is live), against the simulation's
     # handle pixels; "on hook" is the simulation's word too (``GroundTruthFrame.hooked``).
@@ -123,6 +124,9 @@ class Observer:
 
     def _on_masks(self, ms: MaskSet) -> None:
         self._keep(self.masks, ms.frame_id, ms)
+        frame = self.frames.get(ms.frame_id)
+        if self.recorder is not None and frame is not None:
+            self.recorder.frame(frame, ms, self.triples.get(ms.frame_id))
         gt = self.gt.get(ms.frame_id)
         if gt is not None:
             for m in ms.objects:
@@ -154,6 +158,8 @@ class Observer:
         self.batch_times.append(time.monotonic())
         self._keep(self.triples, batch.frame_id, batch)
         self._record_stages("perception", batch.stage_ms)
+        if self.recorder is not None:
+            self.recorder.triples(batch)
 
     def _record_stages(self, service: str, stage_ms) -> None:
         now = time.monotonic()
@@ -175,6 +181,8 @@ class Observer:
 
     def _change(self, c: BeliefChange) -> None:
         self.changes.append(c)
+        if self.recorder is not None:
+            self.recorder.change(c.iteration, f"{c.change}{c.schema} {c.situation}")
         if self.on_change is not None:
             self.on_change(c)
 

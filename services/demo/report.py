@@ -136,7 +136,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
     for name, (frame, masks) in sc.snapshots.items():
         pictures[name] = png_b64(figure(frame, masks, concept))
     write_atomic(out / "report.html", render_html(report, pictures).encode())
-    record_rerun(out / "recording.rrd", obs, concept)
+    if obs.recorder is not None:
+        obs.recorder.close()  # recording.rrd: written while the demo ran (recorder.py)
     summary_table(report, console)
     return report
 
@@ -172,29 +173,6 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}
 <h2>Timings (s)</h2><table>{rows}</table>
 <h2>Notes</h2><pre>{esc(chr(10).join(report['notes']))}</pre>
 </body></html>"""
-
-
-def record_rerun(path: Path, obs: Observer, concept: str) -> None:
-    import rerun as rr
-    rec = rr.RecordingStream("hanging_around_demo")
-    rec.save(str(path))
-    for fid, frame in list(obs.frames.items()):
-        rec.set_time("frame", sequence=fid)
-        rec.log("camera/rgb", rr.Image(frame.rgb))
-        rec.log("camera/depth", rr.DepthImage(frame.depth, meter=1.0))
-        ms = obs.masks.get(fid)
-        if ms is not None:
-            seg = np.zeros(frame.depth.shape, np.uint16)
-            for i, m in enumerate(ms.objects, start=1):
-                seg[m.mask] = i
-            rec.log("camera/objects", rr.SegmentationImage(seg))
-        tb = obs.triples.get(fid)
-        if tb is not None:
-            rec.log("beliefs/triples", rr.TextLog("; ".join(t.text() for t in tb.triples)))
-    for c in obs.changes:
-        rec.set_time("iteration", sequence=c.iteration)
-        rec.log("beliefs/changes", rr.TextLog(f"{c.change}{c.schema} {c.situation}"))
-    rec.flush()
 
 
 def summary_table(report: dict, console) -> None:
