@@ -26,9 +26,11 @@ def frame(i: int, stamp: float) -> tuple[Frame, MaskSet]:
 
 def test_frames_are_kept_at_most_every_interval_and_the_file_is_a_valid_recording(tmp_path):
     path = tmp_path / "recording.rrd"
-    rec = RunRecorder(path, every_s=1.0)
-    for i in range(31):  # 15 Hz for two seconds
-        f, ms = frame(i, i / 15.0)
+    now = [0.0]
+    rec = RunRecorder(path, every_s=1.0, clock=lambda: now[0])
+    for i in range(31):  # 15 Hz for two seconds; the stamps start again after 1 s (a reset)
+        now[0] = i / 15.0
+        f, ms = frame(i, (i % 15) / 15.0)
         rec.frame(f, ms)
         rec.triples(TripleBatch(i, f.stamp, 1, (Triple("contacts", "mug_1", "table_1"),)))
     rec.change(7, "+Support support(mug_1,table_1)")
