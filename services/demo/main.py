@@ -140,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     console.rule("starting the services (logs in %s)" % (out / "logs"))
     sup.start()
     result = {}
+    recorder = None
     try:
         if not ready.wait(180):
             console.print("[red]services did not all come alive; see the logs[/]")
@@ -154,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             timings["services_up"] = round(time.monotonic() - t_start, 1)
             rt = Runtime(session, graph.robot, "demo")
-            obs = Observer(rt, recorder=RunRecorder(out / "recording.rrd"))
+            recorder = RunRecorder(out / "recording.rrd")
+            obs = Observer(rt, recorder=recorder)
             obs.on_change = lambda c: console.print(
                 f"  [cyan]belief[/] {c.change}{c.schema} {c.situation} (iteration {c.iteration})")
             obs.start()
@@ -173,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
             with obs.cond:
                 write_report(out, sc, obs, result, console)
     finally:
+        if recorder is not None:  # a run cut short keeps its recording, readable
+            recorder.close()
         stop.set()
         sup.join(timeout=30)
     console.print(f"report: {out / 'report.html'}")

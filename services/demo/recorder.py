@@ -32,6 +32,7 @@ class RunRecorder:
         self._last_t = -np.inf  # demo time of the last frame recorded
         self._last_id: int | None = None
         self._lock = threading.Lock()  # the bus calls in from several threads
+        self._closed = False
 
     def frame(self, frame: Frame, masks: MaskSet, triples: TripleBatch | None = None) -> None:
         """Record ``frame`` with what perception saw in it, unless one was recorded less than
@@ -39,7 +40,7 @@ class RunRecorder:
         rr = self.rr
         with self._lock:
             now = self._clock() - self._t0
-            if now - self._last_t < self.every_s:
+            if self._closed or now - self._last_t < self.every_s:
                 return
             self._last_t, self._last_id = now, frame.frame_id
             self._at(now)
@@ -59,7 +60,7 @@ class RunRecorder:
     def triples(self, batch: TripleBatch) -> None:
         """Perception's answer for the frame last recorded (others are not recorded)."""
         with self._lock:
-            if batch.frame_id != self._last_id:
+            if self._closed or batch.frame_id != self._last_id:
                 return
             self._last_id = None  # once
             self._at(self._last_t)
@@ -67,14 +68,19 @@ class RunRecorder:
 
     def change(self, iteration: int, text: str) -> None:
         with self._lock:
+            if self._closed:
+                return
             self._at(self._clock() - self._t0)
             self.rec.set_time("iteration", sequence=iteration)
             self.rec.log("beliefs/changes", self.rr.TextLog(text))
 
     def close(self) -> None:
         """Write what is buffered and finish the file (its footer: without it, Rerun's
-        `rrd verify` refuses the file)."""
+        `rrd verify` refuses the file). Once; later calls and records do nothing."""
         with self._lock:
+            if self._closed:
+                return
+            self._closed = True
             self.rec.flush()
             self.rec.disconnect()
 

@@ -35,6 +35,9 @@ def test_frames_are_kept_at_most_every_interval_and_the_file_is_a_valid_recordin
         rec.triples(TripleBatch(i, f.stamp, 1, (Triple("contacts", "mug_1", "table_1"),)))
     rec.change(7, "+Support support(mug_1,table_1)")
     rec.close()
+    rec.close()  # the demo closes it at the report and again on the way out
+    now[0] = 10.0
+    rec.frame(*frame(99, 9.0))  # after closing: nothing, no error
     assert rec.frames == 3  # at 0, 1 and 2 s
     assert path.stat().st_size > 0
     # Rerun's own check that the file loads and reads correctly
