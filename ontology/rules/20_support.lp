@@ -11,6 +11,14 @@ fails(support(E,R),moves_down) :- prev(support(E,R)), moves_dir(E,down).
 fails(support(E,R),no_contact) :- prev(support(E,R)), ev(ncontact,E,R).
 fails(support(E,R),unknown_entity) :- prev(support(E,R)), not entity(E).
 fails(support(E,R),unknown_entity) :- prev(support(E,R)), not entity(R).
+% A participant known by another id now (fact renamed(Old,New), known to the robot without
+% seeing it: a goal's object that perception lost while the robot carried it and saw again as a
+% new track): one thing is not in two places, so what was believed of the old id ends. Live
+% (full143), a mug unhooked and set on the table kept Support by its hook under its old id,
+% and the next trials found that hook "taken".
+renamed(X) :- renamed(X,New).
+fails(support(E,R),renamed) :- prev(support(E,R)), renamed(E).
+fails(support(E,R),renamed) :- prev(support(E,R)), renamed(R).
 failed(S) :- fails(S,Why).
 holds(support(E,R)) :- prev(support(E,R)), not failed(support(E,R)).
 

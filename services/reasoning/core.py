@@ -110,6 +110,8 @@ class Reasoner:
         self._prev: dict[str, int] = {}  # situation id (= its clingo term) -> since iteration
         self.last_facts = ""  # the facts of the last step, for explanations
         self._apart: set[tuple[str, str]] = set()  # pairs seen apart in the last batch
+        # (old id, new id) of goal objects renamed in the last iteration: facts of the next
+        self._renamed: list[tuple[str, str]] = []
         self._explainer = None
         # where perception saw each object (world metres); the node keeps it up to date. Only
         # goals read it: identity after a carry (which hook the mug now hangs on)
@@ -219,6 +221,9 @@ class Reasoner:
         # ... and where it let go of what it carried (until the goal is judged)
         lines += [f"placed_on({e},{r})." for e, r in self.goals.placed()
                   if e in self.objects and r in self.objects]
+        # ... and which object a goal now sees under a new id (ended beliefs of the old one)
+        lines += [f"renamed({a},{b})." for a, b in self._renamed]
+        self._renamed = []
         lines += obs
         return "\n".join(lines)
 
@@ -325,6 +330,7 @@ class Reasoner:
                           movable=movable, now=now, reported_at=dict(self._reported_at),
                           contacts=contacts, positions=self.positions)
         goal_queries, decisions = self.goals.step(view)
+        self._renamed = self.goals.take_renamed()
         queries += self._persistence_queries(situations, queries)
         queries += goal_queries
         if self.config.always_query_objects:

@@ -129,6 +129,8 @@ class GoalRun:
     await_since: int = -1  # the iteration the wait began
     holding: bool = False  # the gripper holds the object (picked, not yet released)
     seen_as: str = ""  # the id perception gives the object since it was carried out of view
+    # (old id, new id) each time the object got a new id, not yet passed to the reasoner
+    renamed: list[tuple[str, str]] = field(default_factory=list)
     supporter_as: str = ""  # the id perception gives the supporter since the head moved
     known_at_look: frozenset[str] = frozenset()  # every object id known when the head moved
     known_at_pick: frozenset[str] = frozenset()  # every object id known when it was picked
@@ -198,6 +200,16 @@ class GoalMachine:
                    for r in self.runs.values())
         if not busy:
             self.gripper_closed = gripper_closed
+
+    def take_renamed(self) -> list[tuple[str, str]]:
+        """(old id, new id) of every goal object that got a new id since the last call: the
+        goal knows they are one thing (the robot held it, or it is where the robot put it), so
+        the reasoner ends what it believed of the old id (``renamed`` in ontology/rules/)."""
+        out = []
+        for run in self.runs.values():
+            out += run.renamed
+            run.renamed = []
+        return out
 
     def placed(self) -> list[tuple[str, str]]:
         """(object, supporter) for each goal that has let go of the object on the supporter
@@ -530,7 +542,7 @@ class GoalMachine:
                       and math.hypot(p[0] - sx, p[1] - sy) <= SEARCH_RADIUS_M
                       and p[2] <= run.placed_at[2] - FELL_M)
         if fell:
-            run.seen_as = fell[0][1]
+            _see_as(run, fell[0][1])
             if not self._retry(run, f"{run.goal.args[0]} fell; found on the floor as {run.seen_as}"):
                 self._finish(run, FAILED, f"{run.goal.args[0]} fell to the floor (seen as "
                                           f"{run.seen_as}); no attempt left")
@@ -580,7 +592,7 @@ class GoalMachine:
                    and view.reported_at.get(x, -1) >= view.iteration - REBIND_AFTER_ITERATIONS
                    and any(frozenset((x, h)) in view.contacts for h in holders)]
         if len(new) == 1:
-            run.seen_as = new[0]
+            _see_as(run, new[0])
             run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {new[0]})"
 
     @staticmethod
@@ -623,7 +635,8 @@ class GoalMachine:
         if len(found) != 1:
             return e, r
         x, y = found[0]
-        run.seen_as, run.supporter_as = x, y
+        _see_as(run, x)
+        run.supporter_as = y
         run.detail = f"{run.phase} ({run.goal.args[0]} now seen as {x}, {run.goal.args[1]} as {y})"
         return x, y
 
@@ -654,7 +667,7 @@ class GoalMachine:
         if target == r:
             run.supporter_as = new[0]
         else:
-            run.seen_as = new[0]
+            _see_as(run, new[0])
         run.await_sight = new[0]
         run.detail = f"{run.phase} ({target} now seen as {new[0]})"
 
@@ -707,6 +720,14 @@ def _new_of_class(view: BeliefView, cls: str | None, known: frozenset[str], sinc
     """Objects of class ``cls`` not in ``known`` and reported at iteration ``since`` or later."""
     return [x for x, c in view.classes.items()
             if c == cls and x not in known and view.reported_at.get(x, -1) >= since]
+
+
+def _see_as(run: GoalRun, new: str) -> None:
+    """The goal's object is seen as ``new`` from now on; the id it had is recorded."""
+    old = run.seen_as or run.goal.args[0]
+    if new != old:
+        run.renamed.append((old, new))
+    run.seen_as = new
 
 
 def _moved_to_placed(run: GoalRun, view: BeliefView, x: str) -> bool:

@@ -592,6 +592,33 @@ def test_a_carried_object_back_in_view_under_a_new_id_is_still_the_one_picked(re
     assert out.goals[0].detail == "Support(mug_9, hook_1) holds" and out.goals[0].object_id == "mug_9"
 
 
+def test_what_was_believed_of_a_carried_objects_old_id_ends_when_it_is_seen_anew(reasoner):
+    """Live (full143): a mug unhooked from hook_4 came back on the table as a new track, and
+    its old id kept Support by the hook (perception, no longer seeing the old id, never said
+    otherwise): the next trials found the hook "taken". The goal knows the two ids are one mug."""
+    r = reasoner
+    r.register_objects({"table_1": "table"})
+    hanging = ("contacts mug_1 hook_1", "stillness mug_1 floor")
+    for k in range(3):
+        out = r.step(batch(*hanging), k / 100)
+    assert {"support(mug_1,hook_1)", "contact(hook_1,mug_1)"} <= set(schemas(out))
+    _kinds, t = _solved_and_carried(r, Goal("u", "unhook", ("mug_1", "table_1")),
+                                    Pose((0.5, 0, 0.8)), hanging)
+    # carried out of view, mug_1 is no longer reported: what was believed of it persists ...
+    assert "support(mug_1,hook_1)" in schemas(r.step(batch(), t + 0.05))
+    # ... until it is seen on the table under a new id and the goal takes mug_9 for it
+    r.register_objects({"mug_9": "mug"})
+    out = until(r, lambda o: o.goals[0].object_id == "mug_9",
+                batch("contacts mug_9 table_1", "stillness mug_9 floor"), t + 0.1)
+    out = r.step(batch("contacts mug_9 table_1", "stillness mug_9 floor"), t + 0.2)
+    believed = set(schemas(out))
+    assert not {s for s in believed if "mug_1" in s}, believed
+    assert "support(mug_9,table_1)" in believed
+    # the old id reported again later (a track matched at its old place) is evidence again
+    out = until(r, lambda o: "contact(hook_1,mug_1)" in schemas(o),
+                batch("contacts mug_1 hook_1", "contacts mug_9 table_1"), t + 0.3, most=3)
+
+
 def test_mug_and_hook_both_back_under_new_ids_after_the_carry_are_verified(reasoner):
     r = reasoner
     t = released(r, Goal("h", "hang", ("mug_1", "hook_1")))
