@@ -109,7 +109,7 @@ def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: di
         # a mug hangs below what holds it (live, run full86: the coat-rack arm's head, taken
         # for a mug touching the arm 5 cm above the arm's median, took the free hook)
         return at is None or m not in positions or float(positions[m][2]) <= float(at[2]) + HOOK_TAKEN_ABOVE_M
-    on = {e for e, r in supports if r == hook and e in watched}
+    on = {e for e, r in supports if r == hook and e in watched and not_above(e)}
     on |= {x for pair in contacts if hook in pair for x in pair
            if x != hook and x in watched and not_above(x)}
     if at is not None:

@@ -17,6 +17,8 @@ def test_a_hook_is_taken_by_a_mug_seen_on_it_and_not_by_beliefs_about_unseen_mug
     above = {**positions, "mug_3": (1.0, 0.16, 1.42)}
     assert mugs_on_hook("hook_1", {"mug_3"}, [], [], above) == []
     assert mugs_on_hook("hook_1", {"mug_3"}, [], [("hook_1", "mug_3")], above) == []  # touching it
+    # ... nor believed held up by it (live, full143: an old id, matched to the hook's knob)
+    assert mugs_on_hook("hook_1", {"mug_3"}, [("mug_3", "hook_1")], [], above) == []
     # a mug on the next hook, 30 cm away, does not take this one
     assert mugs_on_hook("hook_2", {"mug_3"}, [], [], {**positions, "hook_2": (1.1, 0.45, 1.2)}) == []
 
