@@ -75,6 +75,12 @@ class PerceptionConfig:
     # a mug's side on the floor, a Mug strip on a table); on the perception bench such
     # slivers were 7 of 17 missed contacts (README: measured)
     solid_classes: tuple[str, ...] = ("Mug", "Table")
+    # ... nor segments of these classes whose points lie nearly all (stuff_patch_share) within
+    # stuff_patch_m of the plane of a wall or the floor in view: patches of it, mislabelled; their
+    # pixels go back to it (stuff_patches.py; live, one made a free hook "taken"; () turns it off)
+    stuff_patch_classes: tuple[str, ...] = ("Mug",)
+    stuff_patch_m: float = 0.01
+    stuff_patch_share: float = 0.7
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
     # across is 50-90 px; the part head marks a piece of it)
     min_part_px: int = 8
@@ -187,6 +193,9 @@ class PerceptionConfig:
         if self.contact_plane_distance_m is not None and self.contact_plane_distance_m <= 0:
             raise ValueError("PerceptionConfig.contact_plane_distance_m must be > 0 "
                              f"(None: contact_distance_m), got {self.contact_plane_distance_m}")
+        if self.stuff_patch_m <= 0 or not 0.0 < self.stuff_patch_share <= 1.0:
+            raise ValueError("PerceptionConfig.stuff_patch_m must be > 0 and stuff_patch_share in "
+                             f"(0, 1], got {self.stuff_patch_m}, {self.stuff_patch_share}")
         if self.self_filter_margin_m < 0:
             raise ValueError(f"PerceptionConfig.self_filter_margin_m must be >= 0 (0: off), got {self.self_filter_margin_m}")
         if self.contact_keep_factor < 1 or self.contact_keep_s < 0:

@@ -219,10 +219,10 @@ class Prepared:
 
 
 def whole_plane(p: Prepared):
-    """The plane most of a planar object's points lie on (``_flat_plane``), or None; fitted
+    """The plane most of a planar object's points lie on (``flat_plane``), or None; fitted
     once however many pairs the object is in (about 1 ms)."""
     if "plane" not in p._cache:
-        p._cache["plane"] = _flat_plane(evenly(p.points, WHOLE_PLANE_POINTS), rounds=WHOLE_PLANE_ROUNDS,
+        p._cache["plane"] = flat_plane(evenly(p.points, WHOLE_PLANE_POINTS), rounds=WHOLE_PLANE_ROUNDS,
                                         min_share=WHOLE_PLANE_MIN_SHARE)
     return p._cache["plane"]
 
@@ -334,7 +334,7 @@ def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole_plane,
     touch the wall (perception bench). A patch nearly square to the whole plane is kept: the
     other wall of a room's corner seen as one wall. All of ``points`` pass when there is no
     plane to test against."""
-    local = _flat_plane(plane_points, rounds=1)
+    local = flat_plane(plane_points, rounds=1)
     plane = local
     if local is None or (whole_plane is not None and _off_plane(local, whole_plane)):
         plane = whole_plane
@@ -351,7 +351,7 @@ def _off_plane(p: tuple[np.ndarray, np.ndarray], q: tuple[np.ndarray, np.ndarray
     return not corner and abs(float((p[0] - q[0]) @ q[1])) > OFF_PLANE_M
 
 
-def _flat_plane(points: np.ndarray, rounds: int, min_share: float = 0.0):
+def flat_plane(points: np.ndarray, rounds: int, min_share: float = 0.0):
     """(a point on it, unit normal) of the plane most of ``points`` lie on, or None: too few
     points, or those it keeps (at least ``min_share`` of them) not flat. Each of ``rounds``
     refits drops the points farther off than three times the median distance."""

@@ -50,6 +50,7 @@ from .geometry import in_view
 from .parts import attach_parts, cut_to_protrusion, related, split_parts, without_seen_through
 from .segmentation import STUFF_CLASSES, instances
 from .self_filter import self_mask
+from .stuff_patches import reclaim_stuff_patches
 from .tracker import TrackedObject, Tracker
 from .vertical import vertical_order
 
@@ -277,6 +278,8 @@ class Perception:
                                cfg.merge_gap_m, cfg.merge_bridge_m)
         segs = [g for g in segs if g.area >= cfg.min_object_px
                 and (g.class_name not in cfg.solid_classes or has_core(g.mask))]
+        segs = reclaim_stuff_patches(segs, frame.depth, frame.intrinsics, cfg.stuff_patch_classes,
+                                     cfg.stuff_patch_m, cfg.stuff_patch_share)
         self._segmented = (frame, [replace(g, mask=g.mask.copy()) for g in segs],
                            {k: m.copy() for k, m in part_masks.items()})
         return segs, part_masks, network_s
