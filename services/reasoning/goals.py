@@ -128,6 +128,7 @@ class GoalRun:
     await_sight: str = ""  # after a look: the object that must be seen again before going on
     await_since: int = -1  # the iteration the wait began
     holding: bool = False  # the gripper holds the object (picked, not yet released)
+    released_at: int = -1  # the iteration the object was last let go (-1: not yet)
     seen_as: str = ""  # the id perception gives the object since it was carried out of view
     # (old id, new id) each time the object got a new id, not yet passed to the reasoner
     renamed: list[tuple[str, str]] = field(default_factory=list)
@@ -409,7 +410,8 @@ class GoalMachine:
             run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look{run.attempt}_{run.sides_tried}"
             params = (("distance", self.look_m), ("bearing", LOOK_SIDES_DEG[run.sides_tried]))
-            return [Action(run.waiting_for, "look_at", e, params=params)]
+            target, at = _look_target(run, view, e)
+            return [Action(run.waiting_for, "look_at", target, params=at + params)]
         if run.phase == "look2":
             run.known_at_look = frozenset(view.classes)
             run.waiting_for = f"{g.goal_id}/look2_{run.attempt}"
@@ -459,7 +461,7 @@ class GoalMachine:
                            params=(("relative", 1.0), ("duration", self.carry_s)))]
         if run.phase == "release":
             run.waiting_for = f"{g.goal_id}/release{run.attempt}"
-            run.phase_since = view.iteration
+            run.phase_since = run.released_at = view.iteration
             return [Action(run.waiting_for, "release", e)]
         if run.phase == "retreat":
             run.waiting_for = f"{g.goal_id}/retreat{run.attempt}"
@@ -505,8 +507,9 @@ class GoalMachine:
             run.detail = f"verify: support not seen; looking from another side " \
                          f"({run.verify_looks}/{len(VERIFY_LOOK_DEG)})"
             run.waiting_for = f"{run.goal.goal_id}/verify_look{run.attempt}_{run.verify_looks}"
-            return [Action(run.waiting_for, "look_at", e,
-                           params=(("distance", self.look_m), ("bearing", angle)))]
+            target, at = _look_target(run, view, e)
+            return [Action(run.waiting_for, "look_at", target,
+                           params=at + (("distance", self.look_m), ("bearing", angle)))]
         if not self._retry(run, why):
             self._finish(run, FAILED, f"Support({e}, {r}) not achieved: {why}")
         return []
@@ -656,6 +659,8 @@ class GoalMachine:
             return
         new = _new_of_class(view, view.classes.get(target), run.known_at_look, run.await_since)
         here = view.positions.get(target)
+        if target == e and _unseen_since_release(run, view, e):
+            here = run.placed_at  # where it was last seen is where it was picked, or on the way
         if here is not None:
             near = [x for x in new if _within(view.positions.get(x), here, SAME_PLACE_M)]
             if near or target == e:
@@ -728,6 +733,23 @@ def _see_as(run: GoalRun, new: str) -> None:
     if new != old:
         run.renamed.append((old, new))
     run.seen_as = new
+
+
+def _unseen_since_release(run: GoalRun, view: BeliefView, e: str) -> bool:
+    """Whether the goal's object was let go and has not been reported since."""
+    return run.placed_at is not None and run.released_at >= 0 and \
+        view.reported_at.get(e, -1) < run.released_at
+
+
+def _look_target(run: GoalRun, view: BeliefView, e: str) -> tuple[str, tuple]:
+    """What a look at the goal's object ``e`` is aimed at: ``e`` (where perception saw it
+    last), or, when it has not been seen since the robot let go of it, the point where the
+    chosen pose put it (a look_at at x, y, z). Live (full139), a mug set on a table and lost
+    from view was looked for from two sides and re-solved at the hook it had been taken from:
+    its last sighting; the goal failed ("no mask for object 'mug_22'") with the mug on the table."""
+    if _unseen_since_release(run, view, e):
+        return "", tuple(zip(("x", "y", "z"), run.placed_at))
+    return e, ()
 
 
 def _moved_to_placed(run: GoalRun, view: BeliefView, x: str) -> bool:

@@ -970,8 +970,38 @@ def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
     r.positions["mug_9"] = (0.1, 0.2, 0.68)
     out = until(r, lambda o: o.decisions, batch("stillness mug_9 floor"), t + 1.0)
     assert out.goals[0].object_id == "mug_1"
-    (look,) = out.decisions  # back to verifying: the view from another side, once
-    assert look.object_id == "mug_1" and "another side" in out.goals[0].detail
+    (look,) = out.decisions  # back to verifying: the view from another side, once, of where
+    # it was put (unseen since the release, its last sighting is where it was picked: live, the
+    # head looked for a mug set on a table at the hook it came from)
+    assert look.object_id == "" and "another side" in out.goals[0].detail
+    assert tuple(dict(look.params)[k] for k in "xyz") == pytest.approx((0.1, 0.0, 0.7))
+
+
+def test_a_mug_lost_after_its_release_is_looked_for_where_it_was_put(reasoner):
+    """Live (full139): a mug set on a table lost its track; the looks from other sides and the
+    retry's look went to its last sighting, the hook it had been taken from, and the retry found
+    no mask for it. Not seen since the release, it is looked for where the pose put it, and a
+    new mug seen there after the retry's look is taken for it."""
+    r = reasoner
+    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
+    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0.1, 0.7)))
+    looks = []
+    for k in range(400):  # answer every action; perception reports nothing of the mug
+        out = r.step(batch(), t + 0.1 + k / 100)
+        for d in out.decisions:
+            looks.append(d)
+            r.on_action_result(ActionResult(d.action_id, True))
+        if looks and "/look1_" in looks[-1].action_id:
+            break
+    retry_look = looks[-1]
+    assert "/look1_" in retry_look.action_id, [d.action_id for d in looks]
+    for d in looks:  # the search, both looks from other sides, the retry's look
+        assert d.object_id == "" and d.kind == "look_at", d
+    assert tuple(dict(retry_look.params)[k] for k in "xy") == pytest.approx((0.1, 0.0))
+    r.register_objects({"mug_9": "mug"})
+    r.positions["mug_9"] = (0.12, 0.02, 0.69)
+    out = until(r, lambda o: o.goals[0].object_id == "mug_9", batch("stillness mug_9 floor"), t + 10)
+    assert "mug_1 now seen as mug_9" in out.goals[0].detail
 
 
 def test_a_wall_touched_only_at_its_side_holds_nothing_up_on_its_own(reasoner):
