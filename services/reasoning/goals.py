@@ -143,7 +143,6 @@ class GoalRun:
     supported_at_solve: dict[str, tuple[float, float, float] | None] = field(default_factory=dict)
     # where each object known at the pick was seen then
     positions_at_pick: dict[str, tuple[float, float, float]] = field(default_factory=dict)
-    picked_as: str = ""  # the id of the object when it was picked
     putting_back: str = ""  # why the goal failed while the object was held: put it back first
     searched_in: int = -1  # the attempt whose lost object was searched for on the floor
     search_at: tuple[float, float, float] | None = None  # the floor point looked at then
@@ -445,7 +444,7 @@ class GoalMachine:
             goal_word = "hang" if g.kind == "hang" else "set_down"
             return [SolveRequest(run.waiting_for, goal_word, e, r, mode=mode)]
         if run.phase == "pick":
-            run.known_at_pick, run.picked_as = frozenset(view.classes), e
+            run.known_at_pick = frozenset(view.classes)
             run.positions_at_pick = {x: p for x in view.classes
                                      if (p := view.positions.get(x)) is not None}
             run.waiting_for = f"{g.goal_id}/pick{run.attempt}"
@@ -540,17 +539,11 @@ class GoalMachine:
         candidates = set(_new_of_class(view, cls, known, run.phase_since))
         if view.reported_at.get(e, -1) >= run.phase_since:
             candidates.add(e)  # seen again under its own id
-        # ... and not where another of its class lay when it was picked: a thing seen from a new
-        # viewpoint can get a new id (live, full148: a mug lying on the floor since the scene
-        # began, seen anew from the search's look, was taken for the fallen one and hung)
-        lay = [q for x, q in run.positions_at_pick.items()
-               if view.classes.get(x) == cls and x != run.picked_as]
         sx, sy, _sz = run.search_at
         fell = sorted((math.hypot(p[0] - sx, p[1] - sy), x) for x in candidates
                       if (p := view.positions.get(x)) is not None
                       and math.hypot(p[0] - sx, p[1] - sy) <= SEARCH_RADIUS_M
-                      and p[2] <= run.placed_at[2] - FELL_M
-                      and not any(_within(p, q, PLACED_M) for q in lay))
+                      and p[2] <= run.placed_at[2] - FELL_M)
         if fell:
             _see_as(run, fell[0][1])
             if not self._retry(run, f"{run.goal.args[0]} fell; found on the floor as {run.seen_as}"):

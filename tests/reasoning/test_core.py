@@ -959,24 +959,6 @@ def test_a_mug_seen_falling_before_the_look_at_the_floor_is_found_there(reasoner
     assert out.goals[0].object_id == "mug_9" and "fell" in out.goals[0].detail
 
 
-def test_a_mug_that_lay_on_the_floor_before_the_pick_is_not_taken_for_the_fallen_one(reasoner):
-    """Live (full148): the search's look saw a mug lying on the floor since the scene began
-    under a new id; it was taken for the fallen one, and the retry hung it instead."""
-    r = reasoner
-    r.register_objects({"mug_5": "mug"})
-    r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0), "floor": (0.3, 0.0, 0.01),
-                   "mug_5": (0.25, 0.1, 0.05)}  # lying on the floor when mug_1 is picked
-    _kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0.1, 0.7)))
-    (search,) = until(r, lambda o: o.decisions, batch(), t + 0.1).decisions
-    r.on_action_result(ActionResult(search.action_id, True))
-    r.register_objects({"mug_9": "mug"})  # mug_5 seen from the search's look, a new track
-    r.positions["mug_9"] = (0.27, 0.12, 0.05)
-    out = until(r, lambda o: o.decisions, batch("contacts mug_9 floor"), t + 1.0)
-    assert out.goals[0].object_id == "mug_1" and "fell" not in out.goals[0].detail
-    (look,) = out.decisions
-    assert "another side" in out.goals[0].detail  # verification goes on
-
-
 def test_a_lost_mug_not_found_on_the_floor_is_judged_as_before(reasoner):
     r = reasoner
     r.positions = {"hook_1": (0.1, 0.05, 0.75), "mug_1": (0.0, -0.1, 0.0)}
