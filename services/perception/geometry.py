@@ -58,13 +58,16 @@ def camera_to_world(points_cam: np.ndarray, camera_pose: Pose) -> np.ndarray:
 
 
 def mask_points(
-    mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics
+    mask: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics, most: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-frame points of the mask pixels that have a depth return.
+    """Camera-frame points of the mask pixels that have a depth return (at most ``most`` of
+    them, spread evenly, chosen before back-projection).
 
     Returns ``(points (N, 3), flat pixel indices (N,))`` so callers can map points back to pixels.
     """
     flat = np.flatnonzero(mask.ravel() & (depth.ravel() > 0))
+    if most is not None:
+        flat = evenly(flat, most)
     vs, us = np.divmod(flat, mask.shape[1])
     return backproject(us, vs, depth.ravel()[flat], intr), flat
 

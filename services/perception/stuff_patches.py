@@ -22,10 +22,9 @@ import numpy as np
 from hanging.schema import CameraIntrinsics
 
 from .contact import WHOLE_PLANE_MIN_SHARE, flat_plane
-from .geometry import backproject, evenly
-from .segmentation import Segment
+from .geometry import mask_points
+from .segmentation import STUFF_CLASSES, Segment
 
-PLANE_CLASSES = ("Wall", "Floor")
 THING_POINTS = 400  # of a segment tested: its share near a plane to about 2 %
 # of a wall or floor, to fit its plane, refitted once without the points far off it (a hook's
 # plate): 2000 points and three refits took 1.2 ms a plane, this 0.2-0.4 ms
@@ -41,8 +40,8 @@ def reclaim_stuff_patches(segs: list[Segment], depth: np.ndarray, intrinsics: Ca
         return segs
     planes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for i, s in enumerate(segs):
-        if s.class_name in PLANE_CLASSES:
-            plane = flat_plane(_points(s.mask, depth, intrinsics, PLANE_POINTS),
+        if s.class_name in STUFF_CLASSES:
+            plane = flat_plane(mask_points(s.mask, depth, intrinsics, PLANE_POINTS)[0],
                                PLANE_ROUNDS, WHOLE_PLANE_MIN_SHARE)
             if plane is not None:
                 planes[i] = plane
@@ -69,7 +68,7 @@ def reclaim_stuff_patches(segs: list[Segment], depth: np.ndarray, intrinsics: Ca
 
 def _host_plane(s: Segment, depth, intrinsics, planes, within_m: float, min_share: float):
     """The plane segment ``s`` lies on (the one nearest most of its points), or None."""
-    pts = _points(s.mask, depth, intrinsics, THING_POINTS)
+    pts = mask_points(s.mask, depth, intrinsics, THING_POINTS)[0]
     if len(pts) == 0:
         return None
     near = {i: np.abs((pts - c) @ n) <= within_m for i, (c, n) in planes.items()}
@@ -78,12 +77,3 @@ def _host_plane(s: Segment, depth, intrinsics, planes, within_m: float, min_shar
         return None
     return max(near, key=lambda i: int(near[i].sum()))
 
-
-def _points(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics, most: int) -> np.ndarray:
-    """Camera-frame points of at most ``most`` of the mask's pixels with depth, spread evenly
-    (chosen before back-projection: a wall is half the picture)."""
-    flat = evenly(np.flatnonzero(mask.ravel()), 2 * most)
-    d = depth.ravel()[flat]
-    flat, d = flat[d > 0], d[d > 0]
-    vs, us = np.divmod(evenly(flat, most), mask.shape[1])
-    return backproject(us, vs, depth.ravel()[vs * mask.shape[1] + us], intrinsics)
