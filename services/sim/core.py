@@ -98,6 +98,11 @@ def _flat_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...
     return tri, idx, normals, np.zeros((len(tri), 2), np.float32)
 
 
+def _through(opening: np.ndarray, segments: np.ndarray) -> bool:
+    """Whether one of the segments (k, 2, 3) passes through the opening polygon (world frame)."""
+    return any(segment_through_polygon(s[0], s[1], opening) for s in segments)
+
+
 @dataclass
 class _Motion:
     """A gripper or camera motion advanced by step(): linear in position, slerp in rotation."""
@@ -106,6 +111,16 @@ class _Motion:
     target: Pose
     start_step: int
     n_steps: int
+    _path: tuple[np.ndarray, np.ndarray] | None = None  # poses.interpolate_path, made once
+
+    def pose_after(self, steps: int) -> tuple[Pose, bool]:
+        """The pose ``steps`` physics steps after the start, and whether the motion is done."""
+        k = min(max(steps, 1), self.n_steps)
+        if self._path is None:
+            self._path = poses.interpolate_path(self.start, self.target, self.n_steps)
+        pos, quat = self._path
+        pose = Pose(tuple(float(v) for v in pos[k - 1]), tuple(float(v) for v in quat[k - 1]))
+        return pose, steps >= self.n_steps
 
 
 @dataclass
@@ -362,28 +377,32 @@ class SimWorld:
 
     def step(self, n: int = 1) -> None:
         for _ in range(int(n)):
-            self._advance_motion()
+            self._advance_gripper()
             self._sapien.step()
             self._steps += 1
+        # cameras move nothing physical: their pose matters at the next picture only
+        self._advance_cameras()
 
     def settle(self, seconds: float) -> None:
         self.step(max(0, round(seconds / self.timestep)))
 
-    def _advance_motion(self) -> None:
+    def _advance_cameras(self) -> None:
         for name, cm in list(self._camera_motions.items()):
-            fraction = (self._steps + 1 - cm.start_step) / cm.n_steps
-            self._set_camera_pose(name, poses.interpolate(cm.start, cm.target, fraction))
-            if fraction >= 1.0:
+            pose, done = cm.pose_after(self._steps - cm.start_step)
+            self._set_camera_pose(name, pose)
+            if done:
                 del self._camera_motions[name]
+
+    def _advance_gripper(self) -> None:
         m = self._motion
         if m is None:
             return
-        fraction = (self._steps + 1 - m.start_step) / m.n_steps
-        self._gripper_pose = poses.interpolate(m.start, m.target, fraction)
+        self._gripper_pose, done = m.pose_after(self._steps + 1 - m.start_step)
         if self._held is not None:
             body = self._objects[self._held].body
-            body.set_kinematic_target(_sp(poses.compose(self._gripper_pose, self._grasp)))
-        if fraction >= 1.0:
+            # sapien's own pose product: poses.compose's scipy round trip cost 0.2 ms a step
+            body.set_kinematic_target(_sp(self._gripper_pose) * _sp(self._grasp))
+        if done:
             self._motion = None
 
     # ------------------------------------------------------------------ rendering
@@ -516,11 +535,17 @@ class SimWorld:
             raise ValueError(f"{mug_id} has no handle opening")
         if hook.geometry is None or hook.geometry.hook_segments is None:
             raise ValueError(f"{hook_id} has no hook segments")
-        polygon = poses.transform_points(self.object_pose(mug_id), mug.geometry.handle_opening)
-        segments = poses.transform_points(
-            self.object_pose(hook_id), hook.geometry.hook_segments.reshape(-1, 3)
-        ).reshape(-1, 2, 3)
-        return any(segment_through_polygon(s[0], s[1], polygon) for s in segments)
+        return _through(self._handle_opening(mug_id), self._hook_segments(hook_id))
+
+    def _handle_opening(self, mug_id: str) -> np.ndarray:
+        """The mug's handle opening polygon in the world frame."""
+        opening = self._objects[mug_id].geometry.handle_opening
+        return poses.transform_points(self.object_pose(mug_id), opening)
+
+    def _hook_segments(self, hook_id: str) -> np.ndarray:
+        """The hook's segments (k, 2, 3) in the world frame."""
+        segments = self._objects[hook_id].geometry.hook_segments
+        return poses.transform_points(self.object_pose(hook_id), segments.reshape(-1, 3)).reshape(-1, 2, 3)
 
     def _hooked_for_frame(self) -> tuple[str, ...]:
         """``hooked_mugs`` for the ground-truth frames, recomputed every 0.2 s of simulated
@@ -535,8 +560,9 @@ class SimWorld:
         def has(o, attr):
             return o.geometry is not None and getattr(o.geometry, attr) is not None
         mugs = [i for i, o in self._objects.items() if has(o, "handle_opening")]
-        hooks = [i for i, o in self._objects.items() if has(o, "hook_segments")]
-        return tuple(m for m in mugs if any(self.is_hooked(m, h) for h in hooks))
+        # each object's geometry moved to the world once (is_hooked per pair: 3 ms a call)
+        hooks = [self._hook_segments(i) for i, o in self._objects.items() if has(o, "hook_segments")]
+        return tuple(m for m in mugs if any(_through(self._handle_opening(m), h) for h in hooks))
 
     # ------------------------------------------------------------------ actions
 

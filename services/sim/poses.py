@@ -74,6 +74,17 @@ def interpolate(a: Pose, b: Pose, fraction: float) -> Pose:
     return make_pose(pos, Slerp([0.0, 1.0], rots)([f])[0])
 
 
+def interpolate_path(a: Pose, b: Pose, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``interpolate(a, b, k / n)`` for k = 1..n at once: positions (n, 3) and wxyz
+    quaternions (n, 4), with ``wxyz``'s sign. Why: a motion advances every physics step, and
+    one scipy Slerp per step cost most of the simulation's time while the robot moved."""
+    f = np.arange(1, n + 1, dtype=float) / n
+    pos = (1 - f)[:, None] * np.asarray(a.position) + f[:, None] * np.asarray(b.position)
+    xyzw = Slerp([0.0, 1.0], Rotation.concatenate([rotation(a), rotation(b)]))(f).as_quat()
+    xyzw[xyzw[:, 3] < 0] *= -1.0
+    return pos, xyzw[:, [3, 0, 1, 2]]
+
+
 def is_finite(pose: Pose) -> bool:
     """All seven numbers finite and a quaternion that can be normalised."""
     values = np.asarray([*pose.position, *pose.orientation], dtype=float)

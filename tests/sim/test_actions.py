@@ -99,6 +99,35 @@ def test_place_on_hook_hangs_and_place_on_tip_does_not(world):
     assert "mug_5" not in world.hooked_mugs()
 
 
+def test_interpolate_path_is_interpolate_at_every_step():
+    a = Pose((0.1, -0.2, 1.0), (0.9239, 0.0, 0.3827, 0.0))
+    b = Pose((0.6, 0.3, 1.4), (0.0, 0.7071, 0.0, 0.7071))
+    pos, quat = poses.interpolate_path(a, b, 7)
+    for k in range(1, 8):
+        one = poses.interpolate(a, b, k / 7)
+        assert np.allclose(pos[k - 1], one.position, atol=1e-12)
+        assert np.allclose(quat[k - 1], one.orientation, atol=1e-12)
+
+
+def test_moves_end_where_they_would_whatever_the_steps_per_call():
+    """Cameras are posed once per step() call, the gripper every physics step: one call of
+    100 steps or 100 calls of one end at the same camera pose and the same held object."""
+    ends = []
+    for calls, per_call in ((100, 1), (1, 100)):
+        w = SimWorld(load_scene(SCENES / "hook_wall.json"), render=False)
+        assert w.apply(Action("p", "pick", "mug_3")).ok
+        assert w.apply(Action("c", "carry", pose=Pose((0.5, -0.2, 1.1)), params=(("duration", 0.15),))).ok
+        assert w.apply(Action("v", "move_camera", params=(("vy", 0.2), ("duration", 0.1)))).ok
+        for _ in range(calls):
+            w.step(per_call)
+        assert not w.busy
+        ends.append((w.camera_pose(), w.object_pose("mug_3")))
+    (cam_a, mug_a), (cam_b, mug_b) = ends
+    assert np.allclose(cam_a.position, cam_b.position) and np.allclose(cam_a.orientation, cam_b.orientation)
+    assert np.allclose(mug_a.position, mug_b.position, atol=1e-6)
+    assert np.allclose(mug_a.position, (0.5, -0.2, 1.1), atol=1e-3)
+
+
 def test_camera_moves_by_velocity_over_steps(world):
     start = np.array(world.camera_pose().position)
     r = world.apply(Action("v", "move_camera", params=(("vy", 0.2), ("duration", 0.5))))
