@@ -157,6 +157,10 @@ class Perception:
         self._last_frame: Frame | None = None  # kept by reference only; segmented on demand
         self._prev: _Seen | None = None
         self._body_axes: dict = {}  # object id -> parts.BodyAxis, while it is in view
+        # the segmented frame the last parts were refined on, and per whole (id) the region,
+        # the whole's mask and the refined part: a frame that reuses those segments and shows
+        # the same two masks reuses the part, as contacts are reused (_contact_memo)
+        self._refined: tuple[Frame | None, dict[str, tuple]] = (None, {})
         # the last frame the network ran on, and its segments (pieces, split and joined) and
         # part masks: reused for frames that show the same (config unchanged_max_px)
         self._segmented: tuple[Frame, list, dict] | None = None
@@ -319,11 +323,26 @@ class Perception:
             self.stage_s["network"] = self.stage_s.get("network", 0.0) + network_s
         # instances, depth splits, fragment merging, world samples and tracking
         self.stage_s["segments"] = self.stage_s.get("segments", 0.0) + t0 - t_start - (network_s or 0.0)
+        self._attach_parts(frame, objects, part_masks, part_of,
+                           seg_frame if network_s is None else None, seg_frame)
+        if part_masks:
+            self.stage_s["parts"] = time.perf_counter() - t0
+        return _Seen(frame.frame_id, view, objects)
+
+    def _attach_parts(self, frame: Frame, objects: dict, part_masks: dict, part_of: dict,
+                      reused_from: Frame | None, seg_frame: Frame | None) -> None:
+        """Adds to ``objects`` each whole's learned parts, cut to what sticks out of it and
+        without what is seen through them. ``reused_from``: the segmented frame whose pieces
+        this frame reuses (None: the network ran); a whole whose region and mask are those of
+        the last frame keeps its refined part (7 ms a frame in the trials otherwise)."""
         cfg = self.config
         # each whole's fitted body, kept while it stays put (parts.cut_to_protrusion)
         axes = {k: v for k, v in self._body_axes.items() if k in objects}
+        last_from, last = self._refined
+        reusable = last if reused_from is not None and last_from is reused_from else {}
+        refined: dict[str, tuple] = {}
 
-        def refine(region, whole):
+        def cut_and_filter(region, whole):
             # in a near view, the whole as the frame at its own size shows it: the shrunk
             # view's mug reaches onto the wall and hook behind it, and a fit to those points
             # took them for the handle (parts bench, session 33: wall and body pixels marked
@@ -337,14 +356,23 @@ class Perception:
             if cfg.part_seen_through_m > 0:
                 region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
             return region
+
+        def refine(region, whole):
+            kept = reusable.get(whole.object_id)
+            if kept is not None and np.array_equal(kept[0], region) and np.array_equal(kept[1], whole.mask):
+                refined[whole.object_id] = kept
+                return kept[2].copy()
+            inputs = (region.copy(), whole.mask.copy())
+            region = cut_and_filter(region, whole)
+            refined[whole.object_id] = (*inputs, region.copy())
+            return region
+
         refines = cfg.part_to_protrusion or cfg.part_seen_through_m > 0
         for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px,
                                  refine if refines else None):
             objects[part.object_id] = part
         self._body_axes = axes
-        if part_masks:
-            self.stage_s["parts"] = time.perf_counter() - t0
-        return _Seen(frame.frame_id, view, objects)
+        self._refined = (seg_frame, refined)
 
 
 class _Answer:

@@ -277,3 +277,51 @@ def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):
     turned = caster.look_at((0.0, -1.0, 0.71), (0.0, 0.0, 0.05))
     c, _ = caster.render(turned, boxes(caster), stamp=0.0, frame_id=3)
     assert not unchanged(a, c, 10 ** 6, 1.0, 255)
+
+
+class RayCastLabelsWithPart(RayCastLabels):
+    """... and marks the top third of each box's pixels as a learned part of the mug."""
+
+    classes = CLASSES + ("MugSuppByHook",)
+    part_of = (("MugSuppByHook", "Mug"),)
+
+    def feed(self, frame, labels):
+        frame = super().feed(frame, labels)
+        lab = self.labels[frame.frame_id].copy()
+        rows = np.flatnonzero((lab == 2).any(axis=1))
+        top = rows[: max(1, len(rows) // 3)]
+        lab[top] = np.where(lab[top] == 2, 3, lab[top])
+        self.labels[frame.frame_id] = lab
+        return frame
+
+
+def test_a_still_picture_reuses_the_refined_parts_of_the_frame_before(caster, monkeypatch):
+    """A frame that reuses the network's labels also reuses each whole's refined part (cut to
+    its protrusion), as long as the part's region and the whole's mask are the same."""
+    import services.perception.core as core
+
+    cuts = []
+
+    def counting_cut(region, *args, **kwargs):
+        cuts.append(int(region.sum()))
+        return region, None  # boxes have no body of revolution: the region stands
+
+    monkeypatch.setattr(core, "cut_to_protrusion", counting_cut)
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    seg = RayCastLabelsWithPart()
+    perception = Perception(seg, PerceptionConfig(track_min_hits=1))
+    pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
+
+    def shoot(scene_boxes, stamp, frame_id):
+        frame, labels = caster.render(pose, scene_boxes, stamp=stamp, frame_id=frame_id)
+        ask(perception, ("objects", "", ""), iteration=frame_id)
+        _batch, masks = perception.process(seg.feed(frame, labels))
+        return {m.object_id: m.mask for m in masks.objects if m.class_name == "MugSuppByHook"}
+
+    first = shoot(boxes(caster), 0.0, 1)
+    assert len(first) == 2 and len(cuts) == 2
+    again = shoot(boxes(caster), 0.1, 2)  # the same picture: the parts of the frame before
+    assert len(cuts) == 2 and seg.calls == 1
+    assert first.keys() == again.keys() and all(np.array_equal(first[k], again[k]) for k in first)
+    shoot(boxes(caster, z_right=0.1), 0.2, 3)  # a box lifted: the network and the cuts again
+    assert seg.calls == 2 and len(cuts) > 2
