@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import sapien
 from hanging.schema import (Action, ActionResult, CameraIntrinsics, Frame, GroundTruthFrame, Pose,
@@ -96,11 +97,6 @@ def _flat_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...
     normals = np.repeat(n, 3, axis=0).astype(np.float32)
     idx = np.arange(len(tri), dtype=np.uint32).reshape(-1, 3)
     return tri, idx, normals, np.zeros((len(tri), 2), np.float32)
-
-
-def _through(opening: np.ndarray, segments: np.ndarray) -> bool:
-    """Whether one of the segments (k, 2, 3) passes through the opening polygon (world frame)."""
-    return any(segment_through_polygon(s[0], s[1], opening) for s in segments)
 
 
 @dataclass
@@ -419,7 +415,9 @@ class SimWorld:
         rgba = component.get_picture("Color")
         position = component.get_picture("Position")
         seg = component.get_picture("Segmentation")
-        rgb = (np.clip(rgba[..., :3], 0.0, 1.0) * 255 + 0.5).astype(np.uint8)
+        # colours in [0, 1] to bytes, rounded and saturated in one pass (the renderer gives no
+        # negative colour; numpy's clip-scale-round took six times as long, the same bytes)
+        rgb = cv2.cvtColor(cv2.convertScaleAbs(rgba, alpha=255.0), cv2.COLOR_RGBA2RGB)
         depth = (-position[..., 2]).astype(np.float32)
         depth[position[..., 3] >= 1.0] = 0.0  # nothing hit: the far plane
         entity_ids = seg[..., 1].astype(np.int64)
@@ -535,12 +533,12 @@ class SimWorld:
             raise ValueError(f"{mug_id} has no handle opening")
         if hook.geometry is None or hook.geometry.hook_segments is None:
             raise ValueError(f"{hook_id} has no hook segments")
-        return _through(self._handle_opening(mug_id), self._hook_segments(hook_id))
+        return self._handle_opening(mug_id).crossed_by(self._hook_segments(hook_id))
 
-    def _handle_opening(self, mug_id: str) -> np.ndarray:
-        """The mug's handle opening polygon in the world frame."""
+    def _handle_opening(self, mug_id: str) -> Opening:
+        """The mug's handle opening in the world frame."""
         opening = self._objects[mug_id].geometry.handle_opening
-        return poses.transform_points(self.object_pose(mug_id), opening)
+        return Opening(poses.transform_points(self.object_pose(mug_id), opening))
 
     def _hook_segments(self, hook_id: str) -> np.ndarray:
         """The hook's segments (k, 2, 3) in the world frame."""
@@ -562,7 +560,12 @@ class SimWorld:
         mugs = [i for i, o in self._objects.items() if has(o, "handle_opening")]
         # each object's geometry moved to the world once (is_hooked per pair: 3 ms a call)
         hooks = [self._hook_segments(i) for i, o in self._objects.items() if has(o, "hook_segments")]
-        return tuple(m for m in mugs if any(_through(self._handle_opening(m), h) for h in hooks))
+        hooked = []
+        for m in mugs:
+            opening = self._handle_opening(m)
+            if any(opening.crossed_by(h) for h in hooks):
+                hooked.append(m)
+        return tuple(hooked)
 
     # ------------------------------------------------------------------ actions
 
@@ -930,22 +933,35 @@ class _Refused(Exception):
     """An action that cannot be carried out; becomes ActionResult(ok=False, reason)."""
 
 
-def segment_through_polygon(p0: np.ndarray, p1: np.ndarray, polygon: np.ndarray) -> bool:
-    """Whether the segment p0-p1 crosses the inside of a planar polygon (implicitly closed)."""
-    centre = polygon.mean(axis=0)
-    _, _, vt = np.linalg.svd(polygon - centre)
-    normal, u, v = vt[2], vt[0], vt[1]
-    s0, s1 = float((p0 - centre) @ normal), float((p1 - centre) @ normal)
-    if s0 * s1 > 0 or s0 == s1:
+class Opening:
+    """A planar polygon (n, 3; implicitly closed), its plane fitted once, that segments may
+    pass through (one plane fit per mug-hook pair took 8 % of the simulation's time)."""
+
+    def __init__(self, polygon: np.ndarray):
+        self.centre = polygon.mean(axis=0)
+        _, _, vt = np.linalg.svd(polygon - self.centre)
+        self.normal, self.u, self.v = vt[2], vt[0], vt[1]
+        rel = polygon - self.centre
+        self.corners = np.stack([rel @ self.u, rel @ self.v], axis=1)
+
+    def crossed_by(self, segments: np.ndarray) -> bool:
+        """Whether one of the segments (k, 2, 3) crosses the inside of the polygon."""
+        p0, p1 = segments[:, 0], segments[:, 1]
+        s0, s1 = (p0 - self.centre) @ self.normal, (p1 - self.centre) @ self.normal
+        crossing = (s0 * s1 <= 0) & (s0 != s1)
+        if not crossing.any():
+            return False
+        p0, p1, s0, s1 = p0[crossing], p1[crossing], s0[crossing], s1[crossing]
+        hits = p0 + (s0 / (s0 - s1))[:, None] * (p1 - p0) - self.centre
+        a, b = self.corners, np.roll(self.corners, -1, axis=0)
+        for x, y in zip(hits @ self.u, hits @ self.v):
+            # crossing number: the edges a ray from the hit towards +x crosses
+            straddles = (a[:, 1] > y) != (b[:, 1] > y)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+            if np.count_nonzero(straddles & (x < at)) % 2:
+                return True
         return False
-    hit = p0 + (s0 / (s0 - s1)) * (p1 - p0)
-    x, y = float((hit - centre) @ u), float((hit - centre) @ v)
-    pts = np.stack([(polygon - centre) @ u, (polygon - centre) @ v], axis=1)
-    inside = False
-    for (xa, ya), (xb, yb) in zip(pts, np.roll(pts, -1, axis=0)):
-        if (ya > y) != (yb > y) and x < xa + (y - ya) * (xb - xa) / (yb - ya):
-            inside = not inside
-    return inside
 
 
 def _at_least_elevation(offset: np.ndarray, min_deg: float) -> np.ndarray:
