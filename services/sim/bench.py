@@ -2,7 +2,9 @@
 
 ``run(out_path)`` writes JSON with render ms (RGB + depth + segmentation, i.e. one
 ``SimWorld.render`` call) at 320x240 and 640x480 and physics ms per step with 10 dynamic mugs,
-both while they are moving (falling and tumbling) and once they have settled. Each
+both while they are moving (falling and tumbling) and once they have settled, and in the
+demo's scene while the robot carries a mug and turns its head (every step advances both
+motions). Each
 resolution renders in a new world: ``first_render_s`` of the first is the process's first
 picture (SAPIEN's BRDF table, 4-6 s on software Vulkan), of the second a later world's.
 """
@@ -78,6 +80,23 @@ def _ten_falling_mugs() -> Scene:
     return Scene("ten_falling_mugs", tuple(mugs), robot=base.robot)
 
 
+def _carrying_timing(steps: int) -> float:
+    """ms per physics step in the hook-wall scene while the gripper carries a mug and the
+    head camera moves."""
+    from hanging.schema import Action
+
+    world = SimWorld(load_scene(HOOK_WALL), render=False)
+    world.settle(0.2)
+    if not world.apply(Action("p", "pick", "mug_3")).ok:
+        raise RuntimeError("sim bench: the gripper could not pick mug_3 of the hook-wall scene")
+    duration = steps * world.timestep * 1.5  # the motions last beyond the measured steps
+    world.apply(Action("c", "carry", pose=Pose((0.5, -0.2, 1.1)), params=(("duration", duration),)))
+    world.apply(Action("m", "move_camera", params=(("vy", 0.05), ("duration", duration))))
+    t0 = time.perf_counter()
+    world.step(steps)
+    return (time.perf_counter() - t0) * 1000 / steps
+
+
 def _physics_timing(steps: int) -> dict:
     world = SimWorld(_ten_falling_mugs(), render=False)
     t0 = time.perf_counter()
@@ -100,6 +119,7 @@ def _physics_timing(steps: int) -> dict:
         "settled_ms_per_step": round(settled, 4),
         "random_scene_dynamic_objects": dynamic,
         "random_scene_ms_per_step": round(scene_ms, 4),
+        "carrying_ms_per_step": round(_carrying_timing(steps), 4),
     }
 
 
