@@ -154,7 +154,8 @@ class PartHead:
             with torch.inference_mode():
                 # .float(): under the caller's bfloat16 autocast (SegModel.predict) the logits
                 # are bfloat16, which numpy has no type for
-                x = torch.from_numpy(np.stack([xs[i] for i in todo]))
+                x = torch.from_numpy(np.stack([xs[i] for i in todo])).contiguous(
+                    memory_format=torch.channels_last)
                 probs = torch.sigmoid(self._inference_net()(x).float()).numpy()
         fresh = {keys[i]: self._to_frame(maps[i], p, depth.shape)
                  for i, p in zip(todo, probs if todo else ())}
@@ -182,9 +183,12 @@ class PartHead:
         return full
 
     def _inference_net(self) -> nn.Module:
-        """Batch norms folded into the convolutions (11 -> 7 ms for five mugs, measured)."""
+        """Batch norms folded into the convolutions (11 -> 7 ms for five mugs, measured), in
+        channels_last (oneDNN's faster layout: 0.76 of the time for 1-5 crops on one thread,
+        logits within 1e-5; session 37)."""
         fused = self._cache.get("fused")
         if fused is None:
             from .segmentation import fold_batch_norms
-            fused = self._cache["fused"] = fold_batch_norms(self.net)
+            fused = fold_batch_norms(self.net).to(memory_format=torch.channels_last)
+            self._cache["fused"] = fused
         return fused
