@@ -67,17 +67,11 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> Pose:
     return make_pose(eye, Rotation.from_matrix(np.stack([x, y, z], axis=1)))
 
 
-def interpolate(a: Pose, b: Pose, fraction: float) -> Pose:
-    f = float(np.clip(fraction, 0.0, 1.0))
-    pos = (1 - f) * np.asarray(a.position) + f * np.asarray(b.position)
-    rots = Rotation.concatenate([rotation(a), rotation(b)])
-    return make_pose(pos, Slerp([0.0, 1.0], rots)([f])[0])
-
-
 def interpolate_path(a: Pose, b: Pose, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``interpolate(a, b, k / n)`` for k = 1..n at once: positions (n, 3) and wxyz
-    quaternions (n, 4), with ``wxyz``'s sign. Why: a motion advances every physics step, and
-    one scipy Slerp per step cost most of the simulation's time while the robot moved."""
+    """The poses k / n of the way from ``a`` to ``b``, k = 1..n (linear in position, slerp in
+    rotation): positions (n, 3) and wxyz quaternions (n, 4), with ``wxyz``'s sign. All at once:
+    a motion advances every physics step, and one scipy Slerp per step cost most of the
+    simulation's time while the robot moved (session 37)."""
     f = np.arange(1, n + 1, dtype=float) / n
     pos = (1 - f)[:, None] * np.asarray(a.position) + f[:, None] * np.asarray(b.position)
     xyzw = Slerp([0.0, 1.0], Rotation.concatenate([rotation(a), rotation(b)]))(f).as_quat()

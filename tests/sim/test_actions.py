@@ -99,14 +99,17 @@ def test_place_on_hook_hangs_and_place_on_tip_does_not(world):
     assert "mug_5" not in world.hooked_mugs()
 
 
-def test_interpolate_path_is_interpolate_at_every_step():
+def test_interpolate_path_is_linear_in_position_and_turns_evenly():
     a = Pose((0.1, -0.2, 1.0), (0.9239, 0.0, 0.3827, 0.0))
     b = Pose((0.6, 0.3, 1.4), (0.0, 0.7071, 0.0, 0.7071))
     pos, quat = poses.interpolate_path(a, b, 7)
-    for k in range(1, 8):
-        one = poses.interpolate(a, b, k / 7)
-        assert np.allclose(pos[k - 1], one.position, atol=1e-12)
-        assert np.allclose(quat[k - 1], one.orientation, atol=1e-12)
+    assert pos.shape == (7, 3) and quat.shape == (7, 4)
+    assert np.allclose(pos, [np.add(a.position, k / 7 * np.subtract(b.position, a.position)) for k in range(1, 8)])
+    assert np.allclose(np.abs(quat[-1] @ np.asarray(b.orientation) / np.linalg.norm(b.orientation)), 1.0)
+    assert np.all(quat[:, 0] >= 0)  # one sign, as poses.wxyz gives
+    turns = [poses.Rotation.from_quat(np.roll(p, -1)) for p in [np.asarray(a.orientation), *quat]]
+    steps = [(r0.inv() * r1).magnitude() for r0, r1 in zip(turns, turns[1:])]
+    assert np.allclose(steps, steps[0]) and steps[0] > 0.1  # slerp: equal turns per step
 
 
 def test_moves_end_where_they_would_whatever_the_steps_per_call():
