@@ -209,7 +209,7 @@ def hang_trial(seed: int, mode: str, cfg: PoseSolverConfig, tries: int = 3,
         try:
             scene_clouds = clouds()
         except GeometryError as exc:
-            if exc.problem != "part_not_found":
+            if exc.problem not in ("part_not_found", "body_not_fitted"):
                 raise
             # the handle faces away: look at the mug from the other side too
             more = perceive(world, other_side, cfg.part_class, degrade, **look)

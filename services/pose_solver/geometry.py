@@ -167,7 +167,7 @@ def clouds_from_views(
     ``masks[i]`` belongs to ``frames[i]``. Raises ``GeometryError`` naming the problem:
     ``no_views``, ``unknown_object`` / ``unknown_supporter`` (no mask in any view),
     ``empty_mask`` (masks present but no depth points), ``supporter_out_of_view``,
-    ``part_not_found``.
+    ``part_not_found``, ``body_not_fitted`` (``trim_part`` only: ``trim_part_to_protrusion``).
     """
     if len(frames) == 0 or len(frames) != len(masks):
         raise GeometryError("no_views", f"{len(frames)} frames and {len(masks)} mask sets")
@@ -225,7 +225,10 @@ def clouds_from_views(
         )
     if trim_part and revolve_unseen and len(part_pts):
         seen_part_n = len(part_pts)
-        part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m)
+        try:
+            part_pts = trim_part_to_protrusion(obj_pts, part_pts, voxel_m)
+        except GeometryError as exc:  # another view may show more of the body
+            raise GeometryError(exc.problem, f"{object_id!r}: {exc.detail}") from None
         if len(part_pts) < min_points // 2:
             # what holds a mug on a hook sticks out of it: marked only on the wall or the rim,
             # the part was not seen (another view may show it)
@@ -345,18 +348,25 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     wall points in the part make the part look as wide as the mug, so no hook sticks out past
     it (``through_opening``). Per height slice along the fitted axis, part points no further
     out than the body's outer wall (90th percentile radius of the non-part points) plus one
-    voxel are dropped (all of them, if the part lies on the body alone). Unchanged if no axis
-    fits.
+    voxel are dropped (all of them, if the part lies on the body alone).
+
+    No axis fitting within two voxels (too few points off the part, or a body seen too little
+    to fit) raises ``body_not_fitted``: what sticks out cannot be told then, and keeping the
+    part as perceived put a mug lying on the floor, its rim marked as the part, rim-first on
+    a hook (live, full148 and full155: it rested there unhooked and was believed hung).
     """
-    if len(part_pts) == 0 or len(obj_pts) < 30:
+    if len(part_pts) == 0:
         return part_pts
     on_part = cKDTree(part_pts).query(obj_pts)[0] < voxel_m
     body = obj_pts[~on_part]
-    if len(body) < 30:
-        return part_pts
-    origin, axis, residual = symmetry_axis(body, voxel_m)
-    if not np.isfinite(residual) or residual > 2 * voxel_m:
-        return part_pts
+    origin, axis, residual = symmetry_axis(body, voxel_m) if len(body) >= 30 else \
+        (None, None, np.inf)
+    if not residual <= 2 * voxel_m:
+        raise GeometryError(
+            "body_not_fitted",
+            f"no body of revolution fits the object off its part ({len(body)} points, axis "
+            f"residual {residual * 1000:.1f} mm, at most {2 * voxel_m * 1000:.1f}): which of "
+            f"the part sticks out of it cannot be told")
     return part_pts[beyond_wall(part_pts, body, origin, axis, voxel_m)]
 
 

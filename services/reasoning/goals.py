@@ -83,6 +83,10 @@ AFTER_RELEASE = ("retreat", "retreating", "verify", "verify_look")
 SEARCH_LOOK_M, SEARCH_LOOK_ELEVATION_DEG = 0.8, 50.0
 SEARCH_RADIUS_M, FELL_M = 0.5, 0.15
 SEARCH_ITERATIONS = 15  # how long perception is given to report it after the look
+# Solver input problems another side's view of the object can cure: its part faced away, or
+# too little of its body was seen to tell what of the part sticks out (a mug lying on the
+# floor, seen once, fitted no axis and its rim, marked as the part, was put on a hook).
+LOOK_AGAIN_PROBLEMS = ("part_not_found", "body_not_fitted")
 # Iterations running that must show an expectation failure before verification believes it.
 BAD_STREAK = 3
 
@@ -307,7 +311,8 @@ class GoalMachine:
             # input problems come as failing_constraint "input", reason "<problem>: <detail>"
             problem = reply.reason.split(":", 1)[0] if reply.failing_constraint == "input" else ""
             run.no_pose = why_no_pose(reply)
-            if problem == "part_not_found" and self._look_from_another_side(run):
+            why_look = "body not seen enough" if problem == "body_not_fitted" else "part not seen"
+            if problem in LOOK_AGAIN_PROBLEMS and self._look_from_another_side(run, why_look):
                 return  # the handle may be on the far side: look again from elsewhere
             if reply.failing_constraint != "input" and self._look_from_another_side(run):
                 # no pose fits what was seen: a part seen in part, or wrongly, from this side
@@ -677,14 +682,14 @@ class GoalMachine:
         run.detail = f"{run.phase} ({target} now seen as {new[0]})"
 
     @staticmethod
-    def _look_from_another_side(run: GoalRun) -> bool:
+    def _look_from_another_side(run: GoalRun, why: str = "part not seen") -> bool:
         """The object's functional part was not in any view: a mug's handle can face away.
         Look at the object again from the next side, then at the supporter, and re-solve."""
         if run.sides_tried >= len(LOOK_SIDES_DEG) - 1:
             return False
         run.sides_tried += 1
         run.phase, run.waypoints = "look", []
-        run.detail = f"part not seen; looking from another side ({run.sides_tried + 1}/{len(LOOK_SIDES_DEG)})"
+        run.detail = f"{why}; looking from another side ({run.sides_tried + 1}/{len(LOOK_SIDES_DEG)})"
         return True
 
     def _waiting(self, reply_id: str) -> GoalRun | None:

@@ -108,9 +108,11 @@ def test_part_points_on_the_body_wall_are_trimmed_and_the_handle_kept():
     on_handle = cKDTree(handle).query(kept)[0] < 1e-9
     assert on_handle.mean() > 0.95  # the wall points are gone
     assert len(kept) > 0.7 * len(handle)  # most of the handle stays
-    # no axis to trust (a flat cloud): the part is left as it was
+    # no axis to trust (a flat cloud): what sticks out cannot be told, and it says so
     flat = np.column_stack([rng.uniform(0, 0.1, 500), rng.uniform(0, 0.1, 500), np.zeros(500)])
-    assert len(trim_part_to_protrusion(flat, part, vox)) == len(part)
+    with pytest.raises(GeometryError) as e:
+        trim_part_to_protrusion(flat, part, vox)
+    assert e.value.problem == "body_not_fitted"
 
 
 def test_a_patch_of_the_handle_grows_to_the_whole_handle_and_not_onto_the_body():

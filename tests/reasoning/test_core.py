@@ -472,6 +472,23 @@ def test_part_not_seen_makes_the_agent_look_from_other_sides(reasoner):
     assert out.goals[0].state == "failed" and "part_not_found" in out.goals[0].detail
 
 
+def test_a_body_seen_too_little_to_fit_makes_the_agent_look_from_another_side(reasoner):
+    # the solver cannot tell what of the part sticks out of a body it fits no axis to (a mug
+    # lying on the floor, seen once): another side's view, not a pose from the part as seen
+    from services.reasoning.goals import LOOK_SIDES_DEG
+    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
+    reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
+    (look,) = reasoner.step(batch(), 0.1).decisions
+    (look2,) = looked(reasoner, look, 0.11)
+    (solve,) = looked(reasoner, look2, 0.2)
+    reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="input",
+                                       reason="body_not_fitted: 'mug_1': no body of revolution"))
+    out = reasoner.step(batch(), 0.3)
+    (look,) = out.decisions
+    assert look.object_id == "mug_1" and dict(look.params)["bearing"] == LOOK_SIDES_DEG[1]
+    assert out.goals[0].state == "active" and "body not seen enough" in out.goals[0].detail
+
+
 def test_unhook_goal_asks_to_set_down_on_the_table(reasoner):
     reasoner.register_objects({"table_1": "table"})
     solve = looked_and_solving(reasoner, Goal("u", "unhook", ("mug_1", "table_1")))
