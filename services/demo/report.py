@@ -25,11 +25,12 @@ PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200],
 
 def perception_counts(obs) -> dict:
     """Frames perception answered, those it answered with the network's labels of the frame
-    before, and contact pairs answered as on the frame before (the services' last status
-    counters)."""
+    before, those the network ran on the changed box of alone, and contact pairs answered as
+    on the frame before (the services' last status counters)."""
     counts = [dict(st.counters) for k, st in list(obs.statuses.items()) if k.startswith("perception/")]
     return {"frames_answered": sum(int(c.get("answered", 0)) for c in counts),
             "frames_labels_reused": sum(int(c.get("labels_reused", 0)) for c in counts),
+            "frames_network_region": sum(int(c.get("network_regions", 0)) for c in counts),
             "contacts_reused": sum(int(c.get("contacts_reused", 0)) for c in counts)}
 
 

@@ -80,6 +80,7 @@ class _Scores:
         self.movement = Counter()
         self.movement_by_kind = defaultdict(Counter)
         self.stages = defaultdict(list)
+        self.network_ms = {"whole": [], "region": []}  # the network stage by how it ran
         self.identity = Counter()
 
     def iou(self, pred: np.ndarray, truth: np.ndarray, kind: str) -> None:
@@ -159,6 +160,9 @@ class _Scores:
                          "by_kind": {k: dict(v) for k, v in self.movement_by_kind.items()}},
             "identity": self._identity(),
             "latency": lat,
+            # config region_max_share: from a still head, the network ran on the changed box
+            "network_by_run": {k: {"frames": len(v), "p50_ms": round(float(np.percentile(v, 50)), 2)
+                                   if v else None} for k, v in self.network_ms.items()},
         }
 
     def _identity(self, prefix: str = "") -> dict:
@@ -210,11 +214,17 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
            dt: float = FRAME_DT):
     frame, gt = w.render("head_cam")
     p.set_queries(QuerySet(frame.frame_id, tuple(queries(p))))
+    regions_before = p.network_runs["region"]
     out = p.process(frame)
+    if out is not None and "network" in p.stage_s:  # how the network ran, and how long
+        run = "region" if p.network_runs["region"] > regions_before else "whole"
+        scores.network_ms[run].append(p.stage_s["network"] * 1000)
     truth_labels = class_labels(gt, classes)
-    # same net and filter, scored separately from timing
-    pred = p.model.predict(frame.rgb, frame.depth, p.config.confidence_floors(), p.config.reclaim_rules(),
-                           p.config.part_reclaim_rules(), p.known_pixels(frame), p.config.near_view())
+    # the class map perception used for this frame (a region run keeps the last run's logits
+    # outside what changed: config region_max_share); unsegmented, the same net and filter
+    pred = p.last_labels if out is not None and p.labels_of == frame.frame_id else \
+        p.model.predict(frame.rgb, frame.depth, p.config.confidence_floors(), p.config.reclaim_rules(),
+                        p.config.part_reclaim_rules(), p.known_pixels(frame), p.config.near_view())
     scores.iou(pred, truth_labels, kind)
     if out is None:
         return None, gt

@@ -44,6 +44,12 @@ class PerceptionConfig:
     unchanged_max_px: int = 10
     unchanged_depth_m: float = 0.002
     unchanged_rgb: int = 8
+    # A frame from the camera pose of the last one the network ran on, whose changed pixels
+    # lie in a box of at most this share of the frame, runs the network on that box (with
+    # context around it) and keeps the last run's logits elsewhere (segmentation.LogitsMemo;
+    # 0: always the whole frame). A carried or swinging mug seen from a still head. README:
+    # measured
+    region_max_share: float = 0.5
     # a piece of these classes whose mean network probability is under min_confidence is
     # not an object (segmentation.drop_unsure; 0: keep all). Not hooks: a thin hook's mean is
     # its edges' (at 0.6, 13 of 153 real hook pieces went, with 8 of 26 false ones); not the
@@ -209,7 +215,7 @@ class PerceptionConfig:
         if self.near_view_m < 0 or not 0.0 < self.near_view_scale <= 1.0:
             raise ValueError("PerceptionConfig.near_view_m must be >= 0 (0: off) and near_view_scale"
                              f" in (0, 1], got {self.near_view_m} and {self.near_view_scale}")
-        for name in ("hook_as_mug_min_prob", "part_from_min_prob"):
+        for name in ("hook_as_mug_min_prob", "part_from_min_prob", "region_max_share"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:

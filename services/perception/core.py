@@ -48,7 +48,7 @@ from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import attach_parts, cut_to_protrusion, related, split_parts, without_seen_through
-from .segmentation import STUFF_CLASSES, instances
+from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
 from .tracker import TrackedObject, Tracker
@@ -72,7 +72,9 @@ class Segmenter(Protocol):
                 reclaim: tuple[tuple[str, str, float], ...] = (),
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
                 known: dict[str, np.ndarray] | None = None,
-                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ())) -> np.ndarray: ...
+                near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
+                searched_out: dict[str, np.ndarray] | None = None,
+                memo: LogitsMemo | None = None) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -113,19 +115,31 @@ def validate_frame(frame: Frame) -> None:
         raise FrameError("pose", f"frame {frame.frame_id}: camera orientation has zero norm")
 
 
+def changed_pixels(a: Frame, b: Frame, depth_m: float, rgb_levels: int) -> np.ndarray | None:
+    """Where ``b``'s picture differs from ``a``'s (bool, H x W): depth changed by more than
+    ``depth_m`` or a colour by more than ``rgb_levels``; None if the camera moved (or the
+    frames differ in size): then everything may have."""
+    if a.rgb.shape != b.rgb.shape or a.camera_pose != b.camera_pose:
+        return None
+    with np.errstate(invalid="ignore"):  # inf / nan depth (nothing there) compares unequal
+        moved = ~(np.abs(a.depth - b.depth) <= depth_m)
+    moved &= ~(np.isinf(a.depth) & (a.depth == b.depth))  # sky stays sky
+    moved |= (np.abs(a.rgb.astype(np.int16) - b.rgb.astype(np.int16)) > rgb_levels).any(axis=-1)
+    return moved
+
+
 def unchanged(a: Frame, b: Frame, max_px: int, depth_m: float, rgb_levels: int) -> bool:
     """Whether ``b`` shows what ``a`` showed: the same camera pose, and at most ``max_px``
     pixels whose depth changed by more than ``depth_m`` or a colour by more than
     ``rgb_levels``."""
-    if a.rgb.shape != b.rgb.shape or a.camera_pose != b.camera_pose:
-        return False
-    with np.errstate(invalid="ignore"):  # inf / nan depth (nothing there) compares unequal
-        moved = ~(np.abs(a.depth - b.depth) <= depth_m)
-    moved &= ~(np.isinf(a.depth) & (a.depth == b.depth))  # sky stays sky
-    if np.count_nonzero(moved) > max_px:
-        return False
-    moved |= (np.abs(a.rgb.astype(np.int16) - b.rgb.astype(np.int16)) > rgb_levels).any(axis=-1)
-    return np.count_nonzero(moved) <= max_px
+    moved = changed_pixels(a, b, depth_m, rgb_levels)
+    return moved is not None and np.count_nonzero(moved) <= max_px
+
+
+def changed_box(moved: np.ndarray) -> tuple[int, int, int, int]:
+    """(y0, y1, x0, x1): the bounding box of the True pixels of ``moved`` (some must be)."""
+    rows, cols = np.flatnonzero(moved.any(1)), np.flatnonzero(moved.any(0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
 
 @dataclass(slots=True, eq=False)
@@ -164,6 +178,14 @@ class Perception:
         # the last frame the network ran on, and its segments (pieces, split and joined) and
         # part masks: reused for frames that show the same (config unchanged_max_px)
         self._segmented: tuple[Frame, list, dict] | None = None
+        # ... and its network logits: a frame from the same camera pose runs the network only
+        # where its picture changed (config region_max_share; segmentation.LogitsMemo)
+        self._logits_memo = LogitsMemo()
+        # the network's class map of the last segmented picture, and the frame (id) it was
+        # last used for: what the benchmark scores
+        self.last_labels: np.ndarray | None = None
+        self.labels_of: int | None = None
+        self.network_runs = {"whole": 0, "region": 0}  # network runs on a whole frame / a region
         # ... and, if it was a near view, the wholes its part heads looked in (class -> mask)
         self._part_search: dict[str, np.ndarray] = {}
         self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
@@ -197,6 +219,7 @@ class Perception:
         """Use a new model from the next frame on. Ids of the current tracks are kept."""
         self.model = self._part_thresholds(model)
         self._segmented = None
+        self._logits_memo = LogitsMemo()
         self._contact_memo = {}
 
     def _part_thresholds(self, model: Segmenter) -> Segmenter:
@@ -256,9 +279,12 @@ class Perception:
         (config ``unchanged_max_px``)."""
         cfg = self.config
         last = self._segmented
-        if last is not None and cfg.unchanged_max_px >= 0 and unchanged(
-                last[0], frame, cfg.unchanged_max_px, cfg.unchanged_depth_m, cfg.unchanged_rgb):
+        moved = None if last is None else \
+            changed_pixels(last[0], frame, cfg.unchanged_depth_m, cfg.unchanged_rgb)
+        n_moved = -1 if moved is None else np.count_nonzero(moved)
+        if 0 <= n_moved <= cfg.unchanged_max_px:
             self.labels_reused += 1
+            self.labels_of = frame.frame_id
             self._reuse_contacts = True
             # copies: what is built on them (tracks, parts) may change masks in place
             return ([replace(g, mask=g.mask.copy()) for g in last[1]],
@@ -266,9 +292,17 @@ class Perception:
         self._reuse_contacts = False
         t0 = time.perf_counter()
         searched: dict[str, np.ndarray] = {}
+        memo = self._logits_memo
+        memo.region, regions_before = None, memo.regions_run
+        if n_moved > 0 and cfg.region_max_share > 0:
+            box = changed_box(moved)
+            if (box[1] - box[0]) * (box[3] - box[2]) <= cfg.region_max_share * moved.size:
+                memo.region = box
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim, self.known_pixels(frame), self._near_view,
-                                    searched)
+                                    searched, memo=memo)
+        self.last_labels, self.labels_of = labels, frame.frame_id
+        self.network_runs["region" if memo.regions_run > regions_before else "whole"] += 1
         self._part_search = searched
         network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)

@@ -96,5 +96,6 @@ class PerceptionNode:
         self.rt.counters.extra["answered"] += 1
         self.rt.counters.extra["labels_reused"] = self.core.labels_reused
         self.rt.counters.extra["contacts_reused"] = self.core.contacts_reused
+        self.rt.counters.extra["network_regions"] = self.core.network_runs["region"]
         for stage, seconds in self.core.stage_s.items():
             self.rt.counters.extra[f"ms_{stage}"] = round(seconds * 1000, 2)

@@ -24,6 +24,30 @@ from .precision import check_precision, compute
 DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
 STUFF_CLASSES = frozenset({"Floor", "Wall"})
 INPUT_MULTIPLE = 16  # the networks' input sides are multiples of this (four 2x downsamplings)
+# A region run (``LogitsMemo``) gives the network this much of the unchanged picture around the
+# changed box, and takes back its logits this far out from the box: the rest of the crop is
+# context, whose own logits lack what lies outside it.
+REGION_CONTEXT_PX, REGION_PASTE_PX = 32, 8
+
+
+@dataclass(slots=True, eq=False)
+class LogitsMemo:
+    """What one ``SegModel.predict`` call leaves for the next frame from the same camera pose:
+    its logits at the frame's size (``full``: the frame at its own size, in a near view; it
+    is ``logits`` itself otherwise) and the view's scale. The caller sets ``region`` (y0, y1,
+    x0, x1) to the box outside which the next frame's picture is the same as this one's;
+    ``predict`` then runs the network on that box alone (``REGION_CONTEXT_PX`` around it)
+    and keeps these logits elsewhere. Why: from a still head, a carried or swinging mug
+    changes a box of a few percent of the frame (live trials, one demo run: 96 % of the
+    frames the network ran on had the camera where it was, the changed box a median 6 % of
+    the frame), and the network ran on all of it."""
+
+    region: tuple[int, int, int, int] | None = None
+    logits: torch.Tensor | None = None
+    full: torch.Tensor | None = None
+    scale: float = 1.0
+    model: object = None  # the model whose logits these are (a new model starts afresh)
+    regions_run: int = 0  # predict calls that ran the network on a region only
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -198,7 +222,8 @@ class SegModel:
                 part_reclaim: tuple[tuple[str, str, float], ...] = (),
                 known: dict[str, np.ndarray] | None = None,
                 near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
-                searched_out: dict[str, np.ndarray] | None = None) -> np.ndarray:
+                searched_out: dict[str, np.ndarray] | None = None,
+                memo: LogitsMemo | None = None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -215,7 +240,8 @@ class SegModel:
         stands (``near_view_logits``); the part heads still look inside the wholes of the frame at
         its own size, and ``searched_out``, if given, gets each part's whole class -> those
         pixels (bool) in a near view, for what is cut from the parts later
-        (parts.cut_to_protrusion)."""
+        (parts.cut_to_protrusion). ``memo``: the last call's logits, reused outside the
+        changed region the caller set in it (``LogitsMemo``); this call's are left in it."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
@@ -224,13 +250,18 @@ class SegModel:
         rules = (min_confidence, reclaim, known or {}, wanted, (h, w))
         with torch.inference_mode():
             scale = view_scale(depth, near_view[0], near_view[1])
-            # the frame at its own size: for a far frame, and in a near one for its kept
-            # classes and where the part heads look
-            full = self.logits(rgb, depth) if scale >= 1.0 or near_view[2] or self.parts else None
-            if scale < 1.0:
-                logits = self.near_view_logits(rgb, depth, scale, near_view[2], full)
+            if memo is not None and memo.region is not None and self._memo_fits(memo, scale, (h, w)):
+                logits, full = self._region_logits(rgb, depth, scale, near_view[2], memo)
             else:
-                logits = full
+                # the frame at its own size: for a far frame, and in a near one for its kept
+                # classes and where the part heads look
+                full = self.logits(rgb, depth) if scale >= 1.0 or near_view[2] or self.parts \
+                    else None
+                logits = full if scale >= 1.0 else \
+                    self.near_view_logits(rgb, depth, scale, near_view[2], full)
+            if memo is not None:
+                memo.logits, memo.full, memo.scale, memo.model = logits, full, scale, self
+                memo.region = None
             labels, probs = self._label_map(logits, *rules)
             # The part heads look inside the wholes the frame at its own size shows, also in a
             # near view: the shrunk view's extra Mug pixels are mostly where a mug meets its
@@ -299,14 +330,51 @@ class SegModel:
                 labels[stray] = others.argmax(0).numpy()[stray]
         return labels
 
-    def logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float = 1.0) -> torch.Tensor:
+    def _memo_fits(self, memo: LogitsMemo, scale: float, shape: tuple[int, int]) -> bool:
+        """Whether ``memo`` holds this model's logits of a frame like this one: the same size
+        (the network's own: a region is cut from the frame as it is) and view scale."""
+        return (memo.model is self and memo.logits is not None and memo.scale == scale
+                and tuple(memo.logits.shape[2:]) == shape and shape[::-1] == tuple(self.input_size))
+
+    def _region_logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float,
+                       keep: tuple[str, ...], memo: LogitsMemo) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(logits, full) as ``predict`` computes them, with the network run on the crop around
+        ``memo.region`` only and ``memo``'s logits kept elsewhere. The crop starts on the
+        network's stride grid, so that inside it the network samples the pixels the whole
+        frame's run would."""
+        h, w = depth.shape
+        y0, y1, x0, x1 = memo.region
+        a, m, p = INPUT_MULTIPLE, REGION_CONTEXT_PX, REGION_PASTE_PX
+        cy0, cx0 = max(0, (y0 - m) // a * a), max(0, (x0 - m) // a * a)
+        cy1, cx1 = min(h, -(-(y1 + m) // a) * a), min(w, -(-(x1 + m) // a) * a)
+        rgb_c = np.ascontiguousarray(rgb[cy0:cy1, cx0:cx1])
+        depth_c = np.ascontiguousarray(depth[cy0:cy1, cx0:cx1])
+        full_c = self.logits(rgb_c, depth_c, at_input_size=False) if memo.full is not None else None
+        out_c = full_c if scale >= 1.0 else self.near_view_logits(
+            rgb_c, depth_c, scale, keep, full_c, at_input_size=False)
+        py0, py1, px0, px1 = max(cy0, y0 - p), min(cy1, y1 + p), max(cx0, x0 - p), min(cx1, x1 + p)
+        inner = (..., slice(py0 - cy0, py1 - cy0), slice(px0 - cx0, px1 - cx0))
+        logits = memo.logits.clone()
+        logits[..., py0:py1, px0:px1] = out_c[inner]
+        full = None
+        if memo.full is memo.logits:
+            full = logits
+        elif memo.full is not None:
+            full = memo.full.clone()
+            full[..., py0:py1, px0:px1] = full_c[inner]
+        memo.regions_run += 1
+        return logits, full
+
+    def logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float = 1.0,
+               at_input_size: bool = True) -> torch.Tensor:
         """(1, K, h, w) raw outputs at the network's input size (no gradients). With ``scale``
         under 1 the frame is shrunk by it, as if seen from 1 / scale times as far (depths
         too), and the outputs are those of the shrunk frame (``round(scale * size)``). The
         network is fully convolutional: it runs on the small frame itself, mirrored out at
-        its edges only to the next multiple of its stride."""
+        its edges only to the next multiple of its stride. ``at_input_size=False``: the
+        picture as it is (a crop of a frame), not resized to the input size first."""
         h, w = depth.shape
-        iw, ih = self.input_size
+        iw, ih = self.input_size if at_input_size else (w, h)
         if (w, h) != (iw, ih):
             rgb_in = cv2.resize(rgb, (iw, ih), interpolation=cv2.INTER_AREA)
             depth_in = cv2.resize(depth, (iw, ih), interpolation=cv2.INTER_NEAREST)
@@ -327,7 +395,8 @@ class SegModel:
         return out if box is None else out[:, :, box[0]:box[1], box[2]:box[3]]
 
     def near_view_logits(self, rgb: np.ndarray, depth: np.ndarray, scale: float,
-                         keep: tuple[str, ...], full: torch.Tensor | None = None) -> torch.Tensor:
+                         keep: tuple[str, ...], full: torch.Tensor | None = None,
+                         at_input_size: bool = True) -> torch.Tensor:
         """(1, K, H, W) logits at the frame's size of the frame shrunk by ``scale``, resized
         back bilinearly (a nearest-neighbour label map would move mask edges by up to a pixel,
         and contact reads them); where the frame at its own size says a class in ``keep``,
@@ -335,11 +404,11 @@ class SegModel:
         shrunk, a mug's handle is a few pixels thinner and falls out of the mug's mask
         (perception README)."""
         h, w = depth.shape
-        out = F.interpolate(self.logits(rgb, depth, scale), size=(h, w), mode="bilinear",
-                            align_corners=False)
+        out = F.interpolate(self.logits(rgb, depth, scale, at_input_size), size=(h, w),
+                            mode="bilinear", align_corners=False)
         idx = [self.net_classes.index(c) for c in keep if c in self.net_classes]
         if idx:
-            full = self.logits(rgb, depth) if full is None else full
+            full = self.logits(rgb, depth, at_input_size=at_input_size) if full is None else full
             if full.shape[2:] != (h, w):
                 full = F.interpolate(full, size=(h, w), mode="bilinear", align_corners=False)
             kept = torch.isin(full.argmax(1, keepdim=True), torch.tensor(idx))

@@ -21,10 +21,12 @@ class RayCastLabels:
     def __init__(self):
         self.labels: dict[int, np.ndarray] = {}
         self.calls = 0
+        self.regions: list = []  # per call, the changed box perception asked about (or None)
 
     def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None,
-                near_view=(0.0, 1.0, ()), searched_out=None):
+                near_view=(0.0, 1.0, ()), searched_out=None, memo=None):
         self.calls += 1
+        self.regions.append(None if memo is None else memo.region)
         return self.labels[self._current]
 
     def feed(self, frame, labels):
@@ -260,6 +262,20 @@ def test_a_still_picture_reuses_the_contact_answers_of_the_frame_before(rig, cas
     moved, _ = shoot(boxes(caster, z_right=0.1), 0.2)  # a box lifted 10 cm: measured again
     assert perception.contacts_reused == pairs
     assert "-contacts mug_2 floor" in texts(moved) and "contacts mug_2 floor" in texts(again)
+
+
+def test_a_thing_moved_before_a_still_head_asks_the_network_for_its_box_alone(rig, caster):
+    from services.perception.core import changed_box, changed_pixels
+    perception, seg, shoot = rig
+    ask(perception, ("contact", "mug_1", ""))
+    shoot(boxes(caster), 0.0)
+    first = perception._segmented[0]
+    shoot(boxes(caster, x_right=0.16), 0.1)  # the right box moved 1 cm
+    moved = changed_pixels(first, perception._segmented[0], 0.002, 8)
+    y0, y1, x0, x1 = changed_box(moved)
+    assert seg.regions == [None, (y0, y1, x0, x1)]
+    assert moved[y0:y1, x0:x1].any() and not moved[:y0].any() and not moved[:, x1:].any()
+    assert (y1 - y0) * (x1 - x0) < 0.5 * moved.size  # one box's edge, not the frame
 
 
 def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):

@@ -290,3 +290,67 @@ def test_perception_lowers_a_part_heads_threshold_to_its_configured_most():
     assert p.model.parts[0].threshold == PerceptionConfig().part_threshold_max
     with pytest.raises(ValueError):
         PerceptionConfig(part_threshold_max=0.0)
+
+
+def _moved_red_box(model, near_view=(0.0, 1.0, ())):
+    """Labels of a frame whose red box moved, run on the changed box alone after the frame
+    before (``LogitsMemo``), and run whole; and the memo."""
+    from services.perception.segmentation import LogitsMemo
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[40:100, 100:180, 0] = 255
+    depth = np.full((240, 320), 0.5, np.float32)
+    memo = LogitsMemo()
+    model.predict(rgb, depth, near_view=near_view, memo=memo)
+    moved = np.zeros_like(rgb)
+    moved[46:106, 110:190, 0] = 255
+    memo.region = (40, 106, 100, 190)  # where the two pictures differ
+    in_region = model.predict(moved, depth, near_view=near_view, memo=memo)
+    return in_region, model.predict(moved, depth, near_view=near_view), memo
+
+
+def test_a_region_run_labels_a_moved_thing_as_the_whole_frame_does():
+    model = SegModel(_RedAndFar(), ("background", "Mug", "Wall"), (320, 240), precision="float32")
+    in_region, whole, memo = _moved_red_box(model)
+    assert memo.regions_run == 1 and memo.region is None  # used up: the next frame sets its own
+    assert (in_region == whole).all() and (whole == 1).sum() == 60 * 80
+    # near view: the shrunk crop samples another grid than the shrunk frame, so edges may move
+    in_region, whole, memo = _moved_red_box(model, near_view=(0.75, 0.7, ()))
+    assert memo.regions_run == 1 and (in_region == whole).mean() > 0.998
+    assert (in_region[50:100, 115:185] == 1).all() and not (in_region[:30] == 1).any()
+
+
+def test_a_region_run_keeps_the_logits_outside_the_box_and_runs_whole_where_it_cannot():
+    from services.perception.segmentation import REGION_CONTEXT_PX, REGION_PASTE_PX, LogitsMemo
+    torch.manual_seed(0)
+    model = SegModel(HalfResUNet(3, base=4, full=4), ("background", "Mug", "Wall"), (320, 240),
+                     precision="float32")
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (240, 320, 3), dtype=np.uint8)
+    depth = rng.uniform(0.8, 1.5, (240, 320)).astype(np.float32)
+    memo = LogitsMemo()
+    model.predict(rgb, depth, memo=memo)
+    before = memo.logits
+    changed = rgb.copy()
+    changed[100:120, 150:170] = 0
+    memo.region = (100, 120, 150, 170)
+    model.predict(changed, depth, memo=memo)
+    p = REGION_PASTE_PX
+    outside = torch.ones(240, 320, dtype=torch.bool)
+    outside[100 - p:120 + p, 150 - p:170 + p] = False
+    assert torch.equal(memo.logits[0][:, outside], before[0][:, outside])
+    # inside, deep in the crop, what the whole frame's run gives (to the context's reach)
+    whole = model.logits(changed, depth)
+    assert REGION_CONTEXT_PX >= 2 * p
+    assert (memo.logits.argmax(1) == whole.argmax(1))[0, 100:120, 150:170].float().mean() > 0.95
+    # the box of the whole frame: the whole frame's run itself
+    memo.region = (0, 240, 0, 320)
+    model.predict(changed, depth, memo=memo)
+    assert memo.regions_run == 2 and torch.equal(memo.logits, whole)
+    # another model's logits, or another frame size: the whole frame runs
+    other = SegModel(HalfResUNet(3, base=4, full=4), model.classes, (320, 240), precision="float32")
+    memo.region = (100, 120, 150, 170)
+    other.predict(changed, depth, memo=memo)
+    assert memo.regions_run == 2 and memo.model is other
+    memo.region = (0, 10, 0, 10)
+    other.predict(changed[:160, :240], depth[:160, :240], memo=memo)
+    assert memo.regions_run == 2
