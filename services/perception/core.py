@@ -195,6 +195,11 @@ class Perception:
         self._contact_memo: dict[frozenset, tuple] = {}
         self._contact_memo_from: Frame | None = None  # the segmented frame they were made on
         self._reuse_contacts = False  # whether the last frame seen reused its segments
+        # where the last frame the network ran on changed since the frame segmented before it,
+        # from the same camera pose: (that frame, changed pixels); None if the camera moved.
+        # A pair whose masks are the same and whose box no changed pixel touches keeps its
+        # contact answer (_Answer._contact)
+        self._changed: tuple[Frame, np.ndarray] | None = None
         self.contacts_reused = 0  # pairs answered from _contact_memo
         self.labels_reused = 0  # frames answered with the pieces of the last network run (unchanged)
         self.stage_s: dict[str, float] = {}  # last frame's time per stage (bench/status)
@@ -290,6 +295,7 @@ class Perception:
             return ([replace(g, mask=g.mask.copy()) for g in last[1]],
                     {k: m.copy() for k, m in last[2].items()}, None)
         self._reuse_contacts = False
+        self._changed = None if moved is None else (last[0], moved)
         t0 = time.perf_counter()
         searched: dict[str, np.ndarray] = {}
         memo = self._logits_memo
@@ -409,6 +415,23 @@ class Perception:
         self._refined = (seg_frame, refined)
 
 
+# How far (pixels) around a pair's masks a changed pixel stops its contact answer being
+# reused: what a contact reads lies on the two masks and between them (contact.py: the points
+# of each mask near the other, and the gap hidden behind something in front of them).
+CHANGED_NEAR_PX = 8
+
+
+def _changed_near(changed: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether a changed pixel lies in the box around masks ``a`` and ``b`` (grown by
+    ``CHANGED_NEAR_PX``)."""
+    both = a | b
+    rows, cols = np.flatnonzero(both.any(1)), np.flatnonzero(both.any(0))
+    if len(rows) == 0:
+        return False
+    m = CHANGED_NEAR_PX
+    return bool(changed[max(0, rows[0] - m):rows[-1] + 1 + m, max(0, cols[0] - m):cols[-1] + 1 + m].any())
+
+
 class _Answer:
     """Collects the triples, notes and masks of one frame; computes each thing at most once."""
 
@@ -420,8 +443,13 @@ class _Answer:
         self.contacts: dict[tuple[str, str], ContactMask] = {}
         self._contact_cache: dict[frozenset, tuple] = {}
         seg = p._segmented[0] if p._segmented is not None else None
-        # the last frame's contact answers hold while its segments (and masks) do
-        self._memo = p._contact_memo if p._reuse_contacts and p._contact_memo_from is seg else {}
+        # the last frame's contact answers hold while its segments (and masks) do, and, on a
+        # frame segmented afresh from the same camera pose, for pairs away from what changed
+        self._memo, self._changed = {}, None
+        if p._reuse_contacts and p._contact_memo_from is seg:
+            self._memo = p._contact_memo
+        elif p._changed is not None and p._contact_memo_from is p._changed[0]:
+            self._memo, self._changed = p._contact_memo, p._changed[1]
         p._contact_memo, p._contact_memo_from = self._contact_cache, seg
         self._prepared: dict = {}  # object id -> contact.Prepared (eroded mask, its points)
         self._motion_cache: dict[str, ObjectMotion | None] = {}
@@ -499,7 +527,8 @@ class _Answer:
         if key not in self._contact_cache and key in self._memo:
             first, r, masks, _below = self._memo[key]
             mine = (s.mask, o.mask) if first == s.object_id else (o.mask, s.mask)
-            if all(np.array_equal(m, k) for m, k in zip(mine, masks)):
+            if all(np.array_equal(m, k) for m, k in zip(mine, masks)) and (
+                    self._changed is None or not _changed_near(self._changed, s.mask, o.mask)):
                 self.p.contacts_reused += 1
                 if r.in_contact:
                     self.p._touching[key] = self.frame.stamp

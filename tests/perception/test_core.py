@@ -278,6 +278,27 @@ def test_a_thing_moved_before_a_still_head_asks_the_network_for_its_box_alone(ri
     assert (y1 - y0) * (x1 - x0) < 0.5 * moved.size  # one box's edge, not the frame
 
 
+def test_a_pair_away_from_what_moved_keeps_its_contact_answer(rig, caster):
+    perception, seg, shoot = rig
+    s = 0.12
+
+    def scene(x_far, x_second=0.0):
+        return [caster.Box(np.array([-0.2, 0.0, 0.0]), np.array([-0.2 + s, s, s]), 1),
+                caster.Box(np.array([x_second, 0.0, 0.0]), np.array([x_second + s, s, s]), 2),
+                caster.Box(np.array([x_far, 0.0, 0.0]), np.array([x_far + 0.06, 0.06, 0.06]), 3)]
+
+    ask(perception, ("contact", "mug_1", "mug_2"))
+    first, _ = shoot(scene(0.25), 0.0)
+    assert texts(first) == ["-contacts mug_1 mug_2"]
+    again, _ = shoot(scene(0.26), 0.1)  # the far box moved 1 cm; the pair did not
+    assert seg.calls == 2 and perception.labels_reused == 0  # the picture changed
+    assert perception.contacts_reused == 1 and texts(again) == texts(first)
+    near, _ = shoot(scene(0.135), 0.2)  # the far box came within 1.5 cm of the pair
+    assert perception.contacts_reused == 1 and texts(near) == texts(first)  # measured again
+    shoot(scene(0.135, x_second=0.01), 0.3)  # the second box of the pair moved 1 cm
+    assert perception.contacts_reused == 1
+
+
 def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):
     from services.perception.core import unchanged
 
