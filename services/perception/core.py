@@ -300,14 +300,15 @@ class Perception:
         searched: dict[str, np.ndarray] = {}
         memo = self._logits_memo
         memo.region, regions_before = None, memo.regions_run
-        if n_moved > 0 and cfg.region_max_share > 0:
+        if n_moved > 0 and cfg.region_max_share > 0 and memo.source is last[0]:
             box = changed_box(moved)
             if (box[1] - box[0]) * (box[3] - box[2]) <= cfg.region_max_share * moved.size:
                 memo.region = box
+        memo.source = None  # until this frame's run has finished
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim, self.known_pixels(frame), self._near_view,
                                     searched, memo=memo)
-        self.last_labels, self.labels_of = labels, frame.frame_id
+        self.last_labels, self.labels_of, memo.source = labels, frame.frame_id, frame
         self.network_runs["region" if memo.regions_run > regions_before else "whole"] += 1
         self._part_search = searched
         network_s = time.perf_counter() - t0

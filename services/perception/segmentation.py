@@ -47,6 +47,7 @@ class LogitsMemo:
     full: torch.Tensor | None = None
     scale: float = 1.0
     model: object = None  # the model whose logits these are (a new model starts afresh)
+    source: object = None  # what the caller says they are the logits of (Perception: the frame)
     regions_run: int = 0  # predict calls that ran the network on a region only
 
 
