@@ -476,11 +476,7 @@ def test_a_body_seen_too_little_to_fit_makes_the_agent_look_from_another_side(re
     # the solver cannot tell what of the part sticks out of a body it fits no axis to (a mug
     # lying on the floor, seen once): another side's view, not a pose from the part as seen
     from services.reasoning.goals import LOOK_SIDES_DEG
-    reasoner.step(batch("contacts mug_1 hook_1", "stillness mug_1 floor"), 0.0)
-    reasoner.add_goal(Goal("h", "hang", ("mug_1", "hook_1")))
-    (look,) = reasoner.step(batch(), 0.1).decisions
-    (look2,) = looked(reasoner, look, 0.11)
-    (solve,) = looked(reasoner, look2, 0.2)
+    solve = looked_and_solving(reasoner, Goal("h", "hang", ("mug_1", "hook_1")))
     reasoner.on_solve_reply(SolveReply(solve.request_id, False, failing_constraint="input",
                                        reason="body_not_fitted: 'mug_1': no body of revolution"))
     out = reasoner.step(batch(), 0.3)
