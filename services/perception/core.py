@@ -128,14 +128,6 @@ def changed_pixels(a: Frame, b: Frame, depth_m: float, rgb_levels: int) -> np.nd
     return moved
 
 
-def unchanged(a: Frame, b: Frame, max_px: int, depth_m: float, rgb_levels: int) -> bool:
-    """Whether ``b`` shows what ``a`` showed: the same camera pose, and at most ``max_px``
-    pixels whose depth changed by more than ``depth_m`` or a colour by more than
-    ``rgb_levels``."""
-    moved = changed_pixels(a, b, depth_m, rgb_levels)
-    return moved is not None and np.count_nonzero(moved) <= max_px
-
-
 def changed_box(moved: np.ndarray) -> tuple[int, int, int, int]:
     """(y0, y1, x0, x1): the bounding box of the True pixels of ``moved`` (some must be)."""
     rows, cols = np.flatnonzero(moved.any(1)), np.flatnonzero(moved.any(0))

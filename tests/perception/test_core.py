@@ -299,21 +299,24 @@ def test_a_pair_away_from_what_moved_keeps_its_contact_answer(rig, caster):
     assert perception.contacts_reused == 1
 
 
-def test_unchanged_counts_changed_pixels_and_wants_the_same_pose(caster):
-    from services.perception.core import unchanged
+def test_changed_pixels_are_those_recoloured_or_moved_in_depth_from_the_same_pose(caster):
+    from services.perception.core import changed_box, changed_pixels
 
     caster.width, caster.height, caster.f = 64, 48, 60.0
     pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
     a, _ = caster.render(pose, boxes(caster), stamp=0.0, frame_id=1)
     b = dataclasses.replace(a, frame_id=2, rgb=a.rgb.copy(), depth=a.depth.copy())
-    assert unchanged(a, b, 0, 0.002, 8)
+    assert not changed_pixels(a, b, 0.002, 8).any()
     b.rgb[0, :5] = 255 - b.rgb[0, :5]  # 5 pixels recoloured
-    assert unchanged(a, b, 5, 0.002, 8) and not unchanged(a, b, 4, 0.002, 8)
+    b.rgb[3, 7] = np.clip(b.rgb[3, 7].astype(int) + 8, 0, 255)  # within the colour tolerance
+    assert np.count_nonzero(changed_pixels(a, b, 0.002, 8)) == 5
     b.depth[1, :3] += 0.01  # 3 more moved in depth
-    assert unchanged(a, b, 8, 0.002, 8) and not unchanged(a, b, 7, 0.002, 8)
+    b.depth[2, 9] += 0.001  # within the depth tolerance
+    moved = changed_pixels(a, b, 0.002, 8)
+    assert np.count_nonzero(moved) == 8 and changed_box(moved) == (0, 2, 0, 5)
     turned = caster.look_at((0.0, -1.0, 0.71), (0.0, 0.0, 0.05))
     c, _ = caster.render(turned, boxes(caster), stamp=0.0, frame_id=3)
-    assert not unchanged(a, c, 10 ** 6, 1.0, 255)
+    assert changed_pixels(a, c, 1.0, 255) is None  # the camera moved: anything may have
 
 
 class RayCastLabelsWithPart(RayCastLabels):
