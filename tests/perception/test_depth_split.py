@@ -106,3 +106,40 @@ def test_crumbs_of_wall_far_behind_a_mug_are_left_out_of_it_and_near_ones_kept()
     # with no limit (the default) every pixel stays, as before
     (kept,) = split([seg(labelled)], depth)
     assert np.array_equal(kept.mask, labelled)
+
+
+def _components_by_union_find(mask, depth, jump_m):
+    """The rule itself, pixel by pixel: 8-neighbours in ``mask`` whose depths differ by at most
+    ``jump_m`` are one component (labels numbered in raster order of first pixels)."""
+    h, w = mask.shape
+    parent = {p: p for p in zip(*np.nonzero(mask))}
+
+    def root(p):
+        while parent[p] != p:
+            p = parent[p]
+        return p
+
+    for (y, x) in list(parent):
+        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            q = (y + dy, x + dx)
+            if q in parent and abs(float(depth[y, x]) - float(depth[q])) <= jump_m:
+                parent[root(q)] = root((y, x))
+    labels, number = np.zeros((h, w), np.int32), {}
+    for p in sorted(parent):
+        labels[p] = number.setdefault(root(p), len(number) + 1)
+    return len(number), labels
+
+
+def test_depth_components_link_exactly_the_neighbours_within_the_jump():
+    from services.perception.depth_split import depth_components
+
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        h, w = rng.integers(1, 30, 2)
+        mask = rng.random((h, w)) < rng.uniform(0.2, 1.0)
+        # depths on a few levels 5 cm apart, with millimetre noise: jumps and no-jumps
+        depth = (0.5 + rng.integers(0, 4, (h, w)) * 0.05 + rng.normal(0, 0.003, (h, w))).astype(np.float32)
+        n, labels = depth_components(mask, depth, 0.02)
+        n_ref, labels_ref = _components_by_union_find(mask, depth, 0.02)
+        assert n == n_ref
+        assert np.array_equal(labels, labels_ref)
