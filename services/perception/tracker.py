@@ -160,7 +160,10 @@ class Track:
                 at = self.anchor
             near = np.einsum("ij,ij->i", both - at, both - at) <= params.max_thing_radius_m ** 2
             both = both[near] if near.any() else pts
-        self.points = voxel_sample(both, params.memory_voxel_m, params.max_points)
+        kept = voxel_sample(both, params.memory_voxel_m, params.max_points)
+        if self.points is not None and np.array_equal(kept, self.points):
+            return  # nothing new (a still view, often): the tree and box stay valid
+        self.points = kept
         self._tree = self._box = self._home = None
 
 
