@@ -40,9 +40,13 @@ COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
 TABLE_LOOK_M = 0.8  # how far from a table the head looks for the mugs standing on it
 SURVEY_LOOKS = 6  # at most this many looks to see the room again after a reset
-# ... at fixtures seen in this many frames at least (live, the gripper was taken for a hook
-# in 1-34 frames at a time), and not within this of one in view (a duplicate track of it)
-SURVEY_MIN_FRAMES = 5
+# ... at fixtures seen in this many frames at least, and not within this of one in view (a
+# duplicate track of it). In 14 runs (full150-163) the demo scene's four hooks were each seen
+# in 299-600 frames by the end (600: the most the observer keeps); the gripper or a carried
+# mug taken for a hook, in 1-69; in full163 patches of floor in 8-13 and a table's leg in 28
+# after each reset. Surveyed at 5 frames, those floor "hooks" sent the head to the floor
+# after every reset, where it took the table's legs for hooks, and two hang goals went there
+SURVEY_MIN_FRAMES = 40
 SURVEY_NEAR_M = 0.15
 
 
@@ -119,6 +123,12 @@ def mugs_on_hook(hook: str, watched: set[str], supports, contacts, positions: di
     # or floor the network mislabelled (live, twice the free hook was "taken" so)
     grounded = {x for pair in contacts if "floor" in pair for x in pair}
     return sorted(on - grounded)
+
+
+def hook_not_seen(detail: str) -> bool:
+    """Whether a failed hang goal's detail says the hook was in none of its views (the pose
+    solver's input problem ``unknown_supporter``, pose_solver/geometry.py)."""
+    return "unknown_supporter" in detail
 
 
 def _distance(a, b) -> float:
@@ -356,14 +366,24 @@ class Scenario:
                               f"looked at and taken {hooks}; hooks holding a mug {sorted(busy_hooks)}")
             return None
         mug = mugs[0]
-        before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
-        # A mug the agent took to be standing may be one the simulation has hanging there
-        # already (one run: 2 of 5 "hooked" trials, the agent never moved it): no success
-        hooked_at_start = self.truth(mug, hook, before).get("hooked", False)
         t0 = time.monotonic()
-        gid = self.goal("hang", mug, hook)
-        st = self.wait_goal(gid, self.cfg.goal_timeout_s)
-        self.obs.wait(lambda: False, 2.0)
+        while True:
+            before = (self.sim_id(mug), self.sim_id(hook))  # scoring only: they are in view now
+            # A mug the agent took to be standing may be one the simulation has hanging there
+            # already (one run: 2 of 5 "hooked" trials, the agent never moved it): no success
+            hooked_at_start = self.truth(mug, hook, before).get("hooked", False)
+            gid = self.goal("hang", mug, hook)
+            st = self.wait_goal(gid, self.cfg.goal_timeout_s)
+            self.obs.wait(lambda: False, 2.0)
+            if not (st.state == "failed" and hook_not_seen(st.detail)):
+                break
+            # the goal's own looks at the hook did not see it: a track of something else
+            # (live, full163: a table's leg taken for a hook, twice chosen as the free hook)
+            self.say(f"  {hook} was not seen by the hang goal's looks: no hook there")
+            nxt = first_free()
+            if nxt is None:
+                break
+            hook = nxt
         acted_on = st.object_id or mug  # a mug carried out of view comes back under a new id
         truth = {**self.truth(acted_on, hook, before), "hooked_at_start": hooked_at_start}
         res = TrialResult("hang", mode_note, mug, hook, st.state, st.detail,

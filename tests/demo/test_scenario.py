@@ -1,5 +1,6 @@
 import time
 
+from hanging.schema import GoalStatus
 from services.demo.scenario import Scenario, ScenarioConfig, _distance, mugs_on_hook
 
 
@@ -33,7 +34,7 @@ class _Room:
         self.sightings = {o: [] for o in objects}
         self.view_m = view_m
 
-    def see(self, *objects, frames: int = 5):
+    def see(self, *objects, frames: int = 50):
         for o in objects:
             self.sightings[o].extend([time.monotonic()] * frames)
 
@@ -70,15 +71,18 @@ def test_after_a_reset_the_survey_sees_every_hook_and_table_again():
                   "hook_5": ("Hook", (1.0, -0.43, 1.3)),  # a duplicate track of hook_1
                   "hook_6": ("Hook", (0.8, 0.3, 1.1))},  # the gripper, taken for a hook twice
                  view_m=0.5)
-    room.see(*room.positions)  # all seen before the reset
+    room.positions["hook_7"], room.classes["hook_7"] = (0.9, 0.1, 0.0), "Hook"  # floor taken for one
+    room.sightings["hook_7"] = []
+    room.see(*room.positions, frames=60)  # all seen before the reset
     room.sightings["hook_6"] = room.sightings["hook_6"][:2]
+    room.sightings["hook_7"] = room.sightings["hook_7"][:13]
     time.sleep(0.01)
     since = time.monotonic()
     room.see("hook_1", "hook_2")  # in view after it: the two nearest the table
     sc = _LookingScenario(room)
     looked = sc.survey(since)
     assert set(wall) <= set(room.seen_lately("Hook", time.monotonic() - since))
-    assert "hook_5" not in looked and "hook_6" not in looked
+    assert "hook_5" not in looked and "hook_6" not in looked and "hook_7" not in looked
     assert "table_1" in looked and looked[-1] == "table_1"  # the table was not in view
     assert len(looked) <= 3  # hook_1, hook_2 were in view; one wide look took in hook_3, hook_4
     dist = {"Hook": "1.00", "Table": "0.80"}  # from the robot's side (bearing 0)
@@ -118,3 +122,59 @@ def test_with_no_mug_believed_standing_the_tables_are_looked_at_first():
     assert sc.standing_mugs() == ["mug_2"] and len(sc.looks) == 1  # known now: no new look
     room.on_table, room.supports = [], [("mug_1", "hook_1")]  # nothing on the table: none
     assert sc.standing_mugs() == [] and len(sc.looks) == 2
+
+
+class _HangingScenario(_LookingScenario):
+    """Hang goals whose hook, for ``unseen`` hooks, the goal's own looks did not see."""
+
+    def __init__(self, room, unseen):
+        super().__init__(room)
+        self.unseen, self.hang_goals = unseen, []
+
+    def goal(self, kind, *args):
+        if kind == "hang":
+            self.hang_goals.append(args)
+            return f"g{len(self.hang_goals)}_hang"
+        return super().goal(kind, *args)
+
+    def wait_goal(self, gid, timeout):
+        if "hang" not in gid:
+            return None
+        hook = self.hang_goals[-1][1]
+        if hook in self.unseen:
+            return GoalStatus(gid, "failed", "pose solver found no pose: input: unknown_supporter: "
+                                             f"no mask for supporter {hook!r} in any view")
+        return GoalStatus(gid, "succeeded", "Support holds")
+
+    def _free_on_look(self, hook):
+        self.obs.look_at(hook)
+        return True
+
+    def truth(self, *_args):
+        return {}
+
+    def sim_id(self, _perceived):
+        return ""
+
+    def snapshot(self, _name):
+        pass
+
+
+def test_a_hang_goal_that_did_not_see_its_hook_goes_on_to_the_next_free_hook():
+    # (the room's hooks in the order the observer ranks them: the leg most seen)
+    room = _RoomWithSupports({"hook_12": ("Hook", (1.0, -0.3, 0.44)), "hook_1": ("Hook", (1.1, 0.15, 1.3)),
+                              "table_1": ("Table", (0.75, -0.55, 0.72)),
+                              "mug_2": ("Mug", (0.75, -0.5, 0.78))}, view_m=0.4, on_table=["mug_2"])
+    room.see("table_1", "mug_2")
+    room.see("hook_12", frames=80)  # the table's leg, taken for a hook: the most seen
+    room.see("hook_1")
+    room.supports = [("mug_2", "table_1")]
+    sc = _HangingScenario(room, unseen={"hook_12"})
+    res = sc.hang_trial()
+    assert [h for _m, h in sc.hang_goals] == ["hook_12", "hook_1"]
+    assert res.target == "hook_1" and res.agent_state == "succeeded" and len(sc.trials) == 1
+    # a hook that the goal saw but could not hang on is a failed trial, not a reason to move on
+    sc2 = _HangingScenario(room, unseen=set())
+    sc2.wait_goal = lambda gid, _t: GoalStatus(gid, "failed", "pose solver found no pose: no_overlap")
+    res2 = sc2.hang_trial()
+    assert len(sc2.hang_goals) == 1 and res2.agent_state == "failed"
