@@ -149,6 +149,16 @@ class Observer:
             if m.position is not None:
                 self.positions[m.object_id] = m.position
 
+    def scene_reset(self) -> None:
+        """Evaluation only: forget which simulation object each perceived one was. A reset
+        moves the loose objects, and a track id can come back on another mug (live, full164:
+        the id of a mug set down on the table in one trial was asked to hang in the next,
+        where another mug now stood; its votes from before the reset scored the mug it hung
+        as the one left standing)."""
+        with self.cond:
+            self.sim_votes.clear()
+            self.sim_of.clear()
+
     def part_scores(self) -> dict:
         return {**{k: part_summary(a) for k, a in self.part_acc.items()},
                 "frames_scored": self.part_frames}

@@ -484,6 +484,7 @@ class Scenario:
         table in it (beliefs formed since the reset), or ``survey_s``."""
         self.say(f"reset the scene (seed {seed})")
         self.act("reset", seed=float(seed))
+        self.obs.scene_reset()
         self.reset_at = t0 = time.monotonic()
         self.obs.wait(lambda: False, 1.0)
         self.survey(t0)

@@ -129,6 +129,30 @@ def test_a_perceived_object_keeps_the_simulation_object_it_was_last_seen_as():
     assert obs.sim_of["mug_9"] == "mug_2"
 
 
+def test_after_a_scene_reset_a_perceived_id_is_scored_as_what_it_is_seen_as_since():
+    """Live (full164): a mug set down in one trial kept its id across the reset, and another
+    mug stood there next; the old votes scored the mug the agent then hung as the other."""
+    from hanging.schema import GroundTruthFrame, Pose
+
+    def gt(fid, sim_mug):
+        instance = np.zeros((20, 40), np.int32)
+        instance[:, 20:] = 1
+        return GroundTruthFrame(fid, 0.0, "head_cam", instance, (sim_mug,), ("Mug",),
+                                np.zeros((20, 40), np.uint8), (Pose((0, 0, 0)),))
+    seen = np.zeros((20, 40), bool)
+    seen[:, 22:30] = True
+    obs = Observer(rt=None)
+    for k in range(8):  # before the reset: the mug set down there
+        obs.gt[k] = gt(k, "mug_4")
+        obs._on_masks(MaskSet(k, 0.0, (ObjectMask("mug_9", "Mug", seen),)))
+    obs.scene_reset()
+    assert "mug_9" not in obs.sim_of
+    for k in range(8, 11):  # since: the mug the reset stood there
+        obs.gt[k] = gt(k, "mug_3")
+        obs._on_masks(MaskSet(k, 0.0, (ObjectMask("mug_9", "Mug", seen),)))
+    assert obs.sim_of["mug_9"] == "mug_3"
+
+
 def test_a_perceived_mug_last_seen_only_on_its_hook_is_still_the_mug_it_mostly_was():
     """Live (full97): a hanging mug's last sighting was a sliver on its hook, with no mug
     pixel under it; scored as the hook, a set-down that worked was counted as failed."""
