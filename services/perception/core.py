@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from hanging.schema import (
+    CameraIntrinsics,
     ContactMask,
     Frame,
     MaskSet,
@@ -42,7 +43,7 @@ from hanging.schema import (
 )
 
 from .config import PerceptionConfig
-from .contact import contact_prepared, cut_off_together, has_core, prepare
+from .contact import ContactParams, contact_prepared, cut_off_together, has_core, prepare
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
@@ -53,7 +54,7 @@ from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
 from .tracker import TrackedObject, Tracker
-from .vertical import vertical_order
+from .vertical import NEAR_M, vertical_order
 
 FLOOR = "floor"
 NOT_DENIED = "both cut off by the image border; not denied"  # the note of an undecided contact
@@ -412,21 +413,45 @@ class Perception:
         self._refined = (seg_frame, refined)
 
 
-# How far (pixels) around a pair's masks a changed pixel stops its contact answer being
-# reused: what a contact reads lies on the two masks and between them (contact.py: the points
-# of each mask near the other, and the gap hidden behind something in front of them).
+# Pixels a changed one may lie from a pair's window and still count (contact.py reads the
+# gap hidden behind something in front of the pair along its silhouette)
 CHANGED_NEAR_PX = 8
 
 
-def _changed_near(changed: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether a changed pixel lies in the box around masks ``a`` and ``b`` (grown by
-    ``CHANGED_NEAR_PX``)."""
-    both = a | b
-    rows, cols = np.flatnonzero(both.any(1)), np.flatnonzero(both.any(0))
-    if len(rows) == 0:
-        return False
-    m = CHANGED_NEAR_PX
-    return bool(changed[max(0, rows[0] - m):rows[-1] + 1 + m, max(0, cols[0] - m):cols[-1] + 1 + m].any())
+def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return None if len(rows) == 0 else (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+
+
+def contact_window(a: np.ndarray, b: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics,
+                   params: ContactParams) -> tuple[slice, slice] | None:
+    """The part of the picture a contact of masks ``a`` and ``b`` reads: where each mask's
+    box, grown by how far in pixels two touching points can lie apart, meets the other's
+    (None: nowhere, they cannot touch). A mug hanging before a wall reads the wall around the
+    mug only; its answer does not depend on the rest of the wall (but for the plane the whole
+    wall lies on, contact.whole_plane, which a change elsewhere on the wall moves little).
+
+    Two points touch within ``distance_m`` plus ``2 (erode_px + 1)`` footprints of at most
+    ``max_footprint_px`` head-on pixels each; the surface read around a contact
+    (vertical.NEAR_M) is larger where the objects are near. Projected from the nearest depth
+    of the smaller box's object (the other's points there are as near), with the image's
+    largest slant (1 + tan)."""
+    box_a, box_b = _box(a), _box(b)
+    if box_a is None or box_b is None:
+        return None
+    area = lambda bx: (bx[1] - bx[0]) * (bx[3] - bx[2])  # noqa: E731
+    small = a if area(box_a) <= area(box_b) else b
+    z = depth[small & (depth > 0)]
+    z_near = max(float(z.min()) - NEAR_M, 0.05) if len(z) else 0.05
+    slant = 1.0 + max(intr.cy, intr.height - intr.cy) / intr.fy
+    touch_px = intr.fy * params.distance_m / z_near + 2 * (params.erode_px + 1) * params.max_footprint_px
+    reach = int(np.ceil(slant * max(touch_px, intr.fy * NEAR_M / z_near))) + CHANGED_NEAR_PX
+    h, w = a.shape
+    y0, x0 = max(box_a[0], box_b[0]) - reach, max(box_a[2], box_b[2]) - reach
+    y1, x1 = min(box_a[1], box_b[1]) + reach, min(box_a[3], box_b[3]) + reach
+    if y0 >= y1 or x0 >= x1:
+        return None
+    return slice(max(0, y0), min(h, y1)), slice(max(0, x0), min(w, x1))
 
 
 class _Answer:
@@ -524,8 +549,12 @@ class _Answer:
         if key not in self._contact_cache and key in self._memo:
             first, r, masks, _below = self._memo[key]
             mine = (s.mask, o.mask) if first == s.object_id else (o.mask, s.mask)
-            if all(np.array_equal(m, k) for m, k in zip(mine, masks)) and (
-                    self._changed is None or not _changed_near(self._changed, s.mask, o.mask)):
+            # the same masks and picture where the contact reads them: the same answer
+            win = contact_window(s.mask, o.mask, self.frame.depth, self.frame.intrinsics,
+                                 self.p._contact_params)
+            if (not r.in_contact if win is None else (
+                    all(np.array_equal(m[win], k[win]) for m, k in zip(mine, masks))
+                    and (self._changed is None or not self._changed[win].any()))):
                 self.p.contacts_reused += 1
                 if r.in_contact:
                     self.p._touching[key] = self.frame.stamp

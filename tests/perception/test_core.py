@@ -260,7 +260,9 @@ def test_a_still_picture_reuses_the_contact_answers_of_the_frame_before(rig, cas
     assert [(c.subject, c.object) for c in masks_again.contacts] == \
         [(c.subject, c.object) for c in masks.contacts]
     moved, _ = shoot(boxes(caster, z_right=0.1), 0.2)  # a box lifted 10 cm: measured again
-    assert perception.contacts_reused == pairs
+    # ... but for the other box on the floor, away from it, and the two boxes, too far apart
+    # to touch (core.contact_window)
+    assert perception.contacts_reused == pairs + 2
     assert "-contacts mug_2 floor" in texts(moved) and "contacts mug_2 floor" in texts(again)
 
 
@@ -293,10 +295,12 @@ def test_a_pair_away_from_what_moved_keeps_its_contact_answer(rig, caster):
     again, _ = shoot(scene(0.26), 0.1)  # the far box moved 1 cm; the pair did not
     assert seg.calls == 2 and perception.labels_reused == 0  # the picture changed
     assert perception.contacts_reused == 1 and texts(again) == texts(first)
-    near, _ = shoot(scene(0.135), 0.2)  # the far box came within 1.5 cm of the pair
-    assert perception.contacts_reused == 1 and texts(near) == texts(first)  # measured again
-    shoot(scene(0.135, x_second=0.01), 0.3)  # the second box of the pair moved 1 cm
-    assert perception.contacts_reused == 1
+    beyond, _ = shoot(scene(0.135), 0.2)  # within 1.5 cm of the pair, but beyond its gap
+    assert perception.contacts_reused == 2 and texts(beyond) == texts(first)
+    near, _ = shoot(scene(-0.07), 0.3)  # in the gap between the pair
+    assert perception.contacts_reused == 2 and texts(near) == texts(first)  # measured again
+    shoot(scene(-0.07, x_second=0.01), 0.4)  # the second box of the pair moved 1 cm
+    assert perception.contacts_reused == 2
 
 
 def test_changed_pixels_are_those_recoloured_or_moved_in_depth_from_the_same_pose(caster):
@@ -365,3 +369,24 @@ def test_a_still_picture_reuses_the_refined_parts_of_the_frame_before(caster, mo
     assert first.keys() == again.keys() and all(np.array_equal(first[k], again[k]) for k in first)
     shoot(boxes(caster, z_right=0.1), 0.2, 3)  # a box lifted: the network and the cuts again
     assert seg.calls == 2 and len(cuts) > 2
+
+
+def test_a_thing_on_the_floor_keeps_its_contact_answer_while_the_floor_changes_far_away(rig, caster):
+    perception, seg, shoot = rig
+    s = 0.12
+
+    def scene(x_far):
+        return [caster.Box(np.array([-0.2, 0.0, 0.0]), np.array([-0.2 + s, s, s]), 1),
+                caster.Box(np.array([x_far, 0.0, 0.0]), np.array([x_far + 0.06, 0.06, 0.06]), 2)]
+
+    ask(perception, ("contact", "mug_1", "floor"))
+    first, _ = shoot(scene(0.25), 0.0)
+    assert "contacts mug_1 floor" in texts(first)
+    def floor():
+        return next(t.mask for t in perception.tracker.tracks if t.object_id == "floor").copy()
+    floor_before = floor()
+    again, _ = shoot(scene(0.27), 0.1)  # the far box moved 2 cm: the floor's mask changed there
+    assert not np.array_equal(floor_before, floor())
+    assert perception.contacts_reused == 1 and texts(again) == texts(first)
+    near, _ = shoot(scene(-0.06), 0.2)  # now beside the first box: measured again
+    assert perception.contacts_reused == 1 and texts(near) == texts(first)
