@@ -91,7 +91,10 @@ class TrialResult:
 
 
 FIXTURE_WINDOW_S = 300.0
-TABLE_CHECK_S = 4.0  # how long, at most, a table is watched for the mugs standing on it
+# how long, at most, a table is watched for the mugs standing on it (it ends once one is
+# believed). Live (full165), after a reset the first Support by the table formed 5 s after
+# the look began, and at 4 s the hang trial was skipped: the head still had to get there
+TABLE_CHECK_S = 8.0
 HOOK_CHECK_S = 3.0  # how long a hook believed free is watched before a mug is hung on it
 # A mug seen this close to a hook (perceived positions) hangs on it: on the demo scene, from
 # 0.55 m and three azimuths, a mug on a hook was 0.11-0.18 m from it, any other >= 0.29 m
