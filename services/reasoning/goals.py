@@ -490,7 +490,10 @@ class GoalMachine:
             r = self._rebind_supporter(run, view, e, r)
         if (e, r) not in view.supports:
             e, r = self._support_where_placed(run, view, e, r)
-        if (e, r) in view.supports:
+        # ... and the mug seen since the verifying began: a belief about a mug no longer in
+        # view persists (live, full166: with the loop at 4 Hz the mug fell out of view after
+        # the release and the Support believed while the gripper still held it was taken)
+        if (e, r) in view.supports and view.reported_at.get(e, -1) >= run.phase_since:
             self._finish(run, SUCCEEDED, f"Support({e}, {r}) holds")
             return []
         waited = view.iteration - run.phase_since

@@ -329,6 +329,21 @@ def test_a_mug_that_settles_after_release_is_verified(reasoner):
     assert out.goals[0].state == "succeeded", out.goals[0].detail
 
 
+def test_a_support_believed_before_the_release_does_not_verify_a_mug_not_seen_since(reasoner):
+    """Live (full166, the loop at 4 Hz): the mug, held against the hook, was believed held up
+    by it; let go, it fell out of view, and that belief (about a mug no longer seen) was taken
+    for the hang's success."""
+    r = reasoner
+    held = ("contacts mug_1 hook_1", "stillness mug_1 floor")
+    kinds, t = _solved_and_carried(r, Goal("h", "hang", ("mug_1", "hook_1")), Pose((0.1, 0, 0.7)), held)
+    assert kinds[-1] == "release"
+    for k in range(3):  # not seen since
+        out = r.step(batch(), t + k / 100)
+        assert out.goals[0].state == "active", out.goals[0].detail
+    out = until(r, lambda o: o.goals[0].state != "active", batch(*held), t + 0.1)
+    assert out.goals[0].state == "succeeded", out.goals[0].detail  # seen hanging: verified
+
+
 def test_support_not_seen_makes_the_agent_verify_from_another_side(reasoner):
     from services.reasoning.goals import VERIFY_LOOK_DEG
     r = reasoner
