@@ -133,10 +133,10 @@ def changed_pixels(a: Frame, b: Frame, depth_m: float, rgb_levels: int) -> np.nd
     return moved
 
 
-def changed_box(moved: np.ndarray) -> tuple[int, int, int, int]:
-    """(y0, y1, x0, x1): the bounding box of the True pixels of ``moved`` (some must be)."""
-    rows, cols = np.flatnonzero(moved.any(1)), np.flatnonzero(moved.any(0))
-    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+def mask_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(y0, y1, x0, x1): the bounding box of the True pixels of ``mask`` (None: there are none)."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return None if len(rows) == 0 else (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
 
 
 @dataclass(slots=True, eq=False)
@@ -298,7 +298,7 @@ class Perception:
         memo = self._logits_memo
         memo.region, regions_before = None, memo.regions_run
         if n_moved > 0 and cfg.region_max_share > 0 and memo.source is last[0]:
-            box = changed_box(moved)
+            box = mask_box(moved)  # (some pixel changed)
             if (box[1] - box[0]) * (box[3] - box[2]) <= cfg.region_max_share * moved.size:
                 memo.region = box
         memo.source = None  # until this frame's run has finished
@@ -418,13 +418,8 @@ class Perception:
 CHANGED_NEAR_PX = 8
 
 
-def _box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
-    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-    return None if len(rows) == 0 else (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
-
-
-def contact_window(a: np.ndarray, b: np.ndarray, depth: np.ndarray, intr: CameraIntrinsics,
-                   params: ContactParams) -> tuple[slice, slice] | None:
+def contact_window(a: np.ndarray, b: np.ndarray, depth: np.ndarray, valid: np.ndarray,
+                   intr: CameraIntrinsics, params: ContactParams) -> tuple[slice, slice] | None:
     """The part of the picture a contact of masks ``a`` and ``b`` reads: where each mask's
     box, grown by how far in pixels two touching points can lie apart, meets the other's
     (None: nowhere, they cannot touch). A mug hanging before a wall reads the wall around the
@@ -435,13 +430,14 @@ def contact_window(a: np.ndarray, b: np.ndarray, depth: np.ndarray, intr: Camera
     ``max_footprint_px`` head-on pixels each; the surface read around a contact
     (vertical.NEAR_M) is larger where the objects are near. Projected from the nearest depth
     of the smaller box's object (the other's points there are as near), with the image's
-    largest slant (1 + tan)."""
-    box_a, box_b = _box(a), _box(b)
+    largest slant (1 + tan); ``valid``: the pixels with depth."""
+    box_a, box_b = mask_box(a), mask_box(b)
     if box_a is None or box_b is None:
         return None
     area = lambda bx: (bx[1] - bx[0]) * (bx[3] - bx[2])  # noqa: E731
-    small = a if area(box_a) <= area(box_b) else b
-    z = depth[small & (depth > 0)]
+    small, (y0, y1, x0, x1) = (a, box_a) if area(box_a) <= area(box_b) else (b, box_b)
+    crop = np.s_[y0:y1, x0:x1]
+    z = depth[crop][small[crop] & valid[crop]]
     z_near = max(float(z.min()) - NEAR_M, 0.05) if len(z) else 0.05
     slant = 1.0 + max(intr.cy, intr.height - intr.cy) / intr.fy
     touch_px = intr.fy * params.distance_m / z_near + 2 * (params.erode_px + 1) * params.max_footprint_px
@@ -550,8 +546,8 @@ class _Answer:
             first, r, masks, _below = self._memo[key]
             mine = (s.mask, o.mask) if first == s.object_id else (o.mask, s.mask)
             # the same masks and picture where the contact reads them: the same answer
-            win = contact_window(s.mask, o.mask, self.frame.depth, self.frame.intrinsics,
-                                 self.p._contact_params)
+            win = contact_window(s.mask, o.mask, self.frame.depth, self.cur.view.valid,
+                                 self.frame.intrinsics, self.p._contact_params)
             if (not r.in_contact if win is None else (
                     all(np.array_equal(m[win], k[win]) for m, k in zip(mine, masks))
                     and (self._changed is None or not self._changed[win].any()))):

@@ -267,14 +267,14 @@ def test_a_still_picture_reuses_the_contact_answers_of_the_frame_before(rig, cas
 
 
 def test_a_thing_moved_before_a_still_head_asks_the_network_for_its_box_alone(rig, caster):
-    from services.perception.core import changed_box, changed_pixels
+    from services.perception.core import mask_box, changed_pixels
     perception, seg, shoot = rig
     ask(perception, ("contact", "mug_1", ""))
     shoot(boxes(caster), 0.0)
     first = perception._segmented[0]
     shoot(boxes(caster, x_right=0.16), 0.1)  # the right box moved 1 cm
     moved = changed_pixels(first, perception._segmented[0], 0.002, 8)
-    y0, y1, x0, x1 = changed_box(moved)
+    y0, y1, x0, x1 = mask_box(moved)
     assert seg.regions == [None, (y0, y1, x0, x1)]
     assert moved[y0:y1, x0:x1].any() and not moved[:y0].any() and not moved[:, x1:].any()
     assert (y1 - y0) * (x1 - x0) < 0.5 * moved.size  # one box's edge, not the frame
@@ -304,7 +304,7 @@ def test_a_pair_away_from_what_moved_keeps_its_contact_answer(rig, caster):
 
 
 def test_changed_pixels_are_those_recoloured_or_moved_in_depth_from_the_same_pose(caster):
-    from services.perception.core import changed_box, changed_pixels
+    from services.perception.core import mask_box, changed_pixels
 
     caster.width, caster.height, caster.f = 64, 48, 60.0
     pose = caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05))
@@ -317,7 +317,8 @@ def test_changed_pixels_are_those_recoloured_or_moved_in_depth_from_the_same_pos
     b.depth[1, :3] += 0.01  # 3 more moved in depth
     b.depth[2, 9] += 0.001  # within the depth tolerance
     moved = changed_pixels(a, b, 0.002, 8)
-    assert np.count_nonzero(moved) == 8 and changed_box(moved) == (0, 2, 0, 5)
+    assert np.count_nonzero(moved) == 8 and mask_box(moved) == (0, 2, 0, 5)
+    assert mask_box(np.zeros_like(moved)) is None
     turned = caster.look_at((0.0, -1.0, 0.71), (0.0, 0.0, 0.05))
     c, _ = caster.render(turned, boxes(caster), stamp=0.0, frame_id=3)
     assert changed_pixels(a, c, 1.0, 255) is None  # the camera moved: anything may have
