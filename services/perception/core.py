@@ -194,8 +194,8 @@ class Perception:
         self._reuse_contacts = False  # whether the last frame seen reused its segments
         # where the last frame the network ran on changed since the frame segmented before it,
         # from the same camera pose: (that frame, changed pixels); None if the camera moved.
-        # A pair whose masks are the same and whose box no changed pixel touches keeps its
-        # contact answer (_Answer._contact)
+        # A pair whose masks are the same, and where no pixel changed, where its contact reads
+        # them (contact_window) keeps its answer (_Answer._contact)
         self._changed: tuple[Frame, np.ndarray] | None = None
         self.contacts_reused = 0  # pairs answered from _contact_memo
         self.labels_reused = 0  # frames answered with the pieces of the last network run (unchanged)
@@ -546,8 +546,9 @@ class _Answer:
             first, r, masks, _below = self._memo[key]
             mine = (s.mask, o.mask) if first == s.object_id else (o.mask, s.mask)
             # the same masks and picture where the contact reads them: the same answer
+            # (with the looser test a pair seen touching is held to: the farthest it reads)
             win = contact_window(s.mask, o.mask, self.frame.depth, self.cur.view.valid,
-                                 self.frame.intrinsics, self.p._contact_params)
+                                 self.frame.intrinsics, self.p._keep_params)
             if (not r.in_contact if win is None else (
                     all(np.array_equal(m[win], k[win]) for m, k in zip(mine, masks))
                     and (self._changed is None or not self._changed[win].any()))):
