@@ -45,6 +45,25 @@ def _group_median(label: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def _group_percentile(label: np.ndarray, values: np.ndarray, n: int, q: float) -> np.ndarray:
+    """``np.percentile(values[label == k], q)`` for every group k at once, to the last bit
+    (its default linear method; NaN for an empty group)."""
+    order = np.lexsort((values, label))
+    v = values[order]
+    counts = np.bincount(label, minlength=n)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    out = np.full(n, np.nan)
+    some = np.flatnonzero(counts > 0)
+    virtual = (counts[some] - 1) * np.true_divide(q, 100)
+    below = np.floor(virtual)
+    t = virtual - below
+    a = v[starts[some] + below.astype(int)]
+    b = v[starts[some] + np.minimum(below.astype(int) + 1, counts[some] - 1)]
+    # numpy's lerp: from the nearer end, so that t = 1 gives b exactly
+    out[some] = np.where(t >= 0.5, b - (b - a) * (1 - t), a + (b - a) * t)
+    return out
+
+
 def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float, with_heights: bool = False):
     """One circle per height slice of three voxels with at least 8 points: centres (S, 2) and
     median residuals (S,; inf where under 6 points lie within three voxels of the circle), and
@@ -196,12 +215,20 @@ def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: 
     hb, rb = radial(body, origin, axis)
     hp, rp = radial(points, origin, axis)
     step = 3 * voxel_m
+    lows = np.arange(hb.min(), hb.max() + step, step)  # slice k is [lows[k], lows[k] + step)
     out = np.full(len(points), unknown_beyond)
-    for lo in np.arange(hb.min(), hb.max() + step, step):
-        in_body = (hb >= lo) & (hb < lo + step)
-        if in_body.sum() < 4:
-            continue
-        outer = float(np.percentile(rb[in_body], wall_percentile))
-        sel = (hp >= lo) & (hp < lo + step)
-        out[sel] = rp[sel] > outer + margin_voxels * voxel_m
+    if len(lows) == 0:
+        return out
+
+    def slice_of(h):
+        k = np.searchsorted(lows, h, side="right") - 1
+        return np.where((k >= 0) & (h < lows[np.maximum(k, 0)] + step), k, -1)
+
+    kb, kp = slice_of(hb), slice_of(hp)
+    in_slices = kb >= 0
+    counts = np.bincount(kb[in_slices], minlength=len(lows))
+    outer = _group_percentile(kb[in_slices], rb[in_slices], len(lows), wall_percentile)
+    known = kp >= 0
+    known[known] = counts[kp[known]] >= 4
+    out[known] = rp[known] > outer[kp[known]] + margin_voxels * voxel_m
     return out

@@ -59,3 +59,48 @@ def test_a_mug_lying_on_its_side_gets_its_axis_and_its_closed_end():
     assert closed_end(body, origin, axis) * axis @ axis_true < 0  # the base is at local z 0
     # an open tube (no base seen) has no end to tell
     assert closed_end(pts[~is_handle], origin, axis) == 0.0
+
+
+def _beyond_wall_slice_by_slice(points, body, origin, axis, voxel_m, wall_percentile=90.0,
+                                margin_voxels=1.0, unknown_beyond=True):
+    """The rule of ``beyond_wall`` written out one slice at a time (how it was first built)."""
+    hb, rb = radial(body, origin, axis)
+    hp, rp = radial(points, origin, axis)
+    step = 3 * voxel_m
+    out = np.full(len(points), unknown_beyond)
+    for lo in np.arange(hb.min(), hb.max() + step, step):
+        in_body = (hb >= lo) & (hb < lo + step)
+        if in_body.sum() < 4:
+            continue
+        outer = float(np.percentile(rb[in_body], wall_percentile))
+        sel = (hp >= lo) & (hp < lo + step)
+        out[sel] = rp[sel] > outer + margin_voxels * voxel_m
+    return out
+
+
+def test_beyond_wall_gives_the_slice_by_slice_answer_on_every_point():
+    rng = np.random.default_rng(11)
+    for k in range(20):
+        pts, is_handle, _axis, _on = _mug_cloud(rng, np.eye(3))
+        # sparse bodies leave slices under four points; points reach beyond the body's ends
+        body = pts[~is_handle][rng.random((~is_handle).sum()) < (0.02 if k % 4 == 0 else 0.5)]
+        probe = np.r_[pts, pts + rng.normal(0, 0.02, pts.shape)]
+        origin, axis = np.array([0.3, -0.2, 0.7]) + rng.normal(0, 0.003, 3), np.array([0, 0, 1.0])
+        for unknown in (True, False):
+            want = _beyond_wall_slice_by_slice(probe, body, origin, axis, VOX, 75.0 + k,
+                                               unknown_beyond=unknown)
+            got = beyond_wall(probe, body, origin, axis, VOX, 75.0 + k, unknown_beyond=unknown)
+            assert np.array_equal(got, want)
+
+
+def test_group_percentiles_are_numpys_to_the_last_bit():
+    from hanging.revolution import _group_percentile
+    rng = np.random.default_rng(5)
+    label = rng.integers(0, 40, 3000)
+    label[label == 7] = 8  # group 7 empty
+    values = rng.normal(size=3000)
+    for q in (0.0, 10.0, 50.0, 90.0, 97.5, 100.0):
+        got = _group_percentile(label, values, 41, q)
+        want = [np.percentile(values[label == k], q) if (label == k).any() else np.nan
+                for k in range(41)]
+        assert np.array_equal(got, want, equal_nan=True)
