@@ -128,6 +128,14 @@ class _Object:
     handle_shape_ids: tuple[int, ...] = ()
 
 
+# Angular damping of every dynamic body (1/s; PhysX's default is 0.05). A handle turning on
+# a hook rod slides on almost nothing there, and PhysX has no rolling friction: with 0.05 the
+# demo scene's hanging mugs swung for 25 s (over 0.05 rad/s), a real mug for a few. With 2.0,
+# 7 s, all still hooked; in demo run full171 perception then ran its network on half as many
+# frames (474 against 899-1065 in full169-170: still pictures are reused).
+ANGULAR_DAMPING = 2.0
+
+
 class SimWorld:
     """One simulated scene. ``render=False`` builds physics only and needs no Vulkan."""
 
@@ -138,6 +146,7 @@ class SimWorld:
         timestep: float = 1 / 500,
         max_depenetration_velocity: float = 1.0,
         solver_position_iterations: int = 12,
+        angular_damping: float = ANGULAR_DAMPING,
     ):
         if not 1e-5 <= timestep <= 0.05:
             raise ValueError(f"timestep {timestep} s is outside [1e-5, 0.05]")
@@ -145,6 +154,7 @@ class SimWorld:
         self.timestep = timestep
         self.max_depenetration_velocity = max_depenetration_velocity
         self.solver_position_iterations = solver_position_iterations
+        self.angular_damping = angular_damping
         self._file_scene = scene  # what a reset of a scene file starts from
         self._build(scene)
 
@@ -266,6 +276,7 @@ class SimWorld:
             body.set_max_depenetration_velocity(self.max_depenetration_velocity)
             body.set_solver_position_iterations(self.solver_position_iterations)
             body.set_solver_velocity_iterations(2)
+            body.set_angular_damping(self.angular_damping)
             if spec.body == "kinematic":
                 body.set_kinematic(True)
         entity.add_component(body)

@@ -104,6 +104,17 @@ def test_hook_wall_scene_hangs_what_it_says():
     assert world.is_on_floor("mug_5")
 
 
+def test_hanging_mugs_stop_swinging_within_ten_seconds():
+    """A handle turning on a hook rod meets almost no friction in PhysX: without angular
+    damping the scene's hanging mugs swung for 25 s (core.ANGULAR_DAMPING)."""
+    world = SimWorld(load_scene(SCENES / "hook_wall.json"), render=False)
+    world.settle(10.0)
+    hanging = ("mug_1", "mug_2", "mug_6")
+    spin = [float(np.linalg.norm(world._objects[m].body.angular_velocity)) for m in hanging]
+    assert max(spin) < 0.05, spin
+    assert world.is_hooked("mug_1", "hook_1") and world.is_hooked("mug_6", "hook_3")
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_random_scene_hanging_mugs_stay_hooked(seed):
     scene = random_scene(seed)
