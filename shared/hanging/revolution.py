@@ -31,12 +31,16 @@ def _circle_fits(label: np.ndarray, xy: np.ndarray, weight: np.ndarray, n: int):
     return centre, np.sqrt(np.maximum(sol[:, 2] + (centre**2).sum(1), 0.0))
 
 
+def _sorted_groups(label: np.ndarray, values: np.ndarray, n: int):
+    """``values`` sorted by group, then value; each group's count and first index there."""
+    v = values[np.lexsort((values, label))]
+    counts = np.bincount(label, minlength=n)
+    return v, counts, np.concatenate([[0], np.cumsum(counts)[:-1]])
+
+
 def _group_median(label: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     """Median of ``values`` per group (NaN for an empty group)."""
-    order = np.lexsort((values, label))
-    v = values[order]
-    counts = np.bincount(label, minlength=n)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    v, counts, starts = _sorted_groups(label, values, n)
     out = np.full(n, np.nan)
     some = counts > 0
     lo = starts[some] + (counts[some] - 1) // 2
@@ -48,10 +52,7 @@ def _group_median(label: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
 def _group_percentile(label: np.ndarray, values: np.ndarray, n: int, q: float) -> np.ndarray:
     """``np.percentile(values[label == k], q)`` for every group k at once, to the last bit
     (its default linear method; NaN for an empty group)."""
-    order = np.lexsort((values, label))
-    v = values[order]
-    counts = np.bincount(label, minlength=n)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    v, counts, starts = _sorted_groups(label, values, n)
     out = np.full(n, np.nan)
     some = np.flatnonzero(counts > 0)
     virtual = (counts[some] - 1) * np.true_divide(q, 100)
