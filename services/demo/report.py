@@ -65,6 +65,9 @@ def hanging_summary(sc: Scenario) -> dict:
                     "agent_believed_success": sum(t.agent_state == "succeeded" for t in trials),
                     "median_goal_s": statistics.median([t.seconds for t in trials]) if trials else None,
                     "details": [t.__dict__ | {"success": t.success} for t in trials]}
+        if goal == "unhook":  # of the mugs set down on the table, how many stand on their base
+            out[key]["set_down_upright"] = sum(bool(t.success and t.truth.get("upright"))
+                                               for t in trials)
     return out
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from hanging import keys
 from hanging.bus import NoReply, RequestError, Runtime
 from hanging.ids import whole_of
+from hanging.standing import standing
 from hanging.schema import (Action, ActionResult, Goal, GoalStatus, GroundTruthQuery,
                             GroundTruthReport)
 
@@ -200,6 +201,14 @@ class Scenario:
                 # on some hook, in the last frame's ground truth (a mug that missed its hook
                 # may hang on the next one: a diagnosis, not a success)
                 "hooked_anywhere": latest is not None and sim_obj in latest.hooked}
+
+    def _standing(self, sim_obj: str) -> dict:
+        """How the simulation object stands in the last ground-truth frame (scoring only):
+        on its base, on its rim or on its side (``hanging.standing``)."""
+        latest = self.obs.latest_truth()
+        if latest is None or sim_obj not in latest.object_ids:
+            return {}
+        return standing(latest.object_poses[latest.object_ids.index(sim_obj)].orientation)
 
     def act(self, kind: str, **params: float) -> ActionResult:
         """Environment operations of the experimenter (scene resets), not the agent's actions."""
@@ -462,6 +471,7 @@ class Scenario:
         truth = self.truth(acted_on, table, before[:2])
         truth["hooked_before_still"] = self.truth(acted_on, hook, (before[0], before[2])).get("hooked", False)
         truth["hooked_at_start"] = bool(at_start.get("hooked") or at_start.get("hooked_anywhere"))
+        truth.update(self._standing(truth.get("sim_ids", [""])[0]))
         res = TrialResult("unhook", "part", mug, table, st.state, st.detail,
                           round(time.monotonic() - t0, 2), truth, acted_on)
         self.trials.append(res)

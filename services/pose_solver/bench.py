@@ -40,9 +40,10 @@ from dataclasses import replace
 import numpy as np
 
 from hanging.pixels import mask_pixels
-from hanging.schema import Action, MaskSet, ObjectMask
+from hanging.schema import Action, MaskSet, ObjectMask, SolveRequest
+from hanging.standing import standing
 from services.pose_solver.config import PoseSolverConfig
-from services.pose_solver.core import solve
+from services.pose_solver.core import PoseSolver, solve
 from services.pose_solver.geometry import GeometryError, clouds_from_views
 
 
@@ -268,8 +269,11 @@ def _perception(model, robot):
     return Perception(model, PerceptionConfig(track_min_hits=1), robot)
 
 
-def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
-    """Take a hanging mug off its hook along the solved lift path and set it on the table."""
+def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3, mask_source: str = "gt",
+                   model=None) -> dict:
+    """Take a hanging mug off its hook along the solved lift path and set it on the table,
+    from the masks ``mask_source`` gives (with ``model``, perception's), with the clouds the
+    service makes for a set-down (``PoseSolver.handle``)."""
     from services.sim.core import SimWorld
 
     scene, rng = _pick_scene(seed, "set_down")
@@ -293,17 +297,18 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3) -> dict:
     table_pos = np.asarray(world.object_pose(table).position) + [0, 0, 0.72]
     views = _hook_views(hook_pos, np.asarray(start.position))[:2] + [
         (table_pos + [-0.45, 0.0, 0.45], table_pos)]
-    frames, masks = perceive(world, views, cfg.part_class)
+    degrade = np.random.default_rng(seed + 7) if mask_source == "gt_seed" else None
+    look = dict(perception=_perception(model, robot), names=(mug, table)) if model is not None else {}
+    frames, masks = perceive(world, views, cfg.part_class, degrade, **look)
     out.update(mug=mug, hook=hook, hook_kind=scene.object(hook).geometry.params.get("kind", ""))
-    try:
-        clouds = clouds_from_views(frames, masks, mug, table, voxel_m=cfg.voxel_m,
-                                   part_class=cfg.part_class, workspace_margin_m=0.6)
-    except GeometryError as exc:
-        return {**out, "ok": False, "error": str(exc), "success": False, "first_success": False,
-                "solve_s": 0.0, "evaluated": 0}
-    reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
-                  supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
-                  object_pose=start, goal="set_down", mode="part", config=cfg, robot=robot)
+    solver = PoseSolver(cfg)
+    solver.robot = robot
+    reply = solver.handle(SolveRequest(f"set_down_{seed}", "set_down", mug, table, "part",
+                                       tuple(frames), tuple(masks), time_limit_s=cfg.time_limit_s,
+                                       object_pose=start))
+    if reply.failing_constraint == "input":  # the clouds could not be made (no part seen, ...)
+        return {**out, "ok": False, "error": reply.reason, "success": False,
+                "first_success": False, "solve_s": 0.0, "evaluated": 0}
     out.update(ok=reply.ok, solve_s=reply.solve_s, evaluated=reply.evaluated,
                candidates=len(reply.candidates), failing=reply.failing_constraint,
                reason=reply.reason[:200])
@@ -361,15 +366,9 @@ def _model(root: str, part_class: str):
     return model, {"model_root": str(root), "model_version": manifest.version}
 
 
-UPRIGHT_DEG = 20.0  # a mug whose axis is within this of vertical stands (on its base or rim)
-
-
 def _upright(world, mug: str) -> dict:
     """How the set-down mug stands (ground truth: its mesh's z axis is its symmetry axis)."""
-    w, x, y, _z = world.object_pose(mug).orientation
-    tilt = float(np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0))))
-    return {"tilt_deg": round(tilt, 1), "upright": tilt <= UPRIGHT_DEG,
-            "upside_down": tilt >= 180.0 - UPRIGHT_DEG}
+    return standing(world.object_pose(mug).orientation)
 
 
 def _summary(trials: list[dict]) -> dict:
@@ -428,7 +427,7 @@ def run(out_path: str, trials: int = 50, mask_source: str = "gt", modes=("part",
         per_mode[mode] = _summary(rows)
         all_trials += rows
     n_down = trials // 5 if set_down_trials is None else set_down_trials
-    down = [set_down_trial(seed0 + 500 + i, cfg, tries) for i in range(n_down)]
+    down = [set_down_trial(seed0 + 500 + i, cfg, tries, mask_source, model) for i in range(n_down)]
     down_ran = [t for t in down if not t.get("skipped")]
     first = [t["outcomes"][0] for t in down_ran if t.get("outcomes")]
     report = {

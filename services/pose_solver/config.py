@@ -16,6 +16,11 @@ class PoseSolverConfig:
     trim_part_on_body: bool = True  # hang: drop perceived part points on the body's wall
     grow_part_to_protrusion: bool = True  # hang: ... and add the rest of the protrusion it is on
     held_part_contact_m: float = 0.01  # set_down: no part seen -> the points a hook holds up
+    # set_down: of the object, only what lies within this of its fitted body of revolution
+    # (radially, past its wall; along its axis, past its ends) is moved; a handle reaches
+    # 3-5 cm out. Live, a mug's mask held the coat-rack arm it hung on and the arm's knob:
+    # the mug could not stand on its base with them below it (0: keep every point)
+    body_reach_m: float = 0.05
     # Constraints.
     contact_tolerance_m: float = 0.012  # part-supporter distance that counts as contact
     clearance_m: float = 0.0005  # fcl: extra gap between object and obstacle sample blobs

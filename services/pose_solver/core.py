@@ -47,11 +47,11 @@ import open3d as o3d
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
-from hanging.revolution import symmetry_axis, toward_base
+from hanging.revolution import toward_base
 from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
-from services.pose_solver.geometry import (GeometryError, clouds_from_views, mass_centre,
+from services.pose_solver.geometry import (BodyFit, GeometryError, clouds_from_views, fit_body, mass_centre,
                                            matrix_pose, pose_matrix, stable_poses, top_height)
 
 GOALS = ("hang", "set_down")
@@ -64,7 +64,8 @@ UP = np.array([0.0, 0.0, 1.0])
 # A supporter's top surface faces up within 60 degrees (a 35-degree coat-rack arm's: 0.82).
 TOP_NORMAL_Z = 0.5
 STANDING_DEG = 20.0  # set_down: a body of revolution whose axis is this near vertical stands
-LOW_END_Z = 0.25  # set_down: an axis at least this steep (15 degrees) has its base low
+DROP_VOXELS = 2  # set_down: how many voxels higher a place that touches the top is tried
+LOW_END_Z = 0.09  # set_down: an axis at least this steep (5 degrees) has its base low
 MIN_CHECKS_PAST_DEADLINE = 32  # set_down: exact collision checks made even when out of time
 
 
@@ -90,11 +91,13 @@ def solve(
     clock: Callable[[], float] = time.perf_counter,
     robot: RobotDescription | None = None,
     supporter_normals: np.ndarray | None = None,
+    body: BodyFit | None = None,
 ) -> SolveReply:
     """Ranked poses for ``goal`` ("hang" on the supporter, or "set_down" on it as a table).
     With ``robot``, poses and paths the gripper cannot reach are left out ("reach"). With
     ``supporter_normals`` (outward, one per supporter point), only surface facing up is
-    rested on."""
+    rested on. With ``body`` (the object's body of revolution fitted to its seen points, as
+    ``clouds_from_views`` gives it), set_down stands it on its base without fitting again."""
     start = clock()
     if goal not in GOALS:
         return error_reply(request_id, "unknown_goal", f"{goal!r}, expected one of {GOALS}")
@@ -115,7 +118,7 @@ def solve(
     n_out = config.max_candidates if max_candidates is None else max_candidates
     search = _Search(np.asarray(object_points, float), np.asarray(part_points, float),
                      np.asarray(supporter_points, float), obstacles, object_pose, mode, config, robot,
-                     supporter_normals)
+                     supporter_normals, body)
     if goal == "hang":
         reply = search.hang(n_out, deadline, clock)
     else:
@@ -154,7 +157,8 @@ class PoseSolver:
                 grow_part=cfg.grow_part_to_protrusion and request.goal == "hang",
                 # taking a hanging mug off: what its hook holds up is the part, if the part
                 # head does not see it (live unhook goals failed part_not_found so)
-                part_from_contact_m=cfg.held_part_contact_m if request.goal == "set_down" else 0.0)
+                part_from_contact_m=cfg.held_part_contact_m if request.goal == "set_down" else 0.0,
+                body_reach_m=cfg.body_reach_m if request.goal == "set_down" else 0.0)
         except GeometryError as exc:
             return error_reply(request.request_id, exc.problem, exc.detail, self.clock() - start)
         pose = request.object_pose
@@ -163,7 +167,7 @@ class PoseSolver:
         remaining = request.time_limit_s - (self.clock() - start)
         reply = solve(object_points=clouds.object_points, part_points=clouds.part_points,
                       supporter_points=clouds.supporter_points, obstacles=clouds.obstacles,
-                      supporter_normals=clouds.supporter_normals,
+                      supporter_normals=clouds.supporter_normals, body=clouds.body,
                       object_pose=pose, goal=request.goal, mode=request.mode, config=cfg,
                       request_id=request.request_id, max_candidates=request.max_candidates,
                       time_limit_s=max(remaining, 0.05), clock=self.clock, robot=self.robot)
@@ -217,8 +221,10 @@ def _line_frame(points: np.ndarray, centre: np.ndarray, radius: float,
 
 class _Search:
     def __init__(self, obj, part, sup, obstacles, object_pose, mode, cfg: PoseSolverConfig,
-                 robot: RobotDescription | None = None, sup_normals: np.ndarray | None = None):
+                 robot: RobotDescription | None = None, sup_normals: np.ndarray | None = None,
+                 body: BodyFit | None = None):
         self.cfg, self.mode, self.vox = cfg, mode, cfg.voxel_m
+        self.body = body
         self.robot = robot
         self.obj, self.part, self.sup = obj, part, sup
         self.sup_normals = sup_normals if sup_normals is not None and len(sup_normals) == len(sup) \
@@ -633,24 +639,27 @@ class _Search:
         return [(key[2], rot) for key, rot in out]
 
     def body_axis(self) -> np.ndarray | None:
-        """The object's symmetry axis (unit, world frame) where a body of revolution fits its
-        points off the part within two voxels, towards its closed end if one is seen; else,
-        where the axis is clearly tilted (``LOW_END_Z``), towards its lower end; else with
-        the fit's sign. None where no body of revolution fits.
+        """The object's symmetry axis (unit, world frame), of the body fitted to its seen
+        points (``clouds_from_views``; else fitted here to its points off the part), towards
+        its closed end if one is seen; else, where the axis is tilted (``LOW_END_Z``),
+        towards its lower end; else with the fit's sign. None where no body of revolution
+        fits within two voxels (``hanging.revolution.toward_base``).
 
-        (``hanging.revolution.toward_base``). Live (run full89), of
-        three hanging mugs whose base no view showed, the base was the lower end of the two
-        tilted 24-25 degrees; the third, 10 degrees off level, had it the other way.
+        Over 161 live unhooks (runs full140-172; the truth from the simulation's release
+        poses), the hanging mug's rim was the higher end 158 times, from 2.5 degrees of tilt
+        up (at 10-13 degrees, the old 15-degree limit left the sign to the fit, and 5 of 25
+        replayed set-downs stood the mug on its rim). Run full89 had one the other way, 10
+        degrees off level.
         """
-        body = self.obj
-        if len(self.part):
-            body = self.obj[cKDTree(self.part).query(self.obj)[0] >= self.vox]
-        if len(body) < 30:
+        fit = self.body
+        if fit is None:
+            body = self.obj
+            if len(self.part):
+                body = self.obj[cKDTree(self.part).query(self.obj)[0] >= self.vox]
+            fit = fit_body(body, self.vox, among_others=True)
+        if fit is None:
             return None
-        origin, axis, residual = symmetry_axis(body, self.vox)
-        if not np.isfinite(residual) or residual > 2 * self.vox:
-            return None
-        return toward_base(body, origin, axis, LOW_END_Z)
+        return toward_base(fit.points, fit.origin, fit.axis, LOW_END_Z)
 
     def set_down(self, n_out: int, deadline: float, clock) -> SolveReply:
         cfg, vox = self.cfg, self.vox
@@ -740,18 +749,25 @@ class _Search:
                 failures["support"] += int((~supported).sum())
                 checked["support"] += len(supported)
                 cand = np.nonzero(supported)[0]
-                if len(cand) == 0:
-                    continue
-                k = self.grid.index(trans[cand])
+                checked["no_overlap"] += len(cand)
                 o_idx = np.rint(o_rel / vox).astype(np.int64)
-                hits = self.grid.hits_offsets(o_idx, k)
-                failures["no_overlap"] += int(hits.sum())
-                checked["no_overlap"] += len(hits)
-                for j in cand[~hits]:
-                    t = self.grid.position(self.grid.index(trans[j][None])[0])
-                    dist = float(np.linalg.norm(t[:2] - self.pivot[:2]))
-                    good.append((float(prob) - 0.1 * dist + min(float(inset[j]), 0.1), rot, t,
-                                 float(inset[j]), n_face))
+                # A place whose object touches the grid's cells is tried again up to
+                # DROP_VOXELS higher: a flat base meets the top's highest points (its plane
+                # inliers scatter a voxel above top_z) and the grid's rounding. Replayed live
+                # set-downs found no free place for 1 of 3 mugs standing on their base and
+                # stood them on their rim instead.
+                for extra in range(DROP_VOXELS + 1):
+                    if len(cand) == 0:
+                        break
+                    lifted = trans[cand] + [0.0, 0.0, extra * vox]
+                    hits = self.grid.hits_offsets(o_idx, self.grid.index(lifted))
+                    for j, t in zip(cand[~hits], lifted[~hits]):
+                        t = self.grid.position(self.grid.index(t[None])[0])
+                        dist = float(np.linalg.norm(t[:2] - self.pivot[:2]))
+                        good.append((float(prob) - 0.1 * dist + min(float(inset[j]), 0.1), rot, t,
+                                     float(inset[j]), n_face))
+                    cand = cand[hits]
+                failures["no_overlap"] += len(cand)
         # the resting faces in their order of preference (a mug standing on its base first),
         # then the best placements of each
         good.sort(key=lambda g: (-g[4], g[0]), reverse=True)

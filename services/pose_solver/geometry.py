@@ -39,7 +39,7 @@ from scipy.spatial.transform import Rotation
 
 from hanging.ids import part_id
 from hanging.pixels import mask_pixels
-from hanging.revolution import beyond_wall, radial, symmetry_axis, toward_base
+from hanging.revolution import beyond_wall, body_axis_fit, radial, symmetry_axis, toward_base
 from hanging.schema import Frame, MaskSet, ObjectMask, Pose
 
 SURROUNDINGS = "_surroundings"  # obstacle id for depth pixels that belong to no mask
@@ -65,6 +65,44 @@ class SceneClouds:
     views: int = 0
     # unit outward normals of supporter_points (each faces a camera that saw it), or None
     supporter_normals: np.ndarray | None = None
+    # the object's body of revolution as fitted to its seen points (None: none fits), which
+    # the completed object_points were revolved about
+    body: BodyFit | None = None
+
+
+@dataclass(frozen=True)
+class BodyFit:
+    """A body of revolution fitted to seen points: a point on its axis, the axis (unit), and
+    the seen points the fit used (what tells its closed end)."""
+
+    origin: np.ndarray
+    axis: np.ndarray
+    points: np.ndarray
+
+
+def near_body(points: np.ndarray, body: BodyFit, reach_m: float) -> np.ndarray:
+    """Which ``points`` lie within ``reach_m`` of ``body``: out from its axis no further than
+    its wall (the 90th percentile radius of its points) plus ``reach_m``, and along the axis
+    no further than that past its ends."""
+    hb, rb = radial(body.points, body.origin, body.axis)
+    h, r = radial(points, body.origin, body.axis)
+    return (r <= np.percentile(rb, 90) + reach_m) & (h >= hb.min() - reach_m) & \
+        (h <= hb.max() + reach_m)
+
+
+def fit_body(points: np.ndarray, voxel_m: float, among_others: bool = False) -> BodyFit | None:
+    """The body of revolution of ``points`` (``symmetry_axis`` over all of them), or with
+    ``among_others`` the one found among them (``hanging.revolution.body_axis_fit``), where
+    one fits within two voxels."""
+    if len(points) < 30:
+        return None
+    if among_others:
+        origin, axis, residual, used = body_axis_fit(points, voxel_m)
+    else:
+        (origin, axis, residual), used = symmetry_axis(points, voxel_m), np.ones(len(points), bool)
+    if not np.isfinite(residual) or residual > 2 * voxel_m:
+        return None
+    return BodyFit(origin, axis, points[used])
 
 
 def pose_matrix(pose: Pose) -> np.ndarray:
@@ -161,6 +199,7 @@ def clouds_from_views(
     trim_part: bool = False,
     grow_part: bool = False,
     part_from_contact_m: float = 0.0,
+    body_reach_m: float = 0.0,
 ) -> SceneClouds:
     """Merge every view into world clouds of object, part, supporter and obstacles.
 
@@ -168,6 +207,11 @@ def clouds_from_views(
     ``no_views``, ``unknown_object`` / ``unknown_supporter`` (no mask in any view),
     ``empty_mask`` (masks present but no depth points), ``supporter_out_of_view``,
     ``part_not_found``, ``body_not_fitted`` (``trim_part`` only: ``trim_part_to_protrusion``).
+    With ``body_reach_m`` (set-down; with ``revolve_unseen``), the object's body of revolution
+    is found among its points (``fit_body`` ``among_others``), and points farther than that
+    from it are left out (``near_body``). Without (hanging), it is fitted over all of them:
+    the consensus fit was not shown better there (perceived-mask hang bench, 50 trials: 49
+    hung against 50).
     """
     if len(frames) == 0 or len(frames) != len(masks):
         raise GeometryError("no_views", f"{len(frames)} frames and {len(masks)} mask sets")
@@ -241,9 +285,19 @@ def clouds_from_views(
     if revolve_unseen:
         obj_pts = without_skirt(obj_pts, part_pts, voxel_m)
     seen_obj_pts = obj_pts
+    body = None
     if revolve_unseen:
-        is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) else None
-        obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part), voxel_m)
+        is_part = (cKDTree(part_pts).query(obj_pts)[0] < voxel_m) if len(part_pts) \
+            else np.zeros(len(obj_pts), bool)
+        # fitted once, to the seen points: a refit to the completed cloud found other axes
+        # (replayed live set-downs: vertical for a mug whose seen body lay 24 degrees off level)
+        body = fit_body(obj_pts[~is_part], voxel_m, among_others=body_reach_m > 0)
+        if body is not None and body_reach_m > 0:
+            near = near_body(obj_pts, body, body_reach_m)
+            obj_pts, is_part = obj_pts[near], is_part[near]
+            seen_obj_pts = obj_pts
+        obj_pts = voxelise(complete_by_revolution(obj_pts, voxel_m, keep_as_seen=is_part,
+                                                  body=body), voxel_m)
     lo = np.minimum(sup_pts.min(0), obj_pts.min(0)) - workspace_margin_m
     hi = np.maximum(sup_pts.max(0), obj_pts.max(0)) + workspace_margin_m
     if np.any(hi - lo > MAX_WORKSPACE_M):
@@ -267,7 +321,8 @@ def clouds_from_views(
             obstacles[oid] = pts
     return SceneClouds(obj_pts, part_pts, sup_pts, obstacles, views=len(frames),
                        supporter_normals=cloud_normals(sup_pts, np.concatenate(sup),
-                                                       np.concatenate(sup_normals), voxel_m))
+                                                       np.concatenate(sup_normals), voxel_m),
+                       body=body)
 
 
 def cloud_normals(points: np.ndarray, seen: np.ndarray, seen_normals: np.ndarray,
@@ -442,8 +497,10 @@ def without_skirt(points: np.ndarray, part_points: np.ndarray, voxel_m: float,
 
 
 def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float = 30.0,
-                           keep_as_seen: np.ndarray | None = None) -> np.ndarray:
-    """Add the hidden side of the body by revolving its visible points around the symmetry axis.
+                           keep_as_seen: np.ndarray | None = None,
+                           body: BodyFit | None = None) -> np.ndarray:
+    """Add the hidden side of the body by revolving its visible points around the symmetry axis
+    (``body``'s, else fitted to the points not in ``keep_as_seen``).
 
     Per height slice, points no further out than the slice's median radius plus one voxel are
     the body (outer wall, inner wall, bottom) and are revolved; points further out (a handle)
@@ -453,9 +510,11 @@ def complete_by_revolution(points: np.ndarray, voxel_m: float, step_deg: float =
     if len(points) < 30:
         return points
     keep = np.zeros(len(points), bool) if keep_as_seen is None else keep_as_seen
-    origin, axis, residual = symmetry_axis(points[~keep], voxel_m)
-    if not np.isfinite(residual) or residual > 2 * voxel_m:
+    if body is None:
+        body = fit_body(points[~keep], voxel_m)
+    if body is None:
         return points
+    origin, axis = body.origin, body.axis
     rel = points - origin
     h = rel @ axis
     r = np.linalg.norm(rel - np.outer(h, axis), axis=1)

@@ -4,12 +4,15 @@ A mug is a cup turned about an axis plus a handle. Fitting that axis to the poin
 body tells, for any point, how far out from the axis it lies; the wall is at the body's outer
 radius, height slice by height slice, and what lies further out - the handle - protrudes.
 Perception uses it to cut a learned part to the protrusion it lies on, the pose solver to
-tell a handle from the wall and to complete the unseen side (pure numpy).
+tell a handle from the wall and to complete the unseen side (numpy, and scipy's k-d tree for
+the surface normals that find a body among other points: ``body_of_revolution``).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
+
 
 def _circle_fits(label: np.ndarray, xy: np.ndarray, weight: np.ndarray, n: int):
     """Least-squares circles (Kasa fit) of every group of points at once (group ``label``,
@@ -111,11 +114,12 @@ def slice_circles(h: np.ndarray, xy: np.ndarray, voxel_m: float, with_heights: b
 AXIS_REFINEMENTS = 2  # times a candidate axis is turned to the line of its slices' centres
 
 
-def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+def symmetry_axis(points: np.ndarray, voxel_m: float,
+                  also_try: tuple[np.ndarray, ...] = ()) -> tuple[np.ndarray, np.ndarray, float]:
     """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
 
-    Tries world up and the cloud's principal axes; for each, fits one circle per height slice
-    (``slice_circles``) and scores the median residual plus the spread of the slices' centres.
+    Tries world up, the cloud's principal axes and the directions ``also_try``; for each,
+    fits one circle per height slice (``slice_circles``) and scores the median residual plus the spread of the slices' centres.
     Where its slices fit circles (median residual within half a voxel), each candidate is then
     turned towards the line through the slices' centres (the axis, if they are circles of one
     body) and scored again, up to ``AXIS_REFINEMENTS`` times; the best score wins. Without the
@@ -126,7 +130,7 @@ def symmetry_axis(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     c = points.mean(0)
     _, _, vt = np.linalg.svd(points - c, full_matrices=False)
     best = (c, np.array([0.0, 0.0, 1.0]), np.inf)
-    for axis in [np.array([0.0, 0.0, 1.0]), *vt]:
+    for axis in [np.array([0.0, 0.0, 1.0]), *vt, *also_try]:
         axis = axis / np.linalg.norm(axis)
         for _ in range(AXIS_REFINEMENTS + 1):
             fit = _axis_fit(points, c, axis, voxel_m)
@@ -233,3 +237,125 @@ def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: 
     known[known] = counts[kp[known]] >= 4
     out[known] = rp[known] > outer[kp[known]] + margin_voxels * voxel_m
     return out
+
+
+def surface_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
+    """Unit normal (unsigned) of each point: the least-variance direction of its ``k`` nearest
+    neighbours."""
+    k = min(k, len(points))
+    _, idx = cKDTree(points).query(points, k)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
+    return vecs[:, :, 0]
+
+
+def _circle_through(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (T, 2) and radii (T,) of the circles through point triples ``p`` (T, 3, 2)
+    (infinite radius where the three are on a line)."""
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
+    sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
+        uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
+    centre = np.column_stack([ux, uy])
+    r = np.linalg.norm(a - centre, axis=1)
+    return centre, np.where(np.isfinite(r), r, np.inf)
+
+
+VOTERS = 400  # side points a candidate circle's votes are counted on (body_of_revolution)
+
+
+def body_of_revolution(points: np.ndarray, voxel_m: float, min_radius_m: float = 0.015,
+                       max_radius_m: float = 0.12, tries: int = 400,
+                       seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+    """Which ``points`` belong to the one cylinder-like body among them (a mug's body and
+    base), leaving out what lies beside it: a handle, and things a view took for part of it;
+    and the body's axis direction as the normals give it. None where no such body is found.
+
+    Live, the mask of a mug on a coat-rack arm held the arm and its knob too: the axis fit
+    over all its points (``symmetry_axis``) was 6-20 mm off, and the robot set the mug down
+    on its side. Two consensus searches (seeded, so the answer is repeatable) find the body
+    instead. The side of a body of revolution has normals square to its axis: the axis is the
+    direction most normals are square to (the cross product of two normals, best of
+    ``tries``). Across that axis its wall is a circle (or an arc, seen from one side): the
+    circle through three points that most others lie on, with their normals pointing away
+    from its centre. The body is the points inside that circle's radius plus two voxels,
+    within the height its wall spans. A rod is a cylinder too: circles under
+    ``min_radius_m`` are not a body."""
+    if len(points) < 50:
+        return None
+    rng = np.random.default_rng(seed)
+    normals = surface_normals(points)
+    i, j = rng.integers(0, len(points), (2, tries))
+    dirs = np.cross(normals[i], normals[j])
+    length = np.linalg.norm(dirs, axis=1)
+    dirs = dirs[length > 0.3] / length[length > 0.3, None]
+    if len(dirs) == 0:
+        return None
+    square = np.abs(normals @ dirs.T) < np.sin(np.radians(12.0))  # (points, directions)
+    best = None
+    for d in dirs[np.argsort(square.sum(0))[::-1][:5]]:
+        on_side = np.abs(normals @ d) < np.sin(np.radians(12.0))
+        axis = np.linalg.eigh(normals[on_side].T @ normals[on_side])[1][:, 0]  # refined
+        e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        flat = np.column_stack([points @ e1, points @ np.cross(axis, e1)])
+        side = np.flatnonzero(np.abs(normals @ axis) < np.sin(np.radians(12.0)))
+        if len(side) < 3:
+            continue
+        centre, r = _circle_through(flat[side[rng.integers(0, len(side), (tries, 3))]])
+        ok = (r >= min_radius_m) & (r <= max_radius_m)
+        if not ok.any():
+            continue
+        centre, r = centre[ok], r[ok]
+        # the circles' votes are counted on at most VOTERS side points (the cost is theirs
+        # times the circles'); the winner's wall is then taken from all of them
+        voters = side if len(side) <= VOTERS else rng.choice(side, VOTERS, replace=False)
+        out = flat[voters][:, None] - centre[None]  # (voters, circles, 2)
+        dist = np.linalg.norm(out, axis=2)
+        # a voter lies on the circle, and its normal points away from the centre (a wall's
+        # normals are radial: a 15 mm circle grazing an 8 mm rod is no body)
+        n_flat = np.column_stack([normals[voters] @ e1, normals[voters] @ np.cross(axis, e1)])
+        n_flat /= np.maximum(np.linalg.norm(n_flat, axis=1, keepdims=True), 1e-9)
+        radial_dot = np.abs(np.einsum("vck,vk->vc", out, n_flat)) / np.maximum(dist, 1e-9)
+        on = (np.abs(dist - r) < 1.5 * voxel_m) & (radial_dot > np.cos(np.radians(25.0)))
+        votes = on.mean(0) * len(side)  # side points on each circle, estimated
+        k = int(np.argmax(votes))
+        if best is None or votes[k] > best[0]:
+            best = (float(votes[k]), axis, flat, side, centre[k], r[k])
+    if best is None or best[0] < 30:
+        return None
+    _, axis, flat, side, centre, r = best
+    for _ in range(2):  # the circle fitted to its own wall (least squares), and its wall again
+        wall = side[np.abs(np.linalg.norm(flat[side] - centre, axis=1) - r) < 1.5 * voxel_m]
+        if len(wall) < 30:
+            return None
+        c, rr = _circle_fits(np.zeros(len(wall), int), flat[wall], np.ones(len(wall)), 1)
+        centre, r = c[0], float(rr[0])
+    if not min_radius_m <= r <= max_radius_m:
+        return None  # what the consensus circle grazed was narrower (a rod)
+    wall = side[np.abs(np.linalg.norm(flat[side] - centre, axis=1) - r) < 1.5 * voxel_m]
+    h = points @ axis
+    lo, hi = h[wall].min() - 2 * voxel_m, h[wall].max() + 2 * voxel_m
+    inside = np.linalg.norm(flat - centre, axis=1) <= r + 2 * voxel_m
+    return inside & (h >= lo) & (h <= hi), axis
+
+
+def body_axis_fit(points: np.ndarray, voxel_m: float):
+    """``symmetry_axis`` of the body of revolution among ``points`` (``body_of_revolution``),
+    or of all of them where that finds none or fits worse: (point on the axis, unit direction,
+    residual m, which points the fit used). On the seen clouds of 25 live set-downs (mugs
+    taken off hooks; the truth from the simulation's release poses), the axis was within 10
+    degrees of the true one 25 times, against 5 with ``symmetry_axis`` over all points
+    (median error 0.8 degrees against 56)."""
+    found = body_of_revolution(points, voxel_m)
+    whole = symmetry_axis(points, voxel_m, () if found is None else (found[1],))
+    if found is not None and found[0].sum() >= 30:
+        body, axis = found
+        # the normals' axis is tried too: the body's principal axes need not be near its
+        # axis (a body seen from one side), and the slices refine only a near one
+        fit = symmetry_axis(points[body], voxel_m, (axis,))
+        if fit[2] <= whole[2]:
+            return (*fit, body)
+    return (*whole, np.ones(len(points), bool))

@@ -288,7 +288,7 @@ def test_with_neither_end_seen_a_tilted_body_has_its_base_at_the_lower_end(synth
     rng = np.random.default_rng(6)
     th, z = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(0.02, 0.1, 3000)
     tube = np.c_[0.04 * np.cos(th), 0.04 * np.sin(th), z]  # the side wall, no base, no inside
-    for tilt_deg, told in ((25.0, True), (-25.0, True), (5.0, False)):
+    for tilt_deg, told in ((25.0, True), (-25.0, True), (8.0, True), (3.0, False)):
         turn = trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0])[:3, :3]
         pts = tube @ turn.T + [0.3, 0.2, 1.0]
         s = _Search(pts, np.zeros((0, 3)), pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)),

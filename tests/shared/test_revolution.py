@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from hanging.revolution import beyond_wall, radial, slice_circles, symmetry_axis
+from hanging.revolution import (beyond_wall, body_axis_fit, body_of_revolution, radial, slice_circles,
+                                symmetry_axis)
 
 VOX = 0.003
 
@@ -59,6 +60,48 @@ def test_a_mug_lying_on_its_side_gets_its_axis_and_its_closed_end():
     assert closed_end(body, origin, axis) * axis @ axis_true < 0  # the base is at local z 0
     # an open tube (no base seen) has no end to tell
     assert closed_end(pts[~is_handle], origin, axis) == 0.0
+
+
+
+def _mug_on_a_rod(seed: int):
+    """A tilted mug cloud with a rod (radius 8 mm, 16 cm long, seen from one side) through
+    its handle and a knob at the rod's end, as a live mask of a mug on a coat-rack arm held
+    them: (points, which are rod or knob, which are the wall, the mug's true axis)."""
+    rng = np.random.default_rng(seed)
+    c, s = np.cos(0.6), np.sin(0.6)
+    tilt = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    pts, is_handle, axis_true, _on_axis = _mug_cloud(rng, tilt)
+    t, th = rng.uniform(-0.04, 0.12, 700), rng.uniform(-1.6, 1.6, 700)
+    rod = np.c_[0.055 + 0.008 * np.cos(th), t, 0.05 + 0.008 * np.sin(th)]
+    u = rng.normal(size=(500, 3))
+    knob = u / np.linalg.norm(u, axis=1, keepdims=True) * 0.025 + [0.055, 0.14, 0.05]
+    extra = (np.r_[rod, knob] + rng.normal(0, 0.0007, (1200, 3))) @ tilt.T + [0.3, -0.2, 0.7]
+    is_extra = np.r_[np.zeros(len(pts), bool), np.ones(1200, bool)]
+    return np.r_[pts, extra], is_extra, np.r_[~is_handle, np.zeros(1200, bool)], axis_true
+
+
+def test_a_rod_and_knob_in_the_mugs_cloud_spoil_the_plain_fit_not_the_bodys():
+    for seed in range(3):
+        cloud, is_extra, is_wall, axis_true = _mug_on_a_rod(seed)
+        _o, axis, residual = symmetry_axis(cloud, VOX)
+        assert residual > 2 * VOX or abs(axis @ axis_true) < np.cos(np.radians(10))  # the failure
+        body, normals_axis = body_of_revolution(cloud, VOX)
+        assert body[is_wall].mean() > 0.95 and body[is_extra].mean() < 0.05
+        assert abs(normals_axis @ axis_true) > np.cos(np.radians(3))
+        _o, axis, residual, used = body_axis_fit(cloud, VOX)
+        assert np.array_equal(used, body)
+        assert residual < 2 * VOX and abs(axis @ axis_true) > np.cos(np.radians(2))
+
+
+def test_no_body_of_revolution_in_a_flat_patch_or_a_thin_rod():
+    rng = np.random.default_rng(4)
+    patch = np.c_[rng.uniform(0, 0.1, (800, 2)), rng.normal(0, 0.0005, 800)]
+    assert body_of_revolution(patch, VOX) is None
+    t, th = rng.uniform(0, 0.15, 800), rng.uniform(0, 2 * np.pi, 800)
+    rod = np.c_[0.008 * np.cos(th), 0.008 * np.sin(th), t]  # a cylinder under min_radius_m
+    assert body_of_revolution(rod, VOX) is None
+    # and a cloud it finds none in keeps the plain fit
+    assert body_axis_fit(patch, VOX)[2] == symmetry_axis(patch, VOX)[2]
 
 
 def _beyond_wall_slice_by_slice(points, body, origin, axis, voxel_m, wall_percentile=90.0,
