@@ -57,7 +57,10 @@ def depth_components(mask: np.ndarray, depth: np.ndarray, jump_m: float) -> tupl
     (scipy csgraph) on the bench's masks, whose few hundred pixels made the graph's set-up
     the cost, with the same labels."""
     h, w = mask.shape
-    img = np.ascontiguousarray(depth, np.float32)
+    # a copy: OpenCV refuses a read-only image even when it only reads it, and a frame's
+    # depth decoded from the bus is read-only; a crop as wide as the frame is no copy
+    # (live, runs full162-173 dropped 3-16 frames a run with "floodFill ... readonly")
+    img = np.array(depth, np.float32, order="C", copy=True)
     # the fill's mask: 1 (a wall) off ``mask``, 0 where the fill may go, FILLED where it went
     walls = np.ones((h + 2, w + 2), np.uint8)
     inner = walls[1:-1, 1:-1]

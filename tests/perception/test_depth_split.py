@@ -143,3 +143,14 @@ def test_depth_components_link_exactly_the_neighbours_within_the_jump():
         n_ref, labels_ref = _components_by_union_find(mask, depth, 0.02)
         assert n == n_ref
         assert np.array_equal(labels, labels_ref)
+
+
+def test_a_read_only_depth_as_wide_as_the_frame_is_split_too():
+    """A frame's depth decoded from the bus is read-only, and a segment as wide as the frame
+    (a table filling the view) crops it without a copy: OpenCV's flood fill refused it, and
+    live runs dropped those frames ("floodFill ... readonly")."""
+    depth = np.full((60, 80), 1.0, np.float32)
+    depth[:, 40:] = 1.4  # two mugs' worth of surface, 40 cm apart, across the whole frame
+    depth.setflags(write=False)
+    out = split([seg(np.ones((60, 80), bool))], depth)
+    assert sorted(p.area for p in out) == [2400, 2400]
