@@ -298,7 +298,8 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3, mask_source
     views = _hook_views(hook_pos, np.asarray(start.position))[:2] + [
         (table_pos + [-0.45, 0.0, 0.45], table_pos)]
     degrade = np.random.default_rng(seed + 7) if mask_source == "gt_seed" else None
-    look = dict(perception=_perception(model, robot), names=(mug, table)) if model is not None else {}
+    look = dict(perception=_perception(model, robot), names=(mug, table)) \
+        if model is not None else {}
     frames, masks = perceive(world, views, cfg.part_class, degrade, **look)
     out.update(mug=mug, hook=hook, hook_kind=scene.object(hook).geometry.params.get("kind", ""))
     solver = PoseSolver(cfg)

@@ -51,8 +51,9 @@ from hanging.revolution import toward_base
 from hanging.schema import Pose, PoseCandidate, RobotDescription, SolveReply, SolveRequest
 from services.pose_solver.collision import FclChecker, VoxelGrid
 from services.pose_solver.config import PoseSolverConfig
-from services.pose_solver.geometry import (BodyFit, GeometryError, clouds_from_views, fit_body, mass_centre,
-                                           matrix_pose, pose_matrix, stable_poses, top_height)
+from services.pose_solver.geometry import (BodyFit, GeometryError, clouds_from_views, fit_body,
+                                           mass_centre, matrix_pose, pose_matrix, stable_poses,
+                                           top_height)
 
 GOALS = ("hang", "set_down")
 MODES = ("part", "whole")

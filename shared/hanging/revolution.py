@@ -119,7 +119,8 @@ def symmetry_axis(points: np.ndarray, voxel_m: float,
     """Estimate a surface-of-revolution axis: (point on axis, unit direction, residual m).
 
     Tries world up, the cloud's principal axes and the directions ``also_try``; for each,
-    fits one circle per height slice (``slice_circles``) and scores the median residual plus the spread of the slices' centres.
+    fits one circle per height slice (``slice_circles``) and scores the median residual plus
+    the spread of the slices' centres.
     Where its slices fit circles (median residual within half a voxel), each candidate is then
     turned towards the line through the slices' centres (the axis, if they are circles of one
     body) and scored again, up to ``AXIS_REFINEMENTS`` times; the best score wins. Without the
@@ -253,7 +254,8 @@ def _circle_through(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Centres (T, 2) and radii (T,) of the circles through point triples ``p`` (T, 3, 2)
     (infinite radius where the three are on a line)."""
     a, b, c = p[:, 0], p[:, 1], p[:, 2]
-    d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
+    d = 2 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1])
+             + c[:, 0] * (a[:, 1] - b[:, 1]))
     sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d

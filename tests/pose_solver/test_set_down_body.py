@@ -20,10 +20,12 @@ from services.pose_solver.geometry import pose_matrix
 def _hanging_mug_request(synth, tilt_deg: float):
     mug = synth.make_mug()
     pose = np.eye(4)  # hanging from its handle (on top): the axis 12-25 degrees off level, rim up
-    pose[:3, :3] = trimesh.transformations.rotation_matrix(-np.radians(90 - tilt_deg), [0, 1, 0])[:3, :3]
+    turn = trimesh.transformations.rotation_matrix(-np.radians(90 - tilt_deg), [0, 1, 0])
+    pose[:3, :3] = turn[:3, :3]
     pose[:3, 3] = [0.9, 0.3, 1.2]
     centre = mug.handle_centre
-    rod = trimesh.creation.cylinder(radius=0.008, segment=[centre - [0, 0.05, 0], centre + [0, 0.15, 0]])
+    rod = trimesh.creation.cylinder(radius=0.008,
+                                    segment=[centre - [0, 0.05, 0], centre + [0, 0.15, 0]])
     knob = trimesh.creation.icosphere(radius=0.025).apply_translation(centre + [0, 0.16, 0])
     held = {k: m.copy().apply_transform(pose) for k, m in
             (("body", mug.body), ("handle", mug.handle), ("rod", rod), ("knob", knob))}
@@ -67,4 +69,5 @@ def test_of_the_mask_only_the_mug_within_a_handles_reach_of_its_body_is_kept(syn
         return int((np.linalg.norm(pts - knob_centre, axis=1) < 0.03).sum())
     assert near_knob(whole.object_points) > 50 and near_knob(cut.object_points) == 0
     handle = cut.part_points
-    assert (np.linalg.norm(cut.object_points[:, None] - handle[None, ::10], axis=2).min(0) < 0.003).all()
+    gaps = np.linalg.norm(cut.object_points[:, None] - handle[None, ::10], axis=2).min(0)
+    assert (gaps < 0.003).all()

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from hanging.revolution import (beyond_wall, body_axis_fit, body_of_revolution, radial, slice_circles,
-                                symmetry_axis)
+from hanging.revolution import (beyond_wall, body_axis_fit, body_of_revolution, radial,
+                                slice_circles, symmetry_axis)
 
 VOX = 0.003
 

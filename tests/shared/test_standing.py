@@ -11,7 +11,8 @@ def _about_x(deg: float):
 
 
 def test_on_its_base_on_its_side_and_on_its_rim():
-    assert standing((1.0, 0.0, 0.0, 0.0)) == {"tilt_deg": 0.0, "upright": True, "upside_down": False}
+    assert standing((1.0, 0.0, 0.0, 0.0)) == {"tilt_deg": 0.0, "upright": True,
+                                              "upside_down": False}
     # a turn about the vertical changes nothing
     assert standing((math.cos(0.6), 0.0, 0.0, math.sin(0.6)))["tilt_deg"] == 0.0
     side = standing(_about_x(90.0))
