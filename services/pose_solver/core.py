@@ -620,7 +620,10 @@ class _Search:
         """
         axis = self.body_axis()  # pointing to the closed end (the base) where that is seen
         out = []
-        for tf, prob in zip(transforms[:6], probs[:6]):
+        # every stable pose, not the six likeliest: a mug whose base no view showed stands on
+        # two rings alike, and its base-down pose was trimesh's 7th and 8th (live, full175:
+        # set down on its rim)
+        for tf, prob in zip(transforms, probs):
             rot = tf[:3, :3]
             o = (self.obj - self.pivot) @ rot.T
             foot = o[o[:, 2] < o[:, 2].min() + 0.004, :2]

@@ -298,3 +298,22 @@ def test_with_neither_end_seen_a_tilted_body_has_its_base_at_the_lower_end(synth
         assert axis is not None and abs(abs(axis @ base_dir) - 1) < 0.01
         if told:
             assert axis @ base_dir > 0 and axis[2] < 0
+
+
+def test_the_base_down_pose_is_found_however_unlikely_trimesh_ranks_it(synth):
+    """Live (full175), a mug whose base no view showed had its base-down pose as trimesh's
+    7th and 8th stable pose; only the first six were looked at, and it was set on its rim."""
+    from services.pose_solver.config import PoseSolverConfig
+    from services.pose_solver.core import _Search
+    rng = np.random.default_rng(2)
+    th, z = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(0.0, 0.1, 3000)
+    wall = np.c_[0.04 * np.cos(th), 0.04 * np.sin(th), z]
+    r, a = 0.038 * np.sqrt(rng.random(400)), rng.uniform(0, 2 * np.pi, 400)
+    base = np.c_[r * np.cos(a), r * np.sin(a), np.zeros(400)]  # closed at z = 0
+    pts = np.r_[wall, base] + [0.3, 0.2, 1.0]
+    s = _Search(pts, np.zeros((0, 3)), pts + [0.5, 0, 0], {}, synth.pose_of(np.eye(4)),
+                "part", PoseSolverConfig())
+    rim_down = trimesh.transformations.rotation_matrix(np.pi, [1, 0, 0])
+    transforms = [rim_down] * 7 + [np.eye(4)]  # base down last, as trimesh may rank it
+    best = s.resting_orientations(transforms, [0.2] * 7 + [0.05])[0][1]
+    assert np.allclose(best, np.eye(3))
