@@ -4,14 +4,13 @@ A mug is a cup turned about an axis plus a handle. Fitting that axis to the poin
 body tells, for any point, how far out from the axis it lies; the wall is at the body's outer
 radius, height slice by height slice, and what lies further out - the handle - protrudes.
 Perception uses it to cut a learned part to the protrusion it lies on, the pose solver to
-tell a handle from the wall and to complete the unseen side (numpy, and scipy's k-d tree for
-the surface normals that find a body among other points: ``body_of_revolution``).
+tell a handle from the wall and to complete the unseen side (numpy; open3d's surface normals
+find a body among other points: ``body_of_revolution``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 def _circle_fits(label: np.ndarray, xy: np.ndarray, weight: np.ndarray, n: int):
@@ -242,12 +241,12 @@ def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: 
 
 def surface_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
     """Unit normal (unsigned) of each point: the least-variance direction of its ``k`` nearest
-    neighbours."""
-    k = min(k, len(points))
-    _, idx = cKDTree(points).query(points, k)
-    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
-    return vecs[:, :, 0]
+    neighbours (open3d's estimate)."""
+    import open3d as o3d  # here: perception imports this module and never needs it
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(min(k, len(points))))
+    return np.asarray(cloud.normals)
 
 
 def _circle_through(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
