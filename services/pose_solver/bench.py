@@ -342,7 +342,8 @@ def set_down_trial(seed: int, cfg: PoseSolverConfig, tries: int = 3, mask_source
         hooked = world.is_hooked(mug, hook)
         results.append({"placed": True, "path_followed": path_ok, "freed_by_path": freed,
                         "path_refused": "" if path_ok else refused[:120], **motion,
-                        "on_table": on_table, "hooked": hooked, **_upright(world, mug),
+                        "on_table": on_table, "hooked": hooked,
+                        **standing(world.object_pose(mug).orientation),
                         "on_floor": world.is_on_floor(mug),
                         "success": rest and on_table and not hooked and path_ok})
         if results[-1]["success"]:
@@ -365,11 +366,6 @@ def _model(root: str, part_class: str):
         raise ValueError(f"mask_source 'perceived': the newest model under {root} (v{manifest.version}) "
                          f"does not know {part_class!r}; run the part learning first (hang demo)")
     return model, {"model_root": str(root), "model_version": manifest.version}
-
-
-def _upright(world, mug: str) -> dict:
-    """How the set-down mug stands (ground truth: its mesh's z axis is its symmetry axis)."""
-    return standing(world.object_pose(mug).orientation)
 
 
 def _summary(trials: list[dict]) -> dict:
