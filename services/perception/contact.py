@@ -26,7 +26,11 @@ a large allowance: a box 25-35 mm in front of a wall read as touching it from th
 needs no allowance of its own, as it can be extended behind the seam exactly: the other
 object's points found near it must also lie within ``distance_m`` plus their *own* pixel
 allowance of the plane fitted to the wall's points there, or of the plane the whole wall lies
-on where those are a piece of something else read as wall (``_on_plane``).
+on where those are a piece of something else read as wall (``_on_plane``). Thin pieces kept
+through the erosion (``erode``'s ``keep_thin``: a small mug's handle) do not count against a
+plane: a handle's pixels next to a wall are where the network's mug mask runs onto the wall
+behind and inside it (perception bench: five false mug-wall contacts, mugs 54-60 mm and
+7 mm off the wall, every point of theirs a wall pixel labelled mug on the handle).
 
 Hidden contact (``occluded_gap_m``): a hook through a mug's handle touches the inside of the
 handle, which no camera sees; the visible surfaces are 2-5 cm apart (measured on the
@@ -115,17 +119,25 @@ def erode(mask: np.ndarray, px: int, keep_thin: bool = False) -> np.ndarray:
     wide) are kept whole instead, as they are where a hook touches. Such pieces are what the
     opening (erosion, then dilation) loses; those under ``THIN_PIECE_MIN_PX`` are the jags of
     a slanted edge, not parts, and go as before."""
+    core, thin = _eroded_and_thin(mask, px, keep_thin)
+    return core | thin if thin is not None else core
+
+
+def _eroded_and_thin(mask: np.ndarray, px: int, keep_thin: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """(``mask`` eroded by ``px``, the thin pieces ``erode`` keeps as well or None without
+    ``keep_thin``)."""
     if px <= 0:
-        return mask.astype(bool)
+        return mask.astype(bool), None
     kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
     m = mask.astype(np.uint8)
     eroded = cv2.erode(m, kernel)
     if not keep_thin:
-        return eroded.astype(bool)
+        return eroded.astype(bool), None
     thin = (m & (cv2.dilate(eroded, kernel) ^ 1)).astype(np.uint8)
     n, comp, stats, _ = cv2.connectedComponentsWithStats(thin, 8)
     pieces = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= THIN_PIECE_MIN_PX) + 1
-    return eroded.astype(bool) | (np.isin(comp, pieces) if len(pieces) else False)
+    kept = np.isin(comp, pieces) if len(pieces) else np.zeros(mask.shape, bool)
+    return eroded.astype(bool), kept
 
 
 def has_core(mask: np.ndarray) -> bool:
@@ -215,6 +227,7 @@ class Prepared:
     lo: np.ndarray | None = None  # the points' 3D bounding box (None: no points)
     hi: np.ndarray | None = None
     planar: bool = False  # the object is a plane (a wall, the floor): see the module's doc
+    thin: np.ndarray | None = None  # (N,) bool: the point is of a thin piece kept (None: none)
     _cache: dict = field(default_factory=dict, repr=False)  # its whole plane (whole_plane)
 
 
@@ -234,14 +247,17 @@ def prepare(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
     object is a plane (``Prepared``)."""
     if mask.shape != depth.shape:
         raise ValueError(f"mask shape {mask.shape} does not match depth {depth.shape}")
-    eroded = erode(mask, params.erode_px, keep_thin)
+    core, thin = _eroded_and_thin(mask, params.erode_px, keep_thin)
+    eroded = core | thin if thin is not None else core
     points, flat = mask_points(eroded, depth, intrinsics)
     vs = np.flatnonzero(eroded.any(axis=1))
     us = np.flatnonzero(eroded.any(axis=0))
     box = (int(vs[0]), int(vs[-1]), int(us[0]), int(us[-1])) if len(vs) else None
     if len(points) == 0:
         return Prepared(eroded, points, flat, box, planar=planar)
-    return Prepared(eroded, points, flat, box, points.min(axis=0), points.max(axis=0), planar)
+    thin_points = thin.ravel()[flat] if thin is not None and thin.any() else None
+    return Prepared(eroded, points, flat, box, points.min(axis=0), points.max(axis=0), planar,
+                    thin_points)
 
 
 def contact(
@@ -284,10 +300,10 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     margin = d + 2 * reach * params.max_footprint_px * z_max / min(intrinsics.fx, intrinsics.fy)
     if np.any(a.lo > b.hi + margin) or np.any(b.lo > a.hi + margin):
         return ContactResult(False, empty, empty.copy(), 0, 0)  # boxes apart: no point is near
-    sel_a = _near(a, b, margin, intrinsics, shape)
+    sel_a = _off_thin(_near(a, b, margin, intrinsics, shape), a, b)
     if len(sel_a) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
-    sel_b = _near(b, a, margin, intrinsics, shape)
+    sel_b = _off_thin(_near(b, a, margin, intrinsics, shape), b, a)
     if len(sel_b) == 0:
         return ContactResult(False, empty, empty.copy(), 0, 0)
     sel_a = evenly(sel_a, params.max_points)
@@ -319,6 +335,14 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     touching = (len(near_a) >= _needed(a.eroded, len(near_a), params)
                 and len(near_b) >= _needed(b.eroded, len(near_b), params))
     return ContactResult(touching, out_a, out_b, len(near_a), len(near_b))
+
+
+def _off_thin(sel: np.ndarray, p: Prepared, other: Prepared) -> np.ndarray:
+    """``p``'s point indices ``sel`` less those of its kept thin pieces when ``other`` is a
+    plane (the module's doc)."""
+    if not other.planar or p.thin is None:
+        return sel
+    return sel[~p.thin[sel]]
 
 
 def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole_plane,

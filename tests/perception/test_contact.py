@@ -279,3 +279,23 @@ def test_a_box_touching_the_other_wall_of_a_corner_seen_as_one_wall_touches_it(c
         a = prepare(labels == 4, frame.depth, frame.intrinsics, params)
         walls = prepare((labels == 2) | (labels == 3), frame.depth, frame.intrinsics, params, planar=True)
         assert contact_prepared(a, walls, frame.depth, frame.intrinsics, params).in_contact is touching, gap
+
+
+def test_a_thin_handle_piece_on_a_wall_does_not_put_the_mug_on_the_wall():
+    """The network's mug mask runs onto the wall inside and around a hanging mug's handle:
+    thin pieces of the mask that lie on the wall's plane, with the body 6 cm in front of it.
+    Kept through the erosion for hooks, they do not count against a plane."""
+    from services.perception.contact import contact_prepared, prepare
+    mug, _, _ = _mug_with_thin_handle()
+    depth = np.full(mug.shape, 1.06, np.float32)  # the wall, square to the camera
+    depth[mug] = 1.0
+    handle = mug.copy()
+    handle[:, :40] = False
+    depth[handle] = 1.06  # the handle's pixels are the wall behind it
+    p = ContactParams()
+    a = prepare(mug, depth, K, p, keep_thin=True)
+    as_points = prepare(~mug, depth, K, p)
+    assert contact_prepared(a, as_points, depth, K, p).in_contact  # thin pieces do count here
+    wall = prepare(~mug, depth, K, p, planar=True)
+    assert not contact_prepared(a, wall, depth, K, p).in_contact
+    assert not contact_prepared(wall, a, depth, K, p).in_contact
