@@ -49,7 +49,8 @@ from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
-from .parts import attach_parts, cut_to_protrusion, related, split_parts, without_seen_through
+from .parts import (attach_parts, best_protrusion, cut_to_protrusion, related, split_parts,
+                    without_seen_through)
 from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
@@ -76,7 +77,8 @@ class Segmenter(Protocol):
                 known: dict[str, np.ndarray] | None = None,
                 near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
                 searched_out: dict[str, np.ndarray] | None = None,
-                memo: LogitsMemo | None = None) -> np.ndarray: ...
+                memo: LogitsMemo | None = None,
+                candidates_out: dict | None = None) -> np.ndarray: ...
 
 
 class FrameError(ValueError):
@@ -185,6 +187,9 @@ class Perception:
         self.network_runs = {"whole": 0, "region": 0}  # network runs on a whole frame / a region
         # ... and, if it was a near view, the wholes its part heads looked in (class -> mask)
         self._part_search: dict[str, np.ndarray] = {}
+        # each part class -> what its head marked before its share limit, on the frame the
+        # network last ran on (part_head.PartCandidates; parts.best_protrusion)
+        self._part_candidates: dict = {}
         self._samples: tuple | None = None  # (segmented frame, its pieces' world samples, centroids)
         # the last frame's contact answers, for frames that reuse the same segments: pair ->
         # (first id, ContactResult, the two masks it was computed on, vertical_order answers
@@ -295,6 +300,7 @@ class Perception:
         self._changed = None if moved is None else (last[0], moved)
         t0 = time.perf_counter()
         searched: dict[str, np.ndarray] = {}
+        candidates: dict = {}
         memo = self._logits_memo
         memo.region, regions_before = None, memo.regions_run
         if n_moved > 0 and cfg.region_max_share > 0 and memo.source is last[0]:
@@ -304,10 +310,11 @@ class Perception:
         memo.source = None  # until this frame's run has finished
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim, self.known_pixels(frame), self._near_view,
-                                    searched, memo=memo)
+                                    searched, memo=memo, candidates_out=candidates)
         self.last_labels, self.labels_of, memo.source = labels, frame.frame_id, frame
         self.network_runs["region" if memo.regions_run > regions_before else "whole"] += 1
         self._part_search = searched
+        self._part_candidates = candidates
         network_s = time.perf_counter() - t0
         classes = tuple(self.model.classes)
         part_of = dict(getattr(self.model, "part_of", ()))
@@ -380,7 +387,7 @@ class Perception:
         reusable = last if reused_from is not None and last_from is reused_from else {}
         refined: dict[str, tuple] = {}
 
-        def cut_and_filter(region, whole):
+        def cut_and_filter(region, whole, part):
             # in a near view, the whole as the frame at its own size shows it: the shrunk
             # view's mug reaches onto the wall and hook behind it, and a fit to those points
             # took them for the handle (parts bench, session 33: wall and body pixels marked
@@ -388,20 +395,28 @@ class Perception:
             if cfg.part_to_protrusion:
                 searched = self._part_search.get(whole.class_name)
                 whole_px = whole.mask if searched is None else whole.mask & searched
-                region, axes[whole.object_id] = cut_to_protrusion(
+                region, fit = cut_to_protrusion(
                     region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
                     cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
+                axes[whole.object_id] = fit
+                marked = self._part_candidates.get(part)
+                if cfg.part_best_protrusion and marked is not None and \
+                        np.count_nonzero(region) < cfg.min_part_px:
+                    region = best_protrusion(
+                        marked.over, marked.prob, whole_px, frame.depth, frame.intrinsics,
+                        frame.camera_pose, fit, int(marked.max_share * np.count_nonzero(whole_px)),
+                        cfg.part_axis_voxel_m)
             if cfg.part_seen_through_m > 0:
                 region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
             return region
 
-        def refine(region, whole):
+        def refine(region, whole, part):
             kept = reusable.get(whole.object_id)
             if kept is not None and np.array_equal(kept[0], region) and np.array_equal(kept[1], whole.mask):
                 refined[whole.object_id] = kept
                 return kept[2].copy()
             inputs = (region.copy(), whole.mask.copy())
-            region = cut_and_filter(region, whole)
+            region = cut_and_filter(region, whole, part)
             refined[whole.object_id] = (*inputs, region.copy())
             return region
 

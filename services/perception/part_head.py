@@ -103,6 +103,30 @@ def object_depth(depth: np.ndarray, mask: np.ndarray) -> float:
     return float(np.median(vals)) if vals.size else 1.0
 
 
+def keep_most_probable(found: np.ndarray, prob: np.ndarray, most: int) -> np.ndarray:
+    """``found`` kept to its ``most`` pixels of highest ``prob``."""
+    n = int(np.count_nonzero(found))
+    if n <= most:
+        return found
+    idx = np.flatnonzero(found)
+    keep = idx[np.argpartition(prob.ravel()[idx], n - most)[n - most:]] if most > 0 else idx[:0]
+    out = np.zeros_like(found)
+    out.ravel()[keep] = True
+    return out
+
+
+@dataclass(slots=True, eq=False)
+class PartCandidates:
+    """What a head marked on a frame's objects before its share limit: every pixel over its
+    threshold (``over``), the probabilities there (``prob``, 0 off the objects), and the
+    largest share of a whole the part may take. Perception falls back on them where the
+    limited part lost everything in the cut (parts.best_protrusion)."""
+
+    over: np.ndarray  # (H, W) bool
+    prob: np.ndarray  # (H, W) float32
+    max_share: float
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class PartHead:
     """One learned part of one whole-object class, and the probability that makes a pixel it."""
@@ -116,22 +140,22 @@ class PartHead:
     max_share: float = 1.0
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    def find(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
-        """For each object mask (bool, frame-sized), the part's pixels on it (bool)."""
-        return [self.limit((p > self.threshold) & mask, p, mask)
-                for p, mask in zip(self.probabilities(depth, masks), masks)]
+    def find(self, depth: np.ndarray, masks: list[np.ndarray],
+             candidates: PartCandidates | None = None) -> list[np.ndarray]:
+        """For each object mask (bool, frame-sized), the part's pixels on it (bool);
+        ``candidates``, if given, gets what was marked before the share limit."""
+        found = []
+        for p, mask in zip(self.probabilities(depth, masks), masks):
+            over = (p > self.threshold) & mask
+            found.append(self.limit(over, p, mask))
+            if candidates is not None:
+                candidates.over |= over
+                np.maximum(candidates.prob, np.where(mask, p, 0.0), out=candidates.prob)
+        return found
 
     def limit(self, found: np.ndarray, prob: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """``found`` (part pixels on ``mask``), kept to the most probable ``max_share`` of it."""
-        most = int(self.max_share * np.count_nonzero(mask))
-        n = int(np.count_nonzero(found))
-        if n <= most:
-            return found
-        idx = np.flatnonzero(found)
-        keep = idx[np.argpartition(prob.ravel()[idx], n - most)[n - most:]] if most > 0 else idx[:0]
-        out = np.zeros_like(found)
-        out.ravel()[keep] = True
-        return out
+        return keep_most_probable(found, prob, int(self.max_share * np.count_nonzero(mask)))
 
     def probabilities(self, depth: np.ndarray, masks: list[np.ndarray]) -> list[np.ndarray]:
         """For each object mask, the frame-sized map of part probability (all objects in one

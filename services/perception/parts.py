@@ -21,6 +21,7 @@ from hanging.schema import CameraIntrinsics, Pose
 
 from .depth_split import depth_components
 from .geometry import camera_to_world, mask_points
+from .part_head import keep_most_probable
 from .tracker import TrackedObject
 
 
@@ -50,8 +51,8 @@ def split_parts(labels: np.ndarray, classes: tuple[str, ...],
 def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.ndarray],
                  part_of: dict[str, str], min_px: int, refine=None) -> list[TrackedObject]:
     """One part object per (whole, part class) whose region on the whole has ``min_px``
-    pixels; ``refine(region, whole)``, if given, turns a region into the part's pixels first
-    (``cut_to_protrusion``)."""
+    pixels; ``refine(region, whole, part class)``, if given, turns a region into the part's
+    pixels first (``cut_to_protrusion``)."""
     out = []
     kernel = np.ones((3, 3), np.uint8)
     for part, mask in part_masks.items():
@@ -62,7 +63,7 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
             near = cv2.dilate(obj.mask.astype(np.uint8), kernel).astype(bool)
             region = mask & near
             if refine is not None and int(region.sum()) >= min_px:
-                region = refine(region, obj)
+                region = refine(region, obj, part)
             if int(region.sum()) >= min_px:
                 out.append(TrackedObject(part_id(obj.object_id, part), part, region))
     return out
@@ -129,6 +130,34 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     _n, pieces = cv2.connectedComponents(sticks_out.astype(np.uint8), connectivity=8)
     touched = np.unique(pieces[kept])
     return np.isin(pieces, touched[touched > 0]), fit
+
+
+def best_protrusion(candidates: np.ndarray, prob: np.ndarray, whole: np.ndarray,
+                    depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose,
+                    fit: BodyAxis | None, most: int, voxel_m: float = 0.003) -> np.ndarray:
+    """The one protruding piece of ``whole`` (``cut_to_protrusion`` with the body ``fit``)
+    on which the head's ``candidates`` (every pixel over its threshold, before its share
+    limit) hold the most probability ``prob`` (the summed probability: the piece with the
+    most part pixels to expect, not a crumb of rim with one sure pixel), kept to its ``most``
+    most probable pixels; empty without a fitted body.
+
+    For a part the cut left nothing of. The head's share limit keeps its most probable
+    pixels, and on mugs away from hooks those were often on the body, which the cut then
+    removed, while the handle, over the threshold too but less sure, had been limited away
+    (parts bench, full177's head: 12 of its 15 off-hook misses, the handle at 0.06-0.998
+    where the body reached 0.88-1.0). The shape says which pieces stick out, the head which
+    of them is the part."""
+    empty = np.zeros(whole.shape, bool)
+    if fit is None or fit.axis is None or not (candidates & whole).any():
+        return empty
+    out, _ = cut_to_protrusion(candidates & whole, whole, depth, intrinsics, camera_pose, voxel_m,
+                               known=fit)
+    if not out.any():
+        return empty
+    n, pieces = cv2.connectedComponents(out.astype(np.uint8), connectivity=8)
+    sure = ndimage.sum(np.where(candidates, prob, 0.0), pieces, np.arange(1, n))
+    piece = pieces == 1 + int(np.argmax(sure))
+    return keep_most_probable(piece, prob, most)
 
 
 # A piece behind its neighbour is seen through the part only if that neighbour is at least

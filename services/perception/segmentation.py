@@ -18,7 +18,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .part_head import PartHead
+from .part_head import PartCandidates, PartHead
 from .precision import check_precision, compute
 
 DEPTH_SCALE_M = 3.0  # depth is fed as depth / DEPTH_SCALE_M, clipped to [0, 1.5]
@@ -224,7 +224,8 @@ class SegModel:
                 known: dict[str, np.ndarray] | None = None,
                 near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
                 searched_out: dict[str, np.ndarray] | None = None,
-                memo: LogitsMemo | None = None) -> np.ndarray:
+                memo: LogitsMemo | None = None,
+                candidates_out: dict | None = None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -242,7 +243,9 @@ class SegModel:
         its own size, and ``searched_out``, if given, gets each part's whole class -> those
         pixels (bool) in a near view, for what is cut from the parts later
         (parts.cut_to_protrusion). ``memo``: the last call's logits, reused outside the
-        changed region the caller set in it (``LogitsMemo``); this call's are left in it."""
+        changed region the caller set in it (``LogitsMemo``); this call's are left in it.
+        ``candidates_out``, if given, gets each part class -> what its head marked before its
+        share limit (``part_head.PartCandidates``)."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
@@ -279,8 +282,13 @@ class SegModel:
             if searched_out is not None and not own_size:
                 searched_out[head.whole] = is_whole.astype(bool)
             objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
+            candidates = None
+            if candidates_out is not None:
+                candidates = PartCandidates(np.zeros((h, w), bool), np.zeros((h, w), np.float32),
+                                            head.max_share)
+                candidates_out[head.concept] = candidates
             with compute(self.precision):  # the heads' arithmetic too (precision.py)
-                found_parts = head.find(depth, objects)
+                found_parts = head.find(depth, objects, candidates)
             for found in found_parts:
                 labels[found] = part_idx
         return labels

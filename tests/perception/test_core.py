@@ -24,7 +24,7 @@ class RayCastLabels:
         self.regions: list = []  # per call, the changed box perception asked about (or None)
 
     def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None,
-                near_view=(0.0, 1.0, ()), searched_out=None, memo=None):
+                near_view=(0.0, 1.0, ()), searched_out=None, memo=None, candidates_out=None):
         self.calls += 1
         self.regions.append(None if memo is None else memo.region)
         return self.labels[self._current]

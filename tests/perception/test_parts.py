@@ -200,3 +200,28 @@ def test_a_handle_behind_its_body_or_behind_a_crumb_stays():
     depth[12, 22] = depth[12, 23] = 0.60  # two pixels of a hook in front of the handle
     out = without_seen_through(part, depth, 0.03)
     assert out.sum() >= part.sum() - 2 and out[20, 21]
+
+
+def test_where_the_limited_part_was_all_body_the_surest_protrusion_is_the_part():
+    """The head's share limit kept its surest pixels, all on the body, and the cut removed
+    them; the handle was over its threshold too, less surely. The protruding piece with the
+    most of the head's probability is the handle, whole, and none of the body."""
+    from services.perception.parts import best_protrusion
+    depth, whole, handle = _mug_picture()
+    body = whole & ~handle
+    limited = np.zeros_like(body)
+    limited[110:125, 150:160] = body[110:125, 150:160]  # the limit's pick: a patch of body
+    cut, fit = cut_to_protrusion(limited, whole, depth, K, LOOK_Y)
+    assert cut.sum() < 8 and fit.axis is not None  # the cut left nothing worth a part
+    prob = np.where(body, 0.99, 0.0).astype(np.float32)
+    ys, xs = np.nonzero(handle)
+    prob[ys[::2], xs[::2]] = 0.3  # half the handle over the threshold, less sure
+    candidates = prob > 0.05
+    found = best_protrusion(candidates, prob, whole, depth, K, LOOK_Y, fit, most=whole.sum())
+    assert (found & handle).sum() >= 0.6 * handle.sum() and not (found & body & ~handle).any()
+    # ... kept to the share the part may take, its surest pixels
+    small = best_protrusion(candidates, prob, whole, depth, K, LOOK_Y, fit, most=20)
+    assert small.sum() == 20 and (prob[small] == 0.3).all()
+    # nothing fitted, or no candidate: no part
+    assert not best_protrusion(candidates, prob, whole, depth, K, LOOK_Y, None, whole.sum()).any()
+    assert not best_protrusion(candidates & body, prob, whole, depth, K, LOOK_Y, fit, 20).sum() >= 8

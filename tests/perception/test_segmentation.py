@@ -253,7 +253,7 @@ def test_part_heads_look_only_inside_the_wholes_of_the_frame_at_its_own_size():
     from services.perception.part_head import PartHead
 
     class WholeIsPart(PartHead):
-        def find(self, depth, masks):
+        def find(self, depth, masks, candidates=None):
             return list(masks)
 
     model = SegModel(_RedOrFarGreen(), ("background", "Mug"), (320, 240), precision="float32")
