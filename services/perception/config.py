@@ -70,9 +70,12 @@ class PerceptionConfig:
     # marks them as its part, and keep their label elsewhere (0: off). Exemplars are collected
     # before any head exists, so what a head learns from is untouched. At 0.1, or with Table
     # and Floor pixels too, some heads found more handles and others fewer (three heads,
-    # session 35). README: measured
+    # session 35). With part_best_protrusion (session 42), 0.2 -> 0.1: on-hook detection of
+    # four heads 0.811 / 0.784 / 0.730 / 0.784 -> 0.865 / 0.838 / 0.730 / 0.865, precision
+    # within 0.01, off hooks the same but for one frame each way in two (0.05: on hooks 0.865
+    # / 0.838 / 0.838 / 0.892, but one head's precision 0.934 -> 0.897). README: measured
     part_from_classes: tuple[str, ...] = ("Hook",)
-    part_from_min_prob: float = 0.2
+    part_from_min_prob: float = 0.1
     # objects smaller than this once pieces are joined are not reported: on the identity
     # tour of `hang bench perception` 20 -> 40 px took mislabelled blobs 37 -> 22 of 4 scenes
     min_object_px: int = 40
