@@ -98,9 +98,10 @@ class PerceptionConfig:
     part_to_protrusion: bool = True
     # ... and where the cut leaves nothing, the protruding piece the head marked most surely
     # before its share limit (parts.best_protrusion). Parts bench (10 scenes from seed
-    # 710000), off hooks precision / detection, three demo heads: full177 0.948 / 0.717 ->
+    # 710000), off hooks precision / detection, four demo heads: full177 0.948 / 0.717 ->
     # 0.938 / 0.830, full176 0.906 / 0.774 -> 0.906 / 0.792, full161 0.985 / 0.868 -> 0.958 /
-    # 0.925; on hooks detection the same, precision 0.01 lower or the same
+    # 0.925, full178 0.974 / 0.868 -> 0.971 / 0.925; on hooks detection the same, precision
+    # 0.01 lower or the same (part_learning/README.md)
     part_best_protrusion: bool = True
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged
