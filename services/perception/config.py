@@ -110,6 +110,12 @@ class PerceptionConfig:
     # bench, full135's head: on hooks precision / detection 0.922 / 0.757 -> 0.961 / 0.811,
     # off hooks 0.887 / 0.792 -> 0.997 / 0.811 (part_learning/README.md)
     part_seen_through_m: float = 0.03
+    # a whole more than this share of whose outline is the frame's edge keeps a part only
+    # where its head is, somewhere on it, as sure as its own calibrated threshold (1: off;
+    # parts.outline_on_frame_edge). Parts bench, four demo heads (10 scenes from 710000): the
+    # same but for one on-hook view of one head (0.865 -> 0.838), off-hook precision the same
+    # or up to 0.003 higher; live, full18x: ... (part_learning/README.md)
+    part_sure_when_cut_by_frame: float = 0.2
     # A learned part's pixels are those its head gives at least its threshold, or this if
     # lower (1: the head's own). A head's threshold (0.3-0.5) is calibrated on hanging mugs
     # like those it learnt from; elsewhere it is less sure of the same handles and ranks them
@@ -228,6 +234,9 @@ class PerceptionConfig:
         for name in ("hook_as_mug_min_prob", "part_from_min_prob", "region_max_share"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
+        if not 0.0 <= self.part_sure_when_cut_by_frame <= 1.0:
+            raise ValueError("PerceptionConfig.part_sure_when_cut_by_frame must be in [0, 1] (1: off),"
+                             f" got {self.part_sure_when_cut_by_frame}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")

@@ -49,8 +49,8 @@ from .flow import to_gray, world_sample
 from .depth_split import split_at_depth_jumps
 from .fragments import merge_fragments
 from .geometry import in_view
-from .parts import (attach_parts, best_protrusion, cut_to_protrusion, related, split_parts,
-                    without_seen_through)
+from .parts import (attach_parts, best_protrusion, cut_to_protrusion, outline_on_frame_edge,
+                    related, split_parts, without_seen_through)
 from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
@@ -388,6 +388,7 @@ class Perception:
         refined: dict[str, tuple] = {}
 
         def cut_and_filter(region, whole, part):
+            marked = self._part_candidates.get(part)
             # in a near view, the whole as the frame at its own size shows it: the shrunk
             # view's mug reaches onto the wall and hook behind it, and a fit to those points
             # took them for the handle (parts bench, session 33: wall and body pixels marked
@@ -399,7 +400,6 @@ class Perception:
                     region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
                     cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
                 axes[whole.object_id] = fit
-                marked = self._part_candidates.get(part)
                 if cfg.part_best_protrusion and marked is not None and \
                         np.count_nonzero(region) < cfg.min_part_px:
                     region = best_protrusion(
@@ -408,6 +408,15 @@ class Perception:
                         cfg.part_axis_voxel_m)
             if cfg.part_seen_through_m > 0:
                 region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
+            # a whole the frame's edge cuts off: the body fitted to what is left of it is no
+            # check on the head (live, full181: a hanging mug 0.42 m away in the frame's corner,
+            # fitted 58 degrees off its axis, and the cut grew the head's 69 unsure body pixels
+            # to 188 along its edge, in 300 frames of one trial), so the head must be as sure
+            # as it was calibrated to be
+            if marked is not None and region.any() and \
+                    outline_on_frame_edge(whole.mask) > cfg.part_sure_when_cut_by_frame and \
+                    float(marked.prob[region].max()) < marked.sure:
+                return np.zeros_like(region)
             return region
 
         def refine(region, whole, part):

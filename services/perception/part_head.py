@@ -120,11 +120,13 @@ class PartCandidates:
     """What a head marked on a frame's objects before its share limit: every pixel over its
     threshold (``over``), the probabilities there (``prob``, 0 off the objects), and the
     largest share of a whole the part may take. Perception falls back on them where the
-    limited part lost everything in the cut (parts.best_protrusion)."""
+    limited part lost everything in the cut (parts.best_protrusion), and asks for a pixel as
+    sure as the head's calibrated threshold (``sure``) where the cut cannot check them."""
 
     over: np.ndarray  # (H, W) bool
     prob: np.ndarray  # (H, W) float32
     max_share: float
+    sure: float = 0.5
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -138,6 +140,8 @@ class PartHead:
     # The largest share of its whole the part may take (1: any). A part is as large as it was
     # seen to be: where the head marks more, its most probable pixels up to this share stay.
     max_share: float = 1.0
+    # the threshold it was calibrated at, where ``threshold`` was lowered (0: ``threshold``)
+    calibrated: float = 0.0
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def find(self, depth: np.ndarray, masks: list[np.ndarray],

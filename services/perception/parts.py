@@ -69,6 +69,20 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
     return out
 
 
+def outline_on_frame_edge(mask: np.ndarray) -> float:
+    """The share of a mask's outline (its pixels with a 4-neighbour outside it, the frame
+    counting as outside) that lies on the frame's edge: 0 for an object seen whole, about
+    half for one the frame's corner cuts off."""
+    inner = cv2.erode(mask.astype(np.uint8), np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    outline = mask & ~inner
+    n = int(outline.sum())
+    if n == 0:
+        return 0.0
+    on_edge = int(outline[0].sum() + outline[-1].sum() + outline[1:-1, 0].sum() + outline[1:-1, -1].sum())
+    return on_edge / n
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class BodyAxis:
     """A whole's fitted body of revolution (world frame), or that none fits (``axis`` None),

@@ -209,7 +209,8 @@ class SegModel:
         threshold is higher (the weights are shared)."""
         if all(h.threshold <= threshold for h in self.parts):
             return self
-        return replace(self, parts=tuple(replace(h, threshold=min(h.threshold, threshold))
+        return replace(self, parts=tuple(replace(h, threshold=min(h.threshold, threshold),
+                                                 calibrated=h.calibrated or h.threshold)
                                          for h in self.parts))
 
     def at_precision(self, precision: str) -> "SegModel":
@@ -285,7 +286,7 @@ class SegModel:
             candidates = None
             if candidates_out is not None:
                 candidates = PartCandidates(np.zeros((h, w), bool), np.zeros((h, w), np.float32),
-                                            head.max_share)
+                                            head.max_share, head.calibrated or head.threshold)
                 candidates_out[head.concept] = candidates
             with compute(self.precision):  # the heads' arithmetic too (precision.py)
                 found_parts = head.find(depth, objects, candidates)

@@ -391,3 +391,56 @@ def test_a_thing_on_the_floor_keeps_its_contact_answer_while_the_floor_changes_f
     assert perception.contacts_reused == 1 and texts(again) == texts(first)
     near, _ = shoot(scene(-0.06), 0.2)  # now beside the first box: measured again
     assert perception.contacts_reused == 1 and texts(near) == texts(first)
+
+
+class RayCastLabelsWithUnsurePart(RayCastLabelsWithPart):
+    """... and says how sure its head was of them: ``prob`` on every part pixel, against a
+    calibrated threshold of 0.5 (what a real head's candidates carry)."""
+
+    def __init__(self, prob):
+        super().__init__()
+        self.prob = prob
+
+    def predict(self, *args, candidates_out=None, **kwargs):
+        labels = super().predict(*args, **kwargs)
+        if candidates_out is not None:
+            from services.perception.part_head import PartCandidates
+            part = labels == 3
+            candidates_out["MugSuppByHook"] = PartCandidates(part, np.where(part, self.prob, 0.0).astype(np.float32),
+                                                             1.0, sure=0.5)
+        return labels
+
+
+@pytest.mark.parametrize("prob", [0.3, 0.9])
+def test_a_whole_cut_by_the_frame_keeps_a_part_only_where_its_head_was_sure(caster, monkeypatch, prob):
+    """The body fitted to what the frame leaves of a whole is no check on its head: a whole
+    a fifth of whose outline is the frame's edge keeps a part only where the head was as
+    sure as its calibrated threshold somewhere on it; a whole seen whole keeps it anyway."""
+    import services.perception.core as core
+    from services.perception.parts import outline_on_frame_edge
+
+    monkeypatch.setattr(core, "cut_to_protrusion", lambda region, *a, **k: (region, None))
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    seg = RayCastLabelsWithUnsurePart(prob)
+    perception = Perception(seg, PerceptionConfig(track_min_hits=1))
+    frame, labels = caster.render(caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05)),
+                                  boxes(caster, x_right=0.62), stamp=0.0, frame_id=1)
+    ask(perception, ("objects", "", ""), iteration=1)
+    _batch, masks = perception.process(seg.feed(frame, labels))
+    mugs = [m for m in masks.objects if m.class_name == "Mug"]
+    parts = {m.object_id for m in masks.objects if m.class_name == "MugSuppByHook"}
+    cut = {m.object_id: outline_on_frame_edge(m.mask) > 0.2 for m in mugs}
+    assert sorted(cut.values()) == [False, True]  # one box in view, one the frame's edge cuts
+    expected = {w for w, c in cut.items() if not c or prob >= 0.5}
+    assert parts == {f"{w}_mugsuppbyhook" for w in expected}
+
+
+def test_the_outline_share_on_the_frames_edge():
+    from services.perception.parts import outline_on_frame_edge
+    m = np.zeros((20, 30), bool)
+    m[5:15, 5:15] = True
+    assert outline_on_frame_edge(m) == 0.0
+    m[:] = False
+    m[10:, 20:] = True  # the frame's corner: 19 of its 36 outline pixels on the frame.s edge
+    assert outline_on_frame_edge(m) == 19 / 36
+    assert outline_on_frame_edge(np.zeros((4, 4), bool)) == 0.0

@@ -281,6 +281,8 @@ def test_perception_lowers_a_part_heads_threshold_to_its_configured_most():
     model = SegModel(build_net(DEFAULT_ARCH, len(CLASSES), base=4), CLASSES, (64, 48)).with_part(head)
     low = model.with_part_thresholds_at_most(0.05)
     assert low.parts[0].threshold == 0.05 and model.parts[0].threshold == 0.5
+    assert low.parts[0].calibrated == 0.5  # what it is sure at, where the shape cannot check
+    assert low.with_part_thresholds_at_most(0.01).parts[0].calibrated == 0.5
     assert low.net is model.net and low.parts[0].net is head.net and low.classes == model.classes
     assert model.with_part_thresholds_at_most(0.6) is model
     assert Perception(model, PerceptionConfig(part_threshold_max=0.2)).model.parts[0].threshold == 0.2
