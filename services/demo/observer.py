@@ -328,8 +328,9 @@ def count_sim_views(seen: dict, ms: MaskSet, gt: GroundTruthFrame) -> None:
 def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> list[dict]:
     """Add one frame's predicted part pixels of each perceived mug against the true handle
     pixels of the simulation mug it overlaps most (evaluation only). Returns one record per
-    mug view: where the pixels went, and the true mug's height and tilt (a standing mug, one
-    in the gripper's hand and one lying down score differently)."""
+    mug view: where the pixels went (``false_on``: the predicted pixels off the true handle,
+    by what they lie on), and the true mug's height and tilt (a standing mug, one in the
+    gripper's hand and one lying down score differently)."""
     parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
     views = []
     for whole in (m for m in ms.objects if m.class_name == "Mug"):
@@ -348,8 +349,17 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> l
                       "perceived": whole.object_id, "where": key, "mug_px": int(whole.mask.sum()),
                       "part_px": int(pred.sum()), "on_handle_px": int((pred & true_handle).sum()),
                       "handle_px": int(true_handle.sum()), "z_m": round(float(pose.position[2]), 3),
-                      "tilt_deg": round(_tilt_deg(pose), 1)})
+                      "tilt_deg": round(_tilt_deg(pose), 1),
+                      "false_on": _false_on(pred & ~true_handle, gt, sim_index)})
     return views
+
+
+def _false_on(false_px: np.ndarray, gt: GroundTruthFrame, own: int) -> dict[str, int]:
+    """Predicted part pixels off the true handle, by what they lie on: the mug's own body,
+    another simulation object (by id) or the background (evaluation records only)."""
+    counts = np.bincount(gt.instance[false_px].ravel(), minlength=len(gt.object_ids) + 1)
+    names = ["background", *gt.object_ids]
+    return {("own body" if k == own else names[k]): int(n) for k, n in enumerate(counts) if n}
 
 
 def _tilt_deg(pose) -> float:

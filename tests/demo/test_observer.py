@@ -87,6 +87,30 @@ def test_parts_are_scored_against_the_true_handle_split_by_the_simulations_hooke
     assert views["mug_1"]["where"] == "on_hook" and views["mug_1"]["on_handle_px"] == 100
     assert views["mug_2"]["part_px"] == 0 and views["mug_2"]["handle_px"] == 100
     assert views["mug_1"]["tilt_deg"] == 0.0
+    assert views["mug_1"]["false_on"] == {}  # every predicted pixel on the handle
+
+
+def test_a_part_view_says_what_its_false_pixels_lie_on():
+    from hanging.ids import part_id
+    from hanging.schema import GroundTruthFrame, Pose
+
+    instance = np.zeros((20, 40), np.int32)
+    instance[:, :20], instance[:, 20:30] = 1, 2  # sim mug_1, sim hook_1 beside it, then background
+    part = np.zeros((20, 40), np.uint8)
+    part[:5, :20] = 1
+    gt = GroundTruthFrame(3, 0.0, "head_cam", instance, ("mug_1", "hook_1"), ("Mug", "Hook"), part,
+                          (Pose((0, 0, 0)), Pose((0, 0, 0))), hooked=("mug_1",))
+    pred = np.zeros((20, 40), bool)
+    pred[0, :] = True  # 20 px of handle, 10 of hook, 10 of background
+    pred[10, :4] = True  # 4 px of the mug's body
+    ms = MaskSet(3, 0.0, (ObjectMask("mug_4", "Mug", instance == 1),
+                          ObjectMask(part_id("mug_4", "MugSuppByHook"), "MugSuppByHook", pred)), ())
+    obs = Observer(rt=None, part_concept="MugSuppByHook")
+    obs.gt[3] = gt
+    obs._on_masks(ms)
+    (view,) = obs.part_views
+    assert view["on_handle_px"] == 20
+    assert view["false_on"] == {"own body": 4, "hook_1": 10, "background": 10}
 
 
 def test_a_mug_on_its_side_is_recorded_tilted_by_90_degrees():
