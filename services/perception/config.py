@@ -112,9 +112,11 @@ class PerceptionConfig:
     part_seen_through_m: float = 0.03
     # a whole more than this share of whose outline is the frame's edge keeps a part only
     # where its head is, somewhere on it, as sure as its own calibrated threshold (1: off;
-    # parts.outline_on_frame_edge). Parts bench, four demo heads (10 scenes from 710000): the
-    # same but for one on-hook view of one head (0.865 -> 0.838), off-hook precision the same
-    # or up to 0.003 higher; live, full18x: ... (part_learning/README.md)
+    # parts.outline_on_frame_edge): the body fitted to what the frame leaves is no check. Parts
+    # bench, four demo heads (10 scenes from 710000): the same but for one on-hook view of one
+    # head (0.865 -> 0.838), off-hook precision the same or up to 0.003 higher; live, it took
+    # away one head's false part on a hanging mug in the frame's corner, not another's, which
+    # was sure of it (part_learning/README.md)
     part_sure_when_cut_by_frame: float = 0.2
     # A learned part's pixels are those its head gives at least its threshold, or this if
     # lower (1: the head's own). A head's threshold (0.3-0.5) is calibrated on hanging mugs
