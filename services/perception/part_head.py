@@ -126,7 +126,7 @@ class PartCandidates:
     over: np.ndarray  # (H, W) bool
     prob: np.ndarray  # (H, W) float32
     max_share: float
-    sure: float = 0.5
+    sure: float
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -143,6 +143,11 @@ class PartHead:
     # the threshold it was calibrated at, where ``threshold`` was lowered (0: ``threshold``)
     calibrated: float = 0.0
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @property
+    def sure(self) -> float:
+        """The probability it was calibrated to call a pixel its part."""
+        return self.calibrated or self.threshold
 
     def find(self, depth: np.ndarray, masks: list[np.ndarray],
              candidates: PartCandidates | None = None) -> list[np.ndarray]:

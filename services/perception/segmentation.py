@@ -210,7 +210,7 @@ class SegModel:
         if all(h.threshold <= threshold for h in self.parts):
             return self
         return replace(self, parts=tuple(replace(h, threshold=min(h.threshold, threshold),
-                                                 calibrated=h.calibrated or h.threshold)
+                                                 calibrated=h.sure)
                                          for h in self.parts))
 
     def at_precision(self, precision: str) -> "SegModel":
@@ -286,7 +286,7 @@ class SegModel:
             candidates = None
             if candidates_out is not None:
                 candidates = PartCandidates(np.zeros((h, w), bool), np.zeros((h, w), np.float32),
-                                            head.max_share, head.calibrated or head.threshold)
+                                            head.max_share, head.sure)
                 candidates_out[head.concept] = candidates
             with compute(self.precision):  # the heads' arithmetic too (precision.py)
                 found_parts = head.find(depth, objects, candidates)
