@@ -8,7 +8,9 @@ Every frame is rendered in lock-step with the simulation and answered by the rea
   a moving camera, carries;
 * contact precision / recall over the queried pairs: each mug perception sees is queried
   with ("contact", mug, ""); a perception id is matched to the sim object that covers most of
-  its mask; truth is the sim's contact set (touching collision shapes);
+  its mask; truth is the sim's contact set (touching collision shapes), and for two bodies
+  physics never moves, between which it computes none, their shapes within 2 mm
+  (``SimWorld.truly_touching``: a wall stands on the floor);
 * movement accuracy for scripted moves (a mug carried towards / away from an object, a mug
   dropped, everything static while the camera moves): perception's triple vs the label the
   sim's own object velocities give with the same thresholds (truth speeds within 50 % of a
@@ -238,7 +240,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
             if gs is None or go is None or gs == go:
                 scores.contact["unmatched"] += 1
                 continue
-            truth = frozenset((gs, go)) in true_contacts
+            truth = w.truly_touching(gs, go, true_contacts)
             said = not t.negated
             outcome = ("tp" if truth else "fp") if said else ("fn" if truth else "tn")
             scores.contact[outcome] += 1
@@ -263,7 +265,7 @@ def _frame(w, p: Perception, scores: _Scores, classes, queries, kind: str, prev_
         if n.startswith("contact ") and n.endswith(NOT_DENIED):
             gs, go = (ids.get(x) for x in n[len("contact "):].split(":")[0].split())
             if gs is not None and go is not None and gs != go:
-                touching = frozenset((gs, go)) in true_contacts
+                touching = w.truly_touching(gs, go, true_contacts)
                 scores.contact["undecided_touching" if touching else "undecided_apart"] += 1
     if any("too few tracked" in n for n in batch.notes):
         scores.movement["unanswered"] += 1

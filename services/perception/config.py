@@ -169,6 +169,12 @@ class PerceptionConfig:
     # 0.914 -> 0.949 (three of six answers on a mug 7.6 mm off the wall gone), floor contacts
     # found 11 of 11 either way; 0.003 gave the same
     contact_plane_distance_m: float | None = 0.005
+    # ... and only the points not seen through the rest of the object, past a depth jump of
+    # this much, count (contact._on_plane; 0: all count): the wall in a hanging mug's handle,
+    # labelled mug, lies on the wall's plane (perception bench: false mug-wall contacts
+    # 4 -> 1, 11 -> 4 and 3 -> 1 on seeds 950000, 960000 and 970000; one mug-floor contact
+    # of 80 lost on 950000, recall otherwise the same)
+    contact_plane_seen_through_m: float = 0.03
     # two objects both cut off by one side of the image (a mask within this many pixels of
     # it), near each other along it, may touch just out of view: no contact seen is then no
     # answer, not "-contacts" (on the
@@ -214,6 +220,9 @@ class PerceptionConfig:
         for name in ("contact_distance_m", "approach_mps", "moves_down_mps", "max_frame_gap_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"PerceptionConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.contact_plane_seen_through_m < 0:
+            raise ValueError("PerceptionConfig.contact_plane_seen_through_m must be >= 0 (0: off), "
+                             f"got {self.contact_plane_seen_through_m}")
         if self.contact_plane_distance_m is not None and self.contact_plane_distance_m <= 0:
             raise ValueError("PerceptionConfig.contact_plane_distance_m must be > 0 "
                              f"(None: contact_distance_m), got {self.contact_plane_distance_m}")
@@ -276,6 +285,7 @@ class PerceptionConfig:
             thin_min_points=self.contact_thin_min_points, erode_px=self.contact_erode_px,
             max_points=self.contact_max_points, max_footprint_px=self.contact_max_footprint_px,
             occluded_gap_m=self.contact_occluded_gap_m, plane_distance_m=self.contact_plane_distance_m,
+            plane_seen_through_m=self.contact_plane_seen_through_m,
         )
 
     def flow_params(self) -> FlowParams:

@@ -26,7 +26,8 @@ a large allowance: a box 25-35 mm in front of a wall read as touching it from th
 needs no allowance of its own, as it can be extended behind the seam exactly: the other
 object's points found near it must also lie within ``distance_m`` plus their *own* pixel
 allowance of the plane fitted to the wall's points there, or of the plane the whole wall lies
-on where those are a piece of something else read as wall (``_on_plane``). Thin pieces kept
+on where those are a piece of something else read as wall (``_on_plane``), less what is
+seen through the object (the wall in a mug's handle, labelled mug). Thin pieces kept
 through the erosion (``erode``'s ``keep_thin``: a small mug's handle) do not count against a
 plane: a handle's pixels next to a wall are where the network's mug mask runs onto the wall
 behind and inside it (perception bench: five false mug-wall contacts, mugs 54-60 mm and
@@ -54,6 +55,7 @@ from scipy.spatial import cKDTree
 from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics
 
+from .depth_split import depth_components, without_seen_through
 from .geometry import backproject, evenly, mask_points
 
 
@@ -83,6 +85,9 @@ class ContactParams:
     max_footprint_px: float = 3.0  # cap of a pixel's 3D footprint, in head-on pixel sizes
     occluded_gap_m: float = 0.0  # largest depth step behind an occluder read as contact (0: off)
     plane_distance_m: float | None = None  # gap tolerated off a fitted plane (None: distance_m)
+    # points of an object seen through the rest of it, by a depth jump of this much, do not
+    # count against a plane (``_on_plane``; 0: all count)
+    plane_seen_through_m: float = 0.0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -228,7 +233,7 @@ class Prepared:
     hi: np.ndarray | None = None
     planar: bool = False  # the object is a plane (a wall, the floor): see the module's doc
     thin: np.ndarray | None = None  # (N,) bool: the point is of a thin piece kept (None: none)
-    _cache: dict = field(default_factory=dict, repr=False)  # its whole plane (whole_plane)
+    _cache: dict = field(default_factory=dict, repr=False)  # whole_plane, _not_seen_through
 
 
 def whole_plane(p: Prepared):
@@ -320,11 +325,10 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_b = np.isfinite(db)
     hit_a[hit_a] = da[hit_a] <= d + reach * (fa[hit_a] + fb[ia[hit_a]])
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
-    dp = d if params.plane_distance_m is None else params.plane_distance_m
     if b.planar and hit_a.any():
-        hit_a[hit_a] = _on_plane(pa[sel_a[hit_a]], pb[sel_b], whole_plane(b), dp + reach * fa[hit_a])
+        hit_a[hit_a] = _on_plane(a, sel_a[hit_a], pb[sel_b], whole_plane(b), depth, intrinsics, params)
     if a.planar and hit_b.any():
-        hit_b[hit_b] = _on_plane(pb[sel_b[hit_b]], pa[sel_a], whole_plane(a), dp + reach * fb[hit_b])
+        hit_b[hit_b] = _on_plane(b, sel_b[hit_b], pa[sel_a], whole_plane(a), depth, intrinsics, params)
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 
@@ -345,27 +349,67 @@ def _off_thin(sel: np.ndarray, p: Prepared, other: Prepared) -> np.ndarray:
     return sel[~p.thin[sel]]
 
 
-def _on_plane(points: np.ndarray, plane_points: np.ndarray, whole_plane,
-              tolerance: np.ndarray) -> np.ndarray:
-    """Which of ``points`` lie within ``tolerance`` (per point) of the plane through
-    ``plane_points``, the planar object's points near the other object (least squares, refitted
-    once without the points far off it: a hook's plate on a wall).
+def _on_plane(p: Prepared, sel: np.ndarray, plane_points: np.ndarray, whole_plane,
+              depth: np.ndarray, intrinsics: CameraIntrinsics, params: ContactParams) -> np.ndarray:
+    """Which of ``p``'s points ``sel`` lie on the plane through ``plane_points``, the planar
+    object's points near ``p`` (least squares, refitted once without the points far off it: a
+    hook's plate on a wall): within the plane's gap (``plane_distance_m``) plus the point's
+    own pixel allowance (``erode_px + 1`` footprints).
+
+    Points seen through the rest of the object (``plane_seen_through_m``, ``_not_seen_through``)
+    do not count, nor do steps to them count in a footprint: the wall inside a hanging mug's
+    handle, which the network calls mug, lies on the wall's plane. On the perception bench's
+    fresh scenes (seeds 960000-2) that was 7 of 11 false mug-wall contacts, mugs 7 mm and 58 mm
+    off the wall; the rest are mugs 7-8 mm off it, at the resolution's limit.
+
+    The allowance is the pixel's whole footprint, not its step along the plane's normal,
+    though a mug's pixels near its silhouette are long along the line of sight and so reach
+    a plane they do not face: measured along the normal, mugs 7 mm off the wall stayed apart
+    (two more of the bench's false contacts gone), but a mug against the wall seen along it
+    from its near side was then apart too (``test_contact``'s upright cylinder): the erosion
+    takes the pixel at its silhouette, the one nearest the wall.
 
     The plane is ``whole_plane``, the one all the object's points mostly lie on, instead when the
     points near the other object are not flat, or lie off that plane: then they are a piece of
     something else read as the plane. A white mug before a white wall had its side read as
     wall, a flat patch 28 cm off the wall's plane at 44 degrees to it, and the mug was taken to
     touch the wall (perception bench). A patch nearly square to the whole plane is kept: the
-    other wall of a room's corner seen as one wall. All of ``points`` pass when there is no
+    other wall of a room's corner seen as one wall. All of ``sel`` pass when there is no
     plane to test against."""
     local = flat_plane(plane_points, rounds=1)
     plane = local
     if local is None or (whole_plane is not None and _off_plane(local, whole_plane)):
         plane = whole_plane
     if plane is None:
-        return np.ones(len(points), bool)
+        return np.ones(len(sel), bool)
     centre, normal = plane
-    return np.abs((points - centre) @ normal) <= tolerance
+    own_px = _not_seen_through(p, depth, params.plane_seen_through_m)
+    own = own_px.ravel()[p.flat[sel]]
+    sel = sel[own]
+    gap = params.distance_m if params.plane_distance_m is None else params.plane_distance_m
+    # a step to what is seen through crosses its depth jump: not a pixel's size
+    allowance = (params.erode_px + 1.0) * footprints(p.flat[sel], depth, intrinsics,
+                                                     params.max_footprint_px, own_px)
+    out = np.zeros(len(own), bool)
+    out[own] = np.abs((p.points[sel] - centre) @ normal) <= gap + allowance
+    return out
+
+
+def _not_seen_through(p: Prepared, depth: np.ndarray, jump_m: float) -> np.ndarray:
+    """(H, W) bool: ``p``'s eroded pixels less those seen through the rest of it
+    (``depth_split.without_seen_through``, ``jump_m``; all with 0), but for the largest piece
+    that depth joins: a mug seen from above shows its inside, farther than its front wall,
+    and that inside is most of it (a mug on the floor 1.9 m off, on the perception bench,
+    touched it there); once per object."""
+    if "own" not in p._cache:
+        own = p.eroded
+        if jump_m > 0:
+            own = without_seen_through(p.eroded, depth, jump_m)
+            if (own != p.eroded).any():
+                n, comp = depth_components(p.eroded, depth, jump_m)
+                own = own | (comp == np.argmax(np.bincount(comp.ravel(), minlength=n + 1)[1:]) + 1)
+        p._cache["own"] = own
+    return p._cache["own"]
 
 
 def _off_plane(p: tuple[np.ndarray, np.ndarray], q: tuple[np.ndarray, np.ndarray]) -> bool:

@@ -46,11 +46,11 @@ from .config import PerceptionConfig
 from .contact import ContactParams, contact_prepared, cut_off_together, has_core, prepare
 from .flow import FlowView, ObjectMotion, centroid, classify_relative, moves_down, object_motion, still
 from .flow import to_gray, world_sample
-from .depth_split import split_at_depth_jumps
+from .depth_split import split_at_depth_jumps, without_seen_through
 from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import (attach_parts, best_protrusion, cut_to_protrusion, outline_on_frame_edge,
-                    related, split_parts, without_seen_through)
+                    related, split_parts)
 from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches

@@ -154,3 +154,49 @@ def _without_far_crumbs(mask: np.ndarray, labels: np.ndarray, d: np.ndarray,
     _, (iy, ix) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
     far = (d > 0) & (np.abs(d - d[iy, ix]) > drop_m) & (labels == 0)
     return np.where(mask & ~far, labels[iy, ix], 0)
+
+
+# A piece behind its neighbour is seen through the part only if that neighbour is at least
+# this share of its size: one to three pixels of a hook in front of a handle are not the
+# handle's near side (parts bench, session 34: such crumbs took whole handles away).
+SEEN_THROUGH_MIN_SHARE = 0.25
+
+
+def without_seen_through(part: np.ndarray, depth: np.ndarray, jump_m: float) -> np.ndarray:
+    """A mask (``part``) without what is seen through it: split into pieces where depth jumps
+    by more than ``jump_m`` (8-neighbours, ``depth_components``), a piece lying more than
+    ``jump_m`` (median depth) behind a piece next to it in the picture, one at least
+    ``SEEN_THROUGH_MIN_SHARE`` its size, is left out.
+
+    For a learned part (``parts``) and for an object tested against a plane (``contact``).
+    Why: a hanging mug's handle frames a patch of the wall behind it. The whole-object
+    network takes that patch for mug, the part head marks the handle's opening with it, and
+    the wall is beyond the body's wall, so ``cut_to_protrusion`` keeps it. On the demo's hook
+    wall, parts of mugs on hooks seen from 0.8-1.2 m were more wall than handle (and then
+    counted on no mug at all). A handle seen behind its own body is kept: nothing of the part
+    lies in front of it."""
+    ys, xs = np.nonzero(part)
+    if len(ys) == 0:
+        return part
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    box, d = part[y0:y1, x0:x1], depth[y0:y1, x0:x1]
+    n, comp = depth_components(box & (d > 0), d, jump_m)
+    if n < 2:
+        return part
+    sizes = np.bincount(comp.ravel(), minlength=n + 1)
+    median = np.concatenate([[np.nan], ndimage.median(d, comp, np.arange(1, n + 1))])
+    kernel = np.ones((3, 3), np.uint8)
+    behind = np.zeros(n + 1, bool)
+    for c in range(1, n + 1):
+        piece = comp == c
+        ring = cv2.dilate(piece.astype(np.uint8), kernel).astype(bool) & ~piece
+        for q in np.unique(comp[ring]):
+            if q > 0 and median[c] > median[q] + jump_m and \
+                    sizes[q] >= max(3, SEEN_THROUGH_MIN_SHARE * sizes[c]):
+                behind[c] = True
+                break
+    if not behind.any():
+        return part
+    out = part.copy()
+    out[y0:y1, x0:x1] &= ~behind[comp]
+    return out

@@ -484,6 +484,19 @@ class SimWorld:
                 pairs.add(frozenset((a, b)))
         return pairs
 
+    def truly_touching(self, a: str, b: str, contacts: set[frozenset[str]] | None = None) -> bool:
+        """Whether ``a`` and ``b`` touch (evaluation): in the physics contact set
+        (``contacts``: ``true_contacts()``, passed in to share one per step), or, for two
+        bodies physics never moves (static ones, the floor, the kinematic gripper), with their
+        shapes within ``CONTACT_SEPARATION``: the engine computes no contact between such, so
+        a wall standing on the floor never "touched" it (perception bench: a false contact
+        at a true gap of 0.0 mm)."""
+        if frozenset((a, b)) in (self.true_contacts() if contacts is None else contacts):
+            return True
+        if any(self._objects[i].spec.body == "dynamic" for i in (a, b)):
+            return False
+        return self.true_gap(a, b) < CONTACT_SEPARATION
+
     def true_gap(self, a: str, b: str) -> float:
         """Distance in metres between two objects' collision shapes, 0 where they touch or
         overlap (evaluation: how near a miss a contact answer was). A mug and a wall: 1 ms, a

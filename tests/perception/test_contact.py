@@ -299,3 +299,45 @@ def test_a_thin_handle_piece_on_a_wall_does_not_put_the_mug_on_the_wall():
     wall = prepare(~mug, depth, K, p, planar=True)
     assert not contact_prepared(a, wall, depth, K, p).in_contact
     assert not contact_prepared(wall, a, depth, K, p).in_contact
+
+
+def test_a_mug_against_a_wall_seen_along_it_touches_it_and_one_15mm_off_does_not(caster):
+    """An upright cylinder (a mug's body) seen along a wall, from its near side and its far
+    side. The erosion takes the pixel at its silhouette, the one nearest the wall, so the
+    pixel's whole footprint is its allowance (measured only along the wall's normal, the two
+    near-side views read apart at no gap)."""
+    from services.perception.contact import contact_prepared, prepare
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    params = ContactParams(distance_m=0.01, plane_distance_m=0.005)
+    wall = caster.Box(np.array([-1.5, 0.30, 0.0]), np.array([1.5, 0.32, 1.5]), seed=1)
+    for eye in ((1.0, -0.1, 0.5), (1.2, -0.2, 0.6), (1.0, 0.1, 0.5), (0.6, -0.6, 0.6)):
+        pose = caster.look_at(eye, (0.0, 0.26, 0.3))
+        for gap, touching in ((0.0, True), (0.015, False)):
+            mug = caster.Cylinder(np.array([0.0, 0.30 - 0.04 - gap]), 0.04, 0.25, 0.35, seed=2)
+            frame, labels = caster.render(pose, [wall, mug])
+            a = prepare(labels == 3, frame.depth, frame.intrinsics, params)
+            w = prepare(labels == 2, frame.depth, frame.intrinsics, params, planar=True)
+            r = contact_prepared(a, w, frame.depth, frame.intrinsics, params)
+            assert r.in_contact is touching, (eye, gap)
+
+
+def test_the_wall_seen_through_a_handle_does_not_put_the_mug_on_the_wall():
+    """The network calls the wall inside a hanging mug's handle mug. Those pixels lie on the
+    wall's plane, next to wall pixels just outside the handle, with the mug 6 cm in front of
+    the wall; seen through the handle, they do not count against the plane."""
+    from services.perception.contact import contact_prepared, prepare
+    depth = np.full((60, 80), 1.06, np.float32)  # the wall, square to the camera
+    mug = np.zeros(depth.shape, bool)
+    mug[20:40, 20:40] = True  # the body
+    mug[22:38, 40:48] = True  # the handle's loop, 2-3 px thick ...
+    depth[mug] = 1.0
+    hole = np.zeros(depth.shape, bool)
+    hole[25:35, 40:46] = True  # ... round the wall seen through it, labelled mug
+    depth[hole] = 1.06
+    wall = ~mug
+    for jump, touching in ((0.0, True), (0.03, False)):
+        p = ContactParams(plane_seen_through_m=jump)
+        a = prepare(mug, depth, K, p, keep_thin=True)
+        w = prepare(wall, depth, K, p, planar=True)
+        assert contact_prepared(a, w, depth, K, p).in_contact is touching, jump
+        assert contact_prepared(w, a, depth, K, p).in_contact is touching, jump

@@ -170,7 +170,7 @@ def test_a_cup_seen_from_above_is_still_a_body_seen_from_outside():
 
 
 # --- what is seen through a part ----------------------------------------------------------
-from services.perception.parts import without_seen_through  # noqa: E402
+from services.perception.depth_split import without_seen_through  # noqa: E402
 
 
 def _handle_frame():

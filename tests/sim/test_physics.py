@@ -169,3 +169,23 @@ def test_true_gap_is_zero_in_contact_and_the_distance_between_shapes_otherwise()
     assert world.apply(Action("up", "place", "mug_3", pose=up)).ok  # no physics step after it
     assert world.true_gap("mug_3", "table_1") == pytest.approx(on_table + 0.05, abs=0.003)
     assert world.true_gap("mug_3", "floor") > 0.5
+
+
+def test_bodies_physics_never_moves_touch_by_their_shapes():
+    """The engine computes no contact between two static bodies, so a table standing on the
+    floor is not in its contact set; the evaluation's ``truly_touching`` measures the gap."""
+    from services.sim.core import FLOOR_ID
+
+    def table(obj_id, x, z):
+        return ObjectSpec(obj_id, "Table", GeometrySpec("table", {"height": 0.72}), Pose((x, 0.0, z)))
+
+    mug = ObjectSpec("mug_1", "Mug", GeometrySpec("mug", {}), Pose((0.5, 0.0, 0.7205)),
+                     body="dynamic", mass=0.3)
+    world = SimWorld(Scene("static_pairs", (table("table_1", 0.5, 0.0), table("table_2", 2.0, 0.01), mug)),
+                     render=False)
+    world.settle(0.5)
+    assert frozenset(("table_1", FLOOR_ID)) not in world.true_contacts()
+    assert world.truly_touching("table_1", FLOOR_ID)
+    assert not world.truly_touching("table_2", FLOOR_ID)  # 10 mm above it
+    assert world.truly_touching("mug_1", "table_1")
+    assert not world.truly_touching("mug_1", FLOOR_ID)  # a dynamic body: its contacts decide
