@@ -55,7 +55,7 @@ from scipy.spatial import cKDTree
 from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics
 
-from .depth_split import depth_components, without_seen_through
+from .depth_split import without_seen_through
 from .geometry import backproject, evenly, mask_points
 
 
@@ -402,13 +402,8 @@ def _not_seen_through(p: Prepared, depth: np.ndarray, jump_m: float) -> np.ndarr
     and that inside is most of it (a mug on the floor 1.9 m off, on the perception bench,
     touched it there); once per object."""
     if "own" not in p._cache:
-        own = p.eroded
-        if jump_m > 0:
-            own = without_seen_through(p.eroded, depth, jump_m)
-            if (own != p.eroded).any():
-                n, comp = depth_components(p.eroded, depth, jump_m)
-                own = own | (comp == np.argmax(np.bincount(comp.ravel(), minlength=n + 1)[1:]) + 1)
-        p._cache["own"] = own
+        p._cache["own"] = p.eroded if jump_m <= 0 else \
+            without_seen_through(p.eroded, depth, jump_m, keep_largest=True)
     return p._cache["own"]
 
 

@@ -162,11 +162,13 @@ def _without_far_crumbs(mask: np.ndarray, labels: np.ndarray, d: np.ndarray,
 SEEN_THROUGH_MIN_SHARE = 0.25
 
 
-def without_seen_through(part: np.ndarray, depth: np.ndarray, jump_m: float) -> np.ndarray:
+def without_seen_through(part: np.ndarray, depth: np.ndarray, jump_m: float,
+                         keep_largest: bool = False) -> np.ndarray:
     """A mask (``part``) without what is seen through it: split into pieces where depth jumps
     by more than ``jump_m`` (8-neighbours, ``depth_components``), a piece lying more than
     ``jump_m`` (median depth) behind a piece next to it in the picture, one at least
-    ``SEEN_THROUGH_MIN_SHARE`` its size, is left out.
+    ``SEEN_THROUGH_MIN_SHARE`` its size, is left out; with ``keep_largest``, not the largest
+    piece (a mug seen from above: its inside, behind its front wall, can be most of it).
 
     For a learned part (``parts``) and for an object tested against a plane (``contact``).
     Why: a hanging mug's handle frames a patch of the wall behind it. The whole-object
@@ -195,6 +197,8 @@ def without_seen_through(part: np.ndarray, depth: np.ndarray, jump_m: float) -> 
                     sizes[q] >= max(3, SEEN_THROUGH_MIN_SHARE * sizes[c]):
                 behind[c] = True
                 break
+    if keep_largest:
+        behind[1 + int(np.argmax(sizes[1:]))] = False
     if not behind.any():
         return part
     out = part.copy()

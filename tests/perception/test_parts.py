@@ -202,6 +202,17 @@ def test_a_handle_behind_its_body_or_behind_a_crumb_stays():
     assert out.sum() >= part.sum() - 2 and out[20, 21]
 
 
+def test_the_largest_piece_can_be_kept_though_it_is_seen_through():
+    """A mug seen from above: its inside, 8 cm behind its front wall, is most of its mask."""
+    depth = np.full((40, 40), 2.0, np.float32)
+    mug = np.zeros((40, 40), bool)
+    mug[10:30, 10:30] = True
+    depth[10:30, 10:30] = 0.78  # the inside
+    depth[24:30, 10:30] = 0.70  # the front wall, a third of it
+    assert not without_seen_through(mug, depth, 0.03)[10:24].any()
+    assert (without_seen_through(mug, depth, 0.03, keep_largest=True) == mug).all()
+
+
 def test_where_the_limited_part_was_all_body_the_surest_protrusion_is_the_part():
     """The head's share limit kept its surest pixels, all on the body, and the cut removed
     them; the handle was over its threshold too, less surely. The protruding piece with the
