@@ -91,8 +91,12 @@ class PerceptionConfig:
     stuff_patch_m: float = 0.01
     stuff_patch_share: float = 0.7
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
-    # across is 50-90 px; the part head marks a piece of it)
-    min_part_px: int = 8
+    # across is 50-90 px; the part head marks a piece of it). 4, not 8 (session 44): on hooks
+    # the whole-object network often leaves a dark handle out of the mug's mask but for its
+    # roots, and the 3-6 px the cut keeps there are the handle. Parts bench, 10 scenes from
+    # seed 720000, four heads: on-hook detection +0.06-0.09, off hooks +0.02-0.04, precision
+    # -0.014 to +0.03; from 710000, two heads, on hooks +0.05 and +0.11 (part_learning README)
+    min_part_px: int = 4
     # ... cut to the protrusion of its whole that it lies on (parts.cut_to_protrusion): held
     # out, off hooks, precision 0.36 -> 0.58 at detection 0.59 -> 0.55 (part_learning/README.md)
     part_to_protrusion: bool = True
