@@ -326,9 +326,11 @@ def _visible_contact(a: Prepared, b: Prepared, depth, intrinsics, params) -> Con
     hit_a[hit_a] = da[hit_a] <= d + reach * (fa[hit_a] + fb[ia[hit_a]])
     hit_b[hit_b] = db[hit_b] <= d + reach * (fb[hit_b] + fa[ib[hit_b]])
     if b.planar and hit_a.any():
-        hit_a[hit_a] = _on_plane(a, sel_a[hit_a], pb[sel_b], whole_plane(b), depth, intrinsics, params)
+        hit_a[hit_a] = _on_plane(a, sel_a[hit_a], fa[hit_a], pb[sel_b], whole_plane(b), depth,
+                                 intrinsics, params)
     if a.planar and hit_b.any():
-        hit_b[hit_b] = _on_plane(b, sel_b[hit_b], pa[sel_a], whole_plane(a), depth, intrinsics, params)
+        hit_b[hit_b] = _on_plane(b, sel_b[hit_b], fb[hit_b], pa[sel_a], whole_plane(a), depth,
+                                 intrinsics, params)
     near_a = sel_a[hit_a]
     near_b = sel_b[hit_b]
 
@@ -349,12 +351,14 @@ def _off_thin(sel: np.ndarray, p: Prepared, other: Prepared) -> np.ndarray:
     return sel[~p.thin[sel]]
 
 
-def _on_plane(p: Prepared, sel: np.ndarray, plane_points: np.ndarray, whole_plane,
-              depth: np.ndarray, intrinsics: CameraIntrinsics, params: ContactParams) -> np.ndarray:
+def _on_plane(p: Prepared, sel: np.ndarray, footprint: np.ndarray, plane_points: np.ndarray,
+              whole_plane, depth: np.ndarray, intrinsics: CameraIntrinsics,
+              params: ContactParams) -> np.ndarray:
     """Which of ``p``'s points ``sel`` lie on the plane through ``plane_points``, the planar
     object's points near ``p`` (least squares, refitted once without the points far off it: a
     hook's plate on a wall): within the plane's gap (``plane_distance_m``) plus the point's
-    own pixel allowance (``erode_px + 1`` footprints).
+    own pixel allowance (``erode_px + 1`` footprints; ``footprint``: theirs on ``p``'s eroded
+    mask).
 
     Points seen through the rest of the object (``plane_seen_through_m``, ``_not_seen_through``)
     do not count, nor do steps to them count in a footprint: the wall inside a hanging mug's
@@ -387,9 +391,13 @@ def _on_plane(p: Prepared, sel: np.ndarray, plane_points: np.ndarray, whole_plan
     own = own_px.ravel()[p.flat[sel]]
     sel = sel[own]
     gap = params.distance_m if params.plane_distance_m is None else params.plane_distance_m
-    # a step to what is seen through crosses its depth jump: not a pixel's size
-    allowance = (params.erode_px + 1.0) * footprints(p.flat[sel], depth, intrinsics,
-                                                     params.max_footprint_px, own_px)
+    # a step to what is seen through crosses its depth jump: not a pixel's size; measured
+    # again only where something was seen through
+    if own_px is not p.eroded:
+        footprint = footprints(p.flat[sel], depth, intrinsics, params.max_footprint_px, own_px)
+    else:
+        footprint = footprint[own]
+    allowance = (params.erode_px + 1.0) * footprint
     out = np.zeros(len(own), bool)
     out[own] = np.abs((p.points[sel] - centre) @ normal) <= gap + allowance
     return out
