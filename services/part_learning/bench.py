@@ -8,6 +8,9 @@ regions are scored against the simulation's ground-truth handle pixels (evaluati
 * detection rate: frames with a visible handle (>= 10 px) where a part is predicted on it;
 * IoU with the handle; each for mugs hanging on hooks and mugs elsewhere;
 * old-class IoU (whole-object classes) of the parent model and of the new one, same frames;
+* the share of the visible true handle pixels that the parent model labels as the mug's own
+  class, on and off hooks: a part head looks only inside its whole's mask, so a handle the
+  whole-object network gave to the hook bounds what any head can find there;
 * exemplars stored, and seconds from concept to live model (from the model's manifest).
 """
 
@@ -42,6 +45,21 @@ def part_summary(acc: dict) -> dict:
             "detection_rate": acc["detected"] / acc["frames"] if acc["frames"] else None,
             "iou": acc["hit"] / union if union else None,
             "frames_with_visible_handle": acc["frames"]}
+
+
+def _handle_labelled_whole(model, frames_gt, handles, whole: str, near_view) -> dict:
+    """Share of the true handle pixels (``handles``: per frame, (mask, "on_hook" |
+    "off_hook") pairs) that ``model`` labels ``whole``; ``near_view`` as perception passes it."""
+    hit = {"on_hook": 0, "off_hook": 0}
+    total = dict(hit)
+    for (frame, _gt), frame_handles in zip(frames_gt, handles):
+        if not frame_handles:
+            continue
+        pred = model.predict(frame.rgb, frame.depth, near_view=near_view)
+        for mask, key in frame_handles:
+            hit[key] += int((pred[mask] == model.classes.index(whole)).sum())
+            total[key] += int(mask.sum())
+    return {k: round(hit[k] / total[k], 4) if total[k] else None for k in hit}
 
 
 def _class_iou(model, frames_gt, classes, near_view, part_reclaim=()) -> dict:
@@ -96,6 +114,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
     rng = np.random.default_rng(first_seed)
     acc = {k: new_part_score() for k in ("on_hook", "off_hook")}
     frames_gt = []
+    handles = []  # per frame: (true handle pixels, "on_hook" | "off_hook") of each mug
     for seed in range(first_seed, first_seed + scenes):
         scene = random_scene(seed)
         world = SimWorld(scene, render=True)
@@ -111,6 +130,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
             world.step(5)
             frame, gt = world.render()
             frames_gt.append((frame, gt))
+            handles.append([])
             _batch, masks = perception.process(frame)
             parts = {m.object_id: m.mask for m in masks.objects if m.class_name == concept}
             placed = set()
@@ -126,6 +146,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
                         placed.add(pid)
                 hooked = any(world.is_hooked(sim_id, h) for h in hooks)
                 add_part_score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
+                if true_handle.any():
+                    handles[-1].append((true_handle, "on_hook" if hooked else "off_hook"))
             # a part on no mug (a "mug" segmented on a hook or the wall) is wrong everywhere:
             # its pixels count against off-hook precision, as the live demo scores them
             acc["off_hook"]["pred"] += sum(int(m.sum()) for pid, m in parts.items() if pid not in placed)
@@ -147,6 +169,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "old_class_iou_before": _class_iou(parent, frames_gt, old, config.near_view()) if parent else None,
         "old_class_iou_after": _class_iou(model, frames_gt, old, config.near_view(),
                                           config.part_reclaim_rules()),
+        "handle_labelled_whole_before": _handle_labelled_whole(
+            parent, frames_gt, handles, dict(model.part_of)[concept], config.near_view()) if parent else None,
         "exemplars": store_count if store_count is not None else manifest.metrics.get("exemplars"),
         "train_seconds": manifest.metrics.get("train_seconds"),
         "seconds_from_trigger_to_saved": manifest.metrics.get("seconds_from_trigger"),

@@ -14,6 +14,7 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch.nn import functional as F
@@ -51,8 +52,10 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     focus_crop_p: float = 0.6  # share of crops centred on a mug/hook/rack pixel
+    meet_crop_p: float = 0.0  # ... of those, centred where two of them meet (meeting_pixels)
     dice_weight: float = 1.0  # loss = weighted cross-entropy + dice_weight * soft Dice
     edge_weight: float = 0.0  # cross-entropy weight of a pixel at a class edge: 1 + this
+    hard_pixel_share: float = 1.0  # cross-entropy over this share of hardest pixels (1: all)
     precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (step 0.28 -> 0.21 s)
 
     def __post_init__(self) -> None:
@@ -60,11 +63,30 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.arch {self.arch!r} unknown; known: {sorted(ARCHITECTURES)}")
         w, h = self.resolution
         check_precision(self.precision)
+        if not 0.0 < self.hard_pixel_share <= 1.0:
+            raise ValueError(f"TrainConfig.hard_pixel_share {self.hard_pixel_share} must be in (0, 1]")
         if self.crop > min(w, h):
             raise ValueError(f"crop {self.crop} is larger than the {w}x{h} frames")
 
 
-def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: list[int]):
+def meeting_pixels(lab: np.ndarray, focus_idx: list[int], reach: int = 2) -> np.ndarray:
+    """Pixels of a focus class with a pixel of another focus class within ``reach`` (a
+    square): where a hanging mug's handle meets its hook, or a mug its rack. Those are the
+    pixels the network gives to the wrong one of the two."""
+    kernel = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    near = {c: cv2.dilate((lab == c).astype(np.uint8), kernel).astype(bool) for c in focus_idx}
+    out = np.zeros(lab.shape, bool)
+    for c in focus_idx:
+        others = np.zeros(lab.shape, bool)
+        for d in focus_idx:
+            if d != c:
+                others |= near[d]
+        out |= (lab == c) & others
+    return out
+
+
+def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: list[int],
+           meeting: list | None = None):
     n, h, w = ds.labels.shape
     c = cfg.crop
     xs, ys = [], []
@@ -73,7 +95,9 @@ def _batch(ds: Dataset, rng: np.random.Generator, cfg: TrainConfig, focus_idx: l
         lab = ds.labels[i]
         cy, cx = rng.integers(h), rng.integers(w)
         if rng.random() < cfg.focus_crop_p:
-            vv, uu = mask_pixels(np.isin(lab, focus_idx))
+            vv, uu = meeting[i] if meeting is not None and rng.random() < cfg.meet_crop_p else ((), ())
+            if not len(vv):
+                vv, uu = mask_pixels(np.isin(lab, focus_idx))
             if len(vv):
                 k = int(rng.integers(len(vv)))
                 cy, cx = vv[k], uu[k]
@@ -118,18 +142,35 @@ def soft_dice_loss(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return 1.0 - dice[present].mean()
 
 
-def edge_weighted_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor,
-                                edge_weight: float) -> torch.Tensor:
-    """Class-weighted cross-entropy in which a pixel whose 3x3 neighbourhood holds another
-    label counts ``1 + edge_weight`` times (IGNORE pixels left out). A mug's handle is a few
-    pixels wide, all of it edge, and where a hanging mug meets its hook is edge too: those are
-    the pixels the network gets wrong, and the interiors outnumber them."""
-    yf = y.unsqueeze(1).float()
-    edge = (F.max_pool2d(yf, 3, 1, 1) != -F.max_pool2d(-yf, 3, 1, 1))[:, 0]
-    per_pixel = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE, reduction="none")
+def pixel_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor,
+                        edge_weight: float = 0.0, hard_share: float = 1.0) -> torch.Tensor:
+    """Class-weighted cross-entropy (IGNORE pixels left out) in which a pixel whose 3x3
+    neighbourhood holds another label counts ``1 + edge_weight`` times, over only the
+    ``hard_share`` of the batch's pixels with the highest loss (bootstrapped cross-entropy;
+    1: all of them). A mug's handle is a few pixels wide, all of it edge, and where a hanging
+    mug meets its hook is edge too: those are the pixels the network gets wrong, and the
+    interiors outnumber them. With every option at its default this is
+    ``F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)``."""
     valid = y != IGNORE
-    w_pixel = weights[torch.where(valid, y, 0)] * valid * (1.0 + edge_weight * edge)
-    return (per_pixel * (1.0 + edge_weight * edge)).sum() / w_pixel.sum().clamp_min(1e-6)
+    scale = torch.ones_like(y, dtype=logits.dtype)
+    if edge_weight > 0:
+        yf = y.unsqueeze(1).float()
+        edge = (F.max_pool2d(yf, 3, 1, 1) != -F.max_pool2d(-yf, 3, 1, 1))[:, 0]
+        scale = scale + edge_weight * edge
+    per_pixel = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE, reduction="none") * scale
+    w_pixel = weights[torch.where(valid, y, 0)] * valid * scale
+    if hard_share < 1.0:
+        n = int(valid.sum())
+        k = max(1, int(round(hard_share * n)))
+        if k < n:
+            # the hardest by loss per unit of weight, so a rare class's weight does not
+            # alone make its easy pixels "hard"
+            hardness = torch.where(valid, per_pixel / w_pixel.clamp_min(1e-12), -1.0).flatten()
+            keep = torch.zeros_like(hardness, dtype=torch.bool)
+            keep[hardness.topk(k).indices] = True
+            keep = keep.view_as(valid)
+            per_pixel, w_pixel = per_pixel * keep, w_pixel * keep
+    return per_pixel.sum() / w_pixel.sum().clamp_min(1e-6)
 
 
 def optimise(params, steps: int, lr: float, step_loss, on_step=None,
@@ -159,16 +200,18 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     focus_idx = [ds.classes.index(c) for c in FOCUS_CLASSES if c in ds.classes]
+    meeting = [mask_pixels(meeting_pixels(lab, focus_idx)) for lab in ds.labels] \
+        if cfg.meet_crop_p > 0 else None
     weights = class_weights(ds)
     # channels_last: oneDNN's convolutions run faster on NHWC (about 18 % a step, session 9)
     net = model.net.to(memory_format=torch.channels_last)
     net.train()
 
     def step_loss():
-        x, y = _batch(ds, rng, cfg, focus_idx)
+        x, y = _batch(ds, rng, cfg, focus_idx, meeting)
         logits = net(x.contiguous(memory_format=torch.channels_last)).float()
-        if cfg.edge_weight > 0:
-            loss = edge_weighted_cross_entropy(logits, y, weights, cfg.edge_weight)
+        if cfg.edge_weight > 0 or cfg.hard_pixel_share < 1.0:
+            loss = pixel_cross_entropy(logits, y, weights, cfg.edge_weight, cfg.hard_pixel_share)
         else:
             loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
         return loss + cfg.dice_weight * soft_dice_loss(logits, y)

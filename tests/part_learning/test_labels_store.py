@@ -138,6 +138,28 @@ def test_part_scores_against_the_true_handle():
     assert part_summary(new_part_score())["precision"] is None
 
 
+
+def test_handle_labelled_whole_counts_the_handle_pixels_the_model_gives_the_mug():
+    from types import SimpleNamespace
+
+    from services.part_learning.bench import _handle_labelled_whole
+    labels = np.zeros((10, 10), np.int64)
+    labels[2:6, 2:4] = 1  # Mug
+    labels[2:6, 4:6] = 2  # Hook
+    model = SimpleNamespace(classes=("background", "Mug", "Hook"),
+                            predict=lambda rgb, depth, near_view: labels)
+    hung = np.zeros((10, 10), bool)
+    hung[2:6, 2:6] = True  # half on the mug's label, half on the hook's
+    other = np.zeros((10, 10), bool)
+    other[2:4, 2:4] = True  # all on the mug's label
+    frames = [(SimpleNamespace(rgb=None, depth=None), None)] * 2
+    handles = [[(hung, "on_hook")], [(other, "off_hook")]]
+    got = _handle_labelled_whole(model, frames, handles, "Mug", (0.0, 1.0, ()))
+    assert got == {"on_hook": 0.5, "off_hook": 1.0}
+    assert _handle_labelled_whole(model, frames, [[], []], "Mug", (0.0, 1.0, ())) == \
+        {"on_hook": None, "off_hook": None}
+
+
 def _level_camera():
     """A camera at the origin looking along world +x, world z up (image rows go down in z)."""
     from scipy.spatial.transform import Rotation
