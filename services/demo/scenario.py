@@ -419,14 +419,22 @@ class Scenario:
             return [e for e, _ in self._believed("Table", window_s) if objects.get(e) == "Mug"
                     and e not in on_hooks and e in seen]
         mugs = known()
-        for table in ([] if mugs else
-                      self.obs.seen_lately("Table", window_s=self._window(FIXTURE_WINDOW_S))[:2]):
+        for table in ([] if mugs else self._fixtures("Table")[:2]):
             self.wait_goal(self.goal("look", table, f"{TABLE_LOOK_M:.2f}", "0", "0"), 15.0)
             self.obs.wait(lambda: bool(known()), TABLE_CHECK_S)
             mugs = known()
             if mugs:
                 break
         return mugs
+
+    def _fixtures(self, class_name: str) -> list[str]:
+        """Objects of a class that stays put (tables), seen within ``FIXTURE_WINDOW_S``, or if
+        none, seen at any time since the reset: a table is where it was. Live (full188, a CPU
+        hour 2-3x slower than usual), the part head's training took 6 minutes of looks at the
+        hooks, the table had not been seen within the window, and the first hang trial was
+        skipped with "standing mugs []"."""
+        return (self.obs.seen_lately(class_name, window_s=self._window(FIXTURE_WINDOW_S))
+                or self.obs.seen_lately(class_name, window_s=self._window(float("inf"))))
 
     def _free_on_look(self, hook: str) -> bool:
         """Look at a hook the agent has not believed to hold a mug since the reset, and watch:

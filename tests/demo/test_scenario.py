@@ -124,6 +124,19 @@ def test_with_no_mug_believed_standing_the_tables_are_looked_at_first():
     assert sc.standing_mugs() == [] and len(sc.looks) == 2
 
 
+
+def test_a_table_not_seen_for_minutes_is_still_looked_at_for_standing_mugs():
+    room = _RoomWithSupports({"hook_1": ("Hook", (1.1, 0.15, 1.3)), "mug_1": ("Mug", (1.05, 0.15, 1.2)),
+                              "table_1": ("Table", (0.75, -0.55, 0.72)),
+                              "mug_2": ("Mug", (0.75, -0.5, 0.78))}, view_m=0.4, on_table=["mug_2"])
+    long_ago = time.monotonic() - 2 * 300.0  # the part head trained for longer than the window
+    room.sightings["table_1"] = [long_ago] * 50
+    room.see("hook_1", "mug_1")
+    room.supports = [("mug_1", "hook_1")]
+    sc = _LookingScenario(room)
+    assert sc.standing_mugs() == ["mug_2"] and [a[0] for a in sc.looks] == ["table_1"]
+
+
 class _HangingScenario(_LookingScenario):
     """Hang goals whose hook, for ``unseen`` hooks, the goal's own looks did not see."""
 
