@@ -91,8 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     # The scenario collects up to min_ex exemplars; part learning trains from a few and again
     # each time the count doubles. Only load-bearing contacts make exemplars (part_learning/
     # labels.py): with the quick base model a fresh clone collected 4 in six minutes.
-    # The full demo trains once, on all it collected (trained from 8, the head learnt 8-10
-    # exemplars of the 24-67 the run went on to collect).
+    # The full demo trains on what the survey collected (trained from 8, the head learnt 8-10
+    # exemplars of the 24-67 the run went on to collect), and once more when the mugs the agent
+    # hangs itself have doubled the situations (part_learning config
+    # ``retrain_situation_growth``).
     min_ex = 6 if args.quick else 24
     train_from = 3 if args.quick else min_ex
     env = {
@@ -116,10 +118,13 @@ def main(argv: list[str] | None = None) -> int:
         # 0.2 s a step on an idle machine, 0.22-0.29 s beside the running services on the
         # training's one thread (part_learning README)
         "HANGING_PART_LEARNING_FINETUNE_STEPS": "300" if args.quick else "400",
-        # One training in the demo: retraining again while the trials run took the loop
-        # from ~9 to 3.8 Hz and swapped the model in mid-trial (service default: each time
-        # the exemplar count doubles, for an agent that keeps learning).
+        # Not again by count: retraining each time the count doubled took the loop from ~9
+        # to 3.8 Hz in the trials (session 9, training on two threads then) and learnt from
+        # views of carried mugs, since left out. Again by situations (full demo only): the
+        # training's one thread beside the trials, full191-192: trials 12.95 / 13.38 Hz
+        # against 13.15 in full190 the same hour, which did not retrain.
         "HANGING_PART_LEARNING_RETRAIN_GROWTH": "1000",
+        "HANGING_PART_LEARNING_RETRAIN_SITUATION_GROWTH": "0" if args.quick else "2",
         "HANGING_REASONING_GROWN_ONTOLOGY_DIR": str(var / "ontology"),
         "HANGING_REASONING_GOAL_JOURNAL": str(var / "goals" / "active.json"),
     }

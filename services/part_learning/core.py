@@ -71,7 +71,8 @@ class PartLearner:
         # free of any holder (config ``settle_s``)
         self._settled_since: dict[str, float] = {}
         self.frames: OrderedDict[int, Frame] = OrderedDict()
-        self.trained_at: dict[str, int] = {}  # concept -> exemplar count at the last training
+        # concept -> (exemplar count, situations) at the last training (situations 0: unknown)
+        self.trained_at: dict[str, tuple[int, int]] = {}
         self._count_since: dict[str, tuple[int, float]] = {}  # concept -> (count, since when)
         # why supports seen in a frame gave no exemplar (a user sees it in status and the log):
         # not_in_view, no_concept, store_full, unsettled (moving, held or just formed),
@@ -176,10 +177,13 @@ class PartLearner:
             if self._count_since.get(ev.concept, (None,))[0] != n:
                 self._count_since[ev.concept] = (n, now)
             last = self.trained_at.get(ev.concept)
-            varied = last is not None or (
-                self.store.situations(ev.concept) >= self.cfg.min_situations
-                and self._views(ev.concept) >= self.cfg.min_views)
-            if n >= self.cfg.min_exemplars and varied and (last is None or n >= last * self.cfg.retrain_growth):
+            if last is None:
+                ready = (self.store.situations(ev.concept) >= self.cfg.min_situations
+                         and self._views(ev.concept) >= self.cfg.min_views)
+            else:
+                ready = n > last[0] and (n >= last[0] * self.cfg.retrain_growth
+                                         or self._more_situations(ev.concept, last[1]))
+            if n >= self.cfg.min_exemplars and ready:
                 due.append(ev)
             elif last is None and self.cfg.quiet_s > 0 and n >= self.cfg.quiet_min_exemplars \
                     and now - self._count_since[ev.concept][1] >= self.cfg.quiet_s:
@@ -192,5 +196,12 @@ class PartLearner:
         return distinct_views(self.store.camera_poses(concept), self.cfg.view_apart_m,
                               self.cfg.view_apart_deg)
 
-    def mark_trained(self, concept: str, count: int) -> None:
-        self.trained_at[concept] = count
+    def _more_situations(self, concept: str, trained_on: int) -> bool:
+        """Whether the concept's exemplars come from ``retrain_situation_growth`` times the
+        situations its last training had (unknown, 0: no)."""
+        growth = self.cfg.retrain_situation_growth
+        return growth > 0 and trained_on > 0 and self.store.situations(concept) >= trained_on * growth
+
+    def mark_trained(self, concept: str, count: int, situations: int = 0) -> None:
+        """The concept was trained on ``count`` exemplars from ``situations`` situations."""
+        self.trained_at[concept] = (count, situations)

@@ -60,7 +60,8 @@ class PartLearningNode:
             return
         learned = [c for c, _s, _h, _d, _p in self.store.known_concepts() if c in manifest.classes]
         for concept in learned:
-            self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)))
+            self.core.mark_trained(concept, int(manifest.metrics.get("exemplars", 0)),
+                                   int(manifest.metrics.get("situations", 0)))
         if learned:
             path = str(version_dir(self.cfg.model_root, manifest.version).resolve())
             self.latest = announcement(manifest.version, path, manifest.classes, manifest.metrics)
@@ -97,7 +98,8 @@ class PartLearningNode:
         due = self.core.due_for_training(time.monotonic())
         if due:
             ev = due[0]
-            self.core.mark_trained(ev.concept, self.store.count(ev.concept))
+            self.core.mark_trained(ev.concept, self.store.count(ev.concept),
+                                   self.store.situations(ev.concept))
             self.training = threading.Thread(target=self._train, args=(ev,), daemon=True,
                                              name=f"train:{ev.concept}")
             self.training.start()

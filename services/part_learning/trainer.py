@@ -234,6 +234,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "part_max_share": {concept: round(head.max_share, 4)},
         "crop_pad": PAD,
         "exemplars": n,
+        "situations": store.situations(concept),
         "train_frames": len(train),
         "val_frames": len(val),
         "val_on": val_on,

@@ -177,6 +177,39 @@ def test_a_first_training_waits_for_exemplars_from_several_situations(tmp_path):
     assert due.concept == "MugSuppByHook"
 
 
+def test_a_concept_is_retrained_when_its_exemplars_come_from_twice_the_situations(tmp_path):
+    """Trained on 4 exemplars of 2 situations: 2 more of those two are not enough (count
+    rule: 8), 2 of new mugs (4 situations) are; with the situation rule off they are not."""
+    def learner_after_first_training(path, growth):
+        learner, add = _learner_and_adder(path, PartLearningConfig(
+            min_exemplars=3, min_situations=2, min_views=1, retrain_situation_growth=growth))
+        for k in range(4):
+            add(k, f"support(mug_{k % 2},hook_1)")
+        assert learner.due_for_training(0.0)
+        learner.mark_trained("MugSuppByHook", 4, learner.store.situations("MugSuppByHook"))
+        return learner, add
+
+    learner, add = learner_after_first_training(tmp_path / "on", 2.0)
+    add(10, "support(mug_0,hook_1)")
+    add(11, "support(mug_1,hook_1)")
+    assert learner.due_for_training(1.0) == []
+    add(12, "support(mug_7,hook_4)")
+    assert learner.due_for_training(2.0) == []  # 3 situations of 4
+    add(13, "support(mug_8,hook_4)")
+    (due,) = learner.due_for_training(3.0)
+    assert due.concept == "MugSuppByHook"
+
+    learner, add = learner_after_first_training(tmp_path / "off", 0.0)
+    for k, sit in enumerate(("support(mug_7,hook_4)", "support(mug_8,hook_4)")):
+        add(20 + k, sit)
+    assert learner.due_for_training(1.0) == []
+    # a training whose situations are unknown (a model from before they were recorded) is
+    # retrained by count alone
+    learner.mark_trained("MugSuppByHook", 4, 0)
+    learner.cfg = PartLearningConfig(min_exemplars=3, min_views=1)
+    assert learner.due_for_training(2.0) == []
+
+
 def _pose_at(x: float, turn_deg: float = 0.0):
     """A camera at (x, 0, 1) whose optical axis (OpenCV z) is turned ``turn_deg`` about world x."""
     from hanging.schema import Pose

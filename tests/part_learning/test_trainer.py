@@ -103,6 +103,8 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
     assert steps == list(range(1, 13)) and result.version == 2
     model, manifest = load_model(result.path)
     assert "MugSuppByHook" in model.classes and manifest.metrics["exemplars"] == 6
+    # what a restarted service's situation rule compares with (core.due_for_training)
+    assert manifest.metrics["situations"] == store.situations("MugSuppByHook") >= 1
     assert store.count("MugSuppByHook") == 6  # the service's handle still works
 
     too_few = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
