@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         # Not again by count: retraining each time the count doubled took the loop from ~9
         # to 3.8 Hz in the trials (session 9, training on two threads then) and learnt from
         # views of carried mugs, since left out. Again by situations (full demo only): the
-        # training's one thread beside the trials, full191-192: trials 12.95 / 13.38 Hz
+        # training's one thread beside the trials, full191-193: trials 12.95-13.57 Hz
         # against 13.15 in full190 the same hour, which did not retrain.
         "HANGING_PART_LEARNING_RETRAIN_GROWTH": "1000",
         "HANGING_PART_LEARNING_RETRAIN_SITUATION_GROWTH": "0" if args.quick else "2",
