@@ -15,6 +15,7 @@ import numpy as np
 
 from hanging.files import write_atomic, write_json_atomic
 
+from .curves import curve_svg, training_curves
 from .observer import SCORED_CLASSES, Observer
 from .scenario import Scenario
 
@@ -124,6 +125,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
         "timings": result.get("timings", {}),
         "models": [{"version": m.version, "classes": list(m.classes), "metrics": dict(m.metrics)}
                    for m in obs.models],
+        # the base model's and each part head's loss by step, from the run's manifests
+        "training_curves": training_curves(out / "var" / "models"),
         "belief_changes": [c.__dict__ for c in obs.changes],  # all: a trial is traced from them
         "notes": sc.notes,
         "objects": perceived_objects(obs),
@@ -159,9 +162,9 @@ def render_html(report: dict, pictures: dict[str, str]) -> str:
         f"<td>{esc(d['agent_state'])}: {esc(d['agent_detail'])}</td><td>{d['success']}</td>"
         f"<td>{d['seconds']}</td></tr>"
         for key in ("hanging", "unhooking") for d in report[key]["details"])
-    curve = ""
-    for m in report["models"]:
-        curve += f"<li>model v{m['version']}: {esc(', '.join(m['classes']))} &mdash; {esc(json.dumps(m['metrics'])[:400])}</li>"
+    models = "".join(f"<li>model v{m['version']}: {esc(', '.join(m['classes']))} &mdash; "
+                     f"{esc(json.dumps(m['metrics'])[:400])}</li>" for m in report["models"])
+    curves = "".join(curve_svg(c) for c in report.get("training_curves", ()))
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>hanging-around demo</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}} img{{max-width:100%}}
 table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}</style></head><body>
@@ -169,7 +172,8 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}
 <p>Completed: <b>{report['completed']}</b>. Phases: {esc(json.dumps(report['phases']))}</p>
 <h2>What the agent saw</h2>{pics or '<p>no pictures captured</p>'}
 <h2>New concepts (grown ontology)</h2><ul>{concepts}</ul>
-<h2>Models</h2><ul>{curve or '<li>none</li>'}</ul>
+<h2>Models</h2><ul>{models or '<li>none</li>'}</ul>
+<h2>Training (loss by step)</h2>{curves or '<p>no training curve recorded</p>'}
 <h2>Functional part recognition (vs simulation ground truth)</h2><pre>{esc(json.dumps(report['parts'], indent=2))}</pre>
 <h2>Hanging and unhooking</h2><table><tr><th>goal</th><th>mug</th><th>target</th><th>agent</th><th>success (truth)</th><th>s</th></tr>{trials}</table>
 <pre>{esc(json.dumps({k: {kk: vv for kk, vv in report[k].items() if kk != 'details'} for k in ('hanging', 'unhooking')}, indent=2))}</pre>

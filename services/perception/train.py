@@ -195,6 +195,16 @@ def optimise(params, steps: int, lr: float, step_loss, on_step=None,
     return losses
 
 
+LOSS_CURVE_POINTS = 80  # a manifest's training curve: mean losses over this many windows
+
+
+def loss_curve(losses: list[float], points: int = LOSS_CURVE_POINTS) -> list[list[float]]:
+    """[last step, mean loss] of each of up to ``points`` equal windows of ``losses`` (step 1
+    first): the training curve a manifest keeps and the demo's report draws."""
+    edges = np.unique(np.linspace(0, len(losses), min(points, len(losses)) + 1).astype(int))
+    return [[int(b), round(float(np.mean(losses[a:b])), 4)] for a, b in zip(edges[:-1], edges[1:])]
+
+
 def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[float]:
     """Train ``model.net`` in place; ``on_step(step, loss)`` after each step. Returns losses."""
     torch.manual_seed(cfg.seed)
@@ -303,6 +313,7 @@ def run_training(cfg: TrainConfig = TrainConfig(), console=None) -> Manifest:
         "train_frames": len(train),
         "val_frames": len(val),
         "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
+        "loss_curve": loss_curve(losses),
         "train_seconds": round(time.time() - t0, 1),
         "config": {k: v for k, v in asdict(cfg).items() if k not in ("model_root", "cache_dir")},
     }

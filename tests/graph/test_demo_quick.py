@@ -27,6 +27,10 @@ def test_quick_demo_runs_the_whole_story(tmp_path):
     assert "SuppBy" in names["MugSuppByHook"]["definition"] or "Hook" in names["MugSuppByHook"]["definition"]
     assert any("MugSuppByHook" in m["classes"] for m in report["models"]), "no retrained model"
     assert (out / "report.html").stat().st_size > 10_000  # pictures are inlined
+    # the part head trained in the run left its loss curve, and the page draws it
+    heads = [c for c in report["training_curves"] if c["trained"] == "MugSuppByHook"]
+    assert heads and len(heads[0]["curve"]) >= 2, report["training_curves"]
+    assert "<polyline" in (out / "report.html").read_text()
     assert (out / "recording.rrd").stat().st_size > 0
     assert list(out.glob("hanging-grown-v*.owl")), "grown ontology not saved with the report"
     assert report["hanging"]["trials"] >= 1
