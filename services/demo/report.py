@@ -35,8 +35,38 @@ def perception_counts(obs) -> dict:
             "contacts_reused": sum(int(c.get("contacts_reused", 0)) for c in counts)}
 
 
-def figure(frame, masks, concept: str) -> np.ndarray:
-    """Like the paper's Figure 3: RGB | object segmentation | contact masks and parts."""
+def flow_panel(frame, masks, prev, concept: str) -> np.ndarray:
+    """The picture dimmed, with each object's flow points as perception's flow stage tracks
+    them from the answered frame before (``prev``: (Frame, MaskSet) or None): a dot where a
+    corner is now, a line from where it was (drawn 4x as long: a still head moves them a
+    pixel or less)."""
+    from services.perception.flow import FlowView, to_gray, track_points
+    from services.perception.segmentation import STUFF_CLASSES
+
+    out = (frame.rgb * 0.5).astype(np.uint8)
+    if prev is None:
+        return out
+    prev_frame, prev_masks = prev
+    views = [FlowView(to_gray(f.rgb), f.depth, f.intrinsics, f.camera_pose, f.stamp)
+             for f in (prev_frame, frame)]
+    before = {m.object_id: m.mask for m in prev_masks.objects}
+    for i, m in enumerate(o for o in masks.objects if o.class_name != concept):
+        if m.class_name in STUFF_CLASSES or m.object_id not in before:
+            continue
+        tracked = track_points(*views, before[m.object_id], m.mask)
+        if tracked is None:
+            continue
+        colour = tuple(int(c) for c in PALETTE[i % len(PALETTE)])
+        for (u0, v0), (u1, v1) in zip(tracked[0], tracked[1]):
+            tail = (int(round(u1 + 4 * (u0 - u1))), int(round(v1 + 4 * (v0 - v1))))
+            cv2.line(out, tail, (int(round(u1)), int(round(v1))), colour, 1)
+            cv2.circle(out, (int(round(u1)), int(round(v1))), 2, colour, -1)
+    return out
+
+
+def figure(frame, masks, concept: str, prev=None) -> np.ndarray:
+    """Like the paper's Figure 3: RGB | object segmentation | flow points | contact masks and
+    parts (``prev``: the answered frame before, for the flow points)."""
     rgb = frame.rgb.copy()
     seg = (rgb * 0.35).astype(np.uint8)
     for i, m in enumerate(o for o in masks.objects if o.class_name != concept):
@@ -48,7 +78,7 @@ def figure(frame, masks, concept: str) -> np.ndarray:
         if m.class_name == concept:
             contact[m.mask] = (255, 0, 255)
             seg[m.mask] = (255, 0, 255)
-    return np.concatenate([rgb, seg, contact], axis=1)
+    return np.concatenate([rgb, seg, flow_panel(frame, masks, prev, concept), contact], axis=1)
 
 
 def png_b64(img_rgb: np.ndarray) -> str:
@@ -140,8 +170,8 @@ def write_report(out: Path, sc: Scenario, obs: Observer, result: dict, console) 
     if grown and Path(grown[-1]).is_file():
         shutil.copy(grown[-1], out / Path(grown[-1]).name)
     pictures = {}
-    for name, (frame, masks) in sc.snapshots.items():
-        pictures[name] = png_b64(figure(frame, masks, concept))
+    for name, (frame, masks, prev) in sc.snapshots.items():
+        pictures[name] = png_b64(figure(frame, masks, concept, prev))
     write_atomic(out / "report.html", render_html(report, pictures).encode())
     if obs.recorder is not None:
         obs.recorder.close()  # recording.rrd: written while the demo ran (recorder.py)
@@ -153,7 +183,7 @@ def render_html(report: dict, pictures: dict[str, str]) -> str:
     esc = html.escape
     rows = "".join(f"<tr><td>{esc(k)}</td><td>{v}</td></tr>" for k, v in report["timings"].items())
     pics = "".join(f"<figure><img src='data:image/png;base64,{b}'><figcaption>{esc(n)}: RGB | "
-                   f"segmentation | contact masks (yellow) and learned part (magenta)</figcaption>"
+                   f"segmentation | flow points | contact masks (yellow) and learned part (magenta)</figcaption>"
                    f"</figure>" for n, b in pictures.items())
     concepts = "".join(f"<li><b>{esc(c['name'])}</b> &equiv; {esc(c['definition'])} "
                        f"({c['exemplars']} exemplars)</li>" for c in report["concepts"]) or "<li>none</li>"

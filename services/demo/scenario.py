@@ -144,7 +144,8 @@ class Scenario:
         self.rt, self.obs, self.cfg, self.say = rt, observer, cfg, say
         self.timings: dict[str, float] = {}
         self.trials: list[TrialResult] = []
-        self.snapshots: dict[str, tuple] = {}  # picture name -> (Frame, MaskSet)
+        # picture name -> (Frame, MaskSet, the answered frame before it: (Frame, MaskSet) or None)
+        self.snapshots: dict[str, tuple] = {}
         self.notes: list[str] = []
         self._goal_n = 0
         self.reset_at: float | None = None  # when the scene was last reset (monotonic)
@@ -220,12 +221,13 @@ class Scenario:
         self.timings[name] = round(time.monotonic() - t0, 2)
 
     def snapshot(self, name: str) -> None:
-        """Keep the newest frame that perception answered, with its masks, for the report."""
+        """Keep the newest frame that perception answered, with its masks and the answered
+        frame before it (the report draws the flow points between the two), for the report."""
         with self.obs.cond:
-            for fid in reversed(list(self.obs.masks)):
-                if fid in self.obs.frames:
-                    self.snapshots[name] = (self.obs.frames[fid], self.obs.masks[fid])
-                    return
+            answered = [fid for fid in self.obs.masks if fid in self.obs.frames]
+            if answered:
+                pair = [(self.obs.frames[f], self.obs.masks[f]) for f in answered[-2:]]
+                self.snapshots[name] = (*pair[-1], pair[0] if len(pair) == 2 else None)
 
     # --- phases ---------------------------------------------------------------------------
     def observe(self) -> bool:

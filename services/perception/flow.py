@@ -130,22 +130,11 @@ def _corners(gray: np.ndarray, seed: np.ndarray, params: FlowParams) -> np.ndarr
     return p + np.array([x0, y0], np.float32)
 
 
-def object_motion(
-    prev: FlowView,
-    cur: FlowView,
-    prev_mask: np.ndarray,
-    cur_mask: np.ndarray,
-    params: FlowParams = FlowParams(),
-    cur_centroid: np.ndarray | None = None,
-) -> ObjectMotion | None:
-    """World velocity of one object between two frames, or None when it cannot be measured.
-    ``cur_centroid``: ``centroid(cur_mask, cur)``, if the caller has it already."""
-    dt = cur.stamp - prev.stamp
-    if dt <= 0:
-        return None
-    c = centroid(cur_mask, cur) if cur_centroid is None else cur_centroid
-    if c is None:
-        return None
+def track_points(prev: FlowView, cur: FlowView, prev_mask: np.ndarray, cur_mask: np.ndarray,
+                 params: FlowParams = FlowParams()) -> tuple[np.ndarray, ...] | None:
+    """The corners of one object tracked from ``prev`` into ``cur`` that pass every check:
+    pixel positions (N, 2) in each frame and their depths (N,), or None when fewer than
+    ``min_tracked`` do. Also what the demo's report draws as the flow points."""
     # corners away from the mask border: border pixels mix object and background motion
     seed = erode(prev_mask, 1) & prev.valid
     if not seed.any():
@@ -177,14 +166,37 @@ def object_motion(
     ok &= (d0 > 0) & (d1 > 0)
     if ok.sum() < params.min_tracked:
         return None
-    w0 = world_points(p0[ok], d0[ok], prev)
-    w1 = world_points(p1[ok], d1[ok], cur)
+    return p0[ok], p1[ok], d0[ok], d1[ok]
+
+
+def object_motion(
+    prev: FlowView,
+    cur: FlowView,
+    prev_mask: np.ndarray,
+    cur_mask: np.ndarray,
+    params: FlowParams = FlowParams(),
+    cur_centroid: np.ndarray | None = None,
+) -> ObjectMotion | None:
+    """World velocity of one object between two frames, or None when it cannot be measured.
+    ``cur_centroid``: ``centroid(cur_mask, cur)``, if the caller has it already."""
+    dt = cur.stamp - prev.stamp
+    if dt <= 0:
+        return None
+    c = centroid(cur_mask, cur) if cur_centroid is None else cur_centroid
+    if c is None:
+        return None
+    tracked = track_points(prev, cur, prev_mask, cur_mask, params)
+    if tracked is None:
+        return None
+    p0, p1, d0, d1 = tracked
+    w0 = world_points(p0, d0, prev)
+    w1 = world_points(p1, d1, cur)
     v = (w1 - w0) / dt
     velocity = np.median(v, axis=0)
     # robust spread (MAD) -> standard error of a median (1.2533 sigma / sqrt(n))
     sigma = 1.4826 * np.median(np.abs(v - velocity), axis=0)
     se = 1.2533 * sigma / np.sqrt(len(v))
-    return ObjectMotion(velocity=velocity, centroid=c, tracked=int(ok.sum()), velocity_se=se)
+    return ObjectMotion(velocity=velocity, centroid=c, tracked=len(v), velocity_se=se)
 
 
 def classify_relative(
