@@ -28,8 +28,8 @@ class PartLearningConfig:
     # (full190), heads trained on 21 exemplars from 8 situations (the mugs the agent hung in
     # its trials included) against 28 from the first 3, two seeds each, 30 held-out scenes:
     # off-hook detection 0.76 -> 0.84, on-hook 0.81 -> 0.86. Live (full191-193, each
-    # retrained once) the second heads against the first, nine bench pairs: off-hook
-    # detection 0.74 -> 0.85, but precision 0.90 / 0.87 -> 0.85 / 0.82 on / off hooks: a
+    # retrained once) the second heads against the first, twelve bench pairs: off-hook
+    # detection 0.74 -> 0.84, but precision 0.91 / 0.87 -> 0.83 / 0.83 on / off hooks: a
     # trade. The count rule alone had never retrained (44 exemplars, 56 needed). Part README,
     # "Retraining on new situations".
     retrain_situation_growth: float = 2.0
