@@ -213,7 +213,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
     metrics; raise TooFewExemplars. The whole-object network is shared, not copied."""
     import torch
 
-    from services.perception.train import loss_curve
+    from services.perception.train import loss_metrics
     n = store.count(concept)
     if n < cfg.min_exemplars:
         raise TooFewExemplars(f"{concept}: {n} exemplars, need at least {cfg.min_exemplars}")
@@ -240,8 +240,7 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "val_frames": len(val),
         "val_on": val_on,
         "val_part": {k: round(v, 4) for k, v in scores_at(head, val).items()},
-        "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
-        "loss_curve": loss_curve(losses),
+        **loss_metrics(losses),
         "train_seconds": round(time.time() - t0, 1),
         "parent_version": base.version,
     }

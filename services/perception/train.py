@@ -205,6 +205,13 @@ def loss_curve(losses: list[float], points: int = LOSS_CURVE_POINTS) -> list[lis
     return [[int(b), round(float(np.mean(losses[a:b])), 4)] for a, b in zip(edges[:-1], edges[1:])]
 
 
+def loss_metrics(losses: list[float]) -> dict:
+    """What a model's manifest keeps of its training's losses: the mean of the last 20 steps
+    (``final_loss``; None for no step) and the curve (``loss_curve``)."""
+    return {"final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
+            "loss_curve": loss_curve(losses)}
+
+
 def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[float]:
     """Train ``model.net`` in place; ``on_step(step, loss)`` after each step. Returns losses."""
     torch.manual_seed(cfg.seed)
@@ -312,8 +319,7 @@ def run_training(cfg: TrainConfig = TrainConfig(), console=None) -> Manifest:
         "val_iou": iou,
         "train_frames": len(train),
         "val_frames": len(val),
-        "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
-        "loss_curve": loss_curve(losses),
+        **loss_metrics(losses),
         "train_seconds": round(time.time() - t0, 1),
         "config": {k: v for k, v in asdict(cfg).items() if k not in ("model_root", "cache_dir")},
     }

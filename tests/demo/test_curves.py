@@ -5,7 +5,7 @@ import re
 from services.demo.curves import curve_svg, training_curves
 from services.perception.model_store import save_model
 from services.perception.segmentation import SegModel, UNet
-from services.perception.train import loss_curve
+from services.perception.train import loss_curve, loss_metrics
 
 CLASSES = ("background", "Floor", "Mug", "Hook")
 
@@ -15,6 +15,8 @@ def test_loss_curve_averages_equal_windows_and_ends_on_the_last_step():
     assert loss_curve(losses, points=5) == [[2, 1.5], [4, 3.5], [6, 5.5], [8, 7.5], [10, 9.5]]
     assert loss_curve(losses[:3], points=80) == [[1, 1.0], [2, 2.0], [3, 3.0]]  # fewer steps than points
     assert loss_curve([]) == []
+    assert loss_metrics([]) == {"final_loss": None, "loss_curve": []}
+    assert loss_metrics(losses)["final_loss"] == 5.5  # the last 20 steps' mean (all 10 here)
 
 
 def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp_path):
