@@ -18,7 +18,7 @@ PANEL_W, PANEL_H, MARGIN = 320, 180, 36
 def training_curves(model_root: Path) -> list[dict]:
     """One entry per model version under ``model_root`` whose manifest keeps a loss curve:
     {"model", "trained" (what the training added: "whole objects" or the part's concept),
-    "curve", "train_seconds"}. Unreadable versions are left out (the report must not fail)."""
+    "curve", "train_seconds", "steps_run" (None for models trained before it was kept)}. Unreadable versions are left out (the report must not fail)."""
     from services.perception.model_store import ModelStoreError, read_manifest, version_dir, versions
     out = []
     for v in versions(model_root):
@@ -32,7 +32,8 @@ def training_curves(model_root: Path) -> list[dict]:
         out.append({"model": f"seg-v{v:04d}",
                     "trained": manifest.metrics.get("concept") or "whole objects",
                     "curve": [[int(s), float(loss)] for s, loss in curve],
-                    "train_seconds": manifest.metrics.get("train_seconds")})
+                    "train_seconds": manifest.metrics.get("train_seconds"),
+                    "steps_run": manifest.metrics.get("steps_run")})
     return out
 
 

@@ -68,6 +68,12 @@ class PartLearningConfig:
     # (trainer.label_share_limit). Part README, "Which views make an exemplar".
     whole_in_view: bool = False
     finetune_steps: int = 400  # part-head training steps (batch 16: 0.15 s each on one idle core)
+    # ... and the seconds they may take (0: no limit): the schedule ends with whichever comes
+    # first (perception.train.optimise), so a slow hour gives a head trained on fewer steps,
+    # not a concept that waits for one. 400 steps took 35-70 s on a bfloat16 CPU, 381 s in a
+    # busy hour on a float32 one (session 45), against the 5 minutes from concept to live
+    # model the issue allows. README, "A time budget for training".
+    finetune_budget_s: float = 180.0
     # torch threads of the training process. One: beside the running services (perception,
     # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on
     # two, alternated in one process (OpenMP's threads wait for each other when one is

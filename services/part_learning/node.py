@@ -108,8 +108,9 @@ class PartLearningNode:
         task = f"train:{ev.concept}"
         t0 = time.time()
         total = self.cfg.finetune_steps
-        self.rt.log.info("training %s on %d exemplars (%d steps) in a process of its own",
-                         ev.concept, self.store.count(ev.concept), total)
+        self.rt.log.info("training %s on %d exemplars (%d steps, at most %.0f s) in a process of "
+                         "its own", ev.concept, self.store.count(ev.concept), total,
+                         self.cfg.finetune_budget_s)
 
         def on_step(step, loss):
             if step % 10 == 0 or step == total:
@@ -121,7 +122,7 @@ class PartLearningNode:
 
         job = TrainJob(str(self.cfg.store_dir), str(self.cfg.model_root), ev.concept,
                        ev.supportee_class, self.cfg.least_exemplars, total,
-                       threads=self.cfg.train_threads)
+                       threads=self.cfg.train_threads, budget_s=self.cfg.finetune_budget_s)
         result = train_in_process(job, on_step)
         if result.too_few:
             self.rt.log.warning("not training: %s", result.error)

@@ -45,6 +45,7 @@ class TooFewExemplars(ValueError):
 class FinetuneConfig:
     min_exemplars: int = 12
     steps: int = 400
+    budget_s: float = 0.0  # seconds the steps may take (0: no limit; perception.train.optimise)
     batch: int = 16
     lr: float = 2e-3
     val_share: float = 0.2
@@ -166,7 +167,8 @@ def fit_head(net: PartNet, examples: list[PartExample], cfg: FinetuneConfig, on_
         loss = F.binary_cross_entropy_with_logits(net(x).float(), target, reduction="none")
         return (loss * weight).sum() / known.sum().clamp(min=1.0)
 
-    losses = optimise(list(net.parameters()), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision)
+    losses = optimise(list(net.parameters()), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision,
+                      cfg.budget_s)
     net.eval()
     return losses
 

@@ -27,6 +27,7 @@ class TrainJob:
     min_exemplars: int
     steps: int
     threads: int = 2
+    budget_s: float = 0.0  # seconds the steps may take (0: no limit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,7 +52,8 @@ def run_job(job: TrainJob, on_step=None) -> TrainResult:
     store = ExemplarStore(job.store_dir, recover=False)
     try:
         base, manifest, _ = load_latest(job.model_root)
-        cfg = FinetuneConfig(min_exemplars=job.min_exemplars, steps=job.steps, threads=job.threads)
+        cfg = FinetuneConfig(min_exemplars=job.min_exemplars, steps=job.steps, threads=job.threads,
+                             budget_s=job.budget_s)
         try:
             model, metrics = finetune(store, job.concept, job.whole_class, base, cfg, on_step)
         except TooFewExemplars as exc:

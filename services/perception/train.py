@@ -57,6 +57,10 @@ class TrainConfig:
     edge_weight: float = 0.0  # cross-entropy weight of a pixel at a class edge: 1 + this
     hard_pixel_share: float = 1.0  # cross-entropy over this share of hardest pixels (1: all)
     precision: str = "auto"  # precision.py: bfloat16 where the CPU has it (step 0.28 -> 0.21 s)
+    # Seconds the training steps may take (0: no limit): the schedule then ends with whichever
+    # of ``steps`` and this comes first (``optimise``). 1600 steps took 336 s on a bfloat16
+    # CPU and 8.5-18 minutes in a busy hour on a float32 one (session 45).
+    budget_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -67,6 +71,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.hard_pixel_share {self.hard_pixel_share} must be in (0, 1]")
         if self.crop > min(w, h):
             raise ValueError(f"crop {self.crop} is larger than the {w}x{h} frames")
+        if self.budget_s < 0:
+            raise ValueError(f"TrainConfig.budget_s {self.budget_s} must be >= 0 (0: no limit)")
 
 
 def meeting_pixels(lab: np.ndarray, focus_idx: list[int], reach: int = 2) -> np.ndarray:
@@ -174,24 +180,39 @@ def pixel_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weights: torch.Te
 
 
 def optimise(params, steps: int, lr: float, step_loss, on_step=None,
-             precision: str = "auto") -> list[float]:
+             precision: str = "auto", budget_s: float = 0.0) -> list[float]:
     """AdamW with a one-cycle schedule over ``steps``; ``step_loss()`` gives each step's loss
     (it draws its own batch), computed at ``precision`` (precision.py; the weights and the
-    optimiser stay float32). ``on_step(step, loss)`` after each step. Returns the losses."""
+    optimiser stay float32). ``on_step(done, loss)`` after each step, ``done`` being how far
+    the schedule has come, in steps (``steps`` at the end). Returns the losses, one a step.
+
+    ``budget_s`` (0: none): the schedule also runs on the clock, and ends with whichever
+    of ``steps`` and ``budget_s`` seconds comes first. Where a step takes longer than
+    ``budget_s / steps`` (a slow or busy machine), the schedule is moved on to the clock's
+    share of the budget, so the learning rate still warms up and anneals over the whole
+    training and the last steps are taken at the schedule's end, not cut off at its peak."""
     opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(steps, 1),
                                                 pct_start=0.15)
     losses = []
-    for step in range(steps):
+    done = 0  # schedule steps taken: each step takes one, and the clock may take more
+    t0 = time.perf_counter()
+    while done < steps:
         with compute(precision):
             loss = step_loss()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        sched.step()
         losses.append(loss.item())
+        target = done + 1
+        if budget_s > 0:
+            on_clock = int(np.ceil(steps * (time.perf_counter() - t0) / budget_s))
+            target = min(steps, max(target, on_clock))
+        while done < target:
+            sched.step()
+            done += 1
         if on_step is not None:
-            on_step(step + 1, losses[-1])
+            on_step(done, losses[-1])
     return losses
 
 
@@ -206,9 +227,11 @@ def loss_curve(losses: list[float], points: int = LOSS_CURVE_POINTS) -> list[lis
 
 
 def loss_metrics(losses: list[float]) -> dict:
-    """What a model's manifest keeps of its training's losses: the mean of the last 20 steps
-    (``final_loss``; None for no step) and the curve (``loss_curve``)."""
-    return {"final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
+    """What a model's manifest keeps of its training's losses: the steps taken (``steps_run``:
+    fewer than configured where a time budget ended the schedule), the mean of the last 20
+    steps (``final_loss``; None for no step) and the curve (``loss_curve``)."""
+    return {"steps_run": len(losses),
+            "final_loss": round(float(np.mean(losses[-20:])), 4) if losses else None,
             "loss_curve": loss_curve(losses)}
 
 
@@ -233,7 +256,8 @@ def fit(model: SegModel, ds: Dataset, cfg: TrainConfig, on_step=None) -> list[fl
             loss = F.cross_entropy(logits, y, weight=weights, ignore_index=IGNORE)
         return loss + cfg.dice_weight * soft_dice_loss(logits, y)
 
-    losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision)
+    losses = optimise(net.parameters(), cfg.steps, cfg.lr, step_loss, on_step, cfg.precision,
+                      cfg.budget_s)
     net.eval()
     model.forget_inference_net()  # the folded copy holds the old weights
     return losses

@@ -15,7 +15,7 @@ def test_loss_curve_averages_equal_windows_and_ends_on_the_last_step():
     assert loss_curve(losses, points=5) == [[2, 1.5], [4, 3.5], [6, 5.5], [8, 7.5], [10, 9.5]]
     assert loss_curve(losses[:3], points=80) == [[1, 1.0], [2, 2.0], [3, 3.0]]  # fewer steps than points
     assert loss_curve([]) == []
-    assert loss_metrics([]) == {"final_loss": None, "loss_curve": []}
+    assert loss_metrics([]) == {"steps_run": 0, "final_loss": None, "loss_curve": []}
     assert loss_metrics(losses)["final_loss"] == 5.5  # the last 20 steps' mean (all 10 here)
 
 
@@ -23,7 +23,8 @@ def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp
     net = UNet(len(CLASSES), base=4)
     root = tmp_path / "models"
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="a",
-               metrics={"loss_curve": [[10, 1.2], [20, 0.7], [30, 0.5]], "train_seconds": 3.0})
+               metrics={"loss_curve": [[10, 1.2], [20, 0.7], [30, 0.5]], "train_seconds": 3.0,
+                        "steps_run": 30})
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="b", metrics={})  # none kept
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="c", parent_version=1,
                metrics={"concept": "MugSuppByHook", "loss_curve": [[100, 0.9], [200, 0.3]]})
@@ -33,6 +34,7 @@ def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp
     assert [(c["model"], c["trained"]) for c in curves] == [
         ("seg-v0001", "whole objects"), ("seg-v0003", "MugSuppByHook")]
     assert curves[0]["curve"][-1] == [30, 0.5]
+    assert curves[0]["steps_run"] == 30 and curves[1]["steps_run"] is None  # older manifests
 
     svg = curve_svg(curves[0])
     points = re.search(r"points='([^']*)'", svg).group(1).split()

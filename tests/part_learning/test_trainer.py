@@ -111,6 +111,15 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
                                         min_exemplars=50, steps=12, threads=1))
     assert not too_few.ok and too_few.too_few and "6 exemplars, need at least 50" in too_few.error
 
+    # a time budget the steps would overrun: the schedule ends on the clock, and says so
+    steps.clear()
+    budgeted = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
+                                         min_exemplars=5, steps=100_000, threads=1, budget_s=1.0),
+                                lambda step, loss: steps.append(step))
+    assert budgeted.ok, budgeted.error
+    assert steps[-1] == 100_000 and 0 < budgeted.metrics["steps_run"] < 100_000
+    assert budgeted.metrics["loss_curve"][-1][0] == budgeted.metrics["steps_run"]
+
 
 def test_the_part_may_be_as_large_as_its_labels_were():
     obj = np.zeros((30, 30), bool)
