@@ -73,12 +73,16 @@ class PartLearningConfig:
     # not a concept that waits for one. 400 steps took 35-70 s on a bfloat16 CPU, 381 s in a
     # busy hour on a float32 one (session 45), against the 5 minutes from concept to live
     # model the issue allows. README, "A time budget for training".
-    finetune_budget_s: float = 180.0
+    finetune_budget_s: float = 240.0
     # torch threads of the training process. One: beside the running services (perception,
     # sim, reasoning busy on 2 cores) a step took 0.21-0.30 s on one thread and 0.7-3.7 s on
     # two, alternated in one process (OpenMP's threads wait for each other when one is
     # descheduled); live, 400 steps took 395 s on two. A machine with cores to spare: raise it.
     train_threads: int = 1
+    # Added to the training process's niceness: where the CPU is short, the perception-action
+    # loop goes first and the training takes what is left (its time budget above bounds how
+    # long it then takes). 0: the training competes as an equal. README, "Training yields".
+    train_nice: int = 10
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one

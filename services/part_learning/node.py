@@ -122,7 +122,8 @@ class PartLearningNode:
 
         job = TrainJob(str(self.cfg.store_dir), str(self.cfg.model_root), ev.concept,
                        ev.supportee_class, self.cfg.least_exemplars, total,
-                       threads=self.cfg.train_threads, budget_s=self.cfg.finetune_budget_s)
+                       threads=self.cfg.train_threads, budget_s=self.cfg.finetune_budget_s,
+                       nice=self.cfg.train_nice)
         result = train_in_process(job, on_step)
         if result.too_few:
             self.rt.log.warning("not training: %s", result.error)

@@ -14,6 +14,7 @@ ends; a restarted service trains anew from the store.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import time
 from dataclasses import dataclass
 
@@ -28,6 +29,7 @@ class TrainJob:
     steps: int
     threads: int = 2
     budget_s: float = 0.0  # seconds the steps may take (0: no limit)
+    nice: int = 0  # added to the training process's niceness (os.nice) before it trains
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,6 +61,7 @@ def run_job(job: TrainJob, on_step=None) -> TrainResult:
         except TooFewExemplars as exc:
             return TrainResult(False, error=str(exc), too_few=True)
         metrics["seconds_from_trigger"] = round(time.time() - t0, 1)
+        metrics["niceness"] = os.nice(0)  # how it ran: with the loop first, or as its equal
         saved = save_model(job.model_root, model, train_data_hash=exemplar_hash(store, job.concept),
                            metrics=metrics, parent_version=manifest.version, created_unix=time.time())
         path = str(version_dir(job.model_root, saved.version).resolve())
@@ -69,6 +72,8 @@ def run_job(job: TrainJob, on_step=None) -> TrainResult:
 
 def _child(job: TrainJob, conn) -> None:
     try:
+        if job.nice:
+            os.nice(job.nice)
         result = run_job(job, lambda step, loss: conn.send(("step", step, float(loss))))
     except Exception as exc:  # noqa: BLE001 - reported to the service, which logs it
         result = TrainResult(False, error=f"{type(exc).__name__}: {exc}")

@@ -190,13 +190,14 @@ def optimise(params, steps: int, lr: float, step_loss, on_step=None,
     of ``steps`` and ``budget_s`` seconds comes first. Where a step takes longer than
     ``budget_s / steps`` (a slow or busy machine), the schedule is moved on to the clock's
     share of the budget, so the learning rate still warms up and anneals over the whole
-    training and the last steps are taken at the schedule's end, not cut off at its peak."""
+    training and the last steps are taken at the schedule's end, not cut off at its peak. The
+    budget counts from the end of the first step."""
     opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(steps, 1),
                                                 pct_start=0.15)
     losses = []
     done = 0  # schedule steps taken: each step takes one, and the clock may take more
-    t0 = time.perf_counter()
+    t0 = None
     while done < steps:
         with compute(precision):
             loss = step_loss()
@@ -205,8 +206,13 @@ def optimise(params, steps: int, lr: float, step_loss, on_step=None,
         opt.step()
         losses.append(loss.item())
         target = done + 1
-        if budget_s > 0:
-            on_clock = int(np.ceil(steps * (time.perf_counter() - t0) / budget_s))
+        if budget_s > 0 and t0 is None:
+            # the clock starts after the first step, whose one-off costs would move the
+            # schedule on (AdamW's first step imports torch._dynamo: 2.0 s in a profile of a
+            # part head's training, whose later steps took 0.1 s)
+            t0 = time.perf_counter()
+        elif budget_s > 0:
+            on_clock = 1 + int(np.ceil((steps - 1) * (time.perf_counter() - t0) / budget_s))
             target = min(steps, max(target, on_clock))
         while done < target:
             sched.step()

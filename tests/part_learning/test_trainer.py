@@ -1,6 +1,8 @@
 """Part-head training on the agent's own labels: it learns a part's shape (here a synthetic
 handle that sticks out of a body, at any orientation and scale) and finds it on new views."""
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -111,12 +113,15 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
                                         min_exemplars=50, steps=12, threads=1))
     assert not too_few.ok and too_few.too_few and "6 exemplars, need at least 50" in too_few.error
 
-    # a time budget the steps would overrun: the schedule ends on the clock, and says so
+    # a time budget the steps would overrun: the schedule ends on the clock, and says so;
+    # the training yields the CPU to the services (a higher niceness than this process's)
     steps.clear()
     budgeted = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
-                                         min_exemplars=5, steps=100_000, threads=1, budget_s=1.0),
-                                lambda step, loss: steps.append(step))
+                                         min_exemplars=5, steps=100_000, threads=1, budget_s=1.0,
+                                         nice=5), lambda step, loss: steps.append(step))
     assert budgeted.ok, budgeted.error
+    assert budgeted.metrics["niceness"] == min(19, os.nice(0) + 5)
+    assert result.metrics["niceness"] == os.nice(0)
     assert steps[-1] == 100_000 and 0 < budgeted.metrics["steps_run"] < 100_000
     assert budgeted.metrics["loss_curve"][-1][0] == budgeted.metrics["steps_run"]
 
