@@ -79,10 +79,13 @@ class PartLearningConfig:
     # two, alternated in one process (OpenMP's threads wait for each other when one is
     # descheduled); live, 400 steps took 395 s on two. A machine with cores to spare: raise it.
     train_threads: int = 1
-    # Added to the training process's niceness: where the CPU is short, the perception-action
-    # loop goes first and the training takes what is left (its time budget above bounds how
-    # long it then takes). 0: the training competes as an equal. README, "Training yields".
-    train_nice: int = 10
+    # Added to the training process's niceness (0: the training competes as an equal). Where
+    # the two cores are short, a higher value lets the loop go first. Measured with two busy
+    # loops beside the demo (session 48): at 10 the first training took 260 s (273 steps on
+    # its time budget) against 112 s (400 steps) at 0, and the loop ran as fast either way
+    # (14.4 / 14.2 Hz meanwhile): it is held to the camera's rate, not starved by the training.
+    # README, "Training yields".
+    train_nice: int = 0
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one

@@ -112,13 +112,16 @@ class PartLearningNode:
                          "its own", ev.concept, self.store.count(ev.concept), total,
                          self.cfg.finetune_budget_s)
 
+        last = [0]  # the step reported before: on a time budget the schedule may skip some
+
         def on_step(step, loss):
-            if step % 10 == 0 or step == total:
+            if step // 10 > last[0] // 10 or step == total:
                 self.progress.put(Progress(task, step, total, f"loss {loss:.3f}",
                                            (("loss", float(loss)),)))
-            if step % 100 == 0:
+            if step // 100 > last[0] // 100:
                 self.rt.log.info("training %s: step %d/%d, loss %.3f, %.0f s", ev.concept,
                                  step, total, loss, time.time() - t0)
+            last[0] = step
 
         job = TrainJob(str(self.cfg.store_dir), str(self.cfg.model_root), ev.concept,
                        ev.supportee_class, self.cfg.least_exemplars, total,
