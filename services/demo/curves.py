@@ -18,7 +18,8 @@ PANEL_W, PANEL_H, MARGIN = 320, 180, 36
 def training_curves(model_root: Path) -> list[dict]:
     """One entry per model version under ``model_root`` whose manifest keeps a loss curve:
     {"model", "trained" (what the training added: "whole objects" or the part's concept),
-    "curve", "train_seconds", "steps_run" (None for models trained before it was kept)}. Unreadable versions are left out (the report must not fail)."""
+    "curve", "train_seconds", "steps_run" (None for models trained before it was kept)}.
+    Unreadable versions are left out (the report must not fail)."""
     from services.perception.model_store import ModelStoreError, read_manifest, version_dir, versions
     out = []
     for v in versions(model_root):

@@ -84,7 +84,7 @@ class PartLearningConfig:
     # loops beside the demo (session 48): at 10 the first training took 260 s (273 steps on
     # its time budget) against 112 s (400 steps) at 0, and the loop ran as fast either way
     # (14.4 / 14.2 Hz meanwhile): it is held to the camera's rate, not starved by the training.
-    # README, "Training yields".
+    # README, "Training at a lower priority".
     train_nice: int = 0
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
