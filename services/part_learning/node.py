@@ -130,6 +130,11 @@ class PartLearningNode:
         result = train_in_process(job, on_step)
         if result.too_few:
             self.rt.log.warning("not training: %s", result.error)
+        elif result.killed and self.rt.stop_event.wait(2.0):
+            # the service's stop signal reached the training process too (the supervisor
+            # signals the process group), perhaps a moment before it reached the service
+            self.rt.log.info("training %s stopped with the service; the store is intact and a "
+                             "restart trains anew from it", ev.concept)
         elif not result.ok:  # a failed training must not kill the service
             self.rt.counters.last_error = f"{task}: {result.error}"[:300]
             self.rt.log.error("training %s failed: %s", ev.concept, result.error)

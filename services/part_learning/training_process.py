@@ -41,6 +41,7 @@ class TrainResult:
     metrics: dict | None = None
     error: str = ""  # why not ok
     too_few: bool = False  # not ok because the store holds too few exemplars
+    killed: bool = False  # not ok because the process ended without a result (a signal, a crash)
 
 
 def run_job(job: TrainJob, on_step=None) -> TrainResult:
@@ -104,4 +105,5 @@ def train_in_process(job: TrainJob, on_step=None, poll_s: float = 0.5) -> TrainR
                 break
     finally:
         proc.join(timeout=10)
-    return TrainResult(False, error=f"the training process ended without a result (exit code {proc.exitcode})")
+    return TrainResult(False, error=f"the training process ended without a result (exit code {proc.exitcode})",
+                       killed=True)

@@ -1,6 +1,7 @@
 """Part-head training on the agent's own labels: it learns a part's shape (here a synthetic
 handle that sticks out of a body, at any orientation and scale) and finds it on new views."""
 
+import multiprocessing
 import os
 
 import numpy as np
@@ -124,6 +125,17 @@ def test_training_in_its_own_process_saves_a_model_and_reports_steps(tmp_path):
     assert result.metrics["niceness"] == os.nice(0)
     assert steps[-1] == 100_000 and 0 < budgeted.metrics["steps_run"] < 100_000
     assert budgeted.metrics["loss_curve"][-1][0] == budgeted.metrics["steps_run"]
+
+    # a training process stopped by a signal (as when the services stop) says it was killed
+    def stop_it(step, loss):
+        for child in multiprocessing.active_children():
+            if child.name.startswith("train:"):
+                child.terminate()
+    stopped = train_in_process(TrainJob(job.store_dir, job.model_root, "MugSuppByHook", "Mug",
+                                        min_exemplars=5, steps=100_000, threads=1), stop_it)
+    assert not stopped.ok and stopped.killed and not stopped.too_few
+    assert "without a result" in stopped.error
+    assert not result.killed and not too_few.killed
 
 
 def test_the_part_may_be_as_large_as_its_labels_were():
