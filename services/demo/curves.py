@@ -18,7 +18,8 @@ PANEL_W, PANEL_H, MARGIN = 320, 180, 36
 def training_curves(model_root: Path) -> list[dict]:
     """One entry per model version under ``model_root`` whose manifest keeps a loss curve:
     {"model", "trained" (what the training added: "whole objects" or the part's concept),
-    "curve", "train_seconds", "steps_run" (None for models trained before it was kept)}.
+    "curve", "train_seconds", "steps_run" and "steps" configured (None for models trained
+    before they were kept)}.
     Unreadable versions are left out (the report must not fail)."""
     from services.perception.model_store import ModelStoreError, read_manifest, version_dir, versions
     out = []
@@ -34,7 +35,10 @@ def training_curves(model_root: Path) -> list[dict]:
                     "trained": manifest.metrics.get("concept") or "whole objects",
                     "curve": [[int(s), float(loss)] for s, loss in curve],
                     "train_seconds": manifest.metrics.get("train_seconds"),
-                    "steps_run": manifest.metrics.get("steps_run")})
+                    "steps_run": manifest.metrics.get("steps_run"),
+                    # configured: a part head's metrics, a base model's training config
+                    "steps": manifest.metrics.get("steps",
+                                                  manifest.metrics.get("config", {}).get("steps"))})
     return out
 
 
@@ -55,8 +59,11 @@ def curve_svg(entry: dict) -> str:
         return f"{x:.1f},{y:.1f}"
 
     line = " ".join(xy(s, loss) for s, loss in zip(steps, losses))
+    cut = entry.get("steps_run") and entry.get("steps") and entry["steps_run"] < entry["steps"]
     title = html.escape(f"{entry['model']}: {entry['trained']}"
-                        + (f" ({entry['train_seconds']} s)" if entry.get("train_seconds") else ""))
+                        + (f" ({entry['train_seconds']} s)" if entry.get("train_seconds") else "")
+                        + (f", {entry['steps_run']} of {entry['steps']} steps (time budget)"
+                           if cut else ""))
     return (f"<svg xmlns='http://www.w3.org/2000/svg' width='{PANEL_W}' height='{PANEL_H}' "
             f"style='background:#fafafa;margin:4px'>"
             f"<text x='{MARGIN}' y='16' font-size='12'>{title}</text>"

@@ -243,6 +243,8 @@ def finetune(store: ExemplarStore, concept: str, whole_class: str, base: SegMode
         "val_on": val_on,
         "val_part": {k: round(v, 4) for k, v in scores_at(head, val).items()},
         **loss_metrics(losses),
+        "steps": cfg.steps,  # configured; steps_run fewer where the time budget ended it
+        "budget_s": cfg.budget_s,
         "train_seconds": round(time.time() - t0, 1),
         "parent_version": base.version,
     }

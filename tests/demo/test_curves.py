@@ -24,7 +24,7 @@ def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp
     root = tmp_path / "models"
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="a",
                metrics={"loss_curve": [[10, 1.2], [20, 0.7], [30, 0.5]], "train_seconds": 3.0,
-                        "steps_run": 30})
+                        "steps_run": 30, "config": {"steps": 30}})
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="b", metrics={})  # none kept
     save_model(root, SegModel(net, CLASSES, (160, 120)), train_data_hash="c", parent_version=1,
                metrics={"concept": "MugSuppByHook", "loss_curve": [[100, 0.9], [200, 0.3]]})
@@ -35,6 +35,7 @@ def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp
         ("seg-v0001", "whole objects"), ("seg-v0003", "MugSuppByHook")]
     assert curves[0]["curve"][-1] == [30, 0.5]
     assert curves[0]["steps_run"] == 30 and curves[1]["steps_run"] is None  # older manifests
+    assert curves[0]["steps"] == 30 and curves[1]["steps"] is None  # the base's from its config
 
     svg = curve_svg(curves[0])
     points = re.search(r"points='([^']*)'", svg).group(1).split()
@@ -43,6 +44,14 @@ def test_the_report_reads_each_models_curve_and_draws_one_panel_per_training(tmp
     ys = [float(p.split(",")[1]) for p in points]
     assert xs == sorted(xs) and ys == sorted(ys)  # later steps right; lower loss lower down
     assert "seg-v0001: whole objects (3.0 s)" in svg
+
+
+def test_a_training_its_time_budget_ended_says_so_in_its_panel():
+    entry = {"model": "seg-v0002", "trained": "MugSuppByHook", "curve": [[1, 0.5], [273, 0.1]],
+             "train_seconds": 260.0, "steps_run": 273, "steps": 400}
+    assert "273 of 400 steps (time budget)" in curve_svg(entry)
+    assert "of 400 steps" not in curve_svg({**entry, "steps_run": 400})
+    assert "steps (time budget)" not in curve_svg({**entry, "steps": None})  # older manifests
 
 
 def test_a_flat_curve_draws_without_dividing_by_zero():
