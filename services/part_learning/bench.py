@@ -11,7 +11,10 @@ regions are scored against the simulation's ground-truth handle pixels (evaluati
 * the share of the visible true handle pixels that the parent model labels as the mug's own
   class, on and off hooks: a part head looks only inside its whole's mask, so a handle the
   whole-object network gave to the hook bounds what any head can find there;
-* exemplars stored, and seconds from concept to live model (from the model's manifest).
+* exemplars stored, and seconds from concept to live model (from the model's manifest);
+* where each missed handle was lost (``misses``: ``MISS_CAUSES``), and a picture of them
+  beside the output (``<out>_misses.png``: the mug, the head's probability, the true handle
+  in green, the head's marks in red, both in yellow).
 """
 
 from __future__ import annotations
@@ -25,8 +28,32 @@ from hanging.files import write_json_atomic
 from hanging.schema import Action, QuerySet, Query
 
 
-def new_part_score() -> dict:
-    return {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0}
+# Where a visible handle with no part on it was lost, in the order perception loses it:
+# no mug's mask holds it (the whole-object network gave it to another class), the part head
+# gave it under its threshold on every pixel, or the head marked some of it and the share
+# limit, the cut to the protrusion or the filters after it took that away.
+MISS_CAUSES = ("not_in_whole", "head_under_threshold", "lost_to_limit_or_cut")
+MISS_PICTURE_MAX = 24  # missed handles shown in the picture
+
+
+def new_part_score(misses: bool = False) -> dict:
+    """An empty tally; with ``misses``, also of where missed handles were lost (the bench
+    counts them; the live demo has no part head's marks to tell)."""
+    acc = {"pred": 0, "hit": 0, "true": 0, "frames": 0, "detected": 0}
+    if misses:
+        acc["misses"] = {c: 0 for c in MISS_CAUSES}
+    return acc
+
+
+def miss_cause(truth: np.ndarray, candidates) -> str:
+    """Which of ``MISS_CAUSES`` lost the handle ``truth``, from what the head marked before
+    its share limit (``part_head.PartCandidates``: probability 0 outside the wholes it
+    searched; None: no head ran, so no mug held it)."""
+    if candidates is None or not (truth & (candidates.prob > 0)).any():
+        return "not_in_whole"
+    if not (truth & candidates.over).any():
+        return "head_under_threshold"
+    return "lost_to_limit_or_cut"
 
 
 def add_part_score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
@@ -41,10 +68,48 @@ def add_part_score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
 
 def part_summary(acc: dict) -> dict:
     union = acc["pred"] + acc["true"] - acc["hit"]
-    return {"precision": acc["hit"] / acc["pred"] if acc["pred"] else None,
-            "detection_rate": acc["detected"] / acc["frames"] if acc["frames"] else None,
-            "iou": acc["hit"] / union if union else None,
-            "frames_with_visible_handle": acc["frames"]}
+    out = {"precision": acc["hit"] / acc["pred"] if acc["pred"] else None,
+           "detection_rate": acc["detected"] / acc["frames"] if acc["frames"] else None,
+           "iou": acc["hit"] / union if union else None,
+           "frames_with_visible_handle": acc["frames"]}
+    if "misses" in acc:
+        out["misses"] = dict(acc["misses"])
+    return out
+
+
+def miss_tile(rgb: np.ndarray, obj: np.ndarray, truth: np.ndarray, candidates, caption: str) -> np.ndarray:
+    """One missed handle for the picture: the mug, the head's probability, truth and marks."""
+    import cv2
+    ys, xs = np.nonzero(obj)
+    y0, y1 = max(0, ys.min() - 8), min(obj.shape[0], ys.max() + 9)
+    x0, x1 = max(0, xs.min() - 8), min(obj.shape[1], xs.max() + 9)
+    box = (slice(y0, y1), slice(x0, x1))
+    prob = np.zeros(obj.shape, np.float32) if candidates is None else candidates.prob
+    over = np.zeros(obj.shape, bool) if candidates is None else candidates.over & obj
+    heat = cv2.applyColorMap((np.clip(prob[box], 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+    marks = rgb[box] // 2
+    marks[truth[box]] = (0, 255, 0)
+    marks[over[box]] = (255, 0, 0)
+    marks[over[box] & truth[box]] = (255, 255, 0)
+    tile = np.hstack([rgb[box], heat, marks])
+    scale = 96 / tile.shape[0]
+    tile = cv2.resize(tile, (max(1, int(tile.shape[1] * scale)), 96), interpolation=cv2.INTER_NEAREST)
+    cv2.putText(tile, caption, (2, 10), cv2.FONT_HERSHEY_SIMPLEX, 0.3, (255, 255, 255), 1)
+    return tile
+
+
+def write_miss_picture(path: str, tiles: list[np.ndarray]) -> None:
+    """The tiles one under another (left-aligned), as a PNG written atomically."""
+    import cv2
+
+    from hanging.files import write_atomic
+    if not tiles:
+        return
+    width = max(t.shape[1] for t in tiles)
+    sheet = np.vstack([np.pad(t, ((0, 2), (0, width - t.shape[1]), (0, 0))) for t in tiles])
+    ok, buf = cv2.imencode(".png", sheet[..., ::-1])
+    if ok:
+        write_atomic(path, buf.tobytes())
 
 
 def _handle_labelled_whole(model, frames_gt, handles, whole: str, near_view) -> dict:
@@ -112,9 +177,10 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
     # one frame per view: scored per frame, so no multi-frame confirmation of new objects
     config = PerceptionConfig(**{"track_min_hits": 1, **perception_config})
     rng = np.random.default_rng(first_seed)
-    acc = {k: new_part_score() for k in ("on_hook", "off_hook")}
+    acc = {k: new_part_score(misses=True) for k in ("on_hook", "off_hook")}
     frames_gt = []
     handles = []  # per frame: (true handle pixels, "on_hook" | "off_hook") of each mug
+    miss_tiles = []
     for seed in range(first_seed, first_seed + scenes):
         scene = random_scene(seed)
         world = SimWorld(scene, render=True)
@@ -133,6 +199,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
             handles.append([])
             _batch, masks = perception.process(frame)
             parts = {m.object_id: m.mask for m in masks.objects if m.class_name == concept}
+            candidates = perception.part_candidates(concept) \
+                if perception.labels_of == frame.frame_id else None
             placed = set()
             for idx, sim_id in enumerate(gt.object_ids, start=1):
                 if world.object_class(sim_id) != "Mug":
@@ -145,7 +213,14 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
                         pred |= m
                         placed.add(pid)
                 hooked = any(world.is_hooked(sim_id, h) for h in hooks)
-                add_part_score(acc["on_hook" if hooked else "off_hook"], pred, true_handle)
+                key = "on_hook" if hooked else "off_hook"
+                add_part_score(acc[key], pred, true_handle)
+                if true_handle.sum() >= 10 and not (pred & true_handle).any():
+                    cause = miss_cause(true_handle, candidates)
+                    acc[key]["misses"][cause] += 1
+                    if len(miss_tiles) < MISS_PICTURE_MAX:
+                        miss_tiles.append(miss_tile(frame.rgb, obj_px, true_handle, candidates,
+                                                    f"{seed} v{k} {key} {cause}"))
                 if true_handle.any():
                     handles[-1].append((true_handle, "on_hook" if hooked else "off_hook"))
             # a part on no mug (a "mug" segmented on a hook or the wall) is wrong everywhere:
@@ -181,4 +256,5 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
         "cpu_count": os.cpu_count(),
     }
     write_json_atomic(out_path, result)
+    write_miss_picture(str(Path(out_path).with_suffix("")) + "_misses.png", miss_tiles)
     return result

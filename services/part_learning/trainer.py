@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 
 from services.perception.tracker import touches_border
-from services.perception.part_head import (PAD, PartHead, PartNet, crop_input, crop_transform,
-                                           object_depth, warp_crop)
+from services.perception.part_head import (CROP, PAD, PartHead, PartNet, crop_input,
+                                           crop_transform, object_depth, warp_crop)
 from services.perception.segmentation import SegModel
 
 from .store import ExemplarStore, StoredExemplar
@@ -52,6 +52,12 @@ class FinetuneConfig:
     base_channels: int = 16
     pad_range: tuple[float, float] = (1.15, 1.6)  # crop side / object side, drawn per crop
     shift: float = 0.1  # crop centre moved by up to this share of the object's side
+    # Seen from farther (off: measured, no steady gain; README, "Seen from farther"): this
+    # share of the crops is sampled on a grid up to ``coarsen_max`` times coarser than the
+    # frame's, then scaled up to the crop as a far object's few pixels are. The agent watches
+    # hanging mugs from 0.4-0.6 m; a mug 0.7 m away is half as many pixels, blocky in its crop.
+    coarsen_share: float = 0.0
+    coarsen_max: float = 2.0
     # Calibrated on validation exemplars, which are hanging mugs like the training ones: there
     # the best IoU came at 0.9, but on held-out mugs elsewhere the head is less sure (0.6-0.85
     # on the handle), and 0.9 found the part on 29 % of off-hook frames against 63 % at 0.5
@@ -120,9 +126,16 @@ def training_crop(ex: PartExample, rng: np.random.Generator, cfg: FinetuneConfig
     m = crop_transform(ex.object_mask, float(rng.uniform(*cfg.pad_range)),
                        (float(rng.uniform(-cfg.shift, cfg.shift)), float(rng.uniform(-cfg.shift, cfg.shift))),
                        float(rng.uniform(0.0, 360.0)))
-    depth, (obj, part) = warp_crop(m, ex.depth, [ex.object_mask, ex.part_mask])
+    coarse = float(rng.uniform(1.0, cfg.coarsen_max)) \
+        if cfg.coarsen_share > 0 and rng.random() < cfg.coarsen_share else 1.0
+    size = max(8, int(round(CROP / coarse)))
+    depth, (obj, part) = warp_crop(m * (size / CROP), ex.depth, [ex.object_mask, ex.part_mask], size)
+    # the segmentation's one-pixel errors are the frame's pixels: made on the coarse grid
     u, kernel = rng.random(), np.ones((3, 3), np.uint8)
     seen = cv2.erode(obj, kernel) if u < 0.25 else cv2.dilate(obj, kernel) if u < 0.5 else obj
+    if size != CROP:
+        depth, seen, obj, part = (cv2.resize(a, (CROP, CROP), interpolation=cv2.INTER_NEAREST)
+                                  for a in (depth, seen, obj, part))
     if rng.random() < 0.5:
         depth, seen, obj, part = depth[:, ::-1], seen[:, ::-1], obj[:, ::-1], part[:, ::-1]
     x = crop_input(np.ascontiguousarray(depth), np.ascontiguousarray(seen),

@@ -107,6 +107,11 @@ class PerceptionConfig:
     # 0.925, full178 0.974 / 0.868 -> 0.971 / 0.925; on hooks detection the same, precision
     # 0.01 lower or the same (part_learning/README.md)
     part_best_protrusion: bool = True
+    # ... counting, for that piece, every pixel the head gives at least this (0: only those
+    # over its threshold). 0.01, four heads, 30 scenes: off-hook detection +0.045 / +0.03,
+    # precision -0.013 / -0.02, on hooks precision -0.01 to -0.03: a trade, off (session 49,
+    # part_learning/README.md)
+    part_best_protrusion_min_prob: float = 0.0
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged
     # ... and without what is seen through it: pieces of it this much behind the piece next to
@@ -246,7 +251,8 @@ class PerceptionConfig:
         if self.near_view_m < 0 or not 0.0 < self.near_view_scale <= 1.0:
             raise ValueError("PerceptionConfig.near_view_m must be >= 0 (0: off) and near_view_scale"
                              f" in (0, 1], got {self.near_view_m} and {self.near_view_scale}")
-        for name in ("hook_as_mug_min_prob", "part_from_min_prob", "region_max_share"):
+        for name in ("hook_as_mug_min_prob", "part_from_min_prob", "region_max_share",
+                     "part_best_protrusion_min_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
         if not 0.0 <= self.part_sure_when_cut_by_frame <= 1.0:

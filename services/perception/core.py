@@ -333,6 +333,12 @@ class Perception:
                            {k: m.copy() for k, m in part_masks.items()})
         return segs, part_masks, network_s
 
+    def part_candidates(self, concept: str):
+        """What ``concept``'s part head marked before its share limit on the frame the network
+        last ran on (``labels_of``): ``part_head.PartCandidates``, None without such a head.
+        For benchmarks: where a part was lost (part_learning/bench.py)."""
+        return self._part_candidates.get(concept)
+
     def known_pixels(self, frame: Frame) -> dict[str, np.ndarray] | None:
         """Pixels whose class perception knows without the network: the robot's gripper,
         where the frame says it was (config ``self_filter_margin_m``; 0: off)."""
@@ -402,8 +408,10 @@ class Perception:
                 axes[whole.object_id] = fit
                 if cfg.part_best_protrusion and marked is not None and \
                         np.count_nonzero(region) < cfg.min_part_px:
+                    offered = marked.over if cfg.part_best_protrusion_min_prob <= 0 else \
+                        marked.over | (marked.prob >= cfg.part_best_protrusion_min_prob)
                     region = best_protrusion(
-                        marked.over, marked.prob, whole_px, frame.depth, frame.intrinsics,
+                        offered, marked.prob, whole_px, frame.depth, frame.intrinsics,
                         frame.camera_pose, fit, int(marked.max_share * np.count_nonzero(whole_px)),
                         cfg.part_axis_voxel_m)
             if cfg.part_seen_through_m > 0:

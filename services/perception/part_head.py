@@ -80,11 +80,12 @@ def crop_transform(mask: np.ndarray, pad: float = PAD, shift: tuple[float, float
     return m
 
 
-def warp_crop(m: np.ndarray, depth: np.ndarray,
-              planes: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Depth (nearest, edges repeated) and uint8/bool planes (nearest, zero outside) in the crop."""
-    d = cv2.warpAffine(depth, m, (CROP, CROP), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-    out = [cv2.warpAffine(p.astype(np.uint8), m, (CROP, CROP), flags=cv2.INTER_NEAREST, borderValue=0)
+def warp_crop(m: np.ndarray, depth: np.ndarray, planes: list[np.ndarray],
+              size: int = CROP) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Depth (nearest, edges repeated) and uint8/bool planes (nearest, zero outside) in the
+    crop (``size`` pixels square: ``m`` must map onto that size)."""
+    d = cv2.warpAffine(depth, m, (size, size), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    out = [cv2.warpAffine(p.astype(np.uint8), m, (size, size), flags=cv2.INTER_NEAREST, borderValue=0)
            for p in planes]
     return d, out
 

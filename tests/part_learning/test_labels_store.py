@@ -181,3 +181,37 @@ def test_only_contacts_with_the_supporter_below_bear_the_load():
     assert bearing[29, 20:30].all()
     assert not bearing[32, 50:60].any()
     assert not load_bearing(depth, K, _level_camera(), mug, np.zeros_like(hook)).any()
+
+
+def test_a_missed_handle_is_told_where_it_was_lost(tmp_path):
+    from services.part_learning.bench import (MISS_CAUSES, miss_cause, miss_tile, new_part_score,
+                                              part_summary, write_miss_picture)
+    from services.perception.part_head import PartCandidates
+    truth = np.zeros((40, 40), bool)
+    truth[10:14, 20:24] = True
+    mug = np.zeros_like(truth)
+    mug[5:30, 5:24] = True
+
+    def marked(prob_on_mug, over):
+        prob = np.where(mug, prob_on_mug, 0.0).astype(np.float32)
+        return PartCandidates(over & mug, prob, 0.1, 0.5)
+    nothing = np.zeros_like(truth)
+    assert miss_cause(truth, None) == "not_in_whole"
+    # the handle outside the mug's mask: the head never looked there
+    outside = marked(0.9, nothing)
+    outside.prob[truth] = 0.0
+    assert miss_cause(truth, outside) == "not_in_whole"
+    assert miss_cause(truth, marked(0.01, nothing)) == "head_under_threshold"
+    assert miss_cause(truth, marked(0.01, truth)) == "lost_to_limit_or_cut"
+    acc = new_part_score(misses=True)
+    acc["misses"]["head_under_threshold"] += 1
+    assert part_summary(acc)["misses"] == {c: int(c == "head_under_threshold") for c in MISS_CAUSES}
+    assert "misses" not in part_summary(new_part_score())  # the live demo cannot tell
+    rgb = np.full((40, 40, 3), 128, np.uint8)
+    tile = miss_tile(rgb, mug, truth, marked(0.01, truth), "test")
+    assert tile.shape[0] == 96 and tile.shape[2] == 3
+    write_miss_picture(str(tmp_path / "m.png"), [tile, tile[:, :50]])
+    import cv2
+    assert cv2.imread(str(tmp_path / "m.png")).shape == (2 * 98, tile.shape[1], 3)
+    write_miss_picture(str(tmp_path / "none.png"), [])
+    assert not (tmp_path / "none.png").exists()

@@ -11,8 +11,8 @@ import torch
 from services.part_learning.store import Exemplar, ExemplarStore, StoredExemplar
 from services.part_learning.trainer import (FinetuneConfig, PartExample, TooFewExemplars,
                                             finetune, label_share_limit, scores_at,
-                                            split_exemplars)
-from services.perception.part_head import PartHead
+                                            split_exemplars, training_crop)
+from services.perception.part_head import CROP, PartHead
 from services.perception.segmentation import SegModel, UNet
 
 CLASSES = ("background", "Floor", "Mug", "Hook")
@@ -61,6 +61,29 @@ def test_head_learns_the_handle_and_finds_it_on_new_views(tmp_path):
     untrained = scores_at(PartHead("MugSuppByHook", "Mug", type(head.net)(8), head.threshold), views)
     assert learnt["iou"] > 0.5, learnt
     assert learnt["iou"] > untrained["iou"] + 0.3
+
+
+def test_some_training_crops_are_seen_as_from_farther():
+    """A mug farther away is fewer pixels, blocky in its crop; the agent watches hanging mugs
+    from near, so some crops are sampled on a coarser grid. The part stays on the object."""
+    ex = PartExample(*synthetic_mug(np.random.default_rng(3)))
+
+    def crops(cfg):
+        rng = np.random.default_rng(0)
+        return [training_crop(ex, rng, cfg) for _ in range(30)]
+
+    def changing_rows(mask):  # rows of the crop's mask unlike the row above
+        return int((mask[1:] != mask[:-1]).any(axis=1).sum())
+
+    fine = crops(FinetuneConfig(coarsen_share=0.0))
+    coarse = crops(FinetuneConfig(coarsen_share=1.0, coarsen_max=3.0))
+    for x, part, labelled in fine + coarse:
+        assert x.shape == (2, CROP, CROP) and part.shape == labelled.shape == (CROP, CROP)
+        assert not (part & ~labelled).any() and not (labelled & (x[1] == 0)).any()
+    # (a thin handle may be lost to a pixel's erosion on the coarse grid, as from far away)
+    assert sum(p.any() for _x, p, _l in coarse) >= 0.8 * len(coarse)
+    rows = [np.mean([changing_rows(x[1]) for x, _p, _l in cs]) for cs in (fine, coarse)]
+    assert rows[1] < 0.8 * rows[0], rows
 
 
 def items(*situations):

@@ -168,3 +168,5 @@ def test_part_offers_come_from_each_listed_class_and_turn_off_at_zero():
     assert PerceptionConfig(part_from_min_prob=0.0).part_reclaim_rules() == ()
     with pytest.raises(ValueError, match="part_from_min_prob"):
         PerceptionConfig(part_from_min_prob=1.5)
+    with pytest.raises(ValueError, match="part_best_protrusion_min_prob"):
+        PerceptionConfig(part_best_protrusion_min_prob=-0.1)
