@@ -38,6 +38,19 @@ COLLECT_BEARINGS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 
 
+def collect_look(i: int, targets: int, close_m: float) -> tuple[int, float, float]:
+    """The ``i``-th collection look among ``targets`` hooks: (which hook, distance, bearing).
+    The bearing moves on each round of the hooks; the distance each look, and for each hook
+    round (the hooks of one round at different ones), so that the first rounds - those a first
+    training learns from - already see the mugs from near and far. (Moving the distance only
+    after all five bearings, full192's first training learnt from looks at ``close_m`` alone,
+    mugs 0.38-0.58 m away, and its head missed half the handles of mugs 0.6-0.8 m away off
+    hooks: part_learning README, "Why off-hook handles are missed".)"""
+    rnd, hook = divmod(i, targets)
+    return (hook, close_m + COLLECT_DISTANCES_M[(rnd + hook) % len(COLLECT_DISTANCES_M)],
+            COLLECT_BEARINGS_DEG[rnd % len(COLLECT_BEARINGS_DEG)])
+
+
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
 TABLE_LOOK_M = 0.8  # how far from a table the head looks for the mugs standing on it
 SURVEY_LOOKS = 6  # at most this many looks to see the room again after a reset
@@ -264,11 +277,8 @@ class Scenario:
             targets = self._collect_targets()
             if targets:  # go close to each hook in turn, from new angles and distances each
                 # round (a view seen before gives only duplicate exemplars)
-                n = len(targets)
-                bearing = COLLECT_BEARINGS_DEG[(i // n) % len(COLLECT_BEARINGS_DEG)]
-                dist = self.cfg.close_m + COLLECT_DISTANCES_M[
-                    (i // (n * len(COLLECT_BEARINGS_DEG))) % len(COLLECT_DISTANCES_M)]
-                gid = self.goal("look", targets[i % n], f"{dist:.2f}", "", str(bearing))
+                which, dist, bearing = collect_look(i, len(targets), self.cfg.close_m)
+                gid = self.goal("look", targets[which], f"{dist:.2f}", "", str(bearing))
                 self.wait_goal(gid, 15.0)
             i += 1
             self.obs.wait(lambda: False, 3.0)
