@@ -40,15 +40,16 @@ COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 
 def collect_look(i: int, targets: int, close_m: float) -> tuple[int, float, float]:
     """The ``i``-th collection look among ``targets`` hooks: (which hook, distance, bearing).
-    The bearing moves on each round of the hooks; the distance each look, and for each hook
-    round (the hooks of one round at different ones), so that the first rounds - those a first
-    training learns from - already see the mugs from near and far. (Moving the distance only
-    after all five bearings, full192's first training learnt from looks at ``close_m`` alone,
-    mugs 0.38-0.58 m away, and its head missed half the handles of mugs 0.6-0.8 m away off
-    hooks: part_learning README, "Why off-hook handles are missed".)"""
+    The bearing moves on each round of the hooks, the distance after every bearing has been
+    used. Tried and left out (session 49, runs full200-201): the distance moving each round
+    too, so that a first training sees the mugs from near and far (the first 40 exemplars'
+    mugs 0.29-0.63 m away, against 0.39-0.57): its first head on the parts bench read off
+    hooks as the others (detection 0.68 / 0.74, precision 0.81 / 0.79 on 720000 / 740000), and
+    live off-hook detection was 0.96 in one run and 0.59 in the next."""
     rnd, hook = divmod(i, targets)
-    return (hook, close_m + COLLECT_DISTANCES_M[(rnd + hook) % len(COLLECT_DISTANCES_M)],
-            COLLECT_BEARINGS_DEG[rnd % len(COLLECT_BEARINGS_DEG)])
+    sides, distances = len(COLLECT_BEARINGS_DEG), len(COLLECT_DISTANCES_M)
+    return (hook, close_m + COLLECT_DISTANCES_M[(rnd // sides) % distances],
+            COLLECT_BEARINGS_DEG[rnd % sides])
 
 
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack

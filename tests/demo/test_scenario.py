@@ -5,14 +5,15 @@ from services.demo.scenario import (COLLECT_BEARINGS_DEG, COLLECT_DISTANCES_M, S
                                     ScenarioConfig, _distance, collect_look, mugs_on_hook)
 
 
-def test_collection_sees_each_hook_from_every_distance_in_its_first_rounds():
+def test_collection_looks_at_each_hook_from_each_side_then_from_the_next_distance():
     for targets in (1, 2, 3, 4, 6):
-        looks = [collect_look(i, targets, 0.55) for i in range(targets * len(COLLECT_DISTANCES_M))]
-        for hook in range(targets):  # each hook from each distance, each time from a new side
-            mine = [(d, b) for h, d, b in looks if h == hook]
-            assert sorted(round(d - 0.55, 3) for d, _b in mine) == sorted(COLLECT_DISTANCES_M)
-            assert [b for _d, b in mine] == list(COLLECT_BEARINGS_DEG[:len(COLLECT_DISTANCES_M)])
+        rounds = len(COLLECT_BEARINGS_DEG) * len(COLLECT_DISTANCES_M)
+        looks = [collect_look(i, targets, 0.55) for i in range(targets * rounds)]
         assert [h for h, _d, _b in looks] == [i % targets for i in range(len(looks))]
+        for hook in range(targets):  # every side from every distance, once each
+            mine = [(round(d - 0.55, 3), b) for h, d, b in looks if h == hook]
+            assert sorted(mine) == sorted((d, b) for d in COLLECT_DISTANCES_M for b in COLLECT_BEARINGS_DEG)
+            assert [d for d, _b in mine[:len(COLLECT_BEARINGS_DEG)]] == [0.0] * len(COLLECT_BEARINGS_DEG)
 
 
 def test_a_hook_is_taken_by_a_mug_seen_on_it_and_not_by_beliefs_about_unseen_mugs():
