@@ -56,14 +56,18 @@ def miss_cause(truth: np.ndarray, candidates) -> str:
     return "lost_to_limit_or_cut"
 
 
-def add_part_score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> None:
-    """Accumulate one mug's predicted part pixels against its true handle pixels."""
+def add_part_score(acc: dict, pred: np.ndarray, truth: np.ndarray) -> bool:
+    """Accumulate one mug's predicted part pixels against its true handle pixels; whether
+    its handle was visible and missed."""
     acc["pred"] += int(pred.sum())
     acc["hit"] += int((pred & truth).sum())
     acc["true"] += int(truth.sum())
-    if truth.sum() >= 10:  # a visible handle
-        acc["frames"] += 1
-        acc["detected"] += int((pred & truth).any())
+    if truth.sum() < 10:  # no visible handle
+        return False
+    detected = bool((pred & truth).any())
+    acc["frames"] += 1
+    acc["detected"] += int(detected)
+    return not detected
 
 
 def part_summary(acc: dict) -> dict:
@@ -77,7 +81,8 @@ def part_summary(acc: dict) -> dict:
     return out
 
 
-def miss_tile(rgb: np.ndarray, obj: np.ndarray, truth: np.ndarray, candidates, caption: str) -> np.ndarray:
+def miss_tile(rgb: np.ndarray, obj: np.ndarray, truth: np.ndarray, candidates,
+              caption: str) -> np.ndarray:
     """One missed handle for the picture: the mug, the head's probability, truth and marks."""
     import cv2
     ys, xs = np.nonzero(obj)
@@ -86,7 +91,8 @@ def miss_tile(rgb: np.ndarray, obj: np.ndarray, truth: np.ndarray, candidates, c
     box = (slice(y0, y1), slice(x0, x1))
     prob = np.zeros(obj.shape, np.float32) if candidates is None else candidates.prob
     over = np.zeros(obj.shape, bool) if candidates is None else candidates.over & obj
-    heat = cv2.applyColorMap((np.clip(prob[box], 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)[..., ::-1]
+    heat = cv2.applyColorMap((np.clip(prob[box], 0, 1) * 255).astype(np.uint8),
+                             cv2.COLORMAP_JET)[..., ::-1]
     marks = rgb[box] // 2
     marks[truth[box]] = (0, 255, 0)
     marks[over[box]] = (255, 0, 0)
@@ -214,8 +220,7 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
                         placed.add(pid)
                 hooked = any(world.is_hooked(sim_id, h) for h in hooks)
                 key = "on_hook" if hooked else "off_hook"
-                add_part_score(acc[key], pred, true_handle)
-                if true_handle.sum() >= 10 and not (pred & true_handle).any():
+                if add_part_score(acc[key], pred, true_handle):  # a visible handle missed
                     cause = miss_cause(true_handle, candidates)
                     acc[key]["misses"][cause] += 1
                     if len(miss_tiles) < MISS_PICTURE_MAX:

@@ -52,10 +52,10 @@ class FinetuneConfig:
     base_channels: int = 16
     pad_range: tuple[float, float] = (1.15, 1.6)  # crop side / object side, drawn per crop
     shift: float = 0.1  # crop centre moved by up to this share of the object's side
-    # Seen from farther (off: measured, no steady gain; README, "Seen from farther"): this
-    # share of the crops is sampled on a grid up to ``coarsen_max`` times coarser than the
-    # frame's, then scaled up to the crop as a far object's few pixels are. The agent watches
-    # hanging mugs from 0.4-0.6 m; a mug 0.7 m away is half as many pixels, blocky in its crop.
+    # Seen from farther (off: no steady gain; README, "Why off-hook handles are missed,
+    # looked at"): this share of the crops is sampled on a grid up to ``coarsen_max`` times
+    # coarser than the frame's, then scaled up to the crop as a far object's few pixels are.
+    # The agent watches hanging mugs from 0.4-0.6 m; a mug 0.7 m away is half as many pixels.
     coarsen_share: float = 0.0
     coarsen_max: float = 2.0
     # Calibrated on validation exemplars, which are hanging mugs like the training ones: there
