@@ -48,7 +48,7 @@ def new_part_score(misses: bool = False) -> dict:
 def miss_cause(truth: np.ndarray, candidates) -> str:
     """Which of ``MISS_CAUSES`` lost the handle ``truth``, from what the head marked before
     its share limit (``part_head.PartCandidates``: probability 0 outside the wholes it
-    searched; None: no head ran, so no mug held it)."""
+    searched; None: the model has no such head)."""
     if candidates is None or not (truth & (candidates.prob > 0)).any():
         return "not_in_whole"
     if not (truth & candidates.over).any():
@@ -205,8 +205,8 @@ def run(out_path: str, model_root: str = "var/models", concept: str = "MugSuppBy
             handles.append([])
             _batch, masks = perception.process(frame)
             parts = {m.object_id: m.mask for m in masks.objects if m.class_name == concept}
-            candidates = perception.part_candidates(concept) \
-                if perception.labels_of == frame.frame_id else None
+            # the network's last run: a frame that reused its segments showed the same picture
+            candidates = perception.part_candidates(concept)
             placed = set()
             for idx, sim_id in enumerate(gt.object_ids, start=1):
                 if world.object_class(sim_id) != "Mug":
