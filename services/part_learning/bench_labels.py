@@ -22,15 +22,18 @@ from hanging.schema import Action, Query, QuerySet
 
 
 def _score() -> dict:
-    return {"views": 0, "labelled": 0, "label_px": 0, "on_handle_px": 0}
+    return {"views": 0, "labelled": 0, "label_px": 0, "on_handle_px": 0, "handle_px": 0}
 
 
 def _summary(acc: dict) -> dict:
-    return {**acc, "precision": round(acc["on_handle_px"] / acc["label_px"], 4) if acc["label_px"] else None}
+    return {**acc, "precision": round(acc["on_handle_px"] / acc["label_px"], 4) if acc["label_px"] else None,
+            "handle_covered": round(acc["on_handle_px"] / acc["handle_px"], 4) if acc["handle_px"] else None}
 
 
 def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: int = 8,
-        first_seed: int = 720_000) -> dict:
+        first_seed: int = 720_000, elevation: float | None = None) -> dict:
+    """``elevation`` (degrees above the mug's level, sim ``look_at``): every view from that
+    high; None: from wherever the head's height puts it (at least 10 degrees up)."""
     from services.perception.config import PerceptionConfig
     from services.perception.core import Perception
     from services.perception.model_store import load_latest
@@ -60,8 +63,10 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
         perception = Perception(model, config, world.robot_description())
         for k in range(views):
             target = hung[int(rng.integers(len(hung)))]
-            world.apply(Action(f"v{k}", "look_at", target, params=(
-                ("distance", float(rng.uniform(0.45, 0.9))), ("azimuth", float(rng.uniform(-50, 50))))))
+            params = (("distance", float(rng.uniform(0.45, 0.9))), ("azimuth", float(rng.uniform(-50, 50))))
+            if elevation is not None:
+                params += (("elevation", float(elevation)),)
+            world.apply(Action(f"v{k}", "look_at", target, params=params))
             world.step(5)
             # one frame to name the mugs, the next to ask for their contacts
             perception.set_queries(QuerySet(2 * k + 1, (Query("objects", ""),)))
@@ -90,6 +95,7 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
                     label, _why = part_label(frame, contact, mug.mask, hook.mask, cfg)
                     a = acc[name]
                     a["views"] += 1
+                    a["handle_px"] += int(handle.sum())
                     if label is not None:
                         a["labelled"] += 1
                         a["label_px"] += int(label.sum())
@@ -99,7 +105,7 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
             close()
     result = {"benchmark": "labels", "model_version": model.version,
               "scene_seeds": [first_seed, first_seed + scenes - 1], "scenes_with_hanging_mugs": scenes_with_hung,
-              "views_per_scene": views, **{k: _summary(v) for k, v in acc.items()},
+              "views_per_scene": views, "elevation_deg": elevation, **{k: _summary(v) for k, v in acc.items()},
               "cpu_count": os.cpu_count()}
     write_json_atomic(out_path, result)
     return result

@@ -87,6 +87,12 @@ class PartLearningConfig:
     # README, "Training at a lower priority".
     train_nice: int = 0
     dedup_bits: int = 12  # perceptual-hash distance under which two views are "the same"
+    # ... or a view of the object from where the camera stood for a stored one, within this
+    # far and this much turned (0: by the hash only). A hanging mug that rocks a little
+    # changes the hash from frame to frame: in demo run full202, 18 of the first training's
+    # 30 exemplars were of one mug, all from one camera pose, 2 s of frames.
+    same_view_m: float = 0.02
+    same_view_deg: float = 2.0
     frame_memory: int = 60  # frames kept to pair with masks that arrive later
     train_concepts: tuple[str, ...] = ()  # only these concepts are trained; () = every one
     announce_s: float = 5.0  # the newest learned model is announced again this often (node.py)

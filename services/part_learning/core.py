@@ -134,7 +134,8 @@ class PartLearner:
             if contact is None or not contact.any():
                 self.skipped["no_contact_mask"] += 1
                 continue
-            if self.store.duplicate(concept.concept, sup.supportee, frame.rgb, e.mask):
+            if self.store.duplicate(concept.concept, sup.supportee, frame.rgb, e.mask,
+                                    frame.camera_pose):
                 self.skipped["duplicate"] += 1
                 continue
             part, why_not = part_label(frame, contact, e.mask, r.mask, self.cfg)

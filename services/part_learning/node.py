@@ -28,7 +28,8 @@ from .training_process import TrainJob, train_in_process
 class PartLearningNode:
     def __init__(self, rt: Runtime, cfg: PartLearningConfig):
         self.rt, self.cfg = rt, cfg
-        self.store = ExemplarStore(cfg.store_dir, dedup_bits=cfg.dedup_bits)
+        self.store = ExemplarStore(cfg.store_dir, dedup_bits=cfg.dedup_bits,
+                                   same_view_m=cfg.same_view_m, same_view_deg=cfg.same_view_deg)
         if self.store.recovered:
             rt.log.warning("recovered the exemplar store: removed %d half-written files",
                            self.store.recovered)

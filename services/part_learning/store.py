@@ -87,6 +87,12 @@ def _pose_text(pose: Pose | None) -> str:
     return " ".join(f"{v:.5f}" for v in (*pose.position, *pose.orientation))
 
 
+def _pose_of(text: str) -> Pose:
+    """The pose ``_pose_text`` wrote."""
+    v = [float(x) for x in text.split()]
+    return Pose(tuple(v[:3]), tuple(v[3:7]))
+
+
 def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.ndarray:
     """A 2*size*size-bit hash of the masked object crop: grey levels above the mean + the mask."""
     ys, xs = mask_pixels(mask)
@@ -102,12 +108,17 @@ def perceptual_hash(rgb: np.ndarray, mask: np.ndarray, size: int = 16) -> np.nda
 
 
 class ExemplarStore:
-    def __init__(self, root: str | os.PathLike, dedup_bits: int = 12, recover: bool = True):
-        """``recover=False`` for a second process that only reads (training_process.py)."""
+    def __init__(self, root: str | os.PathLike, dedup_bits: int = 12, recover: bool = True,
+                 same_view_m: float = 0.0, same_view_deg: float = 0.0):
+        """``recover=False`` for a second process that only reads (training_process.py).
+        A view of an object is a duplicate of a stored one when their perceptual hashes
+        differ in at most ``dedup_bits`` bits, or when the camera was within
+        ``same_view_m`` and ``same_view_deg`` of where it was for it (0: by the hash only)."""
         self.root = Path(root)
         self.files = self.root / "exemplars"
         self.files.mkdir(parents=True, exist_ok=True)
         self.dedup_bits = dedup_bits
+        self.same_view_m, self.same_view_deg = same_view_m, same_view_deg
         self.db = sqlite3.connect(self.root / "index.sqlite", isolation_level=None,
                                   check_same_thread=False)
         self.db.execute("PRAGMA journal_mode=WAL")
@@ -127,7 +138,7 @@ class ExemplarStore:
         if not ex.part_mask.any():
             raise ValueError("exemplar has an empty part mask")
         phash = perceptual_hash(ex.rgb, ex.object_mask)
-        if self._stored_like(ex.concept, ex.object_id, phash):
+        if self._stored_like(ex.concept, ex.object_id, phash, ex.camera_pose):
             return None
         buf = io.BytesIO()
         np.savez_compressed(buf, rgb=ex.rgb, depth=ex.depth, object_mask=ex.object_mask,
@@ -147,17 +158,31 @@ class ExemplarStore:
              _pose_text(ex.camera_pose)))
         return int(cur.lastrowid)
 
-    def duplicate(self, concept: str, object_id: str, rgb: np.ndarray, object_mask: np.ndarray) -> bool:
+    def duplicate(self, concept: str, object_id: str, rgb: np.ndarray, object_mask: np.ndarray,
+                  camera_pose: Pose | None = None) -> bool:
         """Whether a view of ``object_id`` as near-identical as ``add`` skips is stored (asked
         before a label is made: most views of a still mug are such)."""
-        return self._stored_like(concept, object_id, perceptual_hash(rgb, object_mask))
+        return self._stored_like(concept, object_id, perceptual_hash(rgb, object_mask), camera_pose)
 
-    def _stored_like(self, concept: str, object_id: str, phash: np.ndarray) -> bool:
-        for (other,) in self.db.execute(
-                "SELECT phash FROM exemplars WHERE concept=? AND object_id=?", (concept, object_id)):
+    def _stored_like(self, concept: str, object_id: str, phash: np.ndarray,
+                     camera_pose: Pose | None) -> bool:
+        for other, pose_text in self.db.execute(
+                "SELECT phash, camera_pose FROM exemplars WHERE concept=? AND object_id=?",
+                (concept, object_id)):
             if np.count_nonzero(np.frombuffer(other, dtype=bool) != phash) <= self.dedup_bits:
                 return True
+            if camera_pose is not None and pose_text and self._same_view(camera_pose, _pose_of(pose_text)):
+                return True
         return False
+
+    def _same_view(self, a: Pose, b: Pose) -> bool:
+        """Whether the camera stood within ``same_view_m`` and turned within ``same_view_deg``."""
+        if self.same_view_m <= 0 or self.same_view_deg <= 0:
+            return False
+        moved = float(np.linalg.norm(np.subtract(a.position, b.position)))
+        cos_half = abs(float(np.dot(a.orientation, b.orientation)))  # unit quaternions
+        turned = np.degrees(2.0 * np.arccos(min(1.0, cos_half)))
+        return moved <= self.same_view_m and turned <= self.same_view_deg
 
     def save_concept(self, concept: str, supportee_class: str, supporter_class: str,
                      definition: str, ontology_path: str) -> None:
@@ -186,11 +211,7 @@ class ExemplarStore:
         """Where the camera was for each of the concept's exemplars that recorded it."""
         rows = self.db.execute("SELECT camera_pose FROM exemplars WHERE concept=? AND camera_pose != ''",
                                (concept,))
-        out = []
-        for (text,) in rows:
-            v = [float(x) for x in text.split()]
-            out.append(Pose(tuple(v[:3]), tuple(v[3:7])))
-        return out
+        return [_pose_of(text) for (text,) in rows]
 
     def list(self, concept: str | None = None) -> list[StoredExemplar]:
         q = "SELECT id, concept, object_id, situation_id, frame_id, file, sha256 FROM exemplars"
