@@ -27,29 +27,36 @@ from .observer import Observer
 # close_m). Not a relative ``azimuth``: swings of -30 degrees from wherever the head was add
 # up, and in runs full115 and full118 they took the head round the hooks and (before the sim
 # refused it) into the wall, so that most exemplars saw their mug from 0.25 m, cut off by the
-# frame's edge. Not from high above: seen from the head's
-# height a hanging mug's handle always stands out of its outline, and offline in the demo
-# scene full97's head missed handles seen in front of a standing mug's body (probability
-# under 0.08 on them). Every other look from 55 degrees up (run full98) took off-hook
-# detection there 0.28 -> 0.61, but its labels got worse (5 of 24 sampled exemplars marked
-# a streak along a peg lying over a mug's body): validation IoU on its own labels 0.54 ->
-# 0.26, live off-hook precision 0.55 -> 0.38, the random-scene bench's 0.83 -> 0.74.
+# frame's edge. From two heights in turn (sim ``elevation``, each look names one: a look
+# without it keeps the height of the look before): seen from the head's height a hanging
+# mug's handle always stands out of its outline, but a mug standing on a table is seen from
+# above, where the handle lies in front of the body or beside the rim (the parts bench's
+# camera looks down 10-69 degrees at them, median 46; at hanging mugs 10, mostly). Session 50: demo runs full203 (head's height only), full204 (45 degrees
+# only) and full205 (in turn), three trainings each on the exemplars of the run's first
+# training, parts bench on seeds 720000 x10 / 740000 x20, means. Off hooks, detection 0.73 /
+# 0.74, 0.83 / 0.84, 0.81 / 0.86; precision 0.72 / 0.78, 0.87 / 0.79, 0.73 / 0.81. On hooks,
+# detection 0.81 / 0.87, 0.79 / 0.90, 0.88 / 0.91; precision 0.85 / 0.86, 0.64 / 0.73, 0.78 /
+# 0.85. Session 22's try of every other look from 55 degrees (full98) made worse labels; the
+# labels bench now finds them as good from above (services/part_learning/README.md).
 COLLECT_BEARINGS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
+COLLECT_ELEVATIONS_DEG = (15.0, 45.0)
 
 
-def collect_look(i: int, targets: int, close_m: float) -> tuple[int, float, float]:
-    """The ``i``-th collection look among ``targets`` hooks: (which hook, distance, bearing).
-    The bearing moves on each round of the hooks, the distance after every bearing has been
-    used. Tried and left out (session 49, runs full200-201): the distance moving each round
-    too, so that a first training sees the mugs from near and far (the first 40 exemplars'
-    mugs 0.29-0.63 m away, against 0.39-0.57): its first head on the parts bench read off
-    hooks as the others (detection 0.68 / 0.74, precision 0.81 / 0.79 on 720000 / 740000), and
-    live off-hook detection was 0.96 in one run and 0.59 in the next."""
+def collect_look(i: int, targets: int, close_m: float) -> tuple[int, float, float, float]:
+    """The ``i``-th collection look among ``targets`` hooks: (which hook, distance, bearing,
+    elevation). The bearing moves on each round of the hooks, the distance after every
+    bearing has been used, the elevation from hook to hook and round to round. Tried and
+    left out (session 49, runs full200-201): the distance moving each round too, so that a
+    first training sees the mugs from near and far (the first 40 exemplars' mugs 0.29-0.63 m
+    away, against 0.39-0.57): its first head on the parts bench read off hooks as the others
+    (detection 0.68 / 0.74, precision 0.81 / 0.79 on 720000 / 740000), and live off-hook
+    detection was 0.96 in one run and 0.59 in the next."""
     rnd, hook = divmod(i, targets)
     sides, distances = len(COLLECT_BEARINGS_DEG), len(COLLECT_DISTANCES_M)
     return (hook, close_m + COLLECT_DISTANCES_M[(rnd // sides) % distances],
-            COLLECT_BEARINGS_DEG[rnd % sides])
+            COLLECT_BEARINGS_DEG[rnd % sides],
+            COLLECT_ELEVATIONS_DEG[(hook + rnd) % len(COLLECT_ELEVATIONS_DEG)])
 
 
 WIDE_LOOK_M = 1.0  # how far the head steps back to see more hooks of a rack
@@ -278,8 +285,8 @@ class Scenario:
             targets = self._collect_targets()
             if targets:  # go close to each hook in turn, from new angles and distances each
                 # round (a view seen before gives only duplicate exemplars)
-                which, dist, bearing = collect_look(i, len(targets), self.cfg.close_m)
-                gid = self.goal("look", targets[which], f"{dist:.2f}", "", str(bearing))
+                which, dist, bearing, elevation = collect_look(i, len(targets), self.cfg.close_m)
+                gid = self.goal("look", targets[which], f"{dist:.2f}", "", str(bearing), str(elevation))
                 self.wait_goal(gid, 15.0)
             i += 1
             self.obs.wait(lambda: False, 3.0)

@@ -1,19 +1,28 @@
 import time
 
 from hanging.schema import GoalStatus
-from services.demo.scenario import (COLLECT_BEARINGS_DEG, COLLECT_DISTANCES_M, Scenario,
-                                    ScenarioConfig, _distance, collect_look, mugs_on_hook)
+from services.demo.scenario import (COLLECT_BEARINGS_DEG, COLLECT_DISTANCES_M, COLLECT_ELEVATIONS_DEG,
+                                    Scenario, ScenarioConfig, _distance, collect_look, mugs_on_hook)
 
 
 def test_collection_looks_at_each_hook_from_each_side_then_from_the_next_distance():
+    low, high = COLLECT_ELEVATIONS_DEG
     for targets in (1, 2, 3, 4, 6):
         rounds = len(COLLECT_BEARINGS_DEG) * len(COLLECT_DISTANCES_M)
         looks = [collect_look(i, targets, 0.55) for i in range(targets * rounds)]
-        assert [h for h, _d, _b in looks] == [i % targets for i in range(len(looks))]
+        assert [h for h, _d, _b, _e in looks] == [i % targets for i in range(len(looks))]
         for hook in range(targets):  # every side from every distance, once each
-            mine = [(round(d - 0.55, 3), b) for h, d, b in looks if h == hook]
+            mine = [(round(d - 0.55, 3), b) for h, d, b, _e in looks if h == hook]
             assert sorted(mine) == sorted((d, b) for d in COLLECT_DISTANCES_M for b in COLLECT_BEARINGS_DEG)
             assert [d for d, _b in mine[:len(COLLECT_BEARINGS_DEG)]] == [0.0] * len(COLLECT_BEARINGS_DEG)
+            # from the two heights in turn: each side from both within two rounds of sides
+            heights = [e for h, _d, _b, e in looks if h == hook]
+            assert all(a != b for a, b in zip(heights, heights[1:]))
+            sides = 2 * len(COLLECT_BEARINGS_DEG)
+            assert {(b, e) for h, _d, b, e in looks[:targets * sides] if h == hook} == \
+                {(b, e) for b in COLLECT_BEARINGS_DEG for e in (low, high)}
+        if targets > 1:  # and one hook from high while the next is seen from low
+            assert looks[0][3] != looks[1][3]
 
 
 def test_a_hook_is_taken_by_a_mug_seen_on_it_and_not_by_beliefs_about_unseen_mugs():
