@@ -31,13 +31,14 @@ from .observer import Observer
 # without it keeps the height of the look before): seen from the head's height a hanging
 # mug's handle always stands out of its outline, but a mug standing on a table is seen from
 # above, where the handle lies in front of the body or beside the rim (the parts bench's
-# camera looks down 10-69 degrees at them, median 46; at hanging mugs 10, mostly). Session 50: demo runs full203 (head's height only), full204 (45 degrees
-# only) and full205 (in turn), three trainings each on the exemplars of the run's first
-# training, parts bench on seeds 720000 x10 / 740000 x20, means. Off hooks, detection 0.73 /
-# 0.74, 0.83 / 0.84, 0.81 / 0.86; precision 0.72 / 0.78, 0.87 / 0.79, 0.73 / 0.81. On hooks,
-# detection 0.81 / 0.87, 0.79 / 0.90, 0.88 / 0.91; precision 0.85 / 0.86, 0.64 / 0.73, 0.78 /
-# 0.85. Session 22's try of every other look from 55 degrees (full98) made worse labels; the
-# labels bench now finds them as good from above (services/part_learning/README.md).
+# camera looks down 10-69 degrees at them, median 46; at hanging mugs 10, mostly). Session
+# 50: demo runs full203 (head's height only), full204 (45 degrees only) and full205 (in
+# turn), three trainings each on the exemplars of the run's first training, parts bench on
+# seeds 720000 x10 / 740000 x20, means. Off hooks, detection 0.73 / 0.74, 0.83 / 0.84, 0.81
+# / 0.86; precision 0.72 / 0.78, 0.87 / 0.79, 0.73 / 0.81. On hooks, detection 0.81 / 0.87,
+# 0.79 / 0.90, 0.88 / 0.91; precision 0.85 / 0.86, 0.64 / 0.73, 0.78 / 0.85 (part_learning
+# README, "Views from two heights"). Session 22's try of every other look from 55 degrees
+# (full98) made worse labels; the labels bench now finds them as good from above.
 COLLECT_BEARINGS_DEG = (-30.0, 0.0, 30.0, -15.0, 15.0)
 COLLECT_DISTANCES_M = (0.0, 0.15, -0.1)
 COLLECT_ELEVATIONS_DEG = (15.0, 45.0)

@@ -135,7 +135,7 @@ class PartLearner:
                 self.skipped["no_contact_mask"] += 1
                 continue
             if self.store.duplicate(concept.concept, sup.supportee, frame.rgb, e.mask,
-                                    frame.camera_pose):
+                                    frame.camera_pose, sup.supporter):
                 self.skipped["duplicate"] += 1
                 continue
             part, why_not = part_label(frame, contact, e.mask, r.mask, self.cfg)

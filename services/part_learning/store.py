@@ -112,8 +112,9 @@ class ExemplarStore:
                  same_view_m: float = 0.0, same_view_deg: float = 0.0):
         """``recover=False`` for a second process that only reads (training_process.py).
         A view of an object is a duplicate of a stored one when their perceptual hashes
-        differ in at most ``dedup_bits`` bits, or when the camera was within
-        ``same_view_m`` and ``same_view_deg`` of where it was for it (0: by the hash only)."""
+        differ in at most ``dedup_bits`` bits, or when the object has the same supporter and
+        the camera was within ``same_view_m`` and ``same_view_deg`` of where it was for it
+        (0: by the hash only)."""
         self.root = Path(root)
         self.files = self.root / "exemplars"
         self.files.mkdir(parents=True, exist_ok=True)
@@ -138,7 +139,7 @@ class ExemplarStore:
         if not ex.part_mask.any():
             raise ValueError("exemplar has an empty part mask")
         phash = perceptual_hash(ex.rgb, ex.object_mask)
-        if self._stored_like(ex.concept, ex.object_id, phash, ex.camera_pose):
+        if self._stored_like(ex.concept, ex.object_id, phash, ex.camera_pose, ex.supporter_id):
             return None
         buf = io.BytesIO()
         np.savez_compressed(buf, rgb=ex.rgb, depth=ex.depth, object_mask=ex.object_mask,
@@ -159,19 +160,22 @@ class ExemplarStore:
         return int(cur.lastrowid)
 
     def duplicate(self, concept: str, object_id: str, rgb: np.ndarray, object_mask: np.ndarray,
-                  camera_pose: Pose | None = None) -> bool:
-        """Whether a view of ``object_id`` as near-identical as ``add`` skips is stored (asked
-        before a label is made: most views of a still mug are such)."""
-        return self._stored_like(concept, object_id, perceptual_hash(rgb, object_mask), camera_pose)
+                  camera_pose: Pose | None = None, supporter_id: str = "") -> bool:
+        """Whether a view of ``object_id`` (on ``supporter_id``, seen from ``camera_pose``) as
+        near-identical as ``add`` skips is stored (asked before a label is made: most views
+        of a still mug are such)."""
+        return self._stored_like(concept, object_id, perceptual_hash(rgb, object_mask), camera_pose,
+                                 supporter_id)
 
     def _stored_like(self, concept: str, object_id: str, phash: np.ndarray,
-                     camera_pose: Pose | None) -> bool:
-        for other, pose_text in self.db.execute(
-                "SELECT phash, camera_pose FROM exemplars WHERE concept=? AND object_id=?",
+                     camera_pose: Pose | None, supporter_id: str) -> bool:
+        for other, pose_text, on in self.db.execute(
+                "SELECT phash, camera_pose, supporter_id FROM exemplars WHERE concept=? AND object_id=?",
                 (concept, object_id)):
             if np.count_nonzero(np.frombuffer(other, dtype=bool) != phash) <= self.dedup_bits:
                 return True
-            if camera_pose is not None and pose_text and self._same_view(camera_pose, _pose_of(pose_text)):
+            if camera_pose is not None and pose_text and on == supporter_id \
+                    and self._same_view(camera_pose, _pose_of(pose_text)):
                 return True
         return False
 

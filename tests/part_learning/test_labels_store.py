@@ -84,7 +84,7 @@ def test_store_round_trip_dedup_and_reopen(tmp_path):
 
 def test_a_view_from_where_the_camera_stood_is_a_duplicate(tmp_path):
     """Different pictures of a mug (it rocks on its hook) from one camera pose are one view;
-    a camera 5 cm away or turned 5 degrees gives a new one."""
+    a camera 5 cm away or turned 5 degrees, or the mug on another hook, gives a new one."""
     from dataclasses import replace
     from hanging.schema import Pose
 
@@ -95,13 +95,16 @@ def test_a_view_from_where_the_camera_stood_is_a_duplicate(tmp_path):
     store = ExemplarStore(tmp_path, same_view_m=0.02, same_view_deg=2.0)
     assert store.add(seen_from(0, here)) is not None
     assert store.add(seen_from(1, here)) is None
-    assert store.duplicate("MugSuppByHook", "mug_1", _exemplar(2).rgb, _exemplar(2).object_mask, here)
+    assert store.duplicate("MugSuppByHook", "mug_1", _exemplar(2).rgb, _exemplar(2).object_mask, here,
+                           "hook_1")
     assert store.add(seen_from(3, Pose((0.55, 0.2, 1.4), here.orientation))) is not None
     half = np.radians(5.0) / 2  # 5 degrees about z
     turned = Pose(here.position, (float(np.cos(half)), 0.0, 0.0, float(np.sin(half))))
     assert store.add(seen_from(4, turned)) is not None
-    # another object from the same place, and the hash alone (no thresholds): new views
+    # another object from the same place, the mug on another hook, and the hash alone (no
+    # thresholds): new views
     assert store.add(replace(seen_from(5, here), object_id="mug_2")) is not None
+    assert store.add(replace(seen_from(6, here), supporter_id="hook_2")) is not None
     by_hash = ExemplarStore(tmp_path / "by_hash")
     assert by_hash.add(seen_from(0, here)) is not None and by_hash.add(seen_from(1, here)) is not None
 
