@@ -5,9 +5,11 @@ quality bounds what it can learn. On random hook scenes (new seeds) the camera l
 that hang on hooks, perception (the newest whole-object model, no part heads needed) answers
 the contacts of the mugs it sees, and each Mug-Hook contact becomes a label as the part
 learner makes it: load-bearing contact, grown, and - the variant ``cut`` - cut to the
-protrusion. Each label is scored against the simulation's true handle pixels of the mug it
-lies on (evaluation only): precision (share of label pixels on the handle), handle pixels
-covered, and views with no label.
+protrusion; each also without what looks like the hook (``_unlike_supporter``). Each label
+is scored against the simulation's true handle pixels of the mug it lies on (evaluation only): precision (share of label pixels on the handle), handle pixels
+covered, and views with no label. Label pixels off the handle are split by what truly lies
+there: the same mug's body (``on_body_px``), a hook the whole-object network gave to the mug
+(``on_hook_px``), or anything else (``elsewhere_px``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from hanging.schema import Action, Query, QuerySet
 
 
 def _score() -> dict:
-    return {"views": 0, "labelled": 0, "label_px": 0, "on_handle_px": 0, "handle_px": 0}
+    return {"views": 0, "labelled": 0, "label_px": 0, "on_handle_px": 0, "handle_px": 0,
+            "on_body_px": 0, "on_hook_px": 0, "elsewhere_px": 0}
 
 
 def _summary(acc: dict) -> dict:
@@ -45,8 +48,11 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
 
     model = load_latest(model_root)[0]
     model = replace(model, parts=(), classes=model.net_classes)  # whole objects only
-    variants = {"grown": replace(PartLearningConfig(), label_to_protrusion=False),
-                "cut": replace(PartLearningConfig(), label_to_protrusion=True)}
+    base = PartLearningConfig()
+    variants = {"grown": replace(base, label_to_protrusion=False, label_unlike_supporter=False),
+                "cut": replace(base, label_to_protrusion=True, label_unlike_supporter=False),
+                "grown_unlike_supporter": replace(base, label_to_protrusion=False, label_unlike_supporter=True),
+                "cut_unlike_supporter": replace(base, label_to_protrusion=True, label_unlike_supporter=True)}
     acc = {k: _score() for k in variants}
     rng = np.random.default_rng(first_seed)
     config = PerceptionConfig(track_min_hits=1)  # each view is scored on its own
@@ -90,7 +96,12 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
                 if not under.size:
                     continue
                 idx = int(np.bincount(under).argmax())
-                handle = (gt.instance == idx) & (gt.part > 0)
+                # a "mug" that is mostly something else (a piece of hook) has no handle or body
+                is_mug = gt.object_classes[idx - 1] == "Mug"
+                handle = (gt.instance == idx) & (gt.part > 0) & is_mug
+                body = (gt.instance == idx) & (gt.part == 0) & is_mug
+                hook_ids = [i + 1 for i, c in enumerate(gt.object_classes) if c == "Hook"]
+                on_hook = np.isin(gt.instance, hook_ids)
                 for name, cfg in variants.items():
                     label, _why = part_label(frame, contact, mug.mask, hook.mask, cfg)
                     a = acc[name]
@@ -100,6 +111,9 @@ def run(out_path: str, model_root: str = "var/models", scenes: int = 12, views: 
                         a["labelled"] += 1
                         a["label_px"] += int(label.sum())
                         a["on_handle_px"] += int((label & handle).sum())
+                        a["on_body_px"] += int((label & body).sum())
+                        a["on_hook_px"] += int((label & on_hook).sum())
+                        a["elsewhere_px"] += int((label & ~handle & ~body & ~on_hook).sum())
         close = getattr(world, "close", None)
         if close is not None:
             close()

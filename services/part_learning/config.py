@@ -50,6 +50,16 @@ class PartLearningConfig:
     # found no pose twice (a timeout; "part not seen" from four sides). Part README.
     label_to_protrusion: bool = False
     min_part_px: int = 8  # smaller (grown, cut) parts are not worth storing
+    # Label pixels that look like the supporter are the supporter (perception.parts.colour_unlike):
+    # where the whole-object network gave a piece of the hook to the mug (the rod through the
+    # handle), the contact grows over it. Colours are told apart by their ``colour_neighbours``
+    # nearest samples (CIE Lab, lightness weighted ``colour_lightness_weight``); a view in
+    # which supporter and supportee are not told apart ``colour_separation_min`` of the time
+    # gives no exemplar (``looks_like_supporter``).
+    label_unlike_supporter: bool = False
+    colour_neighbours: int = 7
+    colour_lightness_weight: float = 0.5
+    colour_separation_min: float = 0.9
     # An exemplar shows a supporter holding its supportee up alone: none is taken while the
     # supportee is believed to move, while it touches one of ``holder_classes`` (the agent's
     # own hand: a mug it is hanging is held by it, not yet by the hook), nor until the support

@@ -17,6 +17,14 @@ touches the side of the handle, does not hold the mug up. ``load_bearing`` keeps
 pixels with supporter points below them (in a downward cone, in the world frame given by
 the camera pose) and the growth starts from those only. Measured on 12 random hook scenes,
 8 views each: without this filter 31 % of the grown label lay on the true handle.
+
+The whole-object network is least sure where two objects meet, and that is where a label
+starts: on a mug hanging on a hook it often gives the rod through the handle to the mug, the
+rod is within millimetres of the hook, and the label grows along it. With
+``cfg.label_unlike_supporter`` the label pixels whose colour is the supporter's rather than
+the supportee's are taken back (``perception.parts.colour_unlike``), and a view in which the
+two look alike (a dark mug on a dark hook; a piece of hook the network calls a mug) gives no
+label: there the label cannot be told from the hook at all.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ from scipy.sparse.csgraph import dijkstra
 from hanging.pixels import mask_pixels
 from hanging.schema import CameraIntrinsics, Frame, Pose
 from services.perception.geometry import camera_to_world, mask_points
-from services.perception.parts import cut_to_protrusion
+from services.perception.parts import colour_unlike, cut_to_protrusion
 
 
 def back_project(depth: np.ndarray, k: CameraIntrinsics) -> np.ndarray:
@@ -103,9 +111,10 @@ def load_bearing(depth: np.ndarray, k: CameraIntrinsics, camera_pose: Pose, cont
 def part_label(frame: Frame, contact: np.ndarray, supportee: np.ndarray, supporter: np.ndarray,
                cfg) -> tuple[np.ndarray | None, str]:
     """The part label of one view (``cfg``: PartLearningConfig), or None and why not
-    (``no_load_bearing``, ``part_too_small``): the load-bearing contact pixels (axiom 17: the
-    supporter *below* the part), grown over the surface, cut to the protrusion of the
-    supportee's body they lie on (``cfg.label_to_protrusion``)."""
+    (``no_load_bearing``, ``looks_like_supporter``, ``part_too_small``): the load-bearing
+    contact pixels (axiom 17: the supporter *below* the part), grown over the surface, cut to
+    the protrusion of the supportee's body they lie on (``cfg.label_to_protrusion``), less
+    what looks like the supporter (``cfg.label_unlike_supporter``)."""
     bearing = load_bearing(frame.depth, frame.intrinsics, frame.camera_pose, contact, supporter,
                            cfg.bearing_radius_m, cfg.bearing_cone_deg)
     if not bearing.any():
@@ -115,6 +124,11 @@ def part_label(frame: Frame, contact: np.ndarray, supportee: np.ndarray, support
     if cfg.label_to_protrusion:
         part = cut_to_protrusion(part, supportee, frame.depth, frame.intrinsics,
                                  frame.camera_pose)[0] & supportee
+    if cfg.label_unlike_supporter:
+        part = colour_unlike(frame.rgb, part, supportee, supporter, cfg.colour_neighbours,
+                             cfg.colour_lightness_weight, cfg.colour_separation_min)
+        if part is None:
+            return None, "looks_like_supporter"
     if part.sum() < cfg.min_part_px:
         return None, "part_too_small"
     return part, ""

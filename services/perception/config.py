@@ -112,6 +112,12 @@ class PerceptionConfig:
     # precision -0.013 / -0.02, on hooks precision -0.01 to -0.03: a trade, off (session 49,
     # part_learning/README.md)
     part_best_protrusion_min_prob: float = 0.0
+    # ... and without what looks like an object next to it (parts.unlike_neighbours): the rod of
+    # the hook through a mug's handle, which the whole-object network gives to the mug. Parts
+    # bench (10 scenes from 720000, 20 from 740000), four heads, the same head without / with:
+    # precision +0.01 to +0.05 on and off hooks (on hooks from 740000: 0.88 -> 0.93, 0.81 ->
+    # 0.86, 0.85 -> 0.89, 0.81 -> 0.86), detection the same or higher (part_learning README)
+    part_unlike_neighbours: bool = True
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged
     # ... and without what is seen through it: pieces of it this much behind the piece next to

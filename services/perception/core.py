@@ -50,7 +50,7 @@ from .depth_split import split_at_depth_jumps, without_seen_through
 from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import (attach_parts, best_protrusion, cut_to_protrusion, outline_on_frame_edge,
-                    related, split_parts)
+                    related, split_parts, unlike_neighbours)
 from .segmentation import STUFF_CLASSES, LogitsMemo, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
@@ -416,6 +416,9 @@ class Perception:
                         cfg.part_axis_voxel_m)
             if cfg.part_seen_through_m > 0:
                 region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
+            if cfg.part_unlike_neighbours:
+                region = unlike_neighbours(frame.rgb, region, whole.mask,
+                                           [o.mask for o in objects.values() if o is not whole])
             # a whole the frame's edge cuts off: the body fitted to what is left of it is no
             # check on the head (live, full181: a hanging mug 0.42 m away in the frame's corner,
             # fitted 58 degrees off its axis, and the cut grew the head's 69 unsure body pixels
@@ -437,7 +440,7 @@ class Perception:
             refined[whole.object_id] = (*inputs, region.copy())
             return region
 
-        refines = cfg.part_to_protrusion or cfg.part_seen_through_m > 0
+        refines = cfg.part_to_protrusion or cfg.part_seen_through_m > 0 or cfg.part_unlike_neighbours
         for part in attach_parts(objects, part_masks, part_of, cfg.min_part_px,
                                  refine if refines else None):
             objects[part.object_id] = part

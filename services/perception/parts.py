@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from hanging.ids import part_id
 from hanging.revolution import beyond_wall, radial, symmetry_axis
@@ -66,6 +67,60 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
             if int(region.sum()) >= min_px:
                 out.append(TrackedObject(part_id(obj.object_id, part), part, region))
     return out
+
+
+def _colours(rgb: np.ndarray, mask: np.ndarray, lightness_weight: float,
+             most: int | None = None) -> np.ndarray:
+    """CIE Lab colours of ``mask``'s pixels (lightness scaled), evenly thinned to ``most``."""
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2LAB)[mask].astype(np.float32)
+    lab[:, 0] *= lightness_weight
+    if most is not None and len(lab) > most:
+        lab = lab[:: int(np.ceil(len(lab) / most))]
+    return lab
+
+
+def colour_unlike(rgb: np.ndarray, region: np.ndarray, own: np.ndarray, other: np.ndarray,
+                  neighbours: int = 7, lightness_weight: float = 0.5, separation_min: float = 0.9,
+                  samples: int = 400) -> np.ndarray | None:
+    """``region`` (on the object ``own``) without the pixels whose colour is that of the
+    object ``other`` rather than the rest of ``own``'s, by a vote of their ``neighbours``
+    nearest samples of both (CIE Lab, lightness weighted ``lightness_weight``: shading is not
+    stuff). None when the two cannot be told apart: fewer than ``separation_min`` of their
+    own samples are voted to their own side. Unchanged when either has fewer than 30 pixels.
+
+    Where the whole-object network meets two objects it is least sure, and it gives one
+    object's pixels to the other: the rod of a hook through a mug's handle, to the mug."""
+    body = own & ~region
+    if body.sum() < 30 or other.sum() < 30:
+        return region
+    theirs = _colours(rgb, other, lightness_weight, samples)
+    ours = _colours(rgb, body, lightness_weight, samples)
+    pool = np.concatenate([theirs, ours])
+    is_theirs = np.r_[np.ones(len(theirs)), np.zeros(len(ours))]
+    tree = cKDTree(pool)
+    _, near = tree.query(pool, k=neighbours + 1)  # the first is the sample itself
+    own_side = (is_theirs[near[:, 1:]].mean(axis=1) > 0.5) == (is_theirs > 0.5)
+    if own_side.mean() < separation_min:
+        return None
+    _, near = tree.query(_colours(rgb, region, lightness_weight), k=neighbours)
+    out = region.copy()
+    out[region] = is_theirs[near].mean(axis=1) <= 0.5
+    return out
+
+
+def unlike_neighbours(rgb: np.ndarray, region: np.ndarray, own: np.ndarray,
+                      others: list[np.ndarray], near_px: int = 2, **colour) -> np.ndarray:
+    """``region`` without what looks like the objects (``others``' masks) that come within
+    ``near_px`` of it (``colour_unlike``, keyword arguments ``colour``); unchanged where none
+    does or they cannot be told from ``own`` by colour."""
+    if not region.any():
+        return region
+    near = cv2.dilate(region.astype(np.uint8), np.ones((2 * near_px + 1,) * 2, np.uint8)).astype(bool)
+    touching = [m for m in others if (m & near).any()]
+    if not touching:
+        return region
+    out = colour_unlike(rgb, region, own, np.logical_or.reduce(touching), **colour)
+    return region if out is None else out
 
 
 def outline_on_frame_edge(mask: np.ndarray) -> float:

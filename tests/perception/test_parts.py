@@ -236,3 +236,62 @@ def test_where_the_limited_part_was_all_body_the_surest_protrusion_is_the_part()
     # nothing fitted, or no candidate: no part
     assert not best_protrusion(candidates, prob, whole, depth, K, LOOK_Y, None, whole.sum()).any()
     assert not best_protrusion(candidates & body, prob, whole, depth, K, LOOK_Y, fit, 20).sum() >= 8
+
+
+from services.perception.parts import colour_unlike, unlike_neighbours  # noqa: E402
+
+
+def _mug_on_grey_rod(mug_rgb, rod_rgb=(77, 77, 82)):
+    """A 60x60 picture: a mug's body (rows 32-49, cols 10-49) and handle (rows 20-31, cols
+    25-34), a grey rod through the handle (rows 28-31, all columns) whose pixels there the
+    network gave to the mug; the label is the handle with those rod pixels."""
+    rgb = np.full((60, 60, 3), 150, np.uint8)
+    mug = np.zeros((60, 60), bool)
+    mug[32:50, 10:50] = True
+    mug[20:32, 25:35] = True
+    rgb[mug] = mug_rgb
+    rgb[28:32, :] = rod_rgb
+    rod = np.zeros_like(mug)
+    rod[28:32, :] = True
+    supporter = rod & ~mug  # the rod outside the mug: what the network called hook
+    label = np.zeros_like(mug)
+    label[20:32, 25:35] = True
+    shading = np.random.default_rng(0).integers(-12, 13, rgb.shape)
+    return np.clip(rgb + shading, 0, 255).astype(np.uint8), label, mug, supporter
+
+
+def test_label_pixels_that_look_like_the_supporter_are_taken_back():
+    rgb, label, mug, supporter = _mug_on_grey_rod((200, 40, 40))
+    out = colour_unlike(rgb, label, mug, supporter)
+    assert out is not None
+    assert out[20:28, 25:35].all()  # the handle stays
+    assert not out[28:32].any()  # the rod under it goes
+    assert not (out & ~label).any()
+
+
+def test_a_supportee_that_looks_like_its_supporter_gives_no_label():
+    rgb, label, mug, supporter = _mug_on_grey_rod((80, 80, 84))
+    assert colour_unlike(rgb, label, mug, supporter) is None
+
+
+def test_too_little_to_sample_leaves_the_label_as_it_was():
+    rgb, label, mug, supporter = _mug_on_grey_rod((200, 40, 40))
+    tiny = np.zeros_like(supporter)
+    tiny[0, :5] = True
+    assert (colour_unlike(rgb, label, mug, tiny) == label).all()
+
+
+def test_a_part_loses_what_looks_like_the_object_it_touches_and_not_what_is_far():
+    rgb, label, mug, hook = _mug_on_grey_rod((40, 90, 210))
+    out = unlike_neighbours(rgb, label, mug, [hook])
+    assert out[20:28, 25:35].all() and not out[28:32].any()
+    far = np.zeros_like(hook)
+    far[0:10, 50:60] = True  # grey too, but nowhere near the part
+    rgb[far] = (77, 77, 82)
+    assert (unlike_neighbours(rgb, label, mug, [far]) == label).all()
+    assert not unlike_neighbours(rgb, np.zeros_like(label), mug, [hook]).any()
+
+
+def test_a_part_on_an_object_coloured_like_its_neighbour_is_left_as_it_was():
+    rgb, label, mug, hook = _mug_on_grey_rod((80, 80, 84))
+    assert (unlike_neighbours(rgb, label, mug, [hook]) == label).all()
