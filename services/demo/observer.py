@@ -139,7 +139,8 @@ class Observer:
         if gt is not None:
             count_sim_views(self.sim_seen, ms, gt)
         if self.part_concept and gt is not None:
-            self.part_views.extend(score_parts(self.part_acc, ms, gt, self.part_concept))
+            self.part_views.extend(score_parts(self.part_acc, ms, gt, self.part_concept,
+                                               None if frame is None else frame.camera_pose))
             self.part_frames += 1
         now = time.monotonic()
         for m in ms.objects:
@@ -325,12 +326,14 @@ def count_sim_views(seen: dict, ms: MaskSet, gt: GroundTruthFrame) -> None:
             entry["seen_as"][oid] = entry["seen_as"].get(oid, 0) + 1
 
 
-def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> list[dict]:
+def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
+                camera_pose=None) -> list[dict]:
     """Add one frame's predicted part pixels of each perceived mug against the true handle
     pixels of the simulation mug it overlaps most (evaluation only). Returns one record per
     mug view: where the pixels went (``false_on``: the predicted pixels off the true handle,
-    by what they lie on), and the true mug's height and tilt (a standing mug, one in the
-    gripper's hand and one lying down score differently)."""
+    by what they lie on), the true mug's height and tilt (a standing mug, one in the
+    gripper's hand and one lying down score differently) and, given ``camera_pose``, where
+    the camera stood (``camera``: position and wxyz orientation, to look from there again)."""
     parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
     views = []
     for whole in (m for m in ms.objects if m.class_name == "Mug"):
@@ -351,6 +354,8 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str) -> l
                       "handle_px": int(true_handle.sum()), "z_m": round(float(pose.position[2]), 3),
                       "tilt_deg": round(_tilt_deg(pose), 1),
                       "false_on": _false_on(pred & ~true_handle, gt, sim_index)})
+        if camera_pose is not None:
+            views[-1]["camera"] = [round(float(v), 4) for v in (*camera_pose.position, *camera_pose.orientation)]
     return views
 
 
