@@ -115,8 +115,8 @@ class PerceptionConfig:
     # ... and without what looks like an object next to it (parts.unlike_neighbours): the rod of
     # the hook through a mug's handle, which the whole-object network gives to the mug. Parts
     # bench (10 scenes from 720000, 20 from 740000), four heads, the same head without / with:
-    # precision +0.01 to +0.05 on and off hooks (on hooks from 740000: 0.88 -> 0.93, 0.81 ->
-    # 0.86, 0.85 -> 0.89, 0.81 -> 0.86), detection the same or higher (part_learning README)
+    # precision +0.01 to +0.07 on and off hooks (on hooks from 740000: 0.88 -> 0.94, 0.81 ->
+    # 0.87, 0.85 -> 0.90, 0.81 -> 0.88), detection within 0.02 of before (part_learning README)
     part_unlike_neighbours: bool = True
     part_axis_voxel_m: float = 0.003  # slice thickness / 3 of the axis fit
     part_axis_residual_m: float = 0.018  # a worse fit is no body of revolution: part unchanged

@@ -111,16 +111,21 @@ def colour_unlike(rgb: np.ndarray, region: np.ndarray, own: np.ndarray, other: n
 def unlike_neighbours(rgb: np.ndarray, region: np.ndarray, own: np.ndarray,
                       others: list[np.ndarray], near_px: int = 2, **colour) -> np.ndarray:
     """``region`` without what looks like the objects (``others``' masks) that come within
-    ``near_px`` of it (``colour_unlike``, keyword arguments ``colour``); unchanged where none
-    does or they cannot be told from ``own`` by colour."""
+    ``near_px`` of it (``colour_unlike``, keyword arguments ``colour``), one object at a
+    time: together, a wall's 56 000 pixels drowned a hook's 150 in the samples. Unchanged
+    where none does, or where one cannot be told from ``own`` by colour."""
     if not region.any():
         return region
     near = cv2.dilate(region.astype(np.uint8), np.ones((2 * near_px + 1,) * 2, np.uint8)).astype(bool)
-    touching = [m for m in others if (m & near).any()]
-    if not touching:
-        return region
-    out = colour_unlike(rgb, region, own, np.logical_or.reduce(touching), **colour)
-    return region if out is None else out
+    for other in others:
+        if not (other & near).any():
+            continue
+        out = colour_unlike(rgb, region, own, other, **colour)
+        if out is not None:
+            region = out
+        if not region.any():
+            break
+    return region
 
 
 def outline_on_frame_edge(mask: np.ndarray) -> float:
