@@ -71,11 +71,14 @@ def attach_parts(objects: dict[str, TrackedObject], part_masks: dict[str, np.nda
 
 def _colours(rgb: np.ndarray, mask: np.ndarray, lightness_weight: float,
              most: int | None = None) -> np.ndarray:
-    """CIE Lab colours of ``mask``'s pixels (lightness scaled), evenly thinned to ``most``."""
-    lab = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2LAB)[mask].astype(np.float32)
+    """CIE Lab colours of ``mask``'s pixels (lightness scaled), evenly thinned to ``most``
+    first (only those are converted: a wall has 56 000)."""
+    at = np.flatnonzero(mask)
+    if most is not None and len(at) > most:
+        at = at[:: int(np.ceil(len(at) / most))]
+    picked = np.ascontiguousarray(rgb[..., :3].reshape(-1, 3)[at][None])
+    lab = cv2.cvtColor(picked, cv2.COLOR_RGB2LAB)[0].astype(np.float32)
     lab[:, 0] *= lightness_weight
-    if most is not None and len(lab) > most:
-        lab = lab[:: int(np.ceil(len(lab) / most))]
     return lab
 
 
