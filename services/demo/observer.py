@@ -20,6 +20,7 @@ from hanging.schema import (BeliefState, ConceptEvent, Frame, GoalStatus, Ground
                             MaskSet, ModelAnnouncement, ObjectMask, Progress, ServiceStatus,
                             TripleBatch)
 from services.part_learning.bench import add_part_score, new_part_score, part_summary
+from services.perception.parts import outline_on_frame_edge
 
 
 @dataclass
@@ -332,7 +333,9 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
     pixels of the simulation mug it overlaps most (evaluation only). Returns one record per
     mug view: where the pixels went (``false_on``: the predicted pixels off the true handle,
     by what they lie on), the true mug's height and tilt (a standing mug, one in the
-    gripper's hand and one lying down score differently) and, given ``camera_pose``, where
+    gripper's hand and one lying down score differently), the share of the perceived mug's
+    outline that is the frame's edge (``edge_share``: a mug the frame cuts off, whose part
+    perception checks less; parts.outline_on_frame_edge) and, given ``camera_pose``, where
     the camera stood (``camera``: position and wxyz orientation, to look from there again)."""
     parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
     views = []
@@ -353,6 +356,7 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
                       "part_px": int(pred.sum()), "on_handle_px": int((pred & true_handle).sum()),
                       "handle_px": int(true_handle.sum()), "z_m": round(float(pose.position[2]), 3),
                       "tilt_deg": round(_tilt_deg(pose), 1),
+                      "edge_share": round(outline_on_frame_edge(whole.mask), 3),
                       "false_on": _false_on(pred & ~true_handle, gt, sim_index)})
         if camera_pose is not None:
             views[-1]["camera"] = [round(float(v), 4) for v in (*camera_pose.position, *camera_pose.orientation)]

@@ -133,6 +133,13 @@ class PerceptionConfig:
     # away one head's false part on a hanging mug in the frame's corner, not another's, which
     # was sure of it (part_learning/README.md)
     part_sure_when_cut_by_frame: float = 0.2
+    # ... and a whole more than this share of whose outline is the frame's edge has no part
+    # at all (1: off; session 52, measured and left off). At 0.35: parts bench, four demo
+    # heads, on hooks precision +0.02-0.04 and detection -0.03-0.06 on 720000, the same on
+    # 740000; live (full215), on-hook precision 0.93 with the demo's mug in the frame's corner
+    # no longer its worst, but that mug's handle found in 61 % of its frames (81-96 % in
+    # full213-214), on-hook detection 0.81 (part_learning/README.md)
+    part_none_when_cut_by_frame: float = 1.0
     # A learned part's pixels are those its head gives at least its threshold, or this if
     # lower (1: the head's own). A head's threshold (0.3-0.5) is calibrated on hanging mugs
     # like those it learnt from; elsewhere it is less sure of the same handles and ranks them
@@ -261,9 +268,9 @@ class PerceptionConfig:
                      "part_best_protrusion_min_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (0: off), got {getattr(self, name)}")
-        if not 0.0 <= self.part_sure_when_cut_by_frame <= 1.0:
-            raise ValueError("PerceptionConfig.part_sure_when_cut_by_frame must be in [0, 1] (1: off),"
-                             f" got {self.part_sure_when_cut_by_frame}")
+        for name in ("part_sure_when_cut_by_frame", "part_none_when_cut_by_frame"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"PerceptionConfig.{name} must be in [0, 1] (1: off), got {getattr(self, name)}")
         if not 1 <= self.contact_thin_min_points <= self.contact_min_points:
             raise ValueError("PerceptionConfig.contact_thin_min_points must be in"
                              " [1, contact_min_points]")

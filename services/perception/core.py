@@ -424,10 +424,12 @@ class Perception:
             # fitted 58 degrees off its axis, and the cut grew the head's 69 unsure body pixels
             # to 188 along its edge, in 300 frames of one trial), so the head must be as sure
             # as it was calibrated to be
-            if marked is not None and region.any() and \
-                    outline_on_frame_edge(whole.mask) > cfg.part_sure_when_cut_by_frame and \
-                    float(marked.prob[region].max()) < marked.sure:
-                return np.zeros_like(region)
+            if region.any():
+                on_edge = outline_on_frame_edge(whole.mask)
+                if on_edge > cfg.part_none_when_cut_by_frame or (
+                        marked is not None and on_edge > cfg.part_sure_when_cut_by_frame
+                        and float(marked.prob[region].max()) < marked.sure):
+                    return np.zeros_like(region)
             return region
 
         def refine(region, whole, part):

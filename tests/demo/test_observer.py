@@ -111,6 +111,7 @@ def test_a_part_view_says_what_its_false_pixels_lie_on():
     (view,) = obs.part_views
     assert view["on_handle_px"] == 20
     assert view["false_on"] == {"own body": 4, "hook_1": 10, "background": 10}
+    assert view["edge_share"] == round(58 / 76, 3)  # all its outline but its right column is the frame's edge
     assert "camera" not in view  # no frame seen, so nothing to say where the camera stood
     from services.demo.observer import score_parts
     (view,) = score_parts(obs.part_acc, ms, gt, "MugSuppByHook", Pose((1, 2, 3), (0, 1, 0, 0)))

@@ -444,3 +444,32 @@ def test_the_outline_share_on_the_frames_edge():
     m[10:, 20:] = True  # the frame's corner: 19 of its 36 outline pixels on the frame.s edge
     assert outline_on_frame_edge(m) == 19 / 36
     assert outline_on_frame_edge(np.zeros((4, 4), bool)) == 0.0
+
+
+def test_a_whole_the_frame_cuts_beyond_the_set_share_has_no_part_however_sure(caster, monkeypatch):
+    """``part_none_when_cut_by_frame``: a whole more of whose outline is the frame's edge
+    than this loses its part even where the head was sure of it; one seen whole keeps it."""
+    import services.perception.core as core
+    from services.perception.parts import outline_on_frame_edge
+
+    monkeypatch.setattr(core, "cut_to_protrusion", lambda region, *a, **k: (region, None))
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    seg = RayCastLabelsWithUnsurePart(0.9)
+    frame, labels = caster.render(caster.look_at((0.0, -1.0, 0.7), (0.0, 0.0, 0.05)),
+                                  boxes(caster, x_right=0.62), stamp=0.0, frame_id=1)
+    found = {}
+    for share in (1.0, 0.1):
+        perception = Perception(seg, PerceptionConfig(track_min_hits=1, part_none_when_cut_by_frame=share))
+        ask(perception, ("objects", "", ""), iteration=1)
+        _batch, masks = perception.process(seg.feed(frame, labels))
+        edge = {m.object_id: outline_on_frame_edge(m.mask) for m in masks.objects if m.class_name == "Mug"}
+        found[share] = {m.object_id for m in masks.objects if m.class_name == "MugSuppByHook"}
+    cut = [w for w, e in edge.items() if e > 0.1]
+    assert len(cut) == 1 and len(edge) == 2  # one box seen whole, one the frame's edge cuts
+    assert found[1.0] == {f"{w}_mugsuppbyhook" for w in edge}
+    assert found[0.1] == {f"{w}_mugsuppbyhook" for w in edge if w not in cut}
+
+
+def test_the_share_of_a_cut_whole_without_a_part_is_checked():
+    with pytest.raises(ValueError, match="part_none_when_cut_by_frame"):
+        PerceptionConfig(part_none_when_cut_by_frame=1.5)
