@@ -60,6 +60,8 @@ class Observer:
     # handle pixels; "on hook" is the simulation's word too (``GroundTruthFrame.hooked``).
     part_concept: str = ""
     part_acc: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
+    # the same for mugs the frame's edge does not cut off (FULL_VIEW_EDGE_MAX)
+    part_acc_full_view: dict = field(default_factory=lambda: {k: new_part_score() for k in ("on_hook", "off_hook")})
     part_frames: int = 0
     part_views: list = field(default_factory=list)  # one record per scored mug view (part_views.jsonl)
     # evaluation only: the simulation object each perceived object overlapped most in most of
@@ -141,7 +143,8 @@ class Observer:
             count_sim_views(self.sim_seen, ms, gt)
         if self.part_concept and gt is not None:
             self.part_views.extend(score_parts(self.part_acc, ms, gt, self.part_concept,
-                                               None if frame is None else frame.camera_pose))
+                                               None if frame is None else frame.camera_pose,
+                                               self.part_acc_full_view))
             self.part_frames += 1
         now = time.monotonic()
         for m in ms.objects:
@@ -163,6 +166,7 @@ class Observer:
 
     def part_scores(self) -> dict:
         return {**{k: part_summary(a) for k, a in self.part_acc.items()},
+                "in_full_view": {k: part_summary(a) for k, a in self.part_acc_full_view.items()},
                 "frames_scored": self.part_frames}
 
     def _on_triples(self, batch: TripleBatch) -> None:
@@ -305,6 +309,11 @@ def most_voted(votes) -> str:
     return Counter(reversed(pool)).most_common(1)[0][0]  # a tie: the latest
 
 
+# A perceived mug at most this share of whose outline is the frame's edge is in full view:
+# perception's own bar for checking a part by the body's shape (perception config
+# part_sure_when_cut_by_frame). Live, nearly all false part pixels on hanging mugs were on
+# mugs cut off by the frame (full216: 45 of 50.5 thousand)
+FULL_VIEW_EDGE_MAX = 0.2
 SIM_VIEW_MIN_PX = 150  # a simulation object this large in a frame should be perceived
 SIM_VIEW_COVER = 0.2  # a perceived mask on this share of its pixels sees it
 
@@ -328,7 +337,7 @@ def count_sim_views(seen: dict, ms: MaskSet, gt: GroundTruthFrame) -> None:
 
 
 def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
-                camera_pose=None) -> list[dict]:
+                camera_pose=None, acc_full_view: dict | None = None) -> list[dict]:
     """Add one frame's predicted part pixels of each perceived mug against the true handle
     pixels of the simulation mug it overlaps most (evaluation only). Returns one record per
     mug view: where the pixels went (``false_on``: the predicted pixels off the true handle,
@@ -336,7 +345,8 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
     gripper's hand and one lying down score differently), the share of the perceived mug's
     outline that is the frame's edge (``edge_share``: a mug the frame cuts off, whose part
     perception checks less; parts.outline_on_frame_edge) and, given ``camera_pose``, where
-    the camera stood (``camera``: position and wxyz orientation, to look from there again)."""
+    the camera stood (``camera``: position and wxyz orientation, to look from there again).
+    ``acc_full_view``, if given, also gets the views of mugs in full view (``FULL_VIEW_EDGE_MAX``)."""
     parts = {whole_of(m.object_id, concept): m for m in ms.objects if m.class_name == concept}
     views = []
     for whole in (m for m in ms.objects if m.class_name == "Mug"):
@@ -350,13 +360,16 @@ def score_parts(acc: dict, ms: MaskSet, gt: GroundTruthFrame, concept: str,
         key = "on_hook" if gt.object_ids[sim_index - 1] in gt.hooked else "off_hook"
         pred = parts[whole.object_id].mask if whole.object_id in parts else np.zeros_like(true_handle)
         add_part_score(acc[key], pred, true_handle)
+        edge_share = outline_on_frame_edge(whole.mask)
+        if acc_full_view is not None and edge_share <= FULL_VIEW_EDGE_MAX:
+            add_part_score(acc_full_view[key], pred, true_handle)
         pose = gt.object_poses[sim_index - 1]
         views.append({"frame": ms.frame_id, "stamp": round(ms.stamp, 3), "mug": gt.object_ids[sim_index - 1],
                       "perceived": whole.object_id, "where": key, "mug_px": int(whole.mask.sum()),
                       "part_px": int(pred.sum()), "on_handle_px": int((pred & true_handle).sum()),
                       "handle_px": int(true_handle.sum()), "z_m": round(float(pose.position[2]), 3),
                       "tilt_deg": round(_tilt_deg(pose), 1),
-                      "edge_share": round(outline_on_frame_edge(whole.mask), 3),
+                      "edge_share": round(edge_share, 3),
                       "false_on": _false_on(pred & ~true_handle, gt, sim_index)})
         if camera_pose is not None:
             views[-1]["camera"] = [round(float(v), 4) for v in (*camera_pose.position, *camera_pose.orientation)]

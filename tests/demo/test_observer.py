@@ -235,3 +235,33 @@ def test_a_trial_on_a_mug_that_already_was_where_the_goal_wants_it_is_no_success
     assert not TrialResult("unhook", "part", "mug_1", "table_1", "succeeded", "", 1.0, never).success
     elsewhere = {**off, "hooked_anywhere": True}  # moved onto another hook
     assert not TrialResult("unhook", "part", "mug_1", "table_1", "succeeded", "", 1.0, elsewhere).success
+
+
+def test_parts_on_mugs_in_full_view_are_also_scored_apart():
+    """``parts.in_full_view``: the same scores for the mugs the frame's edge does not cut off
+    (FULL_VIEW_EDGE_MAX); a mug against the frame's edge counts in the whole scores only."""
+    from hanging.ids import part_id
+    from hanging.schema import GroundTruthFrame, Pose
+
+    instance = np.zeros((40, 60), np.int32)
+    instance[:20, :20], instance[10:30, 30:50] = 1, 2  # sim mug_1 in the corner, mug_2 in view
+    part = np.zeros((40, 60), np.uint8)
+    part[:5, :20] = part[10:15, 30:50] = 1  # each mug's handle: its top rows
+    gt = GroundTruthFrame(3, 0.0, "head_cam", instance, ("mug_1", "mug_2"), ("Mug", "Mug"), part,
+                          (Pose((0, 0, 0)), Pose((0, 0, 0))), hooked=("mug_1", "mug_2"))
+    corner, inside = instance == 1, instance == 2
+    wrong = corner & (np.arange(40)[:, None] >= 15)  # the corner mug's part: on its body
+    right = inside & (part > 0)
+    ms = MaskSet(3, 0.0, (ObjectMask("mug_4", "Mug", corner), ObjectMask("mug_7", "Mug", inside),
+                          ObjectMask(part_id("mug_4", "MugSuppByHook"), "MugSuppByHook", wrong),
+                          ObjectMask(part_id("mug_7", "MugSuppByHook"), "MugSuppByHook", right)), ())
+    obs = Observer(rt=None, part_concept="MugSuppByHook")
+    obs.gt[3] = gt
+    obs._on_masks(ms)
+    s = obs.part_scores()
+    assert s["on_hook"]["precision"] == 100 / 200 and s["on_hook"]["detection_rate"] == 0.5
+    assert s["in_full_view"]["on_hook"]["precision"] == 1.0
+    assert s["in_full_view"]["on_hook"]["detection_rate"] == 1.0
+    assert s["in_full_view"]["off_hook"]["precision"] is None
+    views = {v["mug"]: v for v in obs.part_views}
+    assert views["mug_1"]["edge_share"] > 0.2 and views["mug_2"]["edge_share"] == 0.0
