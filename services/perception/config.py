@@ -137,8 +137,8 @@ class PerceptionConfig:
     # at all (1: off; session 52, measured and left off). At 0.35: parts bench, four demo
     # heads, on hooks precision +0.02-0.04 and detection -0.03-0.06 on 720000, the same on
     # 740000; live (full215), on-hook precision 0.93 with the demo's mug in the frame's corner
-    # no longer its worst, but that mug's handle found in 61 % of its frames (81-96 % in
-    # full213-214), on-hook detection 0.81 (part_learning/README.md)
+    # no longer its worst, but that mug's handle found in 61 % of its frames (81-99 % in
+    # full213, full214, full216), on-hook detection 0.81 (part_learning/README.md)
     part_none_when_cut_by_frame: float = 1.0
     # A learned part's pixels are those its head gives at least its threshold, or this if
     # lower (1: the head's own). A head's threshold (0.3-0.5) is calibrated on hanging mugs
