@@ -213,6 +213,11 @@ table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 8px}}
 </body></html>"""
 
 
+def _part_scores_text(p: dict) -> str:
+    r = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+    return f"precision {r(p['precision'])}, detection {r(p['detection_rate'])}, iou {r(p['iou'])}"
+
+
 def summary_table(report: dict, console) -> None:
     from rich.table import Table
     t = Table(title="hanging-around demo summary")
@@ -221,14 +226,11 @@ def summary_table(report: dict, console) -> None:
     t.add_row("completed", str(report["completed"]))
     for c in report["concepts"]:
         t.add_row(f"concept {c['name']}", f"{c['exemplars']} exemplars")
-    def scores(p: dict) -> str:
-        r = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
-        return f"precision {r(p['precision'])}, detection {r(p['detection_rate'])}, iou {r(p['iou'])}"
     full = report["parts"].get("in_full_view", {})
     for k in ("on_hook", "off_hook"):
-        t.add_row(f"part {k}", scores(report["parts"][k]))
+        t.add_row(f"part {k}", _part_scores_text(report["parts"][k]))
         if k in full:
-            t.add_row("  in full view", scores(full[k]))
+            t.add_row("  in full view", _part_scores_text(full[k]))
     for k in ("hanging", "unhooking"):
         h = report[k]
         t.add_row(k, f"{h['successes']}/{h['trials']} (agent believed {h['agent_believed_success']})")
