@@ -90,6 +90,11 @@ class PerceptionConfig:
     stuff_patch_classes: tuple[str, ...] = ("Mug",)
     stuff_patch_m: float = 0.01
     stuff_patch_share: float = 0.7
+    # ... unless more than this share of its points lie stuff_patch_off_m or farther from every
+    # such plane: a mug on the floor seen from above, its inside bottom on the floor's plane and
+    # its rim 8-10 cm over it (parts bench: 25-27 % of the points; true patches at most 1.5 %)
+    stuff_patch_off_m: float = 0.03
+    stuff_patch_off_share: float = 0.1
     # a learned part on an object: smaller regions are not reported (a handle of a mug 40 px
     # across is 50-90 px; the part head marks a piece of it). 4, not 8 (session 44): on hooks
     # the whole-object network often leaves a dark handle out of the mug's mask but for its
@@ -125,6 +130,11 @@ class PerceptionConfig:
     # bench, full135's head: on hooks precision / detection 0.922 / 0.757 -> 0.961 / 0.811,
     # off hooks 0.887 / 0.792 -> 0.997 / 0.811 (part_learning/README.md)
     part_seen_through_m: float = 0.03
+    # The heads look at each whole as perception's objects are (split at depth jumps, the
+    # split_* fields below), not at the network's connected pieces: those also hold the wall
+    # seen past a light mug's rim, which the head, given depth, took for what sticks out most,
+    # and its share limit kept it, not the handle (part_learning/README.md, session 53)
+    part_wholes_split: bool = True
     # a whole more than this share of whose outline is the frame's edge keeps a part only
     # where its head is, somewhere on it, as sure as its own calibrated threshold (1: off;
     # parts.outline_on_frame_edge): the body fitted to what the frame leaves is no check. Parts
@@ -248,6 +258,10 @@ class PerceptionConfig:
         if self.contact_plane_distance_m is not None and self.contact_plane_distance_m <= 0:
             raise ValueError("PerceptionConfig.contact_plane_distance_m must be > 0 "
                              f"(None: contact_distance_m), got {self.contact_plane_distance_m}")
+        if self.stuff_patch_off_m <= self.stuff_patch_m or not 0.0 <= self.stuff_patch_off_share <= 1.0:
+            raise ValueError("PerceptionConfig.stuff_patch_off_m must be > stuff_patch_m and "
+                             "stuff_patch_off_share in [0, 1] (1: off), got "
+                             f"{self.stuff_patch_off_m}, {self.stuff_patch_off_share}")
         if self.stuff_patch_m <= 0 or not 0.0 < self.stuff_patch_share <= 1.0:
             raise ValueError("PerceptionConfig.stuff_patch_m must be > 0 and stuff_patch_share in "
                              f"(0, 1], got {self.stuff_patch_m}, {self.stuff_patch_share}")

@@ -310,7 +310,8 @@ class Perception:
         memo.source = None  # until this frame's run has finished
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim, self.known_pixels(frame), self._near_view,
-                                    searched, memo=memo, candidates_out=candidates)
+                                    searched, memo=memo, candidates_out=candidates,
+                                    part_wholes=self._split_pieces(frame) if cfg.part_wholes_split else None)
         self.last_labels, self.labels_of, memo.source = labels, frame.frame_id, frame
         self.network_runs["region" if memo.regions_run > regions_before else "whole"] += 1
         self._part_search = searched
@@ -320,18 +321,26 @@ class Perception:
         part_of = dict(getattr(self.model, "part_of", ()))
         labels, part_masks = split_parts(labels, classes, part_of)
         segs = instances(labels, classes, cfg.min_segment_px)
-        segs = split_at_depth_jumps(segs, frame.depth, frame.intrinsics, cfg.split_classes,
-                                    cfg.split_jump_m, cfg.split_rejoin_m, cfg.min_segment_px,
-                                    cfg.split_object_px, cfg.split_drop_m, cfg.split_crumb_drop_m)
+        segs = self._split_pieces(frame)(segs)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, cfg.merge_classes,
                                cfg.merge_gap_m, cfg.merge_bridge_m)
         segs = [g for g in segs if g.area >= cfg.min_object_px
                 and (g.class_name not in cfg.solid_classes or has_core(g.mask))]
         segs = reclaim_stuff_patches(segs, frame.depth, frame.intrinsics, cfg.stuff_patch_classes,
-                                     cfg.stuff_patch_m, cfg.stuff_patch_share)
+                                     cfg.stuff_patch_m, cfg.stuff_patch_share,
+                                     cfg.stuff_patch_off_m, cfg.stuff_patch_off_share)
         self._segmented = (frame, [replace(g, mask=g.mask.copy()) for g in segs],
                            {k: m.copy() for k, m in part_masks.items()})
         return segs, part_masks, network_s
+
+    def _split_pieces(self, frame: Frame):
+        """Pieces of the network's labels -> the objects perception makes of them: split at
+        depth jumps (depth_split.py)."""
+        cfg = self.config
+        return lambda segs: split_at_depth_jumps(
+            segs, frame.depth, frame.intrinsics, cfg.split_classes, cfg.split_jump_m,
+            cfg.split_rejoin_m, cfg.min_segment_px, cfg.split_object_px, cfg.split_drop_m,
+            cfg.split_crumb_drop_m)
 
     def part_candidates(self, concept: str):
         """What ``concept``'s part head marked before its share limit on the frame the network

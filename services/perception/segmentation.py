@@ -226,7 +226,8 @@ class SegModel:
                 near_view: tuple[float, float, tuple[str, ...]] = (0.0, 1.0, ()),
                 searched_out: dict[str, np.ndarray] | None = None,
                 memo: LogitsMemo | None = None,
-                candidates_out: dict | None = None) -> np.ndarray:
+                candidates_out: dict | None = None,
+                part_wholes=None) -> np.ndarray:
         """Per-pixel class indices (H, W) int64 at the frame's own resolution; a learned part's
         pixels carry the part's index (its whole's mask is the union of both).
         ``min_confidence`` (class -> probability): a connected piece of such a class whose
@@ -246,7 +247,9 @@ class SegModel:
         (parts.cut_to_protrusion). ``memo``: the last call's logits, reused outside the
         changed region the caller set in it (``LogitsMemo``); this call's are left in it.
         ``candidates_out``, if given, gets each part class -> what its head marked before its
-        share limit (``part_head.PartCandidates``)."""
+        share limit (``part_head.PartCandidates``). ``part_wholes``, if given, turns the whole
+        class's connected pieces (``Segment``s) into the objects the heads look at, one crop
+        each (perception splits them at depth jumps, as it does its objects)."""
         h, w = depth.shape
         part_reclaim = part_reclaim if self.parts else ()
         # the planes needed: each reclaim rule's target class, and the winning probability
@@ -282,7 +285,8 @@ class SegModel:
             is_whole = (searched == whole_idx).astype(np.uint8)  # 1 = the whole's class
             if searched_out is not None and not own_size:
                 searched_out[head.whole] = is_whole.astype(bool)
-            objects = [seg.mask for seg in instances(is_whole, ("", head.whole))]
+            pieces = instances(is_whole, ("", head.whole))
+            objects = [seg.mask for seg in (pieces if part_wholes is None else part_wholes(pieces))]
             candidates = None
             if candidates_out is not None:
                 candidates = PartCandidates(np.zeros((h, w), bool), np.zeros((h, w), np.float32),

@@ -24,8 +24,10 @@ class RayCastLabels:
         self.regions: list = []  # per call, the changed box perception asked about (or None)
 
     def predict(self, rgb, depth, min_confidence=None, reclaim=(), part_reclaim=(), known=None,
-                near_view=(0.0, 1.0, ()), searched_out=None, memo=None, candidates_out=None):
+                near_view=(0.0, 1.0, ()), searched_out=None, memo=None, candidates_out=None,
+                part_wholes=None):
         self.calls += 1
+        self.part_wholes = part_wholes
         self.regions.append(None if memo is None else memo.region)
         return self.labels[self._current]
 
@@ -473,3 +475,33 @@ def test_a_whole_the_frame_cuts_beyond_the_set_share_has_no_part_however_sure(ca
 def test_the_share_of_a_cut_whole_without_a_part_is_checked():
     with pytest.raises(ValueError, match="part_none_when_cut_by_frame"):
         PerceptionConfig(part_none_when_cut_by_frame=1.5)
+
+
+def test_part_heads_are_given_the_wholes_split_as_perception_splits_its_objects(caster):
+    """Two boxes overlapping in the picture, one 25 cm behind the other, are one piece of the
+    network's labels and two objects of perception's: the heads look at those two, each on
+    its own (``part_wholes_split``; off: the network's piece as it is)."""
+    from services.perception.segmentation import instances
+
+    caster.width, caster.height, caster.f = 320, 240, 277.0
+    s = 0.12
+    scene = [caster.Box(np.array([-0.1, 0.0, 0.0]), np.array([-0.1 + s, s, s]), 1),
+             caster.Box(np.array([-0.02, 0.25, 0.0]), np.array([-0.02 + s, 0.25 + s, s]), 2)]
+    frame, labels = caster.render(caster.look_at((0.0, -1.0, 0.3), (0.0, 0.0, 0.05)), scene,
+                                  stamp=0.0, frame_id=1)
+    for split in (True, False):
+        seg = RayCastLabels()
+        perception = Perception(seg, PerceptionConfig(track_min_hits=1, part_wholes_split=split))
+        ask(perception, ("objects", "", ""))
+        _batch, masks = perception.process(seg.feed(frame, labels))
+        mugs = [m.mask for m in masks.objects if m.class_name == "Mug"]
+        pieces = instances(seg.labels[1], CLASSES)
+        pieces = [p for p in pieces if p.class_name == "Mug"]
+        assert len(pieces) == 1
+        if split:
+            assert len(mugs) == 2
+            given = sorted((p.mask for p in seg.part_wholes(pieces)), key=lambda m: m.sum())
+            assert len(given) == 2
+            assert all(np.array_equal(g, m) for g, m in zip(given, sorted(mugs, key=lambda m: m.sum())))
+        else:
+            assert seg.part_wholes is None

@@ -356,3 +356,35 @@ def test_a_region_run_keeps_the_logits_outside_the_box_and_runs_whole_where_it_c
     memo.region = (0, 10, 0, 10)
     other.predict(changed[:160, :240], depth[:160, :240], memo=memo)
     assert memo.regions_run == 2
+
+
+def test_part_heads_look_at_each_object_part_wholes_makes_of_a_piece():
+    """``part_wholes`` turns the whole class's connected pieces into the objects the heads
+    look at: one crop each (perception splits a piece at depth jumps)."""
+    from dataclasses import replace
+
+    from services.perception.part_head import PartHead
+
+    seen = []
+
+    class Recording(PartHead):
+        def find(self, depth, masks, candidates=None):
+            seen.append([int(m.sum()) for m in masks])
+            return [np.zeros_like(m) for m in masks]
+
+    def halves(pieces):  # each piece cut at column 80
+        out = []
+        for p in pieces:
+            left = p.mask.copy()
+            left[:, 80:] = False
+            out += [replace(p, mask=left), replace(p, mask=p.mask & ~left)]
+        return out
+
+    model = SegModel(_RedAndFar(), ("background", "Mug", "Wall"), (320, 240), precision="float32")
+    model = model.with_part(Recording("MugPart", "Mug", net=None))
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[40:100, 40:120, 0] = 255  # one red box
+    depth = np.full((240, 320), 0.5, np.float32)
+    model.predict(rgb, depth)
+    model.predict(rgb, depth, part_wholes=halves)
+    assert seen == [[60 * 80], [60 * 40, 60 * 40]]

@@ -43,3 +43,29 @@ def test_nothing_changes_without_a_flat_wall_or_for_other_classes():
     rough = depth + np.random.default_rng(0).uniform(0, 0.2, depth.shape).astype(np.float32)
     assert len(reclaim_stuff_patches([wall, patch], rough, K, ("Mug",))) == 2  # no plane
     assert len(reclaim_stuff_patches([wall, patch], depth, K, ())) == 2  # off
+
+
+def test_a_mug_on_the_floor_seen_from_above_stays_a_mug_though_its_bottom_lies_on_the_floor():
+    """Seen down its axis a mug shows mostly its inside bottom, on the floor's plane, but its
+    rim stands 10 cm over it: more of its points than ``off_share`` lie ``off_m`` off the
+    plane, so it is no patch of the floor; with that test off (share 1) it went back."""
+    depth = np.full((60, 80), 1.0, np.float32)  # the floor 1 m below the camera
+    floor = seg("Floor", (0, 60), (0, 80))
+    mug = seg("Mug", (20, 40), (30, 50))
+    depth[20:40, 30:50] = 0.995  # the inside bottom, 5 mm above the floor
+    depth[20:23, 30:50] = depth[37:40, 30:50] = 0.9  # the rim 10 cm above it: 30 % of the mug
+    floor = Segment("Floor", floor.mask & ~mug.mask, 0)
+    assert [s.class_name for s in reclaim_stuff_patches([floor, mug], depth, K, ("Mug",))] == \
+        ["Floor", "Mug"]
+    out = reclaim_stuff_patches([floor, mug], depth, K, ("Mug",), off_share=1.0)
+    assert [s.class_name for s in out] == ["Floor"]
+
+
+def test_the_share_off_the_plane_is_checked():
+    import pytest
+
+    from services.perception.config import PerceptionConfig
+    with pytest.raises(ValueError, match="stuff_patch_off_m"):
+        PerceptionConfig(stuff_patch_off_m=0.005)
+    with pytest.raises(ValueError, match="stuff_patch_off_share"):
+        PerceptionConfig(stuff_patch_off_share=1.5)
