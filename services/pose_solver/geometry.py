@@ -395,6 +395,9 @@ def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: flo
     return obj_pts[held]
 
 
+REST_BAND_M = 0.01  # of an object's lowest points, those that may be what it rests on
+
+
 def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: float) -> np.ndarray:
     """The perceived part without the points that lie on the object's body of revolution.
 
@@ -416,6 +419,15 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
     body = obj_pts[~on_part]
     origin, axis, residual = symmetry_axis(body, voxel_m) if len(body) >= 30 else \
         (None, None, np.inf)
+    if not residual <= 2 * voxel_m:
+        # again without the lowest centimetre: where the object meets what it rests on, the
+        # mask may run onto that (live, full217-218: a mug lying on the floor, a fifth of its
+        # points the floor's, fitted at 8.6 and 7.3 mm; 4.3 and 1.4 mm without them)
+        above = body[body[:, 2] > body[:, 2].min() + REST_BAND_M] if len(body) else body
+        if len(above) >= 30:
+            fit = symmetry_axis(above, voxel_m)
+            if fit[2] <= 2 * voxel_m:
+                body, (origin, axis, residual) = above, fit
     if not residual <= 2 * voxel_m:
         raise GeometryError(
             "body_not_fitted",

@@ -224,3 +224,21 @@ def test_stable_poses_return_for_a_centre_of_mass_on_the_hull():
     # trimesh loops for ever on such a centre of mass (live: a wedged solver in a set-down)
     transforms, probs = stable_poses(_half_shell(), np.array([0.0, 0.0, 0.03]))
     assert len(transforms) >= 1 and abs(float(np.sum(probs)) - 1.0) < 1e-6
+
+
+
+def test_a_mug_lying_on_the_floor_is_fitted_without_the_floor_its_mask_ran_onto():
+    """Live (full217), the mask of a mug lying on the floor held floor pixels round it, a
+    fifth of its points, and no body fitted; fitted again above its lowest centimetre, it
+    does. The clouds are that solve's (object and perceived part, world frame)."""
+    from pathlib import Path
+
+    from services.pose_solver.geometry import symmetry_axis, trim_part_to_protrusion
+    vox = 0.003
+    data = np.load(Path(__file__).parent / "data" / "lying_mug_full217.npz")
+    obj, part = data["object"].astype(float), data["part"].astype(float)
+    body = obj[cKDTree(part).query(obj)[0] >= vox]
+    assert (body[:, 2] < 0.005).mean() > 0.15  # the floor's points
+    assert symmetry_axis(body, vox)[2] > 2 * vox  # which spoil the fit
+    kept = trim_part_to_protrusion(obj, part, vox)
+    assert 0 < len(kept) <= len(part)
