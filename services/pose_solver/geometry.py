@@ -421,8 +421,9 @@ def trim_part_to_protrusion(obj_pts: np.ndarray, part_pts: np.ndarray, voxel_m: 
         (None, None, np.inf)
     if not residual <= 2 * voxel_m:
         # again without the lowest centimetre: where the object meets what it rests on, the
-        # mask may run onto that (live, full217-218: a mug lying on the floor, a fifth of its
-        # points the floor's, fitted at 8.6 and 7.3 mm; 4.3 and 1.4 mm without them)
+        # mask may run onto that (live, full217-218: a mug fallen to the floor, a fifth of its
+        # points the floor's; the first failed re-solves fitted at 8.6 and 6.3 mm, and at 4.8
+        # and 1.4 mm above the lowest centimetre)
         above = body[body[:, 2] > body[:, 2].min() + REST_BAND_M] if len(body) else body
         if len(above) >= 30:
             fit = symmetry_axis(above, voxel_m)
