@@ -51,7 +51,7 @@ from .fragments import merge_fragments
 from .geometry import in_view
 from .parts import (attach_parts, best_protrusion, cut_to_protrusion, outline_on_frame_edge,
                     related, split_parts, unlike_neighbours)
-from .segmentation import STUFF_CLASSES, LogitsMemo, instances
+from .segmentation import STUFF_CLASSES, LogitsMemo, Segment, instances
 from .self_filter import self_mask
 from .stuff_patches import reclaim_stuff_patches
 from .tracker import TrackedObject, Tracker
@@ -308,10 +308,11 @@ class Perception:
             if (box[1] - box[0]) * (box[3] - box[2]) <= cfg.region_max_share * moved.size:
                 memo.region = box
         memo.source = None  # until this frame's run has finished
+        split = self._split_pieces(frame)
         labels = self.model.predict(frame.rgb, frame.depth, self._confidence, self._reclaim,
                                     self._part_reclaim, self.known_pixels(frame), self._near_view,
                                     searched, memo=memo, candidates_out=candidates,
-                                    part_wholes=self._split_pieces(frame) if cfg.part_wholes_split else None)
+                                    part_wholes=split if cfg.part_wholes_split else None)
         self.last_labels, self.labels_of, memo.source = labels, frame.frame_id, frame
         self.network_runs["region" if memo.regions_run > regions_before else "whole"] += 1
         self._part_search = searched
@@ -321,7 +322,7 @@ class Perception:
         part_of = dict(getattr(self.model, "part_of", ()))
         labels, part_masks = split_parts(labels, classes, part_of)
         segs = instances(labels, classes, cfg.min_segment_px)
-        segs = self._split_pieces(frame)(segs)
+        segs = split(segs)
         segs = merge_fragments(segs, frame.depth, frame.intrinsics, cfg.merge_classes,
                                cfg.merge_gap_m, cfg.merge_bridge_m)
         segs = [g for g in segs if g.area >= cfg.min_object_px
@@ -335,12 +336,26 @@ class Perception:
 
     def _split_pieces(self, frame: Frame):
         """Pieces of the network's labels -> the objects perception makes of them: split at
-        depth jumps (depth_split.py)."""
+        depth jumps (depth_split.py). A piece split once in this frame (for the part heads) is
+        not split again for the objects: its results come back as copies."""
         cfg = self.config
-        return lambda segs: split_at_depth_jumps(
-            segs, frame.depth, frame.intrinsics, cfg.split_classes, cfg.split_jump_m,
-            cfg.split_rejoin_m, cfg.min_segment_px, cfg.split_object_px, cfg.split_drop_m,
-            cfg.split_crumb_drop_m)
+        done: dict[tuple[str, bytes], list[Segment]] = {}
+
+        def split(segs: list[Segment]) -> list[Segment]:
+            out = []
+            for seg in segs:
+                key = (seg.class_name, np.packbits(seg.mask).tobytes())
+                if key in done:
+                    out.extend(replace(g, mask=g.mask.copy()) for g in done[key])
+                    continue
+                pieces = split_at_depth_jumps(
+                    [seg], frame.depth, frame.intrinsics, cfg.split_classes, cfg.split_jump_m,
+                    cfg.split_rejoin_m, cfg.min_segment_px, cfg.split_object_px,
+                    cfg.split_drop_m, cfg.split_crumb_drop_m)
+                done[key] = pieces
+                out.extend(pieces)
+            return out
+        return split
 
     def part_candidates(self, concept: str):
         """What ``concept``'s part head marked before its share limit on the frame the network
