@@ -112,6 +112,14 @@ class PerceptionConfig:
     # 0.925, full178 0.974 / 0.868 -> 0.971 / 0.925; on hooks detection the same, precision
     # 0.01 lower or the same (part_learning/README.md)
     part_best_protrusion: bool = True
+    # ... where a pixel lies above or below the fitted body, it sticks out only if it lies
+    # further out than the body's nearest slice (parts.cut_to_protrusion): a mug's rim the
+    # head marked, which the body was fitted without, is no protrusion (it was: every such
+    # pixel counted as sticking out). Parts bench, six heads, with the fit's two changes of
+    # session 54 (refit, normals), means, 720000 / 740000: off-hook precision 0.83 / 0.85 ->
+    # 0.90 / 0.94, on hooks 0.86 / 0.88 -> 0.88 / 0.90; on-hook detection 0.83 / 0.90 ->
+    # 0.83 / 0.87, off hooks 0.85 / 0.87 -> 0.85 / 0.89 (part_learning/README.md)
+    part_cut_nearest_wall: bool = True
     # ... counting, for that piece, every pixel the head gives at least this (0: only those
     # over its threshold). 0.01, four heads, 30 scenes: off-hook detection +0.045 / +0.03,
     # precision -0.013 / -0.02, on hooks precision -0.01 to -0.03: a trade, off (session 49,

@@ -428,7 +428,8 @@ class Perception:
                 whole_px = whole.mask if searched is None else whole.mask & searched
                 region, fit = cut_to_protrusion(
                     region, whole_px, frame.depth, frame.intrinsics, frame.camera_pose,
-                    cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id))
+                    cfg.part_axis_voxel_m, cfg.part_axis_residual_m, known=axes.get(whole.object_id),
+                    nearest_wall=cfg.part_cut_nearest_wall)
                 axes[whole.object_id] = fit
                 if cfg.part_best_protrusion and marked is not None and \
                         np.count_nonzero(region) < cfg.min_part_px:
@@ -437,7 +438,7 @@ class Perception:
                     region = best_protrusion(
                         offered, marked.prob, whole_px, frame.depth, frame.intrinsics,
                         frame.camera_pose, fit, int(marked.max_share * np.count_nonzero(whole_px)),
-                        cfg.part_axis_voxel_m)
+                        cfg.part_axis_voxel_m, cfg.part_cut_nearest_wall)
             if cfg.part_seen_through_m > 0:
                 region = without_seen_through(region, frame.depth, cfg.part_seen_through_m)
             if cfg.part_unlike_neighbours:

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from hanging.depth_normals import facing_normals, normals_axis
 from hanging.ids import part_id
 from hanging.revolution import beyond_wall, radial, symmetry_axis
 from hanging.schema import CameraIntrinsics, Pose
@@ -159,7 +160,8 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
                       intrinsics: CameraIntrinsics, camera_pose: Pose, voxel_m: float = 0.003,
                       max_residual_m: float = 0.018, fit_points: int = 800,
                       known: BodyAxis | None = None,
-                      still_m: float = 0.02) -> tuple[np.ndarray, BodyAxis | None]:
+                      still_m: float = 0.02,
+                      nearest_wall: bool = True) -> tuple[np.ndarray, BodyAxis | None]:
     """The learned part cut to the protrusion of its whole that it lies on.
 
     The part head says *which* piece of a mug holds it up; it also marks wall pixels around
@@ -167,14 +169,19 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     on a hook sticks out of its body of revolution, so: fit the axis to the whole's points
     (world frame, from depth) outside the region, mark the pixels further out than the outer
     wall (``hanging.revolution.beyond_wall``), keep the region's pixels among them and add
-    the rest of each protruding piece (8-connected in the image) they touch. A region on the
-    wall alone comes back empty (but for rim pixels below or above the fitted body). Unchanged
-    when no body of revolution fits within ``max_residual_m`` or the fit is not one seen from
-    outside (a whole that is not turned, too little of it seen, a view down its axis): the
-    shape cannot tell, and the head's answer stands. The fit uses at most ``fit_points``
-    points, and is made again (up to three times) without the ones found beyond the wall: the
-    part of the handle the region missed pulls it (a synthetic mug: centre 13 mm off, then 4,
-    then 1).
+    the rest of each protruding piece (8-connected in the image) they touch. Above or below
+    the fitted body, a pixel sticks out where it lies further out than the body's nearest
+    slice (``nearest_wall``; else every such pixel does): a rim the head marked, which the
+    body was fitted without, is no protrusion. A region on the wall alone comes back empty.
+    Unchanged when no body of revolution fits within ``max_residual_m`` or the fit is not one
+    seen from outside (a whole that is not turned, too little of it seen, a view down its
+    axis): the shape cannot tell, and the head's answer stands. The fit uses at most
+    ``fit_points`` points and tries, besides ``symmetry_axis``'s own candidates, the
+    direction the body's normals are square to (``hanging.depth_normals.normals_axis``: a
+    mug on a hook lies on its side, and neither world up nor its principal axes were near
+    its axis); it is made again (up to three times) without the points found beyond the
+    wall: the part of the handle the region missed pulls it (a synthetic mug: centre 13 mm
+    off, then 4, then 1).
 
     Returns the cut region and the fit, which a later frame may pass back as ``known``: while
     the whole's points stay within ``still_m`` of where they were, the body has not moved and
@@ -192,14 +199,17 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     if known is not None and np.linalg.norm(known.centre - centre) <= still_m:
         fit = known
     else:
-        fit = _fit_body(body, voxel_m, max_residual_m, np.asarray(camera_pose.position, float), centre)
+        normals = normals_axis(facing_normals(depth, intrinsics, camera_pose, whole & ~part))
+        fit = _fit_body(body, voxel_m, max_residual_m, np.asarray(camera_pose.position, float),
+                        centre, () if normals is None else (normals,))
     if fit.axis is None:
         return part, fit
     body = body[~beyond_wall(body, body, fit.origin, fit.axis, voxel_m)]
     if len(body) < 30:
         return part, fit
     sticks_out = np.zeros(part.shape, bool)
-    sticks_out.ravel()[flat[beyond_wall(pts, body, fit.origin, fit.axis, voxel_m)]] = True
+    sticks_out.ravel()[flat[beyond_wall(pts, body, fit.origin, fit.axis, voxel_m,
+                                        nearest_wall=nearest_wall)]] = True
     kept = part & sticks_out
     if not kept.any():
         return kept, fit
@@ -210,7 +220,8 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
 
 def best_protrusion(candidates: np.ndarray, prob: np.ndarray, whole: np.ndarray,
                     depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose,
-                    fit: BodyAxis | None, most: int, voxel_m: float = 0.003) -> np.ndarray:
+                    fit: BodyAxis | None, most: int, voxel_m: float = 0.003,
+                    nearest_wall: bool = True) -> np.ndarray:
     """The one protruding piece of ``whole`` (``cut_to_protrusion`` with the body ``fit``)
     on which the head's ``candidates`` (every pixel over its threshold, before its share
     limit) hold the most probability ``prob`` (the summed probability: the piece with the
@@ -227,7 +238,7 @@ def best_protrusion(candidates: np.ndarray, prob: np.ndarray, whole: np.ndarray,
     if fit is None or fit.axis is None or not (candidates & whole).any():
         return empty
     out, _ = cut_to_protrusion(candidates & whole, whole, depth, intrinsics, camera_pose, voxel_m,
-                               known=fit)
+                               known=fit, nearest_wall=nearest_wall)
     if not out.any():
         return empty
     n, pieces = cv2.connectedComponents(out.astype(np.uint8), connectivity=8)
@@ -237,9 +248,16 @@ def best_protrusion(candidates: np.ndarray, prob: np.ndarray, whole: np.ndarray,
 
 
 def _fit_body(body: np.ndarray, voxel_m: float, max_residual_m: float, eye: np.ndarray,
-              centre: np.ndarray) -> BodyAxis:
+              centre: np.ndarray, candidates: tuple[np.ndarray, ...] = ()) -> BodyAxis:
+    """The body's axis (``symmetry_axis``, trying ``candidates`` too), fitted again up to
+    twice without the points found beyond its wall; each refit tries the axis before it
+    as well, so a refit on fewer points never ends on a worse axis than it started from
+    (parts bench: a mug on a hook, 0.7 mm on its true, horizontal axis, refitted to a tilted
+    one at 6.5 mm, then 5.4)."""
+    tried = tuple(candidates)
     for _ in range(3):  # the rest of the handle pulls a fit; fit again without it
-        origin, axis, residual = symmetry_axis(body, voxel_m)
+        origin, axis, residual = symmetry_axis(body, voxel_m, also_try=tried)
+        tried = (axis, *candidates)
         if not np.isfinite(residual) or residual > max_residual_m or \
                 not _seen_from_outside(body, origin, axis, eye):
             return BodyAxis(None, None, centre)

@@ -37,6 +37,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from hanging import depth_normals
 from hanging.ids import part_id
 from hanging.pixels import mask_pixels
 from hanging.revolution import beyond_wall, body_axis_fit, radial, symmetry_axis, toward_base
@@ -341,38 +342,11 @@ def cloud_normals(points: np.ndarray, seen: np.ndarray, seen_normals: np.ndarray
 
 def facing_normals(frame: Frame, mask: np.ndarray, same_surface_m: float = 0.01) -> np.ndarray:
     """Unit surface normals of ``back_project(frame, mask)``'s points, in the same order, from
-    the depth image (central differences of the back-projected neighbours), each turned to
-    face the camera: a seen surface faces its camera. So which side of a thin thing is its
-    top is known - a rod seen from below shows its underside, whose normals point down. NaN
-    where a neighbour lies off the surface (a depth jump at an edge) or has no depth."""
-    depth = np.asarray(frame.depth, dtype=np.float64)
-    h, w = depth.shape
-    k = frame.intrinsics
-    m = pose_matrix(frame.camera_pose)
-
-    def world(v, u):  # the back-projection of pixels (v, u)
-        z = depth[v, u]
-        cam = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
-        return cam @ m[:3, :3].T + m[:3, 3]
-
-    v, u = mask_pixels(mask & (depth > 0) & np.isfinite(depth))
-    out = np.full((len(v), 3), np.nan)
-    inner = (u > 0) & (u < w - 1) & (v > 0) & (v < h - 1)
-    v, u, idx = v[inner], u[inner], np.nonzero(inner)[0]
-    d0 = depth[v, u]
-    near = np.ones(len(v), dtype=bool)
-    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        dn = depth[v + dv, u + du]
-        near &= np.isfinite(dn) & (dn > 0) & (np.abs(dn - d0) < same_surface_m)
-    v, u, idx = v[near], u[near], idx[near]
-    n = np.cross(world(v, u + 1) - world(v, u - 1), world(v + 1, u) - world(v - 1, u))
-    length = np.linalg.norm(n, axis=1)
-    ok = length > 0
-    n = n[ok] / length[ok, None]
-    towards = m[:3, 3] - world(v[ok], u[ok])
-    n[np.einsum("ij,ij->i", n, towards) < 0] *= -1
-    out[idx[ok]] = n
-    return out
+    the depth image, each turned to face the camera (``hanging.depth_normals``): so which
+    side of a thin thing is its top is known - a rod seen from below shows its underside,
+    whose normals point down. NaN where a neighbour lies off the surface or has no depth."""
+    return depth_normals.facing_normals(frame.depth, frame.intrinsics, frame.camera_pose, mask,
+                                        same_surface_m)
 
 
 def held_points(obj_pts: np.ndarray, other: dict, contact_m: float, voxel_m: float,

@@ -209,12 +209,14 @@ def radial(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> tuple[np
 
 def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: np.ndarray,
                 voxel_m: float, wall_percentile: float = 90.0, margin_voxels: float = 1.0,
-                unknown_beyond: bool = True) -> np.ndarray:
+                unknown_beyond: bool = True, nearest_wall: bool = False) -> np.ndarray:
     """Which ``points`` lie further out than the outer wall of ``body``: per slice of three
     voxels along the axis, than the ``wall_percentile`` radius of the body's points there plus
     ``margin_voxels``. Points in slices where the body has fewer than four points count as
     beyond it if ``unknown_beyond`` (what sticks out above or below a body), else not (a
-    rim, where the slices thin out). (A cloud of several views has the inner wall too, and the 90th percentile is
+    rim, where the slices thin out); with ``nearest_wall``, against the wall of the nearest
+    slice that has them instead (what sticks out sideways above or below the body is beyond
+    it, the rest of a rim the body was fitted without is not). (A cloud of several views has the inner wall too, and the 90th percentile is
     the outer one; in a single view the body may still hold some of the handle, and the median
     is the wall.)"""
     hb, rb = radial(body, origin, axis)
@@ -236,6 +238,11 @@ def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: 
     known = kp >= 0
     known[known] = counts[kp[known]] >= 4
     out[known] = rp[known] > outer[kp[known]] + margin_voxels * voxel_m
+    filled = np.flatnonzero(counts >= 4)
+    if nearest_wall and len(filled) and not known.all():
+        k = np.floor((hp[~known] - lows[0]) / step)
+        nearest = filled[np.abs(k[:, None] - filled[None, :]).argmin(1)]
+        out[~known] = rp[~known] > outer[nearest] + margin_voxels * voxel_m
     return out
 
 

@@ -92,9 +92,9 @@ def test_a_part_on_the_wall_alone_is_no_part():
     part = whole & ~handle
     part[:, :150] = False
     assert part.sum() > 100
-    # what is left is a few pixels of the rim below the fitted body's lowest slice (below or
-    # above a body counts as sticking out: a hanging mug's handle can be there)
-    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y)[0].sum() <= 0.02 * part.sum()
+    assert not cut_to_protrusion(part, whole, depth, K, LOOK_Y)[0].any()
+    # where every pixel off the body's slices sticks out, a few of the rim below its lowest
+    assert cut_to_protrusion(part, whole, depth, K, LOOK_Y, nearest_wall=False)[0].sum() <= 0.02 * part.sum()
 
 
 def test_a_whole_that_is_not_turned_keeps_the_part_as_found():
@@ -167,6 +167,27 @@ def test_a_cup_seen_from_above_is_still_a_body_seen_from_outside():
     assert abs(fit.axis[2]) > 0.95  # upright
     assert (cut & wall).sum() <= 0.05 * (part & wall).sum()
     assert (cut & handle).sum() >= 15
+
+
+def test_the_rim_of_a_cup_seen_from_above_is_no_protrusion():
+    # The head marked the rim and the top of the wall (a ring, all edge, like a handle), and
+    # the body is fitted without what it marked: the ring then lies above the body's last
+    # slice, at the wall's radius. Only what lies further out than the nearest slice sticks
+    # out.
+    depth, whole, handle, inside, pose = _cup_from_above(down_deg=60.0)
+    th = -np.radians(150.0)
+    c, s = np.cos(th), np.sin(th)
+    u, v = np.meshgrid(np.arange(320.0), np.arange(240.0))
+    d = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], -1) @ np.array(
+        [[1, 0, 0], [0, c, -s], [0, s, c]]).T
+    z = depth * d[..., 2]  # world height of each pixel (camera at the origin)
+    rim = whole & ~handle & (z > -0.40 + 0.1 - 0.015)
+    assert rim.sum() > 100
+    old, _ = cut_to_protrusion(rim, whole, depth, K, pose, nearest_wall=False)
+    assert (old & rim).sum() > 0.5 * rim.sum()  # every pixel above the body stuck out
+    cut, fit = cut_to_protrusion(rim, whole, depth, K, pose)
+    assert fit.axis is not None and abs(fit.axis[2]) > 0.95  # upright
+    assert (cut & rim).sum() <= 0.05 * rim.sum()
 
 
 # --- what is seen through a part ----------------------------------------------------------

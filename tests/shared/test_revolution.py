@@ -147,3 +147,24 @@ def test_group_percentiles_are_numpys_to_the_last_bit():
         want = [np.percentile(values[label == k], q) if (label == k).any() else np.nan
                 for k in range(41)]
         assert np.array_equal(got, want, equal_nan=True)
+
+
+def test_above_the_body_only_what_sticks_out_sideways_is_beyond_its_nearest_wall():
+    # A body fitted without its rim (the part head marked the rim, and the fit leaves out
+    # the marked points): the rim lies above the body's last slice, at the wall's radius
+    rng = np.random.default_rng(2)
+    th = rng.uniform(0, 2 * np.pi, 3000)
+    body = np.c_[0.04 * np.cos(th), 0.04 * np.sin(th), rng.uniform(0, 0.08, 3000)]
+    rim = np.c_[0.04 * np.cos(th[:200]), 0.04 * np.sin(th[:200]), np.full(200, 0.09)]
+    above = np.c_[np.full(50, 0.065), np.zeros(50), np.linspace(0.085, 0.1, 50)]  # 2.5 cm out
+    below = np.c_[np.zeros(20), np.full(20, 0.07), np.full(20, -0.01)]
+    probe = np.r_[rim, above, below]
+    origin, axis = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    old = beyond_wall(probe, body, origin, axis, VOX)
+    assert old.all()  # every point off the body's slices counts, the rim too
+    new = beyond_wall(probe, body, origin, axis, VOX, nearest_wall=True)
+    assert not new[:200].any() and new[200:].all()
+    # points within the body's slices get the same answer either way
+    inside = np.c_[rng.uniform(-0.07, 0.07, (300, 2)), rng.uniform(0.01, 0.07, 300)]
+    assert np.array_equal(beyond_wall(inside, body, origin, axis, VOX),
+                          beyond_wall(inside, body, origin, axis, VOX, nearest_wall=True))

@@ -1,0 +1,65 @@
+"""Surface normals from a depth image, and the axis a body of revolution's normals give.
+
+Both perception (which part of a mug sticks out of its body) and the pose solver (which side
+of a thin thing is its top) need the normals of what one view sees. The depth image already
+holds each pixel's neighbours, so they come from central differences of back-projected
+pixels (microseconds a mask), not from a nearest-neighbour search over a cloud.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .pixels import mask_pixels
+from .schema import CameraIntrinsics, Pose
+
+
+def facing_normals(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose,
+                   mask: np.ndarray, same_surface_m: float = 0.01) -> np.ndarray:
+    """Unit world-frame normals (N, 3) of ``mask``'s pixels that have depth, in raster order,
+    each turned to face the camera: a seen surface faces its camera. NaN where a 4-neighbour
+    lies off the surface (a depth jump of ``same_surface_m`` or more, at an edge), has no
+    depth, or is off the image."""
+    depth = np.asarray(depth, dtype=np.float64)
+    h, w = depth.shape
+    k = intrinsics
+    w_, x, y, z = camera_pose.orientation
+    rot = Rotation.from_quat([x, y, z, w_]).as_matrix()
+    eye = np.asarray(camera_pose.position, dtype=np.float64)
+
+    def world(v, u):  # the back-projection of pixels (v, u)
+        d = depth[v, u]
+        cam = np.stack([(u - k.cx) / k.fx * d, (v - k.cy) / k.fy * d, d], axis=1)
+        return cam @ rot.T + eye
+
+    v, u = mask_pixels(mask & (depth > 0) & np.isfinite(depth))
+    out = np.full((len(v), 3), np.nan)
+    inner = (u > 0) & (u < w - 1) & (v > 0) & (v < h - 1)
+    v, u, idx = v[inner], u[inner], np.nonzero(inner)[0]
+    d0 = depth[v, u]
+    near = np.ones(len(v), dtype=bool)
+    for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        dn = depth[v + dv, u + du]
+        near &= np.isfinite(dn) & (dn > 0) & (np.abs(dn - d0) < same_surface_m)
+    v, u, idx = v[near], u[near], idx[near]
+    n = np.cross(world(v, u + 1) - world(v, u - 1), world(v + 1, u) - world(v - 1, u))
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 0
+    n = n[ok] / length[ok, None]
+    towards = eye - world(v[ok], u[ok])
+    n[np.einsum("ij,ij->i", n, towards) < 0] *= -1
+    out[idx[ok]] = n
+    return out
+
+
+def normals_axis(normals: np.ndarray, min_normals: int = 30) -> np.ndarray | None:
+    """The direction the ``normals`` (N, 3; NaN rows skipped) are most nearly square to: the
+    least eigenvector of their scatter. The side of a body of revolution has normals square
+    to its axis, so this is the axis where the side is most of what is seen (None under
+    ``min_normals`` normals). A candidate for the slice fit (``revolution.symmetry_axis``),
+    not an answer: a base or a rim seen head-on pulls it."""
+    normals = normals[np.isfinite(normals).all(axis=1)]
+    if len(normals) < min_normals:
+        return None
+    return np.linalg.eigh(normals.T @ normals)[1][:, 0]
