@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from hanging.depth_normals import facing_normals, normals_axis
+from hanging.depth_normals import facing_normals, normals_axes
 from hanging.ids import part_id
 from hanging.revolution import beyond_wall, radial, symmetry_axis
 from hanging.schema import CameraIntrinsics, Pose
@@ -177,9 +177,10 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     seen from outside (a whole that is not turned, too little of it seen, a view down its
     axis): the shape cannot tell, and the head's answer stands. The fit uses at most
     ``fit_points`` points and tries, besides ``symmetry_axis``'s own candidates, the
-    direction the body's normals are square to (``hanging.depth_normals.normals_axis``: a
-    mug on a hook lies on its side, and neither world up nor its principal axes were near
-    its axis); it is made again (up to three times) without the points found beyond the
+    directions the body's normals are most nearly square to and most nearly along
+    (``hanging.depth_normals.normals_axes``: a mug on a hook lies on its side, often with its
+    base to the camera, and neither world up nor its principal axes were near its axis); it
+    is made again (up to three times) without the points found beyond the
     wall: the part of the handle the region missed pulls it (a synthetic mug: centre 13 mm
     off, then 4, then 1).
 
@@ -199,9 +200,9 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     if known is not None and np.linalg.norm(known.centre - centre) <= still_m:
         fit = known
     else:
-        normals = normals_axis(facing_normals(depth, intrinsics, camera_pose, whole & ~part))
+        normals = normals_axes(facing_normals(depth, intrinsics, camera_pose, whole & ~part))
         fit = _fit_body(body, voxel_m, max_residual_m, np.asarray(camera_pose.position, float),
-                        centre, () if normals is None else (normals,))
+                        centre, normals)
     if fit.axis is None:
         return part, fit
     body = body[~beyond_wall(body, body, fit.origin, fit.axis, voxel_m)]

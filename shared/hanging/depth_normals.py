@@ -53,13 +53,16 @@ def facing_normals(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose:
     return out
 
 
-def normals_axis(normals: np.ndarray, min_normals: int = 30) -> np.ndarray | None:
-    """The direction the ``normals`` (N, 3; NaN rows skipped) are most nearly square to: the
-    least eigenvector of their scatter. The side of a body of revolution has normals square
-    to its axis, so this is the axis where the side is most of what is seen (None under
-    ``min_normals`` normals). A candidate for the slice fit (``revolution.symmetry_axis``),
-    not an answer: a base or a rim seen head-on pulls it."""
+def normals_axes(normals: np.ndarray, min_normals: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """The direction the ``normals`` (N, 3; NaN rows skipped) are most nearly square to, and
+    the one they most nearly lie along: the least and the largest eigenvector of their
+    scatter; () under ``min_normals`` normals. The side of a body of revolution has normals
+    square to its axis, its base and a rim seen head-on normals along it, so one of the two
+    is the axis where either is most of what is seen. Candidates for the slice fit
+    (``revolution.symmetry_axis``), not answers. (The middle eigenvector too: parts bench,
+    six heads, off-hook precision 0.04 lower on one set of scenes, nothing gained.)"""
     normals = normals[np.isfinite(normals).all(axis=1)]
     if len(normals) < min_normals:
-        return None
-    return np.linalg.eigh(normals.T @ normals)[1][:, 0]
+        return ()
+    vectors = np.linalg.eigh(normals.T @ normals)[1]  # columns, eigenvalues ascending
+    return vectors[:, 0], vectors[:, 2]

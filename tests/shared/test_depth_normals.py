@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from hanging.depth_normals import facing_normals, normals_axis
+from hanging.depth_normals import facing_normals, normals_axes
 from hanging.schema import CameraIntrinsics, Pose
 
 K = CameraIntrinsics(320, 240, 300.0, 300.0, 160.0, 120.0)
@@ -40,10 +40,25 @@ def test_the_normals_of_a_cylinder_face_the_camera_and_give_its_axis():
         assert np.allclose(np.linalg.norm(normals[ok], axis=1), 1.0)
         assert (normals[ok, 2] < 0).all()  # towards the camera, which looks along +z
         assert np.abs(normals[ok] @ axis).max() < 0.05  # a side's normals are square to its axis
-        found = normals_axis(normals)
-        assert abs(found @ axis) > 0.999
+        square_to, _along = normals_axes(normals)
+        assert abs(square_to @ axis) > 0.999
+
+
+def test_a_base_seen_head_on_gives_its_axis_as_the_normals_direction():
+    # A mug hanging on a hook with its base to the camera: most of what is seen is the base,
+    # whose normals lie along the axis
+    u, v = np.meshgrid(np.arange(320.0), np.arange(240.0))
+    n = np.array([0.2, -0.1, -1.0]) / np.linalg.norm([0.2, -0.1, -1.0])  # facing the camera
+    d = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], -1)
+    t = (np.array([0.0, 0.0, 0.5]) @ n) / (d @ n)  # the plane through (0, 0, 0.5)
+    disc = np.linalg.norm(t[..., None] * d - [0.0, 0.0, 0.5], axis=-1) < 0.04
+    depth = np.where(disc, t, 0.0).astype(np.float32)
+    normals = facing_normals(depth, K, IDENTITY, disc)
+    assert np.isfinite(normals).all(1).mean() > 0.8
+    square_to, along = normals_axes(normals)
+    assert abs(along @ n) > 0.999 and abs(square_to @ n) < 0.05
 
 
 def test_too_few_normals_give_no_axis():
-    assert normals_axis(np.full((100, 3), np.nan)) is None
-    assert normals_axis(np.tile([0.0, 0.0, -1.0], (10, 1))) is None
+    assert normals_axes(np.full((100, 3), np.nan)) == ()
+    assert normals_axes(np.tile([0.0, 0.0, -1.0], (10, 1))) == ()
