@@ -115,10 +115,11 @@ class PerceptionConfig:
     # ... where a pixel lies above or below the fitted body, it sticks out only if it lies
     # further out than the body's nearest slice (parts.cut_to_protrusion): a mug's rim the
     # head marked, which the body was fitted without, is no protrusion (it was: every such
-    # pixel counted as sticking out). Parts bench, six heads, with the fit's two changes of
-    # session 54 (refit, normals), means, 720000 / 740000: off-hook precision 0.83 / 0.85 ->
-    # 0.90 / 0.94, on hooks 0.86 / 0.88 -> 0.88 / 0.90; on-hook detection 0.83 / 0.90 ->
-    # 0.83 / 0.87, off hooks 0.85 / 0.87 -> 0.85 / 0.89 (part_learning/README.md)
+    # pixel counted as sticking out). Parts bench, six heads, with the refit of session 54
+    # and the normals' square direction as a fit candidate, means, 720000 / 740000: off-hook
+    # precision 0.83 / 0.85 -> 0.90 / 0.94, on hooks 0.86 / 0.88 -> 0.88 / 0.90; on-hook
+    # detection 0.83 / 0.90 -> 0.83 / 0.87, off hooks 0.85 / 0.87 -> 0.85 / 0.89; with the
+    # normals' along direction too, on hooks 0.83 / 0.90 and 0.91 / 0.94 (part_learning/README.md)
     part_cut_nearest_wall: bool = True
     # ... counting, for that piece, every pixel the head gives at least this (0: only those
     # over its threshold). 0.01, four heads, 30 scenes: off-hook detection +0.045 / +0.03,

@@ -180,9 +180,8 @@ def cut_to_protrusion(part: np.ndarray, whole: np.ndarray, depth: np.ndarray,
     directions the body's normals are most nearly square to and most nearly along
     (``hanging.depth_normals.normals_axes``: a mug on a hook lies on its side, often with its
     base to the camera, and neither world up nor its principal axes were near its axis); it
-    is made again (up to three times) without the points found beyond the
-    wall: the part of the handle the region missed pulls it (a synthetic mug: centre 13 mm
-    off, then 4, then 1).
+    is made again (up to three times) without the points found beyond the wall: the part of
+    the handle the region missed pulls it (a synthetic mug: centre 13 mm off, then 4, then 1).
 
     Returns the cut region and the fit, which a later frame may pass back as ``known``: while
     the whole's points stay within ``still_m`` of where they were, the body has not moved and

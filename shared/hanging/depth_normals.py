@@ -3,7 +3,8 @@
 Both perception (which part of a mug sticks out of its body) and the pose solver (which side
 of a thin thing is its top) need the normals of what one view sees. The depth image already
 holds each pixel's neighbours, so they come from central differences of back-projected
-pixels (microseconds a mask), not from a nearest-neighbour search over a cloud.
+pixels (0.9 ms for a mug of 3 100 pixels, its axes included), not from a nearest-neighbour
+search over a cloud.
 """
 
 from __future__ import annotations

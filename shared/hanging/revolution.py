@@ -214,11 +214,11 @@ def beyond_wall(points: np.ndarray, body: np.ndarray, origin: np.ndarray, axis: 
     voxels along the axis, than the ``wall_percentile`` radius of the body's points there plus
     ``margin_voxels``. Points in slices where the body has fewer than four points count as
     beyond it if ``unknown_beyond`` (what sticks out above or below a body), else not (a
-    rim, where the slices thin out); with ``nearest_wall``, against the wall of the nearest
-    slice that has them instead (what sticks out sideways above or below the body is beyond
-    it, the rest of a rim the body was fitted without is not). (A cloud of several views has the inner wall too, and the 90th percentile is
-    the outer one; in a single view the body may still hold some of the handle, and the median
-    is the wall.)"""
+    rim, where the slices thin out); with ``nearest_wall``, they are measured against the
+    wall of the nearest slice that has them instead (what sticks out sideways above or below
+    the body is beyond it, the rest of a rim the body was fitted without is not). (A cloud
+    of several views has the inner wall too, and the 90th percentile is the outer one; in a
+    single view the body may still hold some of the handle, and the median is the wall.)"""
     hb, rb = radial(body, origin, axis)
     hp, rp = radial(points, origin, axis)
     step = 3 * voxel_m
