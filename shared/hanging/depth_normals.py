@@ -61,7 +61,8 @@ def normals_axes(normals: np.ndarray, min_normals: int = 30) -> tuple[np.ndarray
     square to its axis, its base and a rim seen head-on normals along it, so one of the two
     is the axis where either is most of what is seen. Candidates for the slice fit
     (``revolution.symmetry_axis``), not answers. (The middle eigenvector too: parts bench,
-    six heads, off-hook precision 0.04 lower on one set of scenes, nothing gained.)"""
+    six heads, on-hook detection 0.01 higher on one set of scenes, off-hook precision 0.04
+    lower on the other.)"""
     normals = normals[np.isfinite(normals).all(axis=1)]
     if len(normals) < min_normals:
         return ()
